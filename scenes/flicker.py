@@ -47,7 +47,7 @@ class FlickerSpec:
     """
 
     modulation_depth: float = field(default=0.0, metadata={
-        "range": (0.0, 1.0),
+        "unit": "1", "range": (0.0, 1.0),
         "doc": "flicker modulation depth m = (I_max - I_min) / (I_max + I_min); 0 = steady light"})
     frequency_hz: float = field(default=100.0, metadata={
         "unit": "Hz", "gt": 0.0,
@@ -105,7 +105,7 @@ def _check_numbers(spec) -> None:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             continue
         unit = f.metadata.get("unit", "")
-        unit = f" {unit}" if unit else ""
+        unit = f" {unit}" if unit and unit != "1" else ""
         if not math.isfinite(value):
             raise ValueError(f"{name}.{f.name} must be a finite number{unit}, got {value!r}")
         gt = f.metadata.get("gt")
