@@ -1,0 +1,367 @@
+"""``MotionStereo``: the production motion-stereo sensor (refined mode) and the paper's method.
+
+Refined pipeline, one pair:
+
+1. check the frames; baseline direction and length from the encoder counts;
+2. track corners across the pair and fit the relative rotation (:mod:`.rectify`);
+3. rectify the second image (and the first only if the baseline is not along its rows or the lens
+   distorts), so that matches lie on the same row;
+4. dense disparity on the rectified pair (:mod:`.dense`);
+5. find the checkerboards in both original images, refine their corners, carry the corners into
+   the rectified frame analytically (no resampling blur) and pair boards across the views;
+6. read the levelling staff and fuse it with the encoders and the rotation fit (:mod:`.baseline`);
+7. range the markers from their corner disparities with propagated uncertainty; turn the dense
+   disparity into depth on the first image's grid.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from sensors.common import Frame, NoMeasurement, SensorInputError
+from sensors.stereo import dense as dense_mod
+from sensors.stereo import markers as markers_mod
+from sensors.stereo import paper as paper_mod
+from sensors.stereo import rectify as rect_mod
+from sensors.stereo.baseline import camera_centre_crane_m, encoder_translation, fuse
+from sensors.stereo.contract import MarkerRange, StereoCalibration, StereoResult
+from sensors.stereo.dense import DenseMatcherSpec
+from sensors.stereo.staff import measure_staff
+
+#: Reason codes of the NoMeasurement values this sensor returns (stable: harnesses count them).
+REASONS = {
+    "size_mismatch": "the two frames (or a frame and the calibration) differ in size",
+    "frame_black": "a frame is (nearly) black",
+    "frame_saturated": "most of a frame is at the saturation level",
+    "frame_constant": "a frame has no contrast",
+    "baseline_zero": "trolley and bridge counts did not change between the shots",
+    "too_few_features": "too few features tracked across the pair to estimate the rotation",
+    "marker_not_in_second_view": "a marker found in the first image has no partner in the second",
+    "marker_not_in_first_view": "a marker found in the second image has no partner in the first",
+    "marker_incomplete": "a cluster of checkerboard corners that is not a complete board",
+    "marker_mismatch": "a paired board's corners do not line up on the rectified rows",
+    "staff_not_found": "no levelling staff in the image rows",
+    "staff_ambiguous": "the staff's band edges disagree about its disparity",
+    "staff_inconsistent": "the staff and the encoders disagree beyond their uncertainties",
+    "staff_not_along_baseline": "the baseline does not run along the staff",
+}
+
+#: A frame is black when its 99th percentile is below this share of the saturation level.
+BLACK_P99_SHARE = 0.02
+#: A frame is saturated when this share of its pixels sits at the saturation level.
+SATURATED_SHARE = 0.5
+#: A frame is constant when its standard deviation is below this many DN (8-bit scale).
+CONSTANT_STD_DN = 0.5
+#: Vertical tolerance for pairing a board across rectified views [px].
+PAIR_ROW_TOL_PX = 3.0
+#: In paper mode (no rectification) the rows can be off by the rotation: wider tolerance [px].
+PAIR_ROW_TOL_PAPER_PX = 6.0
+#: Largest per-corner row residual of a paired board in refined mode [px].
+CORNER_ROW_TOL_PX = 1.0
+#: Floor on a marker's mean corner-disparity sigma [px] (sub-pixel corners are not better).
+MARKER_DISPARITY_SIGMA_FLOOR_PX = 0.01
+#: 1-sigma disparity precision assumed for the dense map in refined mode [px] (the Motorcycle A50
+#: of 0.12 px is a median absolute error, i.e. about 0.18 px sigma; synthetic floors do better).
+DENSE_SIGMA_PX = 0.15
+
+
+@dataclass(frozen=True)
+class _Prepared:
+    g1: np.ndarray
+    g2: np.ndarray
+    u1: np.ndarray
+    u2: np.ndarray
+    t_cam: np.ndarray
+    encoder_b: float
+    encoder_sigma: float
+
+
+class MotionStereo:
+    """Motion stereo from two frames and their encoder counts (implements ``StereoSensor``).
+
+    ``mode`` is ``"refined"`` (this module's method) or ``"paper"`` (the paper's, for comparison);
+    ``dense`` overrides the dense matcher settings (default: the calibration's disparity range);
+    ``compute_dense=False`` skips the dense map (markers and baseline only; the maps are all NaN).
+    """
+
+    def __init__(self, cal: StereoCalibration, mode: str = "refined", *, dense: DenseMatcherSpec | None = None,
+                 compute_dense: bool = True) -> None:
+        if mode not in MODES:
+            raise ValueError(f"unknown motion-stereo mode {mode!r}; valid: {', '.join(MODES)}")
+        if not isinstance(cal, StereoCalibration):
+            raise TypeError(f"cal must be a StereoCalibration, got {type(cal).__name__}")
+        self.cal = cal
+        self.mode = mode
+        lo, hi = cal.disparity_range_px
+        self.dense_spec = dense or DenseMatcherSpec(min_disparity_px=int(lo), num_disparities=int(hi - lo))
+        self.compute_dense = compute_dense
+
+    # ------------------------------------------------------------------ input checks
+    def _prepare(self, first: Frame, second: Frame) -> _Prepared | NoMeasurement:
+        for name, f in (("first", first), ("second", second)):
+            if not isinstance(f, Frame):
+                raise SensorInputError(f"{name} must be a sensors.common.Frame, got {type(f).__name__}")
+            if f.counts is None:
+                raise SensorInputError(f"{name} frame has no encoder counts; motion stereo needs them")
+        cal = self.cal
+        s1, s2 = first.image.shape[:2], second.image.shape[:2]
+        if s1 != s2:
+            return NoMeasurement("size_mismatch", f"first frame is {s1[1]}x{s1[0]}, second {s2[1]}x{s2[0]}")
+        if s1 != (cal.height_px, cal.width_px):
+            return NoMeasurement("size_mismatch",
+                                 f"frames are {s1[1]}x{s1[0]}, the calibration is {cal.width_px}x{cal.height_px}")
+        grays = []
+        for name, f in (("first", first), ("second", second)):
+            g = f.gray()
+            sat = f.saturation_dn
+            if np.percentile(g, 99) < BLACK_P99_SHARE * sat:
+                return NoMeasurement("frame_black", f"{name} frame: 99th percentile {np.percentile(g, 99):.1f} DN of {sat}")
+            share = float(np.mean(g >= sat))
+            if share >= SATURATED_SHARE:
+                return NoMeasurement("frame_saturated", f"{name} frame: {share:.0%} of pixels at {sat} DN")
+            if float(g.std()) * 255.0 / sat < CONSTANT_STD_DN:
+                return NoMeasurement("frame_constant", f"{name} frame: standard deviation {g.std():.3f} DN")
+            grays.append((g, sat))
+        t_crane, sigma = encoder_translation(cal, first.counts, second.counts)
+        b = float(np.linalg.norm(t_crane))
+        if b == 0.0:
+            return NoMeasurement("baseline_zero",
+                                 f"counts {first.counts} and {second.counts} give no trolley or bridge movement")
+        (g1, sat1), (g2, sat2) = grays
+        u1, u2 = dense_mod.to_uint8(first.image if first.image.ndim == 2 else g1.astype(np.uint16), sat1), \
+            dense_mod.to_uint8(second.image if second.image.ndim == 2 else g2.astype(np.uint16), sat2)
+        if u1.dtype != np.uint8:
+            u1 = u1.astype(np.uint8)
+        if u2.dtype != np.uint8:
+            u2 = u2.astype(np.uint8)
+        return _Prepared(g1, g2, u1, u2, cal.R @ t_crane, b, sigma)
+
+    def measure(self, first: Frame, second: Frame) -> StereoResult | NoMeasurement:
+        """Measure one pair; see :class:`sensors.stereo.StereoSensor`."""
+        t0 = time.perf_counter()
+        prep = self._prepare(first, second)
+        if isinstance(prep, NoMeasurement):
+            return prep
+        timings = {"check": (time.perf_counter() - t0) * 1e3}
+        centre = tuple(float(v) for v in camera_centre_crane_m(self.cal, first.counts))
+        out = MODES[self.mode](self, prep, timings, centre)
+        if isinstance(out, StereoResult):
+            out.timings_ms["total"] = (time.perf_counter() - t0) * 1e3
+        return out
+
+    # ------------------------------------------------------------------ refined
+    def _refined(self, prep: _Prepared, timings: dict, centre) -> StereoResult | NoMeasurement:
+        cal = self.cal
+        t_dir = prep.t_cam / prep.encoder_b
+        clock = time.perf_counter()
+
+        def lap(name: str) -> None:
+            nonlocal clock
+            now = time.perf_counter()
+            timings[name] = (now - clock) * 1e3
+            clock = now
+
+        lo, hi = cal.disparity_range_px
+        guess = -0.5 * (lo + hi) * np.array([t_dir[0], t_dir[1]]) / max(np.hypot(t_dir[0], t_dir[1]), 1e-9)
+        p1, p2 = rect_mod.track(prep.u1, prep.u2, guess)
+        rot = rect_mod.estimate_rotation(p1, p2, cal, t_dir)
+        if isinstance(rot, NoMeasurement):
+            return rot
+        R = rect_mod.rodrigues(rot.rotation_rad)
+        rect = rect_mod.rectification(cal, R, t_dir)
+        first_r_u8 = prep.u1 if rect.first_identity else rect_mod.warp(prep.u1, cal, rect.R_rect)
+        second_r_u8 = rect_mod.warp(prep.u2, cal, rect.R_second)
+        lap("rectify")
+
+        if self.compute_dense:
+            disp_r = dense_mod.match(first_r_u8, second_r_u8, self.dense_spec)
+        else:
+            disp_r = np.full(first_r_u8.shape, np.nan, np.float32)
+        lap("dense")
+
+        boards = self._pair_boards(prep, rect, subpixel=True)
+        lap("markers_detect")
+
+        # residual horizontal offset from the rotation about the rectified vertical axis
+        cov_rect = rect.R_rect @ rot.cov @ rect.R_rect.T
+        sigma_eps = float(cal.fx_px * np.sqrt(max(cov_rect[1, 1], 1e-18)))
+        staff = self._staff(prep, rect, first_r_u8, second_r_u8)
+        fit = fuse(encoder_baseline_m=prep.encoder_b, encoder_sigma_m=prep.encoder_sigma, sigma_eps_px=sigma_eps,
+                   staff=staff, graduation_m=cal.staff_graduation_m, translation_cam_m=prep.t_cam)
+        lap("baseline")
+
+        matched, missing = boards
+        ranges = [self._range_refined(i, c1o, c1r, c2r, fit, rect) for i, c1o, c1r, c2r in matched]
+        lap("markers_range")
+
+        disparity, depth, depth_sigma = self._depth_refined(disp_r, fit, rect)
+        lap("depth")
+        # the offset eps is a rotation about the rectified y axis that the features could not pin down
+        w = rot.rotation_rad + rect.R_rect.T @ np.array([0.0, -fit.eps_px / cal.fx_px, 0.0])
+        sig = np.sqrt(np.clip(np.diag(rot.cov), 0, None))
+        return StereoResult(mode="refined", baseline=fit.estimate, rotation_rad=tuple(float(v) for v in w),
+                            markers=tuple(ranges), missing_markers=tuple(missing), disparity_px=disparity,
+                            depth_m=depth, depth_sigma_m=depth_sigma, timings_ms=timings,
+                            camera_centre_crane_m=centre, rotation_sigma_rad=tuple(float(v) for v in sig),
+                            n_features=rot.n_matches)
+
+    def _staff(self, prep: _Prepared, rect, first_r, second_r):
+        cal = self.cal
+        if cal.staff_graduation_m is None:
+            return None
+        # the staff lies along crane x; it helps only if the baseline runs along it, and then it
+        # lies along the rectified rows
+        staff_dir = rect.R_rect @ cal.R @ np.array([1.0, 0.0, 0.0])
+        if abs(staff_dir[0]) < 0.999:
+            return NoMeasurement("staff_not_along_baseline",
+                                 f"the staff's direction in the rectified image is {np.round(staff_dir, 3).tolist()}")
+        floor_z = float(cal.camera_origin_crane_m[2])
+        p_pred = cal.fx_px * cal.staff_graduation_m / floor_z
+        d_pred = prep.encoder_b * p_pred / cal.staff_graduation_m
+        return measure_staff(first_r.astype(np.float32), second_r.astype(np.float32),
+                             predicted_period_px=p_pred, predicted_disparity_px=d_pred)
+
+    def _pair_boards(self, prep: _Prepared, rect, *, subpixel: bool):
+        """Boards in both views, paired; returns ([(index, c1_orig, c1_rect, c2_rect)], [NoMeasurement])."""
+        cal = self.cal
+        inner = cal.inner_corners
+        b1, part1 = markers_mod.detect_boards(prep.g1, inner, subpixel=subpixel)
+        b2, part2 = markers_mod.detect_boards(prep.g2, inner, subpixel=subpixel)
+        missing: list[NoMeasurement] = []
+        if b1:
+            centres = np.array([b.centre for b in b1])
+            heights = np.array([b.spacing_px * (inner[1] + 1) for b in b1])
+            b1 = [b1[i] for i in markers_mod.reading_order(centres, heights)]
+        if rect is None:
+            to_r1 = to_r2 = (lambda c: c)
+            row_tol = PAIR_ROW_TOL_PAPER_PX
+        else:
+            to_r1 = (lambda c: c) if rect.first_identity else (lambda c: rect_mod.to_rectified(c, cal, rect.R_rect))
+            to_r2 = lambda c: rect_mod.to_rectified(c, cal, rect.R_second)  # noqa: E731
+            row_tol = PAIR_ROW_TOL_PX
+        r1 = [to_r1(b.corners) for b in b1]
+        r2 = [to_r2(b.corners) for b in b2]
+        lo, hi = cal.disparity_range_px
+        used = set()
+        matched = []
+        for i, (b, c1) in enumerate(zip(b1, r1)):
+            m1 = c1.mean(axis=0)
+            best, best_dv = None, np.inf
+            for j, (bb, c2) in enumerate(zip(b2, r2)):
+                if j in used:
+                    continue
+                m2 = c2.mean(axis=0)
+                dv, du = abs(m1[1] - m2[1]), m1[0] - m2[0]
+                if dv < row_tol and lo - 2 <= du <= hi + 2 and abs(bb.spacing_px / b.spacing_px - 1) < 0.2 and dv < best_dv:
+                    best, best_dv = j, dv
+            u, v = (b.centre + 0.5)
+            if best is None:
+                missing.append(NoMeasurement("marker_not_in_second_view",
+                                             f"marker {i} at ({u:.1f}, {v:.1f}) px in the first image has no partner"))
+                continue
+            c2 = r2[best]
+            if rect is not None and np.max(np.abs(c1[:, 1] - c2[:, 1])) > CORNER_ROW_TOL_PX:
+                missing.append(NoMeasurement("marker_mismatch",
+                                             f"marker {i} at ({u:.1f}, {v:.1f}) px: corner rows differ by up to "
+                                             f"{np.max(np.abs(c1[:, 1] - c2[:, 1])):.2f} px after rectification"))
+                used.add(best)
+                continue
+            used.add(best)
+            matched.append((i, b.corners, c1, c2))
+        for j, bb in enumerate(b2):
+            if j not in used:
+                u, v = bb.centre + 0.5
+                missing.append(NoMeasurement("marker_not_in_first_view",
+                                             f"a marker at ({u:.1f}, {v:.1f}) px in the second image has no partner"))
+        for name, parts in (("first", part1), ("second", part2)):
+            for pb in parts:
+                u, v = pb.centre + 0.5
+                missing.append(NoMeasurement("marker_incomplete",
+                                             f"{pb.n_corners} checkerboard corners near ({u:.1f}, {v:.1f}) px in the "
+                                             f"{name} image do not make a complete board"))
+        return matched, missing
+
+    def _range_refined(self, index, c1_orig, c1r, c2r, fit, rect) -> MarkerRange:
+        cal = self.cal
+        B = fit.estimate.baseline_m
+        d = (c1r[:, 0] - c2r[:, 0]) - fit.eps_px
+        Kinv = np.linalg.inv(cal.K)
+        z_r = cal.fx_px * B / d
+        rays = (Kinv @ np.vstack([c1r.T, np.ones(len(c1r))])).T
+        X = (rays * z_r[:, None]) @ rect.R_rect  # rows of R_rect^T X_rect: first-camera axes
+        c = X.mean(axis=0)
+        r = float(np.linalg.norm(c))
+        dm = float(d.mean())
+        sigma_d = max(float(d.std(ddof=1)) / np.sqrt(len(d)), MARKER_DISPARITY_SIGMA_FLOOR_PX)
+        # r is proportional to B / (d_raw - eps): dr/dB = r / B, dr/deps = r / d
+        J = np.array([r / B, r / dm])
+        var_shared = float(J @ fit.cov @ J)
+        sig_disp = r / dm * sigma_d
+        sigma = float(np.sqrt(var_shared + sig_disp ** 2))
+        u, v = c1_orig.mean(axis=0) + 0.5
+        return MarkerRange(index=index, centre_px=(float(u), float(v)), range_m=r, z_m=float(c[2]), sigma_m=sigma,
+                           sigma_baseline_m=float(np.sqrt(var_shared)), sigma_disparity_m=float(sig_disp),
+                           disparity_px=dm, corners_px=c1_orig + 0.5)
+
+    def _depth_refined(self, disp_r: np.ndarray, fit, rect):
+        cal = self.cal
+        B = fit.estimate.baseline_m
+        d_r = disp_r - np.float32(fit.eps_px)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            z_r = np.where(d_r > 0, np.float32(cal.fx_px * B) / d_r, np.nan).astype(np.float32)
+        disparity, factor = rect_mod.to_first_grid(d_r.astype(np.float32), cal, rect)
+        z_r1, _ = rect_mod.to_first_grid(z_r, cal, rect)
+        depth = (z_r1 * factor).astype(np.float32)
+        # eq. (2) at the dense matcher's precision, plus the shared baseline / offset part
+        k = depth ** 2 / np.float32(cal.fx_px * B)
+        var = (k * DENSE_SIGMA_PX) ** 2 + (depth / B) ** 2 * fit.cov[0, 0] + k ** 2 * fit.cov[1, 1] \
+            + 2 * (depth / B) * k * fit.cov[0, 1]
+        return disparity.astype(np.float32), depth, np.sqrt(np.maximum(var, 0)).astype(np.float32)
+
+    # ------------------------------------------------------------------ paper
+    def _paper(self, prep: _Prepared, timings: dict, centre) -> StereoResult:
+        cal = self.cal
+        B = prep.encoder_b
+        clock = time.perf_counter()
+        if self.compute_dense:
+            spec = DenseMatcherSpec(min_disparity_px=self.dense_spec.min_disparity_px,
+                                    num_disparities=self.dense_spec.num_disparities, profile="single",
+                                    smooth_window_px=0)
+            disp = np.round(dense_mod.match(prep.u1, prep.u2, spec)).astype(np.float32)
+        else:
+            disp = np.full(prep.u1.shape, np.nan, np.float32)
+        now = time.perf_counter()
+        timings["dense"] = (now - clock) * 1e3
+        clock = now
+        matched, missing = self._pair_boards(prep, None, subpixel=False)
+        ranges = []
+        for i, c1, _, c2 in matched:
+            d = float(np.round(np.mean(c1[:, 0] - c2[:, 0])))
+            if d <= 0:
+                missing.append(NoMeasurement("marker_mismatch", f"marker {i}: whole-pixel disparity {d:.0f}"))
+                continue
+            r = float(paper_mod.range_eq1_m(B, cal.fx_px, d))
+            s = float(paper_mod.sigma_eq2_m(r, B, cal.fx_px))
+            u, v = c1.mean(axis=0) + 0.5
+            ranges.append(MarkerRange(index=i, centre_px=(float(u), float(v)), range_m=r, z_m=r, sigma_m=s,
+                                      sigma_baseline_m=0.0, sigma_disparity_m=s, disparity_px=d, corners_px=c1 + 0.5))
+        now = time.perf_counter()
+        timings["markers"] = (now - clock) * 1e3
+        depth = paper_mod.range_eq1_m(B, cal.fx_px, disp).astype(np.float32)
+        sigma = paper_mod.sigma_eq2_m(depth, B, cal.fx_px).astype(np.float32)
+        disp = np.where(disp > 0, disp, np.nan).astype(np.float32)
+        from sensors.stereo.contract import BaselineEstimate
+        be = BaselineEstimate(baseline_m=B, sigma_m=prep.encoder_sigma, source="encoders", encoder_baseline_m=B,
+                              encoder_sigma_m=prep.encoder_sigma,
+                              translation_cam_m=tuple(float(v) for v in prep.t_cam))
+        timings["depth"] = (time.perf_counter() - now) * 1e3
+        return StereoResult(mode="paper", baseline=be, rotation_rad=None, markers=tuple(ranges),
+                            missing_markers=tuple(missing), disparity_px=disp, depth_m=depth, depth_sigma_m=sigma,
+                            timings_ms=timings, camera_centre_crane_m=centre)
+
+
+#: Mode name -> pipeline.
+MODES = {"refined": MotionStereo._refined, "paper": MotionStereo._paper}
