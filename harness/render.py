@@ -63,3 +63,80 @@ def release(scene) -> None:
     gc.collect()
 
 
+
+
+class HallRenderer:
+    """One loaded hall scene whose cameras (and later the rope) move by parameter updates.
+
+    Moving a camera through ``mi.traverse`` reuses the compiled kernels; rebuilding the scene per
+    view would recompile (mitsuba.md). The truth pass uses its own exact sensor per camera (one
+    un-jittered sample at each pixel centre, box filter) and the ``aov`` integrator.
+    """
+
+    def __init__(self, scn, pose=None):
+        from scenes.camera import mitsuba_sensor
+        from scenes.hall import scene_dict
+        from scenes.rig import camera_pose, camera_spec, reference_pose
+
+        mi = backend.mitsuba()
+        dr = backend.drjit()
+        self.scn = scn
+        pose = pose or reference_pose(scn)
+        d = scene_dict(scn, pose)
+        self.scene = load_scene(d)
+        self.params = mi.traverse(self.scene)
+        self.object_names = [s.id() for s in self.scene.shapes()]
+        # The aov's shape_index is the shape's registry id in JIT variants, not its list index.
+        self._registry_to_object = {}
+        for i, s in enumerate(self.scene.shapes()):
+            rid = int(dr.reinterpret_array(mi.UInt32, mi.ShapePtr(s))[0])
+            self._registry_to_object[rid] = i + 1
+        self._aov = mi.load_dict({"type": "aov", "aovs": "pos:position,sid:shape_index"})
+        self._truth_sensor = {}
+        self._truth_params = {}
+        self._pose = {}
+        for which in ("stereo_camera", "sway_camera"):
+            spec = camera_spec(scn, which)
+            cp = camera_pose(scn, which, pose)
+            sd = mitsuba_sensor(spec, cp, exact=True, pixel_format="rgba")
+            sensor = mi.load_dict(to_mitsuba_dict(sd))
+            self._truth_sensor[which] = sensor
+            self._truth_params[which] = mi.traverse(sensor)
+            self._pose[which] = cp
+        self._sensor_index = {"stereo_camera": 0, "sway_camera": 1}
+
+    def camera_pose(self, which: str):
+        return self._pose[which]
+
+    def set_camera_pose(self, which: str, pose) -> None:
+        mi = backend.mitsuba()
+        M = mi.Transform4f(pose.to_world().tolist())
+        self.params[f"{which}.to_world"] = M
+        self.params.update()
+        self._truth_params[which]["to_world"] = M
+        self._truth_params[which].update()
+        self._pose[which] = pose
+
+    def set_shape_transform(self, name: str, to_world: np.ndarray) -> None:
+        mi = backend.mitsuba()
+        self.params[f"{name}.to_world"] = mi.Transform4f(np.asarray(to_world).tolist())
+        self.params.update()
+
+    def radiance(self, which: str, *, spp: int, seed: int) -> np.ndarray:
+        """Linear radiance (H, W, 3) float32 of one camera."""
+        return render(self.scene, spp=spp, seed=seed, sensor=self._sensor_index[which])
+
+    def truth(self, which: str) -> tuple[np.ndarray, np.ndarray]:
+        """(world position [m] (H, W, 3) float64, object id (H, W) int32, 0 = nothing hit)."""
+        mi = backend.mitsuba()
+        dr = backend.drjit()
+        img = mi.render(self.scene, sensor=self._truth_sensor[which], integrator=self._aov, spp=1, seed=0)
+        a = np.array(img, dtype=np.float64)
+        dr.sync_thread()
+        rid = np.rint(a[..., 3]).astype(np.int64)
+        lut_keys = np.array(sorted(self._registry_to_object), dtype=np.int64)
+        lut_vals = np.array([self._registry_to_object[k] for k in lut_keys], dtype=np.int32)
+        pos = np.searchsorted(lut_keys, rid)
+        pos = np.clip(pos, 0, len(lut_keys) - 1)
+        oid = np.where(lut_keys[pos] == rid, lut_vals[pos], 0).astype(np.int32)
+        return a[..., :3], oid

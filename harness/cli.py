@@ -1,0 +1,110 @@
+"""The ``craneval`` command line. User errors print one line and exit 2; exit 1 means "regression"."""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from scenes.errors import HarnessError
+
+
+def _progress_bar(total: int, desc: str):
+    from tqdm import tqdm
+    return tqdm(total=total, desc=desc, unit="pass", file=sys.stderr, disable=None)
+
+
+def cmd_doctor(args) -> int:
+    from harness import backend
+    try:
+        info = backend.info() if args.threads is None else (backend.mitsuba(threads=args.threads), backend.info())[1]
+    except HarnessError as exc:
+        print(f"craneval doctor: nothing can render: {exc}")
+        return 2
+    import cv2
+    import numpy
+    print(f"backend        {info.variant}{'' if info.fast else '  (slow: install libllvm19 for llvm_ad_rgb)'}")
+    print(f"libLLVM        {info.libllvm_path or '-'}")
+    print(f"mitsuba        {info.mitsuba_version}")
+    print(f"drjit          {info.drjit_version}")
+    print(f"opencv         {cv2.__version__}")
+    print(f"numpy          {numpy.__version__}")
+    print(f"threads        {info.thread_count}")
+    for v, msg in info.probes.items():
+        print(f"probe {v:13s} {msg}")
+    return 0
+
+
+def cmd_render(args) -> int:
+    from scenes.scenario import load_scenario
+    scn = load_scenario(args.scenario, overrides=args.set)  # validated before anything runs
+    from harness import backend
+    from harness.capture import capture_stereo, capture_sway_still
+    from harness.dataset import write_dataset
+    from harness.render import HallRenderer
+    from harness.atomic import atomic_directory  # noqa: F401  (the writer below is atomic)
+    from pathlib import Path
+    out = Path(args.out)
+    if out.exists() and not args.force:
+        raise HarnessError(f"{out} already exists; pass --force to replace it")
+    backend.mitsuba(threads=args.threads)
+    t0 = time.perf_counter()
+    with _progress_bar(6, f"render {scn.name}") as bar:
+        r = HallRenderer(scn)
+        bar.update(1)
+        stereo = capture_stereo(scn, r, progress=lambda n: bar.update(n) if n else None)
+        sway = capture_sway_still(scn, r, progress=lambda n: None)
+        bar.update(1)
+        write_dataset(out, scn, stereo, sway, r.object_names, overwrite=args.force)
+    print(f"craneval render: wrote {out} in {time.perf_counter() - t0:.1f} s "
+          f"({backend.info().variant}, {scn.render.spp} spp)")
+    return 0
+
+
+def cmd_bench(args) -> int:
+    from harness.bench import format_table, run_benchmarks, to_json
+    stats = run_benchmarks(args.names or None, repeats=args.repeats,
+                           progress=(lambda m: print(m, file=sys.stderr)))
+    print(to_json(stats) if args.json else format_table(stats))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="craneval", description="Validation harness for crane vision.")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    d = sub.add_parser("doctor", help="show the renderer backend, libLLVM, versions, threads")
+    d.add_argument("--threads", type=int, default=None)
+    d.set_defaults(func=cmd_doctor)
+
+    r = sub.add_parser("render", help="render one scenario into the dataset layout")
+    r.add_argument("scenario", help="scenario TOML file (a preset such as scenes/presets/paper-lab.toml works too)")
+    r.add_argument("--out", required=True, help="output directory (appears only when complete)")
+    r.add_argument("-s", "--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scenario key, e.g. -s render.spp=16 (repeatable)")
+    r.add_argument("--threads", type=int, default=None, help="renderer threads (default: all cores)")
+    r.add_argument("--force", action="store_true", help="replace an existing output directory")
+    r.set_defaults(func=cmd_render)
+
+    b = sub.add_parser("bench", help="benchmarks: medians and spreads of the hot paths")
+    b.add_argument("names", nargs="*", help="benchmarks to run (default: all)")
+    b.add_argument("--repeats", type=int, default=None)
+    b.add_argument("--json", action="store_true", help="machine-readable output")
+    b.set_defaults(func=cmd_bench)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except HarnessError as exc:
+        print(f"craneval {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("craneval: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,142 @@
+"""The on-disk layout of a rendered scenario, written atomically, with a manifest of every file.
+
+::
+
+    DIR/manifest.json            every file below with its meaning, channels and units
+    DIR/scenario.json            the resolved, validated scenario (preset + overrides)
+    DIR/objects.json             object-id table: id -> shape name (0 = nothing hit)
+    DIR/stereo/view{0,1}.exr     linear radiance, channels R,G,B (renderer scale: Y = cd/m^2)
+    DIR/stereo/view{0,1}_truth.exr   depth_z_m, range_m, object_id at pixel centres
+    DIR/stereo/pair_truth.exr    disparity_px, vertical_disparity_px, visible_both (first view's grid)
+    DIR/stereo/truth.json        poses, encoder counts, timestamps, rotation, intrinsics, marker truth
+    DIR/sway/frame_0000.exr      linear radiance of the sway camera
+    DIR/sway/frame_0000_truth.exr    depth_z_m, range_m, object_id
+    DIR/sway/truth.json          rope truth per frame: sway angles, rope line in the image
+
+The directory appears only when complete (built under a temporary name and renamed).
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from harness import backend
+from harness.atomic import atomic_directory, write_json
+from harness.capture import StereoCapture, SwayCapture
+from harness.errors import DatasetError
+from harness.exr import read_exr, write_exr
+from scenes.rig import camera_spec
+from scenes.scenario import Scenario
+from scenes.spec import to_dict
+from harness.truth import OCCLUSION_ABS_M, OCCLUSION_REL
+
+FORMAT_VERSION = 1
+
+_TRUTH_CHANNELS = {
+    "depth_z_m": "z-depth along the optical axis to the surface at the pixel centre [m]; NaN = nothing hit",
+    "range_m": "Euclidean distance from the camera centre to that surface point [m]; NaN = nothing hit",
+    "object_id": "id of the shape seen at the pixel centre (objects.json), 0 = nothing hit [integer]",
+}
+
+
+def _truth_channels(v) -> dict:
+    return {"depth_z_m": v.depth_z_m, "range_m": v.range_m, "object_id": v.object_id.astype(np.float32)}
+
+
+def _pose_json(p) -> dict:
+    R, t = p.Rt()
+    return {"centre_m": np.asarray(p.centre_m).tolist(), "R_world_from_cv": p.R_world_from_cv.tolist(),
+            "R_cv_from_world": R.tolist(), "t_cv_m": t.tolist()}
+
+
+def write_dataset(out_dir: str | Path, scn: Scenario, stereo: StereoCapture, sway: SwayCapture,
+                  object_names: list[str], *, overwrite: bool = False) -> Path:
+    out_dir = Path(out_dir)
+    files: dict[str, dict] = {}
+    with atomic_directory(out_dir, overwrite=overwrite) as tmp:
+        (tmp / "stereo").mkdir()
+        (tmp / "sway").mkdir()
+        write_json(tmp / "scenario.json", to_dict(scn))
+        files["scenario.json"] = {"meaning": "the resolved scenario (preset merged with overrides)"}
+        write_json(tmp / "objects.json", {str(i + 1): n for i, n in enumerate(object_names)})
+        files["objects.json"] = {"meaning": "object id -> shape name; 0 = nothing hit"}
+        rad_meaning = ("linear RGB radiance rendered by Mitsuba, renderer photometric scale: the Y of RGB is "
+                       "luminance in cd/m^2")
+        for k in range(2):
+            write_exr(tmp / f"stereo/view{k}.exr", {"RGB": stereo.radiance[k]})
+            files[f"stereo/view{k}.exr"] = {"meaning": f"stereo view {k} ({'first' if k == 0 else 'second'} "
+                                            f"snapshot), {rad_meaning}", "channels": {"R,G,B": "cd/m^2 scale"}}
+            write_exr(tmp / f"stereo/view{k}_truth.exr", _truth_channels(stereo.views[k]))
+            files[f"stereo/view{k}_truth.exr"] = {"meaning": f"exact truth of stereo view {k}, sampled at pixel "
+                                                  "centres (i + 0.5)", "channels": _TRUTH_CHANNELS}
+        write_exr(tmp / "stereo/pair_truth.exr", {"disparity_px": stereo.disparity_px,
+                                                   "vertical_disparity_px": stereo.vertical_disparity_px,
+                                                   "visible_both": stereo.visible_both.astype(np.float32)})
+        files["stereo/pair_truth.exr"] = {
+            "meaning": "truth of the pair on the first view's pixel grid, from the true poses",
+            "channels": {
+                "disparity_px": "u1 - u2 of the surface point at the first view's pixel centre projected into the "
+                                "second view [px]; = fx*B/Z for a pure translation B; NaN = nothing hit",
+                "vertical_disparity_px": "v1 - v2 of the same point [px] (non-zero only with rotation)",
+                "visible_both": f"1 where the point is inside the second image and not occluded there (z-depth "
+                                f"agrees within max({OCCLUSION_ABS_M} m, {OCCLUSION_REL} Z)), else 0",
+            }}
+        spec = camera_spec(scn, "stereo_camera")
+        write_json(tmp / "stereo/truth.json", {
+            "intrinsics": {"K": spec.K.tolist(), "width_px": spec.width_px, "height_px": spec.height_px,
+                           "fx_px": spec.fx_px, "pixel_pitch_um": spec.pixel_pitch_um,
+                           "focal_length_mm": spec.focal_length_mm, "dist_coeffs": [0, 0, 0, 0, 0]},
+            "poses": [_pose_json(p) for p in stereo.poses],
+            "trolley_x_m": [p.trolley_x_m for p in stereo.crane_poses],
+            "bridge_y_m": [p.bridge_y_m for p in stereo.crane_poses],
+            "true_baseline_m": float(np.linalg.norm(stereo.poses[1].centre_m - stereo.poses[0].centre_m)),
+            "rotation_rad": stereo.rotation_rad.tolist(),
+            "encoder_counts": stereo.counts,
+            "timestamps_s": stereo.timestamps_s,
+            "render_seeds": stereo.render_seeds,
+            "markers": stereo.markers,
+        })
+        files["stereo/truth.json"] = {"meaning": "poses (OpenCV x_cv = R X + t), encoder counts as the crane "
+                                      "reports them, second-shot rotation [rad, camera frame], markers per view: "
+                                      "range to the board centre [m], z-depth [m], corners in the camera frame [m] "
+                                      "and in pixels (pixel centres at i + 0.5)"}
+        for k, rad in enumerate(sway.radiance):
+            write_exr(tmp / f"sway/frame_{k:04d}.exr", {"RGB": rad})
+            files[f"sway/frame_{k:04d}.exr"] = {"meaning": f"sway camera frame {k}, {rad_meaning}"}
+            write_exr(tmp / f"sway/frame_{k:04d}_truth.exr", _truth_channels(sway.views[k]))
+            files[f"sway/frame_{k:04d}_truth.exr"] = {"meaning": f"exact truth of sway frame {k}",
+                                                      "channels": _TRUTH_CHANNELS}
+        write_json(tmp / "sway/truth.json", {"timestamps_s": sway.timestamps_s, "rope": sway.rope,
+                                             "render_seeds": sway.render_seeds})
+        files["sway/truth.json"] = {"meaning": "per frame: sway_x_deg (rope projected on the x-z plane from "
+                                    "vertical, + toward +x), sway_y_deg, rope line in the image (pivot_px, "
+                                    "end_px, image_angle_deg from the image vertical)"}
+        write_json(tmp / "manifest.json", {
+            "format_version": FORMAT_VERSION,
+            "scenario": scn.name,
+            "seed": scn.seed,
+            "backend": backend.info_dict(),
+            "conventions": {"world": "crane frame: x trolley travel, y bridge travel, z up, metres",
+                            "camera": "OpenCV: x right, y down, z forward; pixel i spans [i, i+1)"},
+            "files": files,
+        })
+    return out_dir
+
+
+def read_manifest(path: str | Path) -> dict:
+    p = Path(path) / "manifest.json"
+    try:
+        m = json.loads(p.read_text())
+    except FileNotFoundError:
+        raise DatasetError(f"{path} is not a craneval dataset (no manifest.json)") from None
+    except ValueError as exc:
+        raise DatasetError(f"{p} is corrupt: {exc}") from None
+    if m.get("format_version") != FORMAT_VERSION:
+        raise DatasetError(f"{p}: format_version {m.get('format_version')!r}, this craneval reads {FORMAT_VERSION}")
+    return m
+
+
+def read_view(path: str | Path, name: str) -> dict[str, np.ndarray]:
+    return read_exr(Path(path) / name)

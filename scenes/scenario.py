@@ -1,0 +1,284 @@
+"""The scenario: everything that describes one crane-hall experiment, validated, in metres.
+
+A scenario file names a preset (``scenes/presets/<name>.toml``) and overrides any of its keys; the
+merged mapping is validated into :class:`Scenario` in one pass (see :mod:`scenes.spec`). Geometry
+has no built-in defaults: the preset is its single source of truth. Conditions (noise, rotation)
+default to "off".
+
+Crane-world frame: x along the trolley travel (the bridge girders), y along the bridge travel (the
+runway), z up; the origin is the floor corner of the hall.
+"""
+from __future__ import annotations
+
+import copy
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+from scenes.camera import CameraSpec
+from scenes.errors import ScenarioError
+from scenes.spec import build, param
+
+PRESET_DIR = Path(__file__).parent / "presets"
+
+Vec3 = tuple[float, float, float]
+Vec2 = tuple[float, float]
+
+
+@dataclass(frozen=True, kw_only=True)
+class HallSpec:
+    """The hall shell: floor, four walls and ceiling, with seeded procedural textures."""
+
+    size_m: Vec3 = param(unit="m", doc="inner size along x, y, z")
+    floor_albedo: float = param(unit="1", range=(0.0, 1.0), doc="mean diffuse reflectance of the concrete floor")
+    wall_albedo: Vec3 = param(unit="1", range=(0.0, 1.0), doc="linear RGB reflectance of the painted walls")
+    ceiling_albedo: float = param(unit="1", range=(0.0, 1.0), doc="diffuse reflectance of the ceiling")
+    texture_contrast: float = param(0.35, unit="1", range=(0.0, 1.0), doc="relative texture amplitude")
+    texture_seed: int = param(0, range=(0, 2**31 - 1), doc="seed of every procedural texture")
+
+    def __post_init__(self):
+        if min(self.size_m) <= 0:
+            raise ValueError(f"hall.size_m must be positive on every axis, got {self.size_m}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class CraneSpec:
+    """Runway, double-girder bridge and trolley; the trolley and bridge positions of the reference pose."""
+
+    runway_height_m: float = param(unit="m", gt=0.0, doc="top of the runway beams above the floor")
+    runway_inset_m: float = param(unit="m", range=(0.0, None), doc="runway beam centre from the x walls")
+    runway_beam_m: Vec2 = param(unit="m", doc="runway beam cross-section (width, height)")
+    girder_spacing_m: float = param(unit="m", gt=0.0, doc="centre distance of the two bridge girders")
+    girder_m: Vec2 = param(unit="m", doc="bridge girder cross-section (width along y, height)")
+    trolley_size_m: Vec3 = param(unit="m", doc="trolley frame size along x, y, z")
+    trolley_x_m: float = param(unit="m", doc="trolley position (centre) in the reference pose")
+    bridge_y_m: float = param(unit="m", doc="bridge position (girder pair centre) in the reference pose")
+    steel_albedo: Vec3 = param(unit="1", range=(0.0, 1.0), doc="linear RGB reflectance of the painted steel")
+
+    @property
+    def trolley_bottom_z_m(self) -> float:
+        return self.runway_height_m + self.girder_m[1]
+
+
+@dataclass(frozen=True, kw_only=True)
+class MountedCameraSpec:
+    """A camera fixed to the trolley: intrinsics, where it sits and where it looks."""
+
+    camera: CameraSpec = param(CameraSpec(), doc="intrinsics")
+    offset_m: Vec3 = param(unit="m", doc="camera centre relative to the trolley's bottom centre (crane axes)")
+    forward: Vec3 = param(doc="optical axis direction in crane axes")
+    image_down: Vec3 = param(doc="direction of the image's +v (down) axis in crane axes")
+
+
+@dataclass(frozen=True, kw_only=True)
+class MarkerSpec:
+    """One checkerboard marker, placed by its range from the stereo camera in the reference pose."""
+
+    range_m: float = param(unit="m", gt=0.0, doc="distance from the camera centre to the board centre")
+    image_target_px: Vec2 = param(unit="px", doc="pixel (u, v) where the board centre appears in the first view")
+
+
+@dataclass(frozen=True, kw_only=True)
+class MarkerBoardSpec:
+    """What all markers share: the checkerboard and its pedestal."""
+
+    square_m: float = param(unit="m", gt=0.0, doc="checker square edge")
+    squares: tuple[int, int] = param(doc="squares along the board's x and y")
+    margin_squares: float = param(1.0, range=(0.0, 10.0), doc="white margin around the pattern, in squares")
+    pedestal_m: Vec2 = param(unit="m", doc="pedestal cross-section under each board")
+    black_albedo: float = param(0.04, range=(0.0, 1.0))
+    white_albedo: float = param(0.8, range=(0.0, 1.0))
+    markers: tuple[MarkerSpec, ...] = param(doc="the markers, numbered from 1 in this order")
+
+    def __post_init__(self):
+        if min(self.squares) < 2:
+            raise ValueError(f"markers.squares must be at least (2, 2), got {self.squares}")
+        if not self.markers:
+            raise ValueError("markers.markers is empty; a scene needs at least one marker")
+
+    @property
+    def board_size_m(self) -> Vec2:
+        m = 2 * self.margin_squares
+        return ((self.squares[0] + m) * self.square_m, (self.squares[1] + m) * self.square_m)
+
+
+@dataclass(frozen=True, kw_only=True)
+class StaffSpec:
+    """The levelling staff on the floor, with black/white graduation bands, lying along x."""
+
+    centre_m: Vec2 = param(unit="m", doc="centre (x, y) on the floor")
+    length_m: float = param(unit="m", gt=0.0)
+    width_m: float = param(unit="m", gt=0.0)
+    graduation_m: float = param(unit="m", gt=0.0, doc="length of one black or white band")
+    thickness_m: float = param(0.004, unit="m", gt=0.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class RopeSpec:
+    """Hoist rope hanging from the trolley's bottom centre, hook and payload; its still pose."""
+
+    length_m: float = param(unit="m", gt=0.0, doc="pivot to hook")
+    diameter_m: float = param(unit="m", gt=0.0)
+    albedo: float = param(0.06, range=(0.0, 1.0), doc="dark steel wire rope")
+    hook_m: Vec3 = param(unit="m", doc="hook block size")
+    payload_m: Vec3 = param(unit="m", doc="payload box size")
+    payload_albedo: Vec3 = param((0.3, 0.3, 0.32), range=(0.0, 1.0))
+    sway_x_deg: float = param(0.0, unit="deg", range=(-60.0, 60.0), doc="sway in the x-z plane, + toward +x")
+    sway_y_deg: float = param(0.0, unit="deg", range=(-60.0, 60.0), doc="sway in the y-z plane, + toward +y")
+
+
+@dataclass(frozen=True, kw_only=True)
+class LampSpec:
+    """A simple downlight: a spot pointing straight down (photometric luminaires: scenes.lighting).
+
+    Pointing down matters: a bare isotropic lamp under the ceiling paints a hot spot on it that
+    turns every one-bounce path into a firefly.
+    """
+
+    position_m: Vec3 = param(unit="m")
+    intensity_cd: float = param(unit="cd", range=(0.0, None), doc="on-axis luminous intensity")
+    cutoff_deg: float = param(75.0, unit="deg", gt=0.0, range=(None, 90.0), doc="no light beyond this angle")
+    beam_deg: float = param(55.0, unit="deg", gt=0.0, range=(None, 90.0), doc="full intensity inside this angle")
+
+
+@dataclass(frozen=True, kw_only=True)
+class EncoderSpec:
+    """Incremental encoders (paper Tab. 1): resolution per count, noise and slip."""
+
+    trolley_m_per_count: float = param(3.14e-4, unit="m", gt=0.0)
+    bridge_m_per_count: float = param(7.85e-4, unit="m", gt=0.0)
+    hoist_m_per_count: float = param(4.19e-4, unit="m", gt=0.0)
+    count_noise_sigma: float = param(0.0, unit="count", range=(0.0, 100.0), doc="Gaussian jitter, rounded")
+    slip_fraction: float = param(0.0, unit="1", range=(-0.1, 0.1), doc="distance lost to wheel slip")
+
+
+@dataclass(frozen=True, kw_only=True)
+class StereoCaptureSpec:
+    """Two snapshots while the trolley moves by ``baseline_m`` along x."""
+
+    baseline_m: float = param(unit="m", gt=0.0, range=(None, 1.0))
+    trolley_start_offset_m: float = param(0.0, unit="m", range=(-1.0, 1.0),
+                                          doc="first shot's trolley position relative to the reference pose")
+    time_between_shots_s: float = param(0.5, unit="s", gt=0.0)
+    rotation_mrad: Vec3 = param((0.0, 0.0, 0.0), unit="mrad", range=(-50.0, 50.0),
+                                doc="rotation of the second shot in the camera frame (rail imperfections)")
+    rotation_sigma_mrad: float = param(0.0, unit="mrad", range=(0.0, 50.0),
+                                       doc="random extra rotation per axis, drawn from the seed")
+
+
+@dataclass(frozen=True, kw_only=True)
+class RenderSpec:
+    """How the radiance is rendered."""
+
+    spp: int = param(64, range=(1, 65536), doc="samples per pixel")
+    max_depth: int = param(3, range=(1, 64), doc="path length limit (2 = direct light only, 3 = one bounce)")
+    resolution_scale: float = param(1.0, range=(0.05, 4.0), doc="pixels per side x this (lens unchanged; tests)")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Scenario:
+    """One experiment in the crane hall."""
+
+    name: str = param(doc="scenario name")
+    seed: int = param(0, range=(0, 2**31 - 1), doc="seed of every random draw of this scenario")
+    hall: HallSpec = param(doc="hall shell")
+    crane: CraneSpec = param(doc="runway, bridge and trolley")
+    stereo_camera: MountedCameraSpec = param(doc="the mapping camera under the trolley")
+    sway_camera: MountedCameraSpec = param(doc="the rope camera on the trolley")
+    markers: MarkerBoardSpec = param(doc="checkerboard markers")
+    staff: StaffSpec = param(doc="levelling staff on the floor")
+    rope: RopeSpec = param(doc="hoist rope, hook and payload")
+    lamps: tuple[LampSpec, ...] = param(doc="lamps")
+    encoders: EncoderSpec = param(EncoderSpec(), doc="encoder model")
+    stereo: StereoCaptureSpec = param(doc="stereo capture plan")
+    render: RenderSpec = param(RenderSpec(), doc="rendering")
+
+
+# ---------------------------------------------------------------------------------------------
+# Loading: preset + file + dotted overrides, validated once.
+
+def _read_toml(path: Path) -> dict:
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise ScenarioError(f"file not found: {path}") from None
+    except OSError as exc:
+        raise ScenarioError(f"cannot read {path}: {exc.strerror}") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"not valid TOML: {exc}", source=str(path)) from None
+
+
+def preset_names() -> list[str]:
+    return sorted(p.stem for p in PRESET_DIR.glob("*.toml"))
+
+
+def merge(base: dict, over: dict) -> dict:
+    """Deep merge: tables merge key by key, everything else (arrays included) replaces."""
+    out = copy.deepcopy(base)
+    for k, v in over.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = merge(out[k], v)
+        else:
+            out[k] = copy.deepcopy(v)
+    return out
+
+
+def parse_override(text: str) -> tuple[list[str], object]:
+    """``a.b.c=value`` with a TOML value (bare words are taken as strings)."""
+    if "=" not in text:
+        raise ScenarioError(f"override {text!r} is not KEY=VALUE (e.g. render.spp=16)")
+    key, raw = text.split("=", 1)
+    key = key.strip()
+    if not key or any(not part for part in key.split(".")):
+        raise ScenarioError(f"override {text!r} has an empty key path")
+    try:
+        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw.strip()
+    return key.split("."), value
+
+
+def apply_overrides(data: dict, overrides: list[str]) -> dict:
+    data = copy.deepcopy(data)
+    for text in overrides:
+        keys, value = parse_override(text)
+        node = data
+        for k in keys[:-1]:
+            nxt = node.get(k)
+            if not isinstance(nxt, dict):
+                nxt = node[k] = {}
+            node = nxt
+        node[keys[-1]] = value
+    return data
+
+
+def resolve_mapping(data: dict, *, source: str | None = None) -> dict:
+    """Merge a scenario mapping over its preset (``preset = "name"``)."""
+    data = dict(data)
+    name = data.pop("preset", None)
+    if name is None:
+        return data
+    if not isinstance(name, str) or name not in preset_names():
+        raise ScenarioError(f"preset: unknown preset {name!r}; known presets: {', '.join(preset_names())}",
+                            source=source)
+    base = _read_toml(PRESET_DIR / f"{name}.toml")
+    base.pop("preset", None)
+    return merge(base, data)
+
+
+def scenario_from_mapping(data: dict, *, source: str | None = None, overrides: list[str] = ()) -> Scenario:
+    merged = apply_overrides(resolve_mapping(data, source=source), list(overrides))
+    return build(Scenario, merged, source=source)
+
+
+def load_scenario(path: str | Path, *, overrides: list[str] = ()) -> Scenario:
+    """Read, merge over the preset, apply ``-s key=value`` overrides, validate. Writes nothing."""
+    path = Path(path)
+    return scenario_from_mapping(_read_toml(path), source=str(path), overrides=overrides)
+
+
+def load_preset(name: str = "paper-lab", *, overrides: list[str] = ()) -> Scenario:
+    return scenario_from_mapping({"preset": name}, source=f"preset {name}", overrides=overrides)
