@@ -28,6 +28,9 @@ RING_RADIUS_PX = 4.0
 RING_SAMPLES = 16
 #: Opposite ring samples may differ by at most this share of the ring's contrast.
 RING_SYMMETRY_MAX = 0.35
+#: Blur before cornerSubPix [px]: on the raw image its result depends on the corner's sub-pixel phase
+#: (a board-mean bias up to 0.07 px on the drawn scene); sigma 2 brings that under 0.013 px.
+SUBPIX_BLUR_PX = 2.0
 #: Lattice spacings may deviate from their median by this share.
 LATTICE_TOL = 0.25
 
@@ -139,6 +142,7 @@ def detect_boards(gray: np.ndarray, inner_corners: tuple[int, int], *, subpixel:
     ok = _ring_ok(gray, pts)
     pts, strength = pts[ok], strength[ok]
     boards, partial = [], []
+    smooth = None
     for idx in _clusters(pts):
         if len(idx) > need:
             idx = idx[np.argsort(strength[idx])[::-1][:need]]
@@ -152,8 +156,10 @@ def detect_boards(gray: np.ndarray, inner_corners: tuple[int, int], *, subpixel:
             continue
         corners, spacing = lat
         if subpixel:
-            half = int(np.clip(round(0.3 * spacing), 2, 6))
-            corners = cv2.cornerSubPix(gray, corners.reshape(-1, 1, 2).astype(np.float32), (half, half), (-1, -1),
+            if smooth is None:
+                smooth = cv2.GaussianBlur(gray, (0, 0), SUBPIX_BLUR_PX)
+            half = int(np.clip(round(0.5 * spacing), 3, 8))
+            corners = cv2.cornerSubPix(smooth, corners.reshape(-1, 1, 2).astype(np.float32), (half, half), (-1, -1),
                                        (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 50, 1e-4)).reshape(-1, 2)
         boards.append(Board(corners.astype(np.float64), spacing))
     return boards, partial

@@ -29,7 +29,7 @@ from sensors.stereo import rectify as rect_mod
 from sensors.stereo.baseline import camera_centre_crane_m, encoder_translation, fuse
 from sensors.stereo.contract import MarkerRange, StereoCalibration, StereoResult
 from sensors.stereo.dense import DenseMatcherSpec
-from sensors.stereo.staff import measure_staff
+from sensors.stereo.staff import find_staff_rows, measure_staff
 
 #: Reason codes of the NoMeasurement values this sensor returns (stable: harnesses count them).
 REASONS = {
@@ -221,8 +221,14 @@ class MotionStereo:
         floor_z = float(cal.camera_origin_crane_m[2])
         p_pred = cal.fx_px * cal.staff_graduation_m / floor_z
         d_pred = prep.encoder_b * p_pred / cal.staff_graduation_m
-        return measure_staff(first_r.astype(np.float32), second_r.astype(np.float32),
-                             predicted_period_px=p_pred, predicted_disparity_px=d_pred)
+        first_f = prep.g1 if rect.first_identity else first_r.astype(np.float32)
+        rows = find_staff_rows(first_f, p_pred)
+        if isinstance(rows, NoMeasurement):
+            return rows
+        lo, hi = rows
+        second_rows = rect_mod.warp_rows_exact(prep.g2, cal, rect.R_second, lo, hi + 1)
+        return measure_staff(first_f[lo:hi + 1], second_rows, predicted_period_px=p_pred,
+                             predicted_disparity_px=d_pred, rows=rows)
 
     def _pair_boards(self, prep: _Prepared, rect, *, subpixel: bool):
         """Boards in both views, paired; returns ([(index, c1_orig, c1_rect, c2_rect)], [NoMeasurement])."""

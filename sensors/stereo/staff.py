@@ -78,20 +78,29 @@ def _lattice_index(u: np.ndarray, period2_px: float) -> np.ndarray:
     return np.r_[0, np.cumsum(steps)]
 
 
-def measure_staff(first: np.ndarray, second: np.ndarray, *, predicted_period_px: float,
-                  predicted_disparity_px: float) -> StaffReading | NoMeasurement:
-    """Read the staff in a rectified pair (float images, rows along the baseline).
-
-    ``predicted_period_px`` (pixels per graduation, from the calibration's camera height) locates the
-    staff; ``predicted_disparity_px`` (from the encoders) resolves the period ambiguity.
-    """
+def find_staff_rows(first: np.ndarray, predicted_period_px: float) -> tuple[int, int] | NoMeasurement:
+    """The staff's rows (first, last) in the first image, or why there is none."""
     p2 = 2.0 * predicted_period_px
     rows = _staff_rows(first, p2)
     if rows is None:
         return NoMeasurement("staff_not_found", f"no image rows dominated by a {p2:.2f} px band period")
+    return rows
+
+
+def measure_staff(first_rows: np.ndarray, second_rows: np.ndarray, *, predicted_period_px: float,
+                  predicted_disparity_px: float, rows: tuple[int, int] = (0, 0)) -> StaffReading | NoMeasurement:
+    """Read the staff from its rows in a rectified pair (float arrays, rows along the baseline).
+
+    ``first_rows`` / ``second_rows`` hold only the staff's rows (see :func:`find_staff_rows`; ``rows``
+    is recorded in the reading). ``predicted_period_px`` (pixels per graduation) sets the edge
+    detector's scale; ``predicted_disparity_px`` (from the encoders) resolves the period ambiguity.
+    The second image's rows must be resampled in floating point: OpenCV's ``remap`` rounds its maps
+    to 1/32 px, which is a bias of up to 0.016 px here (0.14 % of the staff's disparity).
+    """
+    p2 = 2.0 * predicted_period_px
     lo, hi = rows
-    prof1 = first[lo:hi + 1].mean(axis=0)
-    prof2 = second[lo:hi + 1].mean(axis=0)
+    prof1 = first_rows.mean(axis=0)
+    prof2 = second_rows.mean(axis=0)
     js, us, groups = [], [], []
     for img_i, prof in enumerate((prof1, prof2)):
         for pol, u in enumerate(_crossings(prof, p2)):

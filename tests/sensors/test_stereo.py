@@ -1,0 +1,176 @@
+"""Motion stereo on pairs drawn in code (``stereo_synth``): exact truth for ranges, rotation, baseline.
+
+Targets come from issue 4 (the ones the rendered paper-lab scene will be held to): every marker
+within 0.5 % without rotation, within 1 % with up to 2 mrad rotation; paper mode several percent.
+"""
+from __future__ import annotations
+
+import os
+from functools import lru_cache
+
+import numpy as np
+import pytest
+
+from sensors.common import EncoderCounts, Frame, NoMeasurement, SensorInputError
+from sensors.stereo import MotionStereo, StereoResult, StereoSensor
+from sensors.stereo import workspace
+
+import stereo_synth as S
+
+#: Issue 4: each marker's range error without rotation [%].
+MAX_ERR_PCT = 0.5
+#: Issue 4: RMS range error without rotation [%].
+MAX_RMS_PCT = 0.3
+#: Issue 4: with up to 2 mrad rotation [%].
+MAX_ERR_ROTATED_PCT = 1.0
+#: A z-score beyond this on a drawn pair means the stated sigma is dishonest.
+MAX_Z = 3.5
+#: The rotation about the baseline and the optical axis is well observed (0.05 mrad, 3 % of the applied) [rad].
+ROT_TOL_XZ_RAD = 5e-5
+#: About the image vertical it is weakly observed; the staff fusion narrows it [rad].
+ROT_TOL_Y_RAD = 1.5e-4
+#: Paper mode under rotation: at least one marker this far off [%] (the paper's regime).
+PAPER_MIN_WORST_PCT = 2.0
+
+ROTATION = (0.0015, -0.0012, 0.001)
+
+
+@lru_cache(maxsize=None)
+def pair(rotation=(0.0, 0.0, 0.0), start_x_m=1.2345, drop=(), staff=True, only_first=()):
+    scene = S.paper_lab_scene(staff=staff, drop=drop)
+    p = S.draw_pair(scene=scene, rotation_rad=rotation, start_x_m=start_x_m)
+    if only_first:
+        # the second shot misses these markers (e.g. the board was taken away between the shots)
+        p2 = S.draw_pair(scene=S.paper_lab_scene(staff=staff, drop=drop + only_first), rotation_rad=rotation,
+                         start_x_m=start_x_m)
+        p.second = p2.second
+    return p
+
+
+@lru_cache(maxsize=None)
+def measured(rotation=(0.0, 0.0, 0.0), start_x_m=1.2345, mode="refined", **kw):
+    p = pair(rotation, start_x_m, **kw)
+    return p, MotionStereo(S.calibration(), mode).measure(p.first, p.second)
+
+
+def rel_errors_pct(p, res):
+    truth = p.scene.marker_ranges_m
+    return np.array([(m.range_m - truth[m.index]) / truth[m.index] * 100 for m in res.markers])
+
+
+def test_protocol_is_satisfied():
+    assert isinstance(MotionStereo(S.calibration()), StereoSensor)
+
+
+@pytest.mark.parametrize("start_x_m", [1.2345, 0.4567])
+def test_marker_ranges_without_rotation(start_x_m):
+    """Six markers, truths from the drawn geometry; start positions change the encoder quantisation."""
+    p, res = measured(start_x_m=start_x_m)
+    assert isinstance(res, StereoResult)
+    assert [m.index for m in res.markers] == list(range(6))
+    err = rel_errors_pct(p, res)
+    assert np.max(np.abs(err)) <= MAX_ERR_PCT, err
+    assert np.sqrt(np.mean(err ** 2)) <= MAX_RMS_PCT, err
+    truth = p.scene.marker_ranges_m
+    z = [(m.range_m - truth[m.index]) / m.sigma_m for m in res.markers]
+    assert np.max(np.abs(z)) <= MAX_Z, z
+    for m in res.markers:
+        assert 0 < m.sigma_baseline_m <= m.sigma_m
+
+
+def test_marker_ranges_and_rotation_with_rotation():
+    """A 2 mrad-class rotation, applied as the homography K R K^-1, is estimated and removed."""
+    p, res = measured(rotation=ROTATION)
+    err = rel_errors_pct(p, res)
+    assert len(err) == 6 and np.max(np.abs(err)) <= MAX_ERR_ROTATED_PCT, err
+    w = np.asarray(res.rotation_rad)
+    assert abs(w[0] - ROTATION[0]) <= ROT_TOL_XZ_RAD
+    assert abs(w[2] - ROTATION[2]) <= ROT_TOL_XZ_RAD
+    assert abs(w[1] - ROTATION[1]) <= ROT_TOL_Y_RAD
+
+
+def test_paper_mode_lands_in_the_papers_regime_under_rotation():
+    """Whole pixels and no rectification: several percent, as in the paper's Tab. 2."""
+    p, res = measured(rotation=ROTATION, mode="paper")
+    assert res.rotation_rad is None
+    err = rel_errors_pct(p, res)
+    assert np.max(np.abs(err)) >= PAPER_MIN_WORST_PCT, err
+    assert all(float(m.disparity_px).is_integer() for m in res.markers)
+
+
+def test_baseline_is_fused_with_the_staff():
+    """The staff is drawn with 10 mm bands; its reading brings B nearer the truth than the counts."""
+    p, res = measured(start_x_m=1.2345)
+    b = res.baseline
+    assert b.source in ("fused", "staff")
+    assert b.staff_baseline_m is not None
+    assert abs(b.baseline_m - p.baseline_m) < abs(b.encoder_baseline_m - p.baseline_m)
+    assert b.sigma_m < b.encoder_sigma_m
+
+
+def test_no_staff_falls_back_to_encoders():
+    p, res = measured(staff=False)
+    assert res.baseline.source == "encoders"
+    assert res.baseline.staff_rejected is not None and res.baseline.staff_rejected.reason == "staff_not_found"
+
+
+def test_dense_disparity_matches_truth():
+    """Disparity on the first grid equals fx B / Z of the drawn depth (floor, staff, boards)."""
+    p, res = measured()
+    d = res.disparity_px
+    assert d.shape == (S.HEIGHT, S.WIDTH) and d.dtype == np.float32
+    ok = np.isfinite(d)
+    assert ok.mean() > 0.8
+    err = np.abs(d - p.truth_disparity_px)[ok]
+    assert np.median(err) < 0.15 and np.mean(err > 1.0) < 0.05
+    assert np.all(np.isfinite(res.depth_sigma_m[ok]))
+
+
+def test_marker_missing_from_the_second_view_is_reported():
+    p, res = measured(only_first=(2,))
+    assert len(res.markers) == 5
+    reasons = [m.reason for m in res.missing_markers]
+    assert "marker_not_in_second_view" in reasons
+
+
+@pytest.mark.parametrize("make, reason", [
+    (lambda p: (p.first, Frame(p.second.image, 0.5, 8, p.first.counts)), "baseline_zero"),
+    (lambda p: (p.first, Frame(np.zeros_like(p.second.image), 0.5, 8, p.second.counts)), "frame_black"),
+    (lambda p: (p.first, Frame(np.full_like(p.second.image, 128), 0.5, 8, p.second.counts)), "frame_constant"),
+    (lambda p: (p.first, Frame(np.full_like(p.second.image, 255), 0.5, 8, p.second.counts)), "frame_saturated"),
+    (lambda p: (p.first, Frame(p.second.image[:, :320].copy(), 0.5, 8, p.second.counts)), "size_mismatch"),
+])
+def test_unusable_pairs_give_no_measurement(make, reason):
+    p = pair()
+    res = MotionStereo(S.calibration()).measure(*make(p))
+    assert isinstance(res, NoMeasurement) and not res and res.reason == reason and res.detail
+
+
+def test_wrong_types_raise():
+    p = pair()
+    sensor = MotionStereo(S.calibration())
+    with pytest.raises(SensorInputError):
+        sensor.measure(p.first.image, p.second)
+    with pytest.raises(SensorInputError):
+        sensor.measure(p.first, Frame(p.second.image, 0.5, 8, None))
+    with pytest.raises(SensorInputError):
+        Frame(np.zeros((0, 0), np.uint8), 0.0, 8, EncoderCounts(0, 0, 0))
+    with pytest.raises(ValueError, match="valid: refined, paper"):
+        MotionStereo(S.calibration(), "magic")
+
+
+def test_height_map_and_ply(tmp_path):
+    """The floor comes out at height ~0 and the boards at camera height minus their depth."""
+    p, res = measured()
+    cal = S.calibration()
+    hm = workspace.height_map(res, cal, cell_m=0.05, statistic="median")
+    floor = np.nanmedian(hm.height_m)
+    assert abs(floor) < 0.02
+    # the nearest board (1.267 m deep) stands 1.633 m above the floor
+    assert np.nanmax(hm.height_m) == pytest.approx(S.FLOOR_Z_M - min(S.MARKER_Z_M), abs=0.03)
+    assert workspace.height_map(res, cal, cell_m=0.1).height_m.shape[0] > 5
+    path = tmp_path / "cloud.ply"
+    n = workspace.export_ply(path, workspace.points_crane_m(res, cal, stride=4))
+    head = path.read_bytes()[:200]
+    assert head.startswith(b"ply\nformat binary_little_endian 1.0\n") and f"element vertex {n}".encode() in head
+    assert not [f for f in os.listdir(tmp_path) if f != "cloud.ply"]
