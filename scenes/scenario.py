@@ -18,6 +18,7 @@ from typing import Literal
 
 from scenes.camera import CameraSpec
 from scenes.errors import ScenarioError
+from scenes.motion import FrameTimingSpec, TrapezoidalMoveSpec
 from scenes.spec import build, param
 
 PRESET_DIR = Path(__file__).parent / "presets"
@@ -168,6 +169,25 @@ class StereoCaptureSpec:
 
 
 @dataclass(frozen=True, kw_only=True)
+class SwaySequenceSpec:
+    """The sway camera's frame sequence: frame timing and how the payload moves (paper §3).
+
+    The pendulum starts from the scenario's rope length and the trolley/bridge reference pose; the
+    exposure window of each frame comes from the sway camera's exposure (motion blur, flicker).
+    """
+
+    timing: FrameTimingSpec = param(FrameTimingSpec(), doc="frame rate, frame count, blur sub-samples")
+    damping_ratio: float = param(0.002, unit="1", range=(0.0, 1.0), doc="rope damping ζ (tiny for ropes)")
+    initial_sway_x_deg: float = param(0.0, unit="deg", range=(-60.0, 60.0), doc="free sway start (Fig. 7)")
+    initial_sway_y_deg: float = param(0.0, unit="deg", range=(-60.0, 60.0))
+    initial_rate_x_deg_s: float = param(0.0, unit="deg/s", range=(-1000.0, 1000.0))
+    initial_rate_y_deg_s: float = param(0.0, unit="deg/s", range=(-1000.0, 1000.0))
+    trolley_moves: tuple[TrapezoidalMoveSpec, ...] = param((), doc="trapezoidal trolley moves")
+    bridge_moves: tuple[TrapezoidalMoveSpec, ...] = param((), doc="trapezoidal bridge moves")
+    hoist_moves: tuple[TrapezoidalMoveSpec, ...] = param((), doc="rope length changes (+ = longer)")
+
+
+@dataclass(frozen=True, kw_only=True)
 class RenderSpec:
     """How the radiance is rendered."""
 
@@ -192,6 +212,7 @@ class Scenario:
     lamps: tuple[LampSpec, ...] = param(doc="lamps")
     encoders: EncoderSpec = param(EncoderSpec(), doc="encoder model")
     stereo: StereoCaptureSpec = param(doc="stereo capture plan")
+    sway_sequence: SwaySequenceSpec = param(SwaySequenceSpec(), doc="sway camera frame sequence")
     render: RenderSpec = param(RenderSpec(), doc="rendering")
 
 

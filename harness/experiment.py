@@ -1,0 +1,121 @@
+"""An experiment: the scenario (what is rendered) plus what is not rendered — the cameras'
+sensor electronics and the modules under test. One TOML file holds both; validation is one pass.
+
+The split is what makes the render cache work: :func:`render_key` hashes only what changes the
+rendered radiance and truth, so a change to sensor physics or to a module under test re-uses the
+renders and only re-senses and re-scores.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, fields
+from pathlib import Path
+
+from harness.camera_sensor import CameraSensorSpec
+from scenes.errors import ScenarioError
+from scenes.scenario import (Scenario, _read_toml, apply_overrides, resolve_mapping)
+from scenes.spec import build, param, to_dict
+
+#: Bump when scene code changes what a given scenario renders (part of every cache key).
+SCENE_CODE_VERSION = 1
+
+
+@dataclass(frozen=True, kw_only=True)
+class ModulesSpec:
+    """The modules under test, by import path ``package.module:Factory``.
+
+    A factory is called as ``Factory(calibration, mode=mode)`` and must return an object with the
+    sensor contract's ``measure`` method (``sensors.stereo.StereoSensor``,
+    ``sensors.sway.SwaySensor``).
+    """
+
+    stereo: str = param("sensors.stereo:MotionStereo", doc="stereo module factory")
+    stereo_mode: str = param("refined", doc="passed as mode= to the stereo factory")
+    sway: str = param("sensors.sway:RopeSwaySensor", doc="sway module factory")
+    sway_mode: str = param("refined", doc="passed as mode= to the sway factory")
+
+    def __post_init__(self):
+        for name in ("stereo", "sway"):
+            v = getattr(self, name)
+            mod, _, attr = v.partition(":")
+            if not mod or not attr:
+                raise ValueError(f"modules.{name} = {v!r} is not an import path 'package.module:Factory'")
+
+
+@dataclass(frozen=True, kw_only=True)
+class ExtrasSpec:
+    """The experiment's non-rendered sections (validated with the scenario in one pass)."""
+
+    stereo_sensor: CameraSensorSpec = param(CameraSensorSpec(), doc="stereo camera electronics (EMVA 1288)")
+    sway_sensor: CameraSensorSpec = param(CameraSensorSpec(), doc="sway camera electronics (EMVA 1288)")
+    modules: ModulesSpec = param(ModulesSpec(), doc="modules under test")
+
+
+@dataclass(frozen=True)
+class Experiment:
+    scenario: Scenario
+    stereo_sensor: CameraSensorSpec
+    sway_sensor: CameraSensorSpec
+    modules: ModulesSpec
+
+    def to_dict(self) -> dict:
+        return {**to_dict(self.scenario), "stereo_sensor": to_dict(self.stereo_sensor),
+                "sway_sensor": to_dict(self.sway_sensor), "modules": to_dict(self.modules)}
+
+
+_EXTRA_KEYS = {f.name for f in fields(ExtrasSpec)}
+
+
+def experiment_from_mapping(data: dict, *, source: str | None = None, overrides=()) -> Experiment:
+    merged = apply_overrides(resolve_mapping(data, source=source), list(overrides))
+    scene_part = {k: v for k, v in merged.items() if k not in _EXTRA_KEYS}
+    extra_part = {k: v for k, v in merged.items() if k in _EXTRA_KEYS}
+    problems: list[str] = []
+    scn = extras = None
+    try:
+        scn = build(Scenario, scene_part)
+    except ScenarioError as exc:
+        # The scenario does not know the extra sections; say so in its unknown-key messages.
+        problems += [p.replace("known keys of the top level: ", "known keys of the top level: "
+                               + ", ".join(sorted(_EXTRA_KEYS)) + ", ") for p in exc.problems]
+    try:
+        extras = build(ExtrasSpec, extra_part)
+    except ScenarioError as exc:
+        problems += exc.problems
+    if problems:
+        raise ScenarioError(problems, source=source)
+    for which in ("stereo", "sway"):
+        cam = getattr(scn, f"{which}_camera").camera
+        sensor: CameraSensorSpec = getattr(extras, f"{which}_sensor")
+        if (sensor.width_px, sensor.height_px) != (cam.width_px, cam.height_px) or \
+                abs(sensor.pitch_um - cam.pixel_pitch_um) > 1e-9:
+            problems.append(f"{which}_sensor: {sensor.width_px}x{sensor.height_px} px at {sensor.pitch_um} um "
+                            f"does not match {which}_camera.camera ({cam.width_px}x{cam.height_px} px at "
+                            f"{cam.pixel_pitch_um} um); set both")
+    if problems:
+        raise ScenarioError(problems, source=source)
+    return Experiment(scn, extras.stereo_sensor, extras.sway_sensor, extras.modules)
+
+
+def load_experiment(path: str | Path, *, overrides=()) -> Experiment:
+    """Read, merge over the preset, apply overrides, validate everything. Writes nothing."""
+    path = Path(path)
+    return experiment_from_mapping(_read_toml(path), source=str(path), overrides=overrides)
+
+
+def render_relevant(exp: Experiment) -> dict:
+    """What the rendered radiance and truth depend on: the scenario and the sway exposure window
+    (motion blur and flicker integrate over it). The stereo snapshots are stills."""
+    d = to_dict(exp.scenario)
+    d.pop("name", None)
+    return {"scenario": d, "sway_exposure_s": exp.sway_sensor.exposure_s}
+
+
+def render_key(exp: Experiment) -> str:
+    """Content address of an experiment's renders: render-relevant spec + renderer and scene versions."""
+    import importlib.metadata as md
+    payload = {"spec": render_relevant(exp), "scene_code": SCENE_CODE_VERSION,
+               "mitsuba": md.version("mitsuba"), "drjit": md.version("drjit")}
+    blob = json.dumps(payload, sort_keys=True, separators=(",", ":")).encode()
+    return hashlib.sha256(blob).hexdigest()[:32]
