@@ -220,9 +220,9 @@ def solve_lamp_scale(scene: dict, spec: lighting.LightingSpec, *, spp: int = DEF
         raise ScenarioError("lighting.target_illuminance_lux is not set; there is no target to solve for")
     where = dict(point_m=spec.target_point_m, normal=spec.target_normal, spp=spp)
     full = read_illuminance(_with_lights(scene, spec, 1.0), seed=seed, **where).illuminance_lux
-    own = set(lighting.emitter_keys(spec)) - {lighting.SUN_KEY, lighting.SKY_KEY}
+    lamp_keys = {lighting.lamp_key(lamp, i) for i, lamp in enumerate(spec.lamps)}
     fixed = 0.0
-    if spec.daylight.enabled or _has_other_lights(scene, own | {lighting.SUN_KEY, lighting.SKY_KEY}):
+    if spec.daylight.enabled or _has_other_lights(scene, lamp_keys):
         fixed = read_illuminance(_with_lights(scene, spec, 0.0), seed=seed + 1, **where).illuminance_lux
     lamps = full - fixed
     target = float(spec.target_illuminance_lux)

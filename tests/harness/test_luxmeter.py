@@ -197,6 +197,18 @@ def test_target_mode_with_mixed_lamps_a_dead_one_and_daylight():
     assert y["lamp_dead"] == 0.0
 
 
+def test_target_mode_solves_the_linear_equation_with_other_emitters():
+    """A 1000 cd lamp 2 m above P gives 250 lx, another emitter in the scene (not a lamp of the spec)
+    100 lx; for 300 lx the lamps need k = (300 - 100) / 250 = 0.8. (With two delta lights the path
+    tracer picks one per sample, so the readings are no longer noise-free.)"""
+    spec = L.LightingSpec(lamps=(L.Luminaire(intensity_cd=1000.0, position_m=(0, 0, 2.0)),),
+                          target_illuminance_lux=300.0)
+    scene = {**open_scene(spec), "sign": {"type": "point", "position": [0, 0, 2.0], "intensity": 400.0}}
+    sol = M.solve_lamp_scale(scene, spec, spp=NOISY_SPP)
+    assert sol.fixed_lux == pytest.approx(100.0, rel=LUX_TOL)
+    assert sol.lamp_scale == pytest.approx(0.8, rel=LUX_TOL)
+
+
 def test_target_mode_errors_are_clear():
     """Daylight above the target, or no working lamp, cannot be scaled into the target."""
     day = L.DaylightSpec(enabled=True, sun_illuminance_lux=0.0, sky_illuminance_lux=10000.0)
