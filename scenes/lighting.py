@@ -205,7 +205,7 @@ class Luminaire:
         _check_numbers(self)
         if self.flux_lm is not None and self.intensity_cd is not None:
             raise ValueError("Luminaire.flux_lm and Luminaire.intensity_cd are both set; give one of them")
-        if not self.beam_deg < self.cutoff_deg:
+        if self.kind == "spot" and not self.beam_deg < self.cutoff_deg:
             raise ValueError(f"Luminaire.beam_deg ({self.beam_deg}) must be smaller than "
                              f"Luminaire.cutoff_deg ({self.cutoff_deg})")
         _vec3("Luminaire", "position_m", self.position_m)

@@ -248,6 +248,11 @@ def test_bad_luminaire_values_name_the_field(kwargs, message):
         L.Luminaire(**kwargs)
 
 
+def test_spot_cone_is_checked_only_for_spots():
+    """cutoff_deg / beam_deg mean nothing to a point or area lamp, so their consistency is not forced."""
+    assert L.Luminaire(kind="point", cutoff_deg=30.0).cutoff_deg == 30.0
+
+
 def test_bad_lighting_values_name_the_field():
     with pytest.raises(ValueError, match=r"LightingSpec\.target_illuminance_lux must be > 0"):
         L.LightingSpec(target_illuminance_lux=0.0)
