@@ -14,7 +14,7 @@ from pathlib import Path
 
 from harness.camera_sensor import CameraSensorSpec
 from scenes.errors import ScenarioError
-from scenes.scenario import (Scenario, _read_toml, apply_overrides, resolve_mapping)
+from scenes.scenario import NON_SCENE_SECTIONS, Scenario, _read_toml, apply_overrides, resolve_mapping
 from scenes.spec import build, param, to_dict
 
 #: Bump when scene code changes what a given scenario renders (part of every cache key).
@@ -65,6 +65,7 @@ class Experiment:
 
 
 _EXTRA_KEYS = {f.name for f in fields(ExtrasSpec)}
+assert _EXTRA_KEYS == NON_SCENE_SECTIONS, "keep scenes.scenario.NON_SCENE_SECTIONS in step with ExtrasSpec"
 
 
 def experiment_from_mapping(data: dict, *, source: str | None = None, overrides=()) -> Experiment:

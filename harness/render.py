@@ -83,6 +83,10 @@ class HallRenderer:
         self.scn = scn
         pose = pose or reference_pose(scn)
         d = scene_dict(scn, pose)
+        # Meshes (cubes) bake their transform into the vertices: keep the initial one to move them.
+        self._initial_to_world = {k: np.asarray(v["to_world"]) for k, v in d.items()
+                                  if isinstance(v, dict) and v.get("type") == "cube"}
+        self._local_vertices: dict[str, np.ndarray] = {}
         self.scene = load_scene(d)
         self.params = mi.traverse(self.scene)
         self.object_names = [s.id() for s in self.scene.shapes()]
@@ -117,9 +121,25 @@ class HallRenderer:
         self._truth_params[which].update()
         self._pose[which] = pose
 
-    def set_shape_transform(self, name: str, to_world: np.ndarray) -> None:
+    def set_shape_transforms(self, transforms: dict[str, np.ndarray]) -> None:
+        """Move shapes by parameter updates (no rebuild, no recompile): analytic shapes through
+        ``to_world``, meshes by re-transforming their vertices from the initial pose."""
         mi = backend.mitsuba()
-        self.params[f"{name}.to_world"] = mi.Transform4f(np.asarray(to_world).tolist())
+        for name, M in transforms.items():
+            M = np.asarray(M, float)
+            key = f"{name}.to_world"
+            if key in self.params:
+                self.params[key] = mi.Transform4f(M.tolist())
+                continue
+            vkey = f"{name}.vertex_positions"
+            if vkey not in self.params:
+                raise RenderError(f"shape {name!r} cannot be moved: no to_world or vertex_positions parameter")
+            if name not in self._local_vertices:
+                v = np.array(self.params[vkey], dtype=np.float64).reshape(-1, 3)
+                M0inv = np.linalg.inv(self._initial_to_world[name])
+                self._local_vertices[name] = v @ M0inv[:3, :3].T + M0inv[:3, 3]
+            vl = self._local_vertices[name]
+            self.params[vkey] = mi.Float((vl @ M[:3, :3].T + M[:3, 3]).astype(np.float32).ravel())
         self.params.update()
 
     def radiance(self, which: str, *, spp: int, seed: int) -> np.ndarray:

@@ -180,3 +180,11 @@ def scene_dict(scn: Scenario, pose: CranePose) -> dict:
     d.update(_shapes(scn, pose))
     d.update(lamp_emitters(scn))
     return d
+
+
+def moving_transforms(scn: Scenario, pose: CranePose) -> dict[str, np.ndarray]:
+    """``to_world`` of every shape that moves with the crane: girders, trolley, rope, hook, payload."""
+    crane = crane_shapes(scn, pose)
+    out = {k: v["to_world"] for k, v in crane.items() if k.startswith(("girder_", "trolley"))}
+    out.update(rope_transforms(scn, pose))
+    return out

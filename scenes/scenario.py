@@ -290,8 +290,14 @@ def resolve_mapping(data: dict, *, source: str | None = None) -> dict:
     return merge(base, data)
 
 
+#: Sections of an experiment file that do not describe the hall (camera electronics, modules under
+#: test): the scene-only loader skips them; ``harness.experiment`` validates them.
+NON_SCENE_SECTIONS = frozenset({"stereo_sensor", "sway_sensor", "modules"})
+
+
 def scenario_from_mapping(data: dict, *, source: str | None = None, overrides: list[str] = ()) -> Scenario:
     merged = apply_overrides(resolve_mapping(data, source=source), list(overrides))
+    merged = {k: v for k, v in merged.items() if k not in NON_SCENE_SECTIONS}
     return build(Scenario, merged, source=source)
 
 

@@ -1,0 +1,48 @@
+"""The sensors' own calibration, as a crane's commissioning would give it, from the scenario.
+
+This is installation knowledge (intrinsics, encoder resolutions, where the cameras are mounted, the
+staff's graduation), never per-frame truth: the same calibration serves every frame of a run.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from scenes.camera import project, rotation_look
+from scenes.rig import camera_pose, camera_spec, reference_pose, rope_pivot
+from scenes.scenario import Scenario
+from sensors.stereo import StereoCalibration
+from sensors.sway import SwayCalibration
+
+#: The sway camera's region of interest: full width, this share of the height around the centre
+#: (the paper's "full width, part of the height").
+SWAY_ROI_HEIGHT_FRACTION = 0.25
+#: The closest surface the workspace map must see; sets the matcher's disparity levels (paper-lab:
+#: 32 levels, as the issue's "32-level disparity range").
+MIN_MAPPING_DEPTH_M = 1.1
+
+
+def stereo_calibration(scn: Scenario) -> StereoCalibration:
+    spec = camera_spec(scn, "stereo_camera")
+    cam = scn.stereo_camera
+    R_world_from_cv = rotation_look(cam.forward, cam.image_down)
+    # Camera centre in crane coordinates with every encoder count at zero (homing position).
+    origin = np.array([0.0, 0.0, scn.crane.trolley_bottom_z_m]) + np.asarray(cam.offset_m)
+    n_levels = int(np.ceil(spec.fx_px * scn.stereo.baseline_m / MIN_MAPPING_DEPTH_M / 16.0) * 16)
+    return StereoCalibration(
+        fx_px=spec.fx_px, fy_px=spec.fx_px, cx_px=spec.cx_px, cy_px=spec.cy_px,
+        width_px=spec.width_px, height_px=spec.height_px,
+        trolley_m_per_count=scn.encoders.trolley_m_per_count, bridge_m_per_count=scn.encoders.bridge_m_per_count,
+        hoist_m_per_count=scn.encoders.hoist_m_per_count,
+        R_cam_from_crane=tuple(map(tuple, R_world_from_cv.T.tolist())),
+        camera_origin_crane_m=tuple(origin.tolist()),
+        staff_graduation_m=scn.staff.graduation_m, marker_squares=scn.markers.squares,
+        marker_square_m=scn.markers.square_m, disparity_range_px=(0, max(16, n_levels)))
+
+
+def sway_calibration(scn: Scenario) -> SwayCalibration:
+    spec = camera_spec(scn, "sway_camera")
+    pose = reference_pose(scn)
+    pivot = project(spec, camera_pose(scn, "sway_camera", pose), rope_pivot(scn, pose))
+    h = spec.height_px
+    half = max(4, round(h * SWAY_ROI_HEIGHT_FRACTION / 2))
+    return SwayCalibration(roi_rows=(h // 2 - half, h // 2 + half), pivot_px=(float(pivot[0]), float(pivot[1])))

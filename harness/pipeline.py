@@ -1,0 +1,224 @@
+"""One experiment end to end: render (cacheable), sense as the cameras would, run the modules
+under test on what the crane gives them, score against the truth.
+
+``render_experiment`` is the expensive half (Mitsuba) and returns plain arrays and JSON truth that
+the render cache stores; ``evaluate`` is the cheap half that a sweep re-runs when only the camera
+electronics or a module under test changed.
+"""
+from __future__ import annotations
+
+import importlib
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from harness import seeds
+from harness.calibration import stereo_calibration, sway_calibration
+from harness.camera_sensor import CameraSensor
+from harness.capture import capture_stereo
+from harness.errors import ContractError
+from harness.experiment import Experiment
+from harness.render import HallRenderer
+from harness.sequence import render_sway_sequence
+from sensors.common import EncoderCounts, Frame
+
+# Rec. 709 luminance weights: the renderer's linear RGB has Y in cd/m^2.
+_Y = np.array([0.2126, 0.7152, 0.0722], np.float32)
+
+
+@dataclass
+class Renders:
+    """What the render cache stores for one experiment: arrays and JSON-able truth."""
+
+    arrays: dict[str, np.ndarray]
+    truth: dict
+
+
+@dataclass
+class Outcome:
+    """Scores of one experiment: metrics (NaN = no measurement), counts, timings, details."""
+
+    metrics: dict[str, float]
+    counts: dict[str, int] = field(default_factory=dict)
+    timings_ms: dict[str, float] = field(default_factory=dict)
+    details: dict = field(default_factory=dict)
+
+
+def render_experiment(exp: Experiment, *, progress=None) -> Renders:
+    scn = exp.scenario
+    r = HallRenderer(scn)
+    st = capture_stereo(scn, r, progress=progress)
+    seq = render_sway_sequence(scn, r, exposure_s=exp.sway_sensor.exposure_s, progress=progress)
+    arrays = {
+        "stereo/radiance": np.stack(st.radiance).astype(np.float32),
+        "stereo/disparity_px": st.disparity_px.astype(np.float32),
+        "stereo/visible_both": st.visible_both,
+        "stereo/depth_z_m": st.views[0].depth_z_m.astype(np.float32),
+        "stereo/position_m": st.views[0].position_m.astype(np.float32),
+        "stereo/object_id": st.views[0].object_id,
+        "sway/radiance": seq.radiance,
+    }
+    truth = {
+        "objects": r.object_names,
+        "stereo": {"counts": st.counts, "timestamps_s": st.timestamps_s, "rotation_rad": st.rotation_rad.tolist(),
+                   "true_baseline_m": float(np.linalg.norm(st.poses[1].centre_m - st.poses[0].centre_m)),
+                   "markers": st.markers[0], "render_seeds": st.render_seeds,
+                   "camera_centre_m": np.asarray(st.poses[0].centre_m).tolist()},
+        "sway": seq.truth,
+    }
+    return Renders(arrays, truth)
+
+
+def load_factory(path: str, *, role: str):
+    """Import ``package.module:Factory``; ContractError with the reason if that fails."""
+    mod_name, _, attr = path.partition(":")
+    try:
+        mod = importlib.import_module(mod_name)
+    except ImportError as exc:
+        raise ContractError(f"modules.{role} = {path!r}: cannot import {mod_name!r} ({exc})") from None
+    try:
+        factory = getattr(mod, attr)
+    except AttributeError:
+        raise ContractError(f"modules.{role} = {path!r}: {mod_name} has no attribute {attr!r}") from None
+    if not callable(factory):
+        raise ContractError(f"modules.{role} = {path!r} is not callable")
+    return factory
+
+
+def _luminance(rgb: np.ndarray) -> np.ndarray:
+    return rgb @ _Y
+
+
+def sense(sensor: CameraSensor, radiance: np.ndarray, *, seed: int) -> np.ndarray:
+    """The integer DN image the camera would deliver for a linear-RGB radiance image."""
+    img = radiance if sensor.spec.colour == "rgb" else _luminance(radiance)
+    return sensor.capture(img, seed=seed).image_dn
+
+
+def stereo_frames(exp: Experiment, renders: Renders) -> list[Frame]:
+    scn = exp.scenario
+    cam = CameraSensor(exp.stereo_sensor)
+    t = renders.truth["stereo"]
+    frames = []
+    for k in range(2):
+        dn = sense(cam, renders.arrays["stereo/radiance"][k], seed=seeds.render_seed(scn.seed, "stereo.noise", k))
+        frames.append(Frame(image=dn, timestamp_s=float(t["timestamps_s"][k]), bit_depth=exp.stereo_sensor.bit_depth,
+                            counts=EncoderCounts(**t["counts"][k])))
+    return frames
+
+
+def sway_frames(exp: Experiment, renders: Renders) -> list[Frame]:
+    scn = exp.scenario
+    cam = CameraSensor(exp.sway_sensor)
+    ts = renders.truth["sway"]["timestamp_s"]
+    return [Frame(image=sense(cam, rad, seed=seeds.render_seed(scn.seed, "sway.noise", i)),
+                  timestamp_s=float(ts[i]), bit_depth=exp.sway_sensor.bit_depth)
+            for i, rad in enumerate(renders.arrays["sway/radiance"])]
+
+
+def _match_markers(truth: list[dict], estimates) -> list[tuple[dict, object]]:
+    """Pair each true marker with the estimate whose centre is nearest in the first image."""
+    out = []
+    used = set()
+    for m in truth:
+        c = np.asarray(m["centre_px"])
+        best, best_d = None, np.inf
+        for i, e in enumerate(estimates):
+            d = float(np.linalg.norm(np.asarray(e.centre_px) - c))
+            if d < best_d and i not in used:
+                best, best_d = i, d
+        if best is not None and best_d < 20.0:
+            used.add(best)
+            out.append((m, estimates[best]))
+        else:
+            out.append((m, None))
+    return out
+
+
+def evaluate_stereo(exp: Experiment, renders: Renders) -> Outcome:
+    scn = exp.scenario
+    factory = load_factory(exp.modules.stereo, role="stereo")
+    module = factory(stereo_calibration(scn), mode=exp.modules.stereo_mode)
+    f1, f2 = stereo_frames(exp, renders)
+    t0 = time.perf_counter()
+    result = module.measure(f1, f2)
+    wall_ms = (time.perf_counter() - t0) * 1e3
+    markers = []
+    if not result:
+        return Outcome({"stereo.markers_found": 0.0}, {"stereo.no_measurement": 1},
+                       {"stereo.total": wall_ms}, {"stereo.reason": getattr(result, "reason", "?")})
+    for m, e in _match_markers(renders.truth["stereo"]["markers"], result.markers):
+        row = {"id": m["id"], "range_true_m": m["range_m"]}
+        if e is not None:
+            row.update(range_est_m=e.range_m, uncertainty_m=e.sigma_m, sigma_baseline_m=e.sigma_baseline_m,
+                       error_m=e.range_m - m["range_m"], error_pct=100 * (e.range_m - m["range_m"]) / m["range_m"])
+        markers.append(row)
+    found = [r for r in markers if "error_m" in r]
+    rel = np.array([r["error_pct"] for r in found]) if found else np.array([np.nan])
+    z = np.array([r["error_m"] / r["uncertainty_m"] for r in found]) if found else np.array([np.nan])
+    metrics = {
+        "stereo.marker_rms_rel_pct": float(np.sqrt(np.mean(rel ** 2))),
+        "stereo.marker_max_abs_rel_pct": float(np.max(np.abs(rel))),
+        "stereo.marker_mean_rel_pct": float(np.mean(rel)),
+        "stereo.marker_coverage_2sigma": float(np.mean(np.abs(z) <= 2.0)),
+        "stereo.markers_found": float(len(found)),
+    }
+    metrics.update(_disparity_metrics(renders, result.disparity_px))
+    bl = result.baseline
+    details = {"markers": markers, "baseline": {"baseline_m": bl.baseline_m, "sigma_m": bl.sigma_m, "source": bl.source,
+                                               "true_m": renders.truth["stereo"]["true_baseline_m"]},
+               "rotation_rad": result.rotation_rad, "true_rotation_rad": renders.truth["stereo"]["rotation_rad"]}
+    return Outcome(metrics, {"stereo.missing_markers": len(markers) - len(found)},
+                   {"stereo.total": wall_ms, **{f"stereo.{k}": v for k, v in result.timings_ms.items()}}, details)
+
+
+def _disparity_metrics(renders: Renders, est: np.ndarray) -> dict[str, float]:
+    truth = renders.arrays["stereo/disparity_px"]
+    nonocc = renders.arrays["stereo/visible_both"].astype(bool) & np.isfinite(truth)
+    err = np.abs(est - truth)[nonocc]
+    have = np.isfinite(err)
+    if not have.any():
+        return {"stereo.dense_density": 0.0}
+    e = err[have]
+    return {"stereo.dense_density": float(have.mean()), "stereo.dense_bad1_pct": float(100 * np.mean(e > 1.0)),
+            "stereo.dense_a50_px": float(np.median(e)), "stereo.dense_rms_px": float(np.sqrt(np.mean(e ** 2)))}
+
+
+def evaluate_sway(exp: Experiment, renders: Renders) -> Outcome:
+    factory = load_factory(exp.modules.sway, role="sway")
+    module = factory(sway_calibration(exp.scenario), mode=exp.modules.sway_mode)
+    truth = np.asarray(renders.truth["sway"]["sway_x_deg"])
+    est, lat = [], []
+    reasons: dict[str, int] = {}
+    for f in sway_frames(exp, renders):
+        t0 = time.perf_counter()
+        r = module.measure(f)
+        lat.append((time.perf_counter() - t0) * 1e3)
+        if r:
+            est.append(r.sway_deg)
+        else:
+            est.append(np.nan)
+            reasons[r.reason] = reasons.get(r.reason, 0) + 1
+    est = np.asarray(est)
+    ok = np.isfinite(est)
+    err = est[ok] - truth[ok]
+    nan = float("nan")
+    metrics = {
+        "sway.rmse_deg": float(np.sqrt(np.mean(err ** 2))) if ok.any() else nan,
+        "sway.bias_deg": float(np.mean(err)) if ok.any() else nan,
+        "sway.max_abs_deg": float(np.max(np.abs(err))) if ok.any() else nan,
+        "sway.dropout_rate": float(1 - ok.mean()),
+        "sway.latency_ms_median": float(np.median(lat)),
+    }
+    return Outcome(metrics, {"sway.dropouts": int((~ok).sum()), **{f"sway.no_measurement.{k}": v for k, v in reasons.items()}},
+                   {"sway.per_frame_median": float(np.median(lat))},
+                   {"sway_est_deg": est.tolist(), "sway_true_deg": truth.tolist(),
+                    "timestamp_s": renders.truth["sway"]["timestamp_s"]})
+
+
+def evaluate(exp: Experiment, renders: Renders) -> Outcome:
+    """Both sensors of one experiment, scored. Cheap: no rendering."""
+    a, b = evaluate_stereo(exp, renders), evaluate_sway(exp, renders)
+    return Outcome({**a.metrics, **b.metrics}, {**a.counts, **b.counts}, {**a.timings_ms, **b.timings_ms},
+                   {"stereo": a.details, "sway": b.details})
