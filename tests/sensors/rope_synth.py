@@ -157,51 +157,81 @@ def _wall(seed: int, h: int, w: int, corr_px: float) -> np.ndarray:
     return n
 
 
-def _rope_over(rope: Rope, scene: RopeScene, u: np.ndarray, v: np.ndarray, base: np.ndarray) -> np.ndarray:
-    """``base`` (already blurred) with the rope composited over it, the rope's edges blurred in the continuum."""
+def _rope_over(rope: Rope, scene: RopeScene, base: np.ndarray) -> np.ndarray:
+    """``base`` (already blurred) with the rope composited over it, the rope's edges blurred in the continuum.
+
+    Only a window of columns around the rope in each row is touched (the rest has zero coverage).
+    """
+    h, w = base.shape
     t = math.radians(rope.sway_deg)
     du, dv = math.sin(t), math.cos(t)
     nu, nv = dv, -du                       # unit normal of the rope axis
     up, vp = rope.pivot_px
-    d = (u - up) * nu + (v - vp) * nv      # signed distance of pixel centres from the axis
     half = rope.width_px / 2
-    near = np.abs(d) < half + 4 * max(scene.psf_sigma_px, scene.filter_sigma_px) + 1.5
-    cov = np.zeros_like(base)
-    cov[near] = band_response(d[near], half, nu, nv, blur_px=scene.psf_sigma_px,
-                              pixel_filter=scene.pixel_filter, filter_sigma_px=scene.filter_sigma_px)
+    k = int(math.ceil((half + 4 * max(scene.psf_sigma_px, scene.filter_sigma_px) + 2) / max(abs(nu), 0.2)))
+    v = np.arange(h, dtype=np.float64) + 0.5
+    axis_u = up + (v - vp) * du / dv
+    cols = np.floor(axis_u).astype(np.intp)[:, None] + np.arange(-k, k + 1)[None, :]
+    inside = (cols >= 0) & (cols < w)
+    rows = np.broadcast_to(np.arange(h)[:, None], cols.shape)[inside]
+    cols = cols[inside]
+    d = (cols + 0.5 - up) * nu + (rows + 0.5 - vp) * nv    # signed distance of pixel centres from the axis
+    cov = band_response(d, half, nu, nv, blur_px=scene.psf_sigma_px, pixel_filter=scene.pixel_filter,
+                        filter_sigma_px=scene.filter_sigma_px)
     if rope.end_v_px is not None:
-        cov = cov * np.clip(rope.end_v_px - (v - 0.5), 0.0, 1.0)
-    r = np.full_like(base, rope.level)
+        cov = cov * np.clip(rope.end_v_px - rows, 0.0, 1.0)
+    r = np.full(cov.shape, rope.level)
     if rope.highlight:
         # a smooth stripe (sigma 0.18 half widths, over 1 px), so sampling it at the centres is fine
         x = d / half - rope.highlight_offset
         r = r + rope.highlight * np.exp(-0.5 * (x / 0.18) ** 2)
-    return base * (1 - cov) + r * cov
+    out = np.array(base, dtype=np.float32)
+    out[rows, cols] = out[rows, cols] * (1 - cov) + r * cov
+    return out
+
+
+@lru_cache(maxsize=16)
+def _grid(h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
+    v, u = np.mgrid[0:h, 0:w].astype(np.float32) + np.float32(0.5)
+    u.setflags(write=False)
+    v.setflags(write=False)
+    return u, v
+
+
+@lru_cache(maxsize=16)
+def _blurred_wall(h: int, w: int, level: float, vignetting: float, texture: float, texture_px: float,
+                  seed: int, column, psf: float) -> np.ndarray:
+    """The lit wall (and column) through the lens; the same for every frame of a sweep, so cached."""
+    u, v = _grid(h, w)
+    rr = ((u - w / 2) ** 2 + (v - h / 2) ** 2) / ((w / 2) ** 2 + (h / 2) ** 2)
+    img = level * (1 - vignetting * rr) * (1 + texture * _wall(seed, h, w, texture_px))
+    if column is not None:
+        ul, ur, k = column
+        cov = np.clip(u + 0.5 - ul, 0, 1) - np.clip(u + 0.5 - ur, 0, 1)
+        img = img * (1 + (k - 1) * cov)
+    img = img.astype(np.float32)
+    if psf > 0:
+        img = cv2.GaussianBlur(img, (0, 0), psf, borderType=cv2.BORDER_REPLICATE)
+    img.setflags(write=False)
+    return img
 
 
 def radiance(scene: RopeScene) -> np.ndarray:
     """Noise-free radiance image [full scale at the default exposure] as the lens and pixels deliver it."""
     h, w = scene.height_px, scene.width_px
-    v, u = np.mgrid[0:h, 0:w].astype(np.float32) + np.float32(0.5)
-    rr = ((u - w / 2) ** 2 + (v - h / 2) ** 2) / ((w / 2) ** 2 + (h / 2) ** 2)
-    img = scene.wall_level * (1 - scene.vignetting * rr) * (1 + scene.wall_texture * _wall(scene.wall_seed, h, w, scene.wall_texture_px))
-    if scene.column is not None:
-        ul, ur, k = scene.column
-        cov = np.clip(u + 0.5 - ul, 0, 1) - np.clip(u + 0.5 - ur, 0, 1)
-        img = img * (1 + (k - 1) * cov)
-    img = img.astype(np.float32)
-    if scene.psf_sigma_px > 0:
-        img = cv2.GaussianBlur(img, (0, 0), scene.psf_sigma_px, borderType=cv2.BORDER_REPLICATE)
+    img = _blurred_wall(h, w, scene.wall_level, scene.vignetting, scene.wall_texture, scene.wall_texture_px,
+                        scene.wall_seed, scene.column, scene.psf_sigma_px)
     for rope in (scene.rope, scene.second_rope):
         if rope is not None:
-            img = _rope_over(rope, scene, u, v, img)
+            img = _rope_over(rope, scene, img)
     rng = np.random.default_rng([scene.seed, 5])
     if scene.dust_specks:
-        img = _dust(img, scene, rng)
+        img = _dust(np.array(img, dtype=np.float32), scene, rng)
     if scene.glare is not None:
+        u, v = _grid(h, w)
         gu, gv, gs, peak = scene.glare
         img = img + peak * np.exp(-0.5 * ((u - gu) ** 2 + (v - gv) ** 2) / gs ** 2)
-    return img.astype(np.float32)
+    return np.array(img, dtype=np.float32)
 
 
 def _dust(img: np.ndarray, scene: RopeScene, rng: np.random.Generator) -> np.ndarray:
