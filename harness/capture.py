@@ -55,8 +55,12 @@ def stereo_plan(scn: Scenario) -> tuple[list[CranePose], np.ndarray]:
     return poses, rot
 
 
-def capture_stereo(scn: Scenario, renderer: HallRenderer | None = None, *, progress=None) -> StereoCapture:
+def capture_stereo(scn: Scenario, renderer: HallRenderer | None = None, *, exposure_s: float | None = None,
+                   progress=None) -> StereoCapture:
+    """Render both shots; with ``exposure_s`` each shot sees the lamps' flicker averaged over its
+    own exposure window (centred on its timestamp), else the time-average light."""
     renderer = renderer or HallRenderer(scn)
+    timestamps = [0.0, scn.stereo.time_between_shots_s]
     spec = camera_spec(scn, "stereo_camera")
     crane_poses, rot = stereo_plan(scn)
     cam_poses = [camera_pose(scn, "stereo_camera", crane_poses[0]),
@@ -65,6 +69,8 @@ def capture_stereo(scn: Scenario, renderer: HallRenderer | None = None, *, progr
     radiance, views, counts, rseeds = [], [], [], []
     for k, (cp, pose) in enumerate(zip(crane_poses, cam_poses)):
         renderer.set_camera_pose("stereo_camera", pose)
+        if exposure_s is not None:
+            renderer.set_exposure_window(timestamps[k] - exposure_s / 2, timestamps[k] + exposure_s / 2)
         rs = seeds.render_seed(scn.seed, "stereo.view", k)
         radiance.append(renderer.radiance("stereo_camera", spp=scn.render.spp, seed=rs))
         if progress:
@@ -80,7 +86,7 @@ def capture_stereo(scn: Scenario, renderer: HallRenderer | None = None, *, progr
     geoms = marker_geometry(scn)
     markers = [marker_truth(geoms, spec, p) for p in cam_poses]
     return StereoCapture(radiance, views, disp, vdisp, vis, cam_poses, crane_poses, counts,
-                         [0.0, scn.stereo.time_between_shots_s], rot, markers, rseeds)
+                         timestamps, rot, markers, rseeds)
 
 
 def capture_sway_still(scn: Scenario, renderer: HallRenderer | None = None, *, progress=None) -> SwayCapture:

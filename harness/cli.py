@@ -35,11 +35,12 @@ def cmd_doctor(args) -> int:
 
 
 def cmd_render(args) -> int:
-    from scenes.scenario import load_scenario
-    scn = load_scenario(args.scenario, overrides=args.set)  # validated before anything runs
+    from harness.experiment import load_experiment
+    exp = load_experiment(args.scenario, overrides=args.set)  # validated before anything runs
+    scn = exp.scenario
     from harness import backend
     from harness.capture import capture_stereo, capture_sway_still
-    from harness.dataset import write_dataset
+    from harness.dataset import camera_images, write_dataset
     from harness.render import HallRenderer
     from harness.atomic import atomic_directory  # noqa: F401  (the writer below is atomic)
     from pathlib import Path
@@ -51,10 +52,12 @@ def cmd_render(args) -> int:
     with _progress_bar(6, f"render {scn.name}") as bar:
         r = HallRenderer(scn)
         bar.update(1)
-        stereo = capture_stereo(scn, r, progress=lambda n: bar.update(n) if n else None)
+        stereo = capture_stereo(scn, r, exposure_s=exp.stereo_sensor.exposure_s,
+                                progress=lambda n: bar.update(n) if n else None)
         sway = capture_sway_still(scn, r, progress=lambda n: None)
         bar.update(1)
-        write_dataset(out, scn, stereo, sway, r.object_names, overwrite=args.force)
+        dn = camera_images(exp, stereo, sway)
+        write_dataset(out, scn, stereo, sway, r.object_names, overwrite=args.force, camera_images=dn)
     print(f"craneval render: wrote {out} in {time.perf_counter() - t0:.1f} s "
           f"({backend.info().variant}, {scn.render.spp} spp)")
     return 0

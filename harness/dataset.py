@@ -51,8 +51,23 @@ def _pose_json(p) -> dict:
             "R_cv_from_world": R.tolist(), "t_cv_m": t.tolist()}
 
 
+def camera_images(exp, stereo: StereoCapture, sway: SwayCapture) -> dict[str, tuple[np.ndarray, int]]:
+    """What the cameras deliver (integer DN, with bit depth) for the rendered views, by file name."""
+    from harness import seeds
+    from harness.camera_sensor import CameraSensor
+    from harness.experiment import camera_sensor_spec
+    from harness.pipeline import sense
+    s_cam, w_cam = CameraSensor(camera_sensor_spec(exp, "stereo")), CameraSensor(camera_sensor_spec(exp, "sway"))
+    out = {f"stereo/view{k}_dn.png": (sense(s_cam, rad, seed=seeds.render_seed(exp.scenario.seed, "stereo.noise", k)),
+                                      exp.stereo_sensor.bit_depth) for k, rad in enumerate(stereo.radiance)}
+    out.update({f"sway/frame_{k:04d}_dn.png": (sense(w_cam, rad, seed=seeds.render_seed(exp.scenario.seed, "sway.noise", k)),
+                                               exp.sway_sensor.bit_depth) for k, rad in enumerate(sway.radiance)})
+    return out
+
+
 def write_dataset(out_dir: str | Path, scn: Scenario, stereo: StereoCapture, sway: SwayCapture,
-                  object_names: list[str], *, overwrite: bool = False) -> Path:
+                  object_names: list[str], *, overwrite: bool = False,
+                  camera_images: dict[str, tuple[np.ndarray, int]] | None = None) -> Path:
     out_dir = Path(out_dir)
     files: dict[str, dict] = {}
     with atomic_directory(out_dir, overwrite=overwrite) as tmp:
@@ -113,6 +128,15 @@ def write_dataset(out_dir: str | Path, scn: Scenario, stereo: StereoCapture, swa
         files["sway/truth.json"] = {"meaning": "per frame: sway_x_deg (rope projected on the x-z plane from "
                                     "vertical, + toward +x), sway_y_deg, rope line in the image (pivot_px, "
                                     "end_px, image_angle_deg from the image vertical)"}
+        for name, (dn, bits) in (camera_images or {}).items():
+            import cv2
+            ok, buf = cv2.imencode(".png", dn if dn.ndim == 2 else dn[..., ::-1])
+            if not ok:
+                raise DatasetError(f"cannot encode {name}")
+            (tmp / name).write_bytes(buf.tobytes())
+            files[name] = {"meaning": f"the image the camera delivers: integer DN, {bits}-bit ADC "
+                           f"({'8-bit' if dn.dtype == np.uint8 else '16-bit'} PNG container), EMVA 1288 model "
+                           "with the seeded noise of this render"}
         write_json(tmp / "manifest.json", {
             "format_version": FORMAT_VERSION,
             "scenario": scn.name,

@@ -99,6 +99,25 @@ def experiment_from_mapping(data: dict, *, source: str | None = None, overrides=
     return Experiment(scn, extras.stereo_sensor, extras.sway_sensor, extras.modules)
 
 
+def camera_sensor_spec(exp: Experiment, which: str) -> CameraSensorSpec:
+    """The camera electronics of ``"stereo"`` or ``"sway"`` at the render resolution.
+
+    With ``render.resolution_scale`` != 1 (fast tests) the same lens images onto fewer, bigger
+    pixels, so the sensor gets the scaled pixel count and pitch (and a bigger pixel area).
+    """
+    from dataclasses import replace
+
+    from scenes.rig import camera_spec
+    spec: CameraSensorSpec = getattr(exp, f"{which}_sensor")
+    cam = camera_spec(exp.scenario, f"{which}_camera")
+    if (cam.width_px, cam.height_px) == (spec.width_px, spec.height_px):
+        return spec
+    lens = spec.lens
+    if lens.principal_point_px is not None:
+        lens = replace(lens, principal_point_px=(cam.cx_px, cam.cy_px))
+    return replace(spec, width_px=cam.width_px, height_px=cam.height_px, pitch_um=cam.pixel_pitch_um, lens=lens)
+
+
 def load_experiment(path: str | Path, *, overrides=()) -> Experiment:
     """Read, merge over the preset, apply overrides, validate everything. Writes nothing."""
     path = Path(path)
@@ -106,11 +125,12 @@ def load_experiment(path: str | Path, *, overrides=()) -> Experiment:
 
 
 def render_relevant(exp: Experiment) -> dict:
-    """What the rendered radiance and truth depend on: the scenario and the sway exposure window
-    (motion blur and flicker integrate over it). The stereo snapshots are stills."""
+    """What the rendered radiance and truth depend on: the scenario and the cameras' exposure
+    windows (flicker integrates over them; the sway frames' motion blur too)."""
     d = to_dict(exp.scenario)
     d.pop("name", None)
-    return {"scenario": d, "sway_exposure_s": exp.sway_sensor.exposure_s}
+    return {"scenario": d, "sway_exposure_s": exp.sway_sensor.exposure_s,
+            "stereo_exposure_s": exp.stereo_sensor.exposure_s}
 
 
 def render_key(exp: Experiment) -> str:

@@ -18,7 +18,7 @@ from harness.calibration import stereo_calibration, sway_calibration
 from harness.camera_sensor import CameraSensor
 from harness.capture import capture_stereo
 from harness.errors import ContractError
-from harness.experiment import Experiment
+from harness.experiment import Experiment, camera_sensor_spec
 from harness.render import HallRenderer
 from harness.sequence import render_sway_sequence
 from sensors.common import EncoderCounts, Frame
@@ -48,7 +48,7 @@ class Outcome:
 def render_experiment(exp: Experiment, *, progress=None) -> Renders:
     scn = exp.scenario
     r = HallRenderer(scn)
-    st = capture_stereo(scn, r, progress=progress)
+    st = capture_stereo(scn, r, exposure_s=exp.stereo_sensor.exposure_s, progress=progress)
     seq = render_sway_sequence(scn, r, exposure_s=exp.sway_sensor.exposure_s, progress=progress)
     arrays = {
         "stereo/radiance": np.stack(st.radiance).astype(np.float32),
@@ -65,6 +65,8 @@ def render_experiment(exp: Experiment, *, progress=None) -> Renders:
                    "true_baseline_m": float(np.linalg.norm(st.poses[1].centre_m - st.poses[0].centre_m)),
                    "markers": st.markers[0], "render_seeds": st.render_seeds,
                    "camera_centre_m": np.asarray(st.poses[0].centre_m).tolist()},
+        "lighting": {"lamp_scale": r.lamp_scale,
+                     "target_illuminance_lux": exp.scenario.lighting.target_illuminance_lux},
         "sway": seq.truth,
     }
     return Renders(arrays, truth)
@@ -98,7 +100,7 @@ def sense(sensor: CameraSensor, radiance: np.ndarray, *, seed: int) -> np.ndarra
 
 def stereo_frames(exp: Experiment, renders: Renders) -> list[Frame]:
     scn = exp.scenario
-    cam = CameraSensor(exp.stereo_sensor)
+    cam = CameraSensor(camera_sensor_spec(exp, "stereo"))
     t = renders.truth["stereo"]
     frames = []
     for k in range(2):
@@ -110,7 +112,7 @@ def stereo_frames(exp: Experiment, renders: Renders) -> list[Frame]:
 
 def sway_frames(exp: Experiment, renders: Renders) -> list[Frame]:
     scn = exp.scenario
-    cam = CameraSensor(exp.sway_sensor)
+    cam = CameraSensor(camera_sensor_spec(exp, "sway"))
     ts = renders.truth["sway"]["timestamp_s"]
     return [Frame(image=sense(cam, rad, seed=seeds.render_seed(scn.seed, "sway.noise", i)),
                   timestamp_s=float(ts[i]), bit_depth=exp.sway_sensor.bit_depth)

@@ -82,7 +82,14 @@ class HallRenderer:
         dr = backend.drjit()
         self.scn = scn
         pose = pose or reference_pose(scn)
+        from harness.luxmeter import apply_target_illuminance
+        from scenes import lighting
+
         d = scene_dict(scn, pose)
+        # Target-illuminance mode: a lux meter in this very scene sets the common lamp scale.
+        d, self.illuminance_solution = apply_target_illuminance(d, scn.lighting, seed=0)
+        self.lamp_scale = 1.0 if self.illuminance_solution is None else self.illuminance_solution.lamp_scale
+        self._lighting = lighting
         # Meshes (cubes) bake their transform into the vertices: keep the initial one to move them.
         self._initial_to_world = {k: np.asarray(v["to_world"]) for k, v in d.items()
                                   if isinstance(v, dict) and v.get("type") == "cube"}
@@ -108,6 +115,14 @@ class HallRenderer:
             self._truth_params[which] = mi.traverse(sensor)
             self._pose[which] = cp
         self._sensor_index = {"stereo_camera": 0, "sway_camera": 1}
+
+    def set_exposure_window(self, start_s: float, end_s: float) -> None:
+        """Relight the lamps with their flicker averaged over one exposure window."""
+        values = self._lighting.frame_parameters(self.scn.lighting, (start_s, end_s), lamp_scale=self.lamp_scale)
+        mi = backend.mitsuba()
+        for k, v in values.items():
+            self.params[k] = mi.Color3f(v)
+        self.params.update()
 
     def camera_pose(self, which: str):
         return self._pose[which]

@@ -78,6 +78,7 @@ def render_sway_sequence(scn: Scenario, renderer: HallRenderer, *, exposure_s: f
     truth = []
     for i in range(n):
         acc = np.zeros(out.shape[1:], np.float64)
+        renderer.set_exposure_window(float(sched.start_s[i]), float(sched.end_s[i]))
         for s in range(S):
             set_crane_pose(renderer, scn, crane_pose_at(sub, (i, s)))
             acc += renderer.radiance("sway_camera", spp=spp_sub,

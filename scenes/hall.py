@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from scenes import textures
+from scenes import haze, lighting, textures
 from scenes.camera import mitsuba_sensor
 from scenes.geometry import box, cylinder_to_world, diffuse, rectangle, rot_down_to, scale, translate
 from scenes.rig import (CranePose, camera_pose, camera_spec, marker_geometry, rope_direction, rope_length,
@@ -142,19 +142,6 @@ def rope_shapes(scn: Scenario, pose: CranePose) -> dict:
             "payload": {"type": "cube", "to_world": M["payload"], "bsdf": _ref("mat_payload")}}
 
 
-def lamp_emitters(scn: Scenario) -> dict:
-    # In RGB variants Y of an emitter's RGB reads as cd (point and spot lights): grey RGB = cd.
-    down = np.diag([1.0, -1.0, -1.0])  # Mitsuba's spot shines along local +z; turn it to -z
-    out = {}
-    for i, l in enumerate(scn.lamps):
-        M = translate(l.position_m)
-        M[:3, :3] = down
-        out[f"lamp_{i}"] = {"type": "spot", "to_world": M, "cutoff_angle": l.cutoff_deg,
-                            "beam_width": min(l.beam_deg, l.cutoff_deg),
-                            "intensity": {"type": "rgb", "value": [l.intensity_cd] * 3}}
-    return out
-
-
 def object_names(scn: Scenario) -> list[str]:
     """The object-id table: id = index + 1 (0 = nothing hit)."""
     return list(_shapes(scn, CranePose(scn.crane.trolley_x_m, scn.crane.bridge_y_m)))
@@ -178,7 +165,11 @@ def scene_dict(scn: Scenario, pose: CranePose) -> dict:
         d[which] = mitsuba_sensor(camera_spec(scn, which), camera_pose(scn, which, pose), spp=scn.render.spp)
     d.update(materials(scn))
     d.update(_shapes(scn, pose))
-    d.update(lamp_emitters(scn))
+    # Lamps at their rated output and time-average flicker; the renderer applies the target
+    # illuminance scale and each exposure window's flicker by parameter updates.
+    d.update(lighting.emitters(scn.lighting))
+    if scn.haze.enabled:
+        d = haze.add_haze(d, scn.haze, max_depth=max(scn.render.max_depth, haze.DEFAULT_MAX_DEPTH))
     return d
 
 

@@ -18,6 +18,8 @@ from typing import Literal
 
 from scenes.camera import CameraSpec
 from scenes.errors import ScenarioError
+from scenes.haze import HazeSpec
+from scenes.lighting import LightingSpec
 from scenes.motion import FrameTimingSpec, TrapezoidalMoveSpec
 from scenes.spec import build, param
 
@@ -130,20 +132,6 @@ class RopeSpec:
 
 
 @dataclass(frozen=True, kw_only=True)
-class LampSpec:
-    """A simple downlight: a spot pointing straight down (photometric luminaires: scenes.lighting).
-
-    Pointing down matters: a bare isotropic lamp under the ceiling paints a hot spot on it that
-    turns every one-bounce path into a firefly.
-    """
-
-    position_m: Vec3 = param(unit="m")
-    intensity_cd: float = param(unit="cd", range=(0.0, None), doc="on-axis luminous intensity")
-    cutoff_deg: float = param(75.0, unit="deg", gt=0.0, range=(None, 90.0), doc="no light beyond this angle")
-    beam_deg: float = param(55.0, unit="deg", gt=0.0, range=(None, 90.0), doc="full intensity inside this angle")
-
-
-@dataclass(frozen=True, kw_only=True)
 class EncoderSpec:
     """Incremental encoders (paper Tab. 1): resolution per count, noise and slip."""
 
@@ -209,7 +197,8 @@ class Scenario:
     markers: MarkerBoardSpec = param(doc="checkerboard markers")
     staff: StaffSpec = param(doc="levelling staff on the floor")
     rope: RopeSpec = param(doc="hoist rope, hook and payload")
-    lamps: tuple[LampSpec, ...] = param(doc="lamps")
+    lighting: LightingSpec = param(doc="luminaires in photometric units, daylight, flicker")
+    haze: HazeSpec = param(HazeSpec(), doc="dust haze (off by default)")
     encoders: EncoderSpec = param(EncoderSpec(), doc="encoder model")
     stereo: StereoCaptureSpec = param(doc="stereo capture plan")
     sway_sequence: SwaySequenceSpec = param(SwaySequenceSpec(), doc="sway camera frame sequence")

@@ -10,7 +10,7 @@ import pytest
 from harness.capture import capture_stereo
 from harness.render import HallRenderer, load_scene, render
 from scenes.hall import scene_dict
-from scenes.scenario import LampSpec
+from scenes.lighting import LightingSpec, Luminaire
 from scenes.camera import pixel_ray
 from scenes.rig import camera_spec, marker_geometry
 
@@ -79,8 +79,9 @@ def test_opencv_finds_the_rendered_corners_where_truth_says(full_capture):
     preset's six lamps hard shadows across board 2 bias cv2.cornerSubPix by 0.2 px) and direct
     light only at 64 spp (the indirect bounce only adds render noise, ~0.1 px of corner scatter)."""
     scn, _, cap = full_capture
-    lamp = LampSpec(position_m=(3.0, 5.9, 3.9), intensity_cd=2500.0)
-    quiet = dataclasses.replace(scn, lamps=(lamp,), render=dataclasses.replace(scn.render, max_depth=2))
+    lamp = Luminaire(kind="spot", position_m=(3.0, 5.9, 3.9), intensity_cd=2500.0, cutoff_deg=75.0, beam_deg=55.0)
+    quiet = dataclasses.replace(scn, lighting=LightingSpec(lamps=(lamp,)),
+                                render=dataclasses.replace(scn.render, max_depth=2))
     img = render(load_scene(scene_dict(quiet, cap.crane_poses[0])), spp=64, seed=3).mean(axis=2)
     img8 = np.clip(img / np.percentile(img, 99.5) * 230, 0, 255).astype(np.uint8)
     nx, ny = scn.markers.squares
