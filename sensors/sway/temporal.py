@@ -8,12 +8,23 @@ deg/s; frames may arrive at any interval (the transition matrix is exact for eac
 
 Added delay. Because the free pendulum motion is a solution of the filter's own model, the
 steady-state estimate of a free sway has no lag at the pendulum frequency (internal-model
-principle; :func:`frequency_response` computes it: below 0.1 ms at the default tuning and 100 Hz,
-tests/sensors/test_sway_temporal.py checks it on a simulated swing). Away from the pendulum
-frequency, for motion the model does not expect (a sudden trolley jerk), the estimate lags by
-the filter's settling time; :func:`frequency_response` gives the phase at any frequency. The rate
-comes with the same, zero, lag at the pendulum frequency, which a finite difference of two frames
-cannot offer (half a frame of lag and the noise of two frames divided by dt).
+principle). :func:`frequency_response` computes gain and delay at any frequency; at L = 1 m
+(f0 = 0.50 Hz), default tuning, 100 Hz frames:
+
+    ==================  ==========  ==========  ==========
+    measurement sigma   at f0       at 2 f0     at 5 Hz
+    ==================  ==========  ==========  ==========
+    0.005 deg           0.00 ms     0.06 ms     1.6 ms
+    0.01 deg            0.01 ms     0.18 ms     4.6 ms
+    0.05 deg            0.04 ms     2.3 ms      23 ms
+    ==================  ==========  ==========  ==========
+
+A 10 % error in the rope length moves the filter off f0 and costs about 0.01 ms there.
+tests/sensors/test_sway_temporal.py fits the delay on a simulated noisy free swing (<= 1 ms, in
+practice zero within its 0.1 ms grid). Motion the model does not expect (a sudden trolley jerk,
+higher rope modes) shows the lag of the right-hand columns; the rate comes with the same, zero,
+lag at the pendulum frequency, which a finite difference of two frames cannot offer (half a
+frame of lag and the noise of two frames divided by dt).
 """
 from __future__ import annotations
 
