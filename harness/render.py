@@ -47,11 +47,18 @@ def load_scene(d: dict):
         raise RenderError(f"Mitsuba could not load the scene: {str(exc).splitlines()[0]}") from exc
 
 
+def stratified_spp(spp: int) -> int:
+    """The sample count the multijitter sampler really takes: the next square (it stratifies on
+    an n x n grid and would otherwise round up to some a x b of its own, with a log warning)."""
+    n = int(np.ceil(np.sqrt(max(1, int(spp)))))
+    return n * n
+
+
 def render(scene, *, spp: int, seed: int, sensor: int = 0) -> np.ndarray:
-    """Render one view; returns the film as a float32 numpy array (H, W, C)."""
+    """Render one view at ``stratified_spp(spp)`` samples; the film as float32 (H, W, C)."""
     mi = backend.mitsuba()
     dr = backend.drjit()
-    img = mi.render(scene, spp=int(spp), seed=int(seed), sensor=int(sensor))
+    img = mi.render(scene, spp=stratified_spp(spp), seed=int(seed), sensor=int(sensor))
     out = np.array(img, dtype=np.float32)
     dr.sync_thread()
     return out

@@ -1,0 +1,72 @@
+"""Render adequacy: is the path tracer's noise small against the simulated camera's own noise?
+
+Two renders of the same view at the same spp with different seeds differ only by Monte-Carlo
+noise, so ``(a - b) / sqrt(2)`` is one render's noise. Carried into DN through the camera's
+noise-free response and compared with the EMVA 1288 temporal noise the camera adds itself
+(``harness.camera_sensor.temporal_noise_dn``), it tells whether the render or the camera limits
+what the sensor sees. Render noise falls as 1/sqrt(spp), so the spp that meets the bound follows.
+"""
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from harness.camera_sensor import CameraSensor, CameraSensorSpec, temporal_noise_dn
+
+#: The issue's bound: render noise at most a third of the camera's temporal noise. Then the two
+#: add in quadrature to at most sqrt(1 + 1/9) = 1.054 of the camera's noise alone.
+MAX_RENDER_TO_SENSOR_NOISE = 1.0 / 3.0
+
+_Y = np.array([0.2126, 0.7152, 0.0722])
+
+
+class RenderNoiseWarning(UserWarning):
+    """Render noise exceeds the bound: the sensors are scored on the renderer's noise."""
+
+
+@dataclass(frozen=True)
+class Adequacy:
+    """Median over the chosen pixels of render noise / camera noise, in DN, at ``spp``."""
+
+    spp: int
+    render_noise_dn: float      # median per-pixel render noise [DN]
+    sensor_noise_dn: float      # median camera temporal noise [DN] at those pixels' signal
+    ratio: float                # median of the per-pixel ratio
+    recommended_spp: int        # spp at which the ratio meets MAX_RENDER_TO_SENSOR_NOISE
+
+    @property
+    def adequate(self) -> bool:
+        return self.ratio <= MAX_RENDER_TO_SENSOR_NOISE
+
+
+def assess(render_a: np.ndarray, render_b: np.ndarray, spec: CameraSensorSpec, *, spp: int,
+           mask: np.ndarray | None = None, warn: bool = True) -> Adequacy:
+    """Compare two same-spp renders (linear RGB, Y in cd/m²) of one view with ``spec``'s noise."""
+    if render_a.shape != render_b.shape:
+        raise ValueError(f"renders differ in shape: {render_a.shape} vs {render_b.shape}")
+    cam = CameraSensor(spec)
+    ya, yb = (r @ _Y if spec.colour == "mono" else r for r in (render_a, render_b))
+    da, db = cam.expected_dn(ya), cam.expected_dn(yb)
+    if da.ndim == 3:
+        da, db = da.mean(axis=2), db.mean(axis=2)
+    sat = (1 << spec.bit_depth) - 1
+    mean_dn = 0.5 * (da + db)
+    keep = (mean_dn > 1.0) & (mean_dn < 0.95 * sat)  # clipped pixels carry no noise of either kind
+    if mask is not None:
+        keep &= mask
+    if not keep.any():
+        raise ValueError("no pixel between dark and saturation to assess render noise on")
+    render_dn = np.abs(da - db)[keep] / math.sqrt(2.0)
+    sensor_dn = temporal_noise_dn(spec, mean_dn[keep])
+    # |a-b|/sqrt2 is a half-normal draw: its median is 0.674 sigma, so rescale to a sigma.
+    ratio = float(np.median(render_dn / sensor_dn) / 0.6745)
+    rec = int(math.ceil(spp * (ratio / MAX_RENDER_TO_SENSOR_NOISE) ** 2))
+    out = Adequacy(int(spp), float(np.median(render_dn) / 0.6745), float(np.median(sensor_dn)), ratio, max(1, rec))
+    if warn and not out.adequate:
+        warnings.warn(f"render noise is {ratio:.2f} x the camera's temporal noise at {spp} spp "
+                      f"(bound {MAX_RENDER_TO_SENSOR_NOISE:.2f}); about {out.recommended_spp} spp would meet it",
+                      RenderNoiseWarning, stacklevel=2)
+    return out
