@@ -14,11 +14,22 @@ Per frame, on the region of interest only (all vectorised numpy/OpenCV, no per-p
   the extremum of a derivative-of-Gaussian response (sigma 1 px) refined by a Gaussian fitted to
   its five samples around the peak (:func:`_peak_offset`: at most 0.003 px of pixel locking for
   any blur from none to 1 px). Smoothing first makes the edge response near-Gaussian whatever the
-  lens does, which is what keeps the interpolation nearly free of pixel locking.
+  lens does, which is what keeps the interpolation nearly free of pixel locking. When structure
+  sits next to the edges (a specular stripe along the rope), the frame switches to the 3-point
+  fit, which that structure pulls less, and the pivot prior is dropped (see ``geometry``).
 * geometry: the rope centre per row (mid-point of its two edges), an iteratively re-weighted
   (Tukey biweight) line fit that rejects rows spoiled by dust, glare and clutter, then the pivot
-  as a prior (``pivot_sigma_px``) when it agrees with the free line, and the confidence from the
-  residuals.
+  as a prior (``pivot_sigma_px``) when it agrees with the free line and the edges are clean, and
+  the confidence from the residuals. The pivot is what makes the angle precise: 120 ROI rows
+  spread 35 px (standard deviation) about their middle, while the pivot is ~830 px away, so a
+  centre error tilts a line through the pivot ~24x less than a free line's slope. But structure along the edges shifts the whole centre
+  line sideways, which a free line shrugs off and a pivot-constrained one turns into a tilt; hence
+  the two gates (consistency with the free line, edge contamination).
+
+Known limit: an asymmetric specular stripe within ~3 px of an edge on a rope hanging within ~1 deg
+of the image vertical is the hardest case tried (errors up to ~0.03 deg with the pivot prior,
+up to ~0.1 deg for a free line): the sub-pixel phase then hardly changes along the rope, so a
+phase-dependent edge error tilts the line instead of averaging out.
 
 Never a confident wrong number: when no candidate, or more than one, survives these tests the
 result is a :class:`~sensors.common.NoMeasurement` with the reason.
@@ -59,10 +70,16 @@ class RefinedParams:
     confidence_ref_deg          deg     standard error at which confidence falls to half
     pivot_gate                  -       the pivot prior is used while the free line passes it
                                         within this many combined standard errors
+    max_contamination           -       ... and while the median edge contamination (structure
+                                        next to the edges, :meth:`subpixel_edges`) stays below;
+                                        when the pivot is not used, the free and the pivot line's
+                                        disagreement adds to the reported standard error
+    robust_interp_contamination -       above this median contamination the 3-point sub-pixel
+                                        fit replaces the 5-point one for the frame
     ==========================  ======  ========================================================
     """
 
-    dark_floor: float = 0.02
+    dark_floor: float = 0.01
     saturated_share: float = 0.98
     detect_snr: float = 4.0
     edge_snr: float = 5.0
@@ -73,6 +90,8 @@ class RefinedParams:
     max_sigma_deg: float = 0.25
     confidence_ref_deg: float = 0.05
     pivot_gate: float = 6.0
+    max_contamination: float = 0.25
+    robust_interp_contamination: float = 0.15
     max_candidates: int = 4
 
 
@@ -128,6 +147,12 @@ class RoiGeometry:
         self.padded_width = self.n_cols + 2 * self.pad
         self.base_det = (np.arange(self.v_det.size, dtype=np.intp) * self.padded_width)[:, None]
         self.base_roi = (np.arange(self.n_rows, dtype=np.intp) * self.n_cols)[:, None]
+
+
+def _clip_(a: np.ndarray, lo, hi) -> None:
+    """In-place clip with two ufuncs (np.clip's wrapper costs more than the work at these sizes)."""
+    np.maximum(a, lo, out=a)
+    np.minimum(a, hi, out=a)
 
 
 def _median(a: np.ndarray) -> float:
@@ -238,14 +263,14 @@ class RefinedDetector:
         u_left = geo.u_p + geo.lever_det * math.tan(phi)               # image u of the left edge
         c0 = np.rint(u_left - 0.5 - geo.left).astype(np.intp) - s
         cols = c0[:, None] + np.arange(pad, pad + 2 * s + 1)
-        np.clip(cols, 0, pw - 1, out=cols)
+        _clip_(cols, 0, pw - 1)
         win = np.take(score, geo.base_det + cols)
         j = win.argmax(axis=1)
         ok = np.take_along_axis(win, j[:, None], axis=1)[:, 0] > thr
         L = c0 + j
         # the right edge: strongest rising gradient one rope width to the right
         rc = L[:, None] + np.arange(pad + geo.k_lo, pad + geo.k_hi + 1)
-        np.clip(rc, 0, pw - 1, out=rc)
+        _clip_(rc, 0, pw - 1)
         R = L + geo.k_lo + np.take(gp, geo.base_det + rc).argmax(axis=1)
         ok &= (L >= 0) & (R < geo.n_cols)
         min_rows = self.p.min_row_share * ok.size
@@ -255,21 +280,26 @@ class RefinedDetector:
         v = geo.v_det[ok]
         # integer positions: reject rows off the median offset from the pivot line, then least squares
         r = centre - (geo.u_p + (v - geo.v_p) * math.tan(phi))
+        x = v - geo.v_mid
         keep = np.abs(r - _median(r)) <= 3.0
-        for tol in (1.5,):
-            ab = _wls(v - geo.v_mid, centre, keep.astype(np.float64))
+        for tol in (1.5, 1.5):
+            ab = _wls(x, centre, keep.astype(np.float64))
             if ab is None:
                 return None
-            keep = np.abs(centre - (ab[0] + ab[1] * (v - geo.v_mid))) <= tol
-        fit = robust_line(v[keep], centre[keep], v_mid=geo.v_mid, floor_px=0.35, iterations=1)
-        if fit is None or fit.n_used < min_rows:
+            keep = np.abs(centre - (ab[0] + ab[1] * x)) <= tol
+        n_keep = int(keep.sum())
+        if n_keep < min_rows:
             return None
+        # a coarse line needs no standard errors; the sub-pixel stage refits
+        fit = LineFit(ab[0], ab[1], geo.v_mid, 0.0, 0.0, 0.35, keep, n_keep)
         return fit, _median((R - L)[ok][keep].astype(np.float64))
 
     def subpixel_edges(self, roi: np.ndarray, fit: LineFit, width_px: float, noise_px: float, geo: RoiGeometry):
         """Stage B: both rope edges per row to sub-pixel, as extrema of the derivative-of-Gaussian response.
 
-        Returns ``(centre_u, width, ok)`` per ROI row (image coordinates).
+        Returns ``(centre_u, width, ok, contamination)`` per ROI row (image coordinates;
+        contamination: the strongest response near either edge that a clean step would not have,
+        as a share of that edge's strength; see the comment at its computation).
         """
         n, w = roi.shape
         half = int(math.ceil(geo.w_hi / 2)) + 6
@@ -278,7 +308,7 @@ class RefinedDetector:
         first = np.rint(centre - 0.5 - geo.left).astype(np.intp) - half   # band's first ROI column
         ok = (first >= 0) & (first + bw <= w)
         cols = first[:, None] + np.arange(bw)
-        np.clip(cols, 0, w - 1, out=cols)
+        _clip_(cols, 0, w - 1)
         band = np.take(roi, geo.base_roi + cols)
         resp = cv2.filter2D(band, cv2.CV_32F, self.kernel, borderType=cv2.BORDER_REPLICATE)
         # predicted edge columns inside the band; the extremum is searched +-2 px around them
@@ -287,19 +317,40 @@ class RefinedDetector:
         offs = np.arange(-2, 3)
         lw = np.rint(x_c - width_px / 2).astype(np.intp)[:, None] + offs
         rw = np.rint(x_c + width_px / 2).astype(np.intp)[:, None] + offs
-        np.clip(lw, 2, bw - 3, out=lw)
-        np.clip(rw, 2, bw - 3, out=rw)
+        _clip_(lw, 2, bw - 3)
+        _clip_(rw, 2, bw - 3)
         li = np.take(resp, base + lw).argmin(axis=1)
         ri = np.take(resp, base + rw).argmax(axis=1)
         ok &= (li > 0) & (li < 4) & (ri > 0) & (ri < 4)   # an extremum, not the window's end
         r1 = np.arange(n)
         lc, rc = lw[r1, li], rw[r1, ri]
-        # both edges' five samples in one array: left edges negated so both are peaks
-        y = np.take(resp, np.concatenate([base + lc[:, None], base + rc[:, None]]) + offs)
-        y[:n] *= -1
-        off = _peak_offset(y)
-        xl, xr = lc + off[:n], rc + off[n:]
+        # Each edge's neighbourhood in one gather: left edge offsets -7..3, right edge -3..7 (the
+        # outside of the rope first), from which come the five samples around each peak (left
+        # negated so both are peaks) and the contamination test below.
+        il = lc[:, None] + np.arange(-7, 4)
+        ir = rc[:, None] + np.arange(-3, 8)
+        _clip_(il, 0, bw - 1)
+        _clip_(ir, 0, bw - 1)
+        wl, wr = np.take(resp, base + il), np.take(resp, base + ir)
+        y = np.concatenate([-wl[:, 5:10], wr[:, 1:6]])
         sl, sr = y[:n, 2], y[n:, 2]
+        # Structure next to an edge (a specular stripe, a speck) shows as a response of the opposite
+        # sign within 3 px of it, or of the same sign 4-7 px outside it (the silhouette is further
+        # out than the edge found); a clean blurred step has neither. Either shifts the edge, and so
+        # the whole centre line sideways when it runs along the rope: harmless to a free line's
+        # slope, but a line forced through the pivot would tilt. The caller drops the pivot then.
+        opp_l, out_l = wl[:, 4:].max(axis=1), -wl[:, :4].min(axis=1)
+        opp_r, out_r = -wr[:, :7].min(axis=1), wr[:, 7:].max(axis=1)
+        contamination = np.maximum(np.maximum(opp_l, out_l) / np.maximum(sl, 1e-6),
+                                   np.maximum(opp_r, out_r) / np.maximum(sr, 1e-6))
+        # A clean rope: the 5-point fit (least pixel locking). Structure next to its edges: the
+        # 3-point fit, which that structure pulls far less (on a small angle the 5-point fit's error
+        # there tilted a free line by up to 0.1 deg, the 3-point one by 0.03 deg). One choice per
+        # frame: rows switching between two estimators with different biases would bend the line.
+        cand = ok & (np.minimum(sl, sr) > 0)
+        dirty = cand.any() and _median(contamination[cand]) > self.p.robust_interp_contamination
+        off = _peak_offset3(y) if dirty else _peak_offset(y)
+        xl, xr = lc + off[:n], rc + off[n:]
         ok &= np.isfinite(off[:n]) & np.isfinite(off[n:])
         weak = np.minimum(sl, sr)
         ok &= weak > self.p.edge_snr * noise_px * self.kernel_norm
@@ -314,7 +365,7 @@ class RefinedDetector:
             ok &= np.abs(wid - mw) <= max(1.0, 4 * _MAD * _median(np.abs(wid[ok] - mw)))
         # band x -> image u: column (first + x) has its centre at left + first + x + 0.5
         u = geo.left + first + (xl + xr) * 0.5 + 0.5
-        return u, wid, ok
+        return u, wid, ok, contamination
 
 
 def _peak_offset(y: np.ndarray) -> np.ndarray:
@@ -350,6 +401,21 @@ def _wls(x: np.ndarray, u: np.ndarray, w: np.ndarray) -> tuple[float, float] | N
         return None
     b = (sw * sxu - sx * su) / den
     return (su - b * sx) / sw, b
+
+
+def _peak_offset3(y: np.ndarray) -> np.ndarray:
+    """Sub-pixel offset from the middle three of five samples (Gaussian 3-point interpolation), within +-1.
+
+    More pixel locking than :func:`_peak_offset` on a clean edge (up to 0.035 px with no blur), but
+    much less pulled by structure 2-3 px from the edge, which the outer two samples see.
+    """
+    floor = np.maximum(np.abs(y[:, 2]) * np.float32(1e-3), np.float32(1e-12))
+    lm, l0, lp = (np.log(np.maximum(y[:, i], floor)) for i in (1, 2, 3))
+    den = lm - 2 * l0 + lp
+    with np.errstate(divide="ignore", invalid="ignore"):
+        off = 0.5 * (lm - lp) / den
+    off[~((den < -1e-9) & (np.abs(off) <= 1.0))] = np.nan
+    return off
 
 
 def robust_line(v: np.ndarray, u: np.ndarray, *, v_mid: float, floor_px: float = 0.02,

@@ -173,7 +173,7 @@ class RopeSwaySensor:
             return NoMeasurement("two_candidate_lines",
                                  f"{len(lines)} rope-like lines pass the pivot test, image angles {angles} deg")
         fit0, width0 = lines[0]
-        u, wid, ok = det.subpixel_edges(roi, fit0, width0, noise_dn, geo)
+        u, wid, ok, contamination = det.subpixel_edges(roi, fit0, width0, noise_dn, geo)
         clock.mark("edges")
 
         min_rows = p.min_row_share * geo.n_rows
@@ -193,15 +193,25 @@ class RopeSwaySensor:
                                  f"(tolerance {cal.pivot_tolerance_px} px)")
         a, b, sigma_b, used = fit.a, fit.b, fit.sigma_b, False
         sp = cal.pivot_sigma_px
-        # the pivot sharpens the angle only while it agrees with the data; a pivot that the free
-        # line misses by more than the combined errors would bias it, so the free line stands
-        if sp is not None and abs(miss) <= p.pivot_gate * math.hypot(sigma_miss, sp):
+        contam = float(np.median(contamination[ok][fit.inliers]))
+        # The pivot sharpens the angle only while it agrees with the data: a pivot that the free
+        # line misses by more than the combined errors would bias it, and so would a centre line
+        # shifted sideways by structure along the edges; then the free line stands.
+        if sp is not None and abs(miss) <= p.pivot_gate * math.hypot(sigma_miss, sp) \
+                and contam <= p.max_contamination:
             inl = fit.inliers
             a, b, sigma_b = with_pivot(v_ok[inl], u_ok[inl], fit, geo.u_p, geo.v_p, sp)
             used = True
+        elif sp is not None:
+            # Two answers disagree (the free line, the line through the pivot) and this frame
+            # cannot tell which is wrong: report the free line, with the disagreement as part of
+            # its uncertainty, so that a doubtful angle never comes with high confidence.
+            b_pivot = (fit.a - geo.u_p) / (fit.v_mid - geo.v_p)
+            sigma_b = math.hypot(sigma_b, b - b_pivot)
         reading = self._reading(frame, geo, a, b, fit.v_mid, sigma_b, fit.n_used, clock,
                                 width_px=float(np.median(wid[ok][fit.inliers])), pivot_miss_px=float(miss),
-                                pivot_used=used, extra={"residual_px": fit.scale_px, "noise_dn": noise_dn})
+                                pivot_used=used, extra={"residual_px": fit.scale_px, "noise_dn": noise_dn,
+                                                          "edge_contamination": contam})
         clock.mark("geometry")
         if reading.sigma_deg > p.max_sigma_deg:
             return NoMeasurement("fit_uncertain", f"angle standard error {reading.sigma_deg:.3f} deg exceeds "

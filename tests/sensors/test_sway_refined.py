@@ -141,10 +141,11 @@ def test_a_miscalibrated_pivot_is_refused_not_followed():
     assert not r and r.reason == "rope_off_pivot"
 
 
-def test_a_slightly_wrong_pivot_is_outvoted_by_the_data():
-    """A pivot 3 px off (within tolerance) fails the consistency gate; the free line gives the angle."""
+def test_a_slightly_wrong_pivot_is_outvoted_by_the_data_and_flagged():
+    """A pivot 3 px off (within tolerance) fails the consistency gate; the free line gives the angle,
+    and since the frame cannot tell which of the two is wrong, the confidence says so."""
     r = RopeSwaySensor(replace(CAL, pivot_px=(P[0] + 3.0, P[1]))).measure(frame(at(RopeScene(), 2.0)))
-    assert r and not r.pivot_used and abs(r.sway_deg - 2.0) <= MAX_DEG
+    assert r and not r.pivot_used and abs(r.sway_deg - 2.0) <= MAX_DEG and r.confidence < CONFIDENT
 
 
 @pytest.mark.parametrize("scene", [
@@ -174,6 +175,19 @@ def test_any_frame_size_and_roi_columns():
     cal = SwayCalibration(roi_rows=(420, 620), roi_cols=(400, 900), pivot_px=pivot, rope_width_px=(12.0, 40.0))
     r = RopeSwaySensor(cal).measure(frame(scene))
     assert r and abs(r.sway_deg - 6.0) <= MAX_DEG / 2 and r.rows_total == 200
+
+
+@pytest.mark.parametrize("offset", [-0.3, 0.15, 0.4])
+@pytest.mark.parametrize("deg", [-0.41, 0.3, 5.0])
+def test_specular_stripe_along_the_rope(deg, offset):
+    """A bright stripe (a quarter of full scale) off the rope's axis: the hardest clean case.
+
+    It shifts the edges it sits next to; near the vertical that shift barely varies along the rope.
+    The worst of these 9 was 0.012 deg when written (refined.py: "Known limit").
+    """
+    scene = RopeScene(rope=Rope(deg, highlight=0.25, highlight_offset=offset), wall_texture=0.01, seed=3)
+    r = RopeSwaySensor(CAL).measure(frame(scene))
+    assert r and abs(r.sway_deg - deg) <= MAX_DEG
 
 
 def test_never_a_confident_wrong_number():
