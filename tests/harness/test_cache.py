@@ -1,0 +1,160 @@
+"""Render cache: content-addressed entries checked on read, re-rendered when corrupt, LRU-evicted."""
+from __future__ import annotations
+
+import multiprocessing
+import os
+import pickle
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from harness.cache import (MAGIC, CacheCorruptionWarning, CachedRenders, CorruptEntry, RenderCache, decode,
+                           encode)
+
+KEY_A, KEY_B, KEY_C = "a" * 32, "b" * 32, "c" * 32
+
+
+def _renders(seed: int = 0, px: int = 16):
+    g = np.random.default_rng(seed)
+    return CachedRenders({"radiance": g.random((2, px, px, 3), dtype=np.float32),
+                          "mask": g.random((px, px)) > 0.5,
+                          "ids": np.arange(px, dtype=np.int32)},
+                         {"seed": seed, "pose": (1.0, 2.0), "nested": {"k": [np.float64(0.5)]}})
+
+
+class Counter:
+    """A render function that counts its calls."""
+
+    def __init__(self, seed=0):
+        self.calls = 0
+        self.seed = seed
+
+    def __call__(self):
+        self.calls += 1
+        return _renders(self.seed)
+
+
+def test_round_trip_is_exact_and_fresh_equals_cached(tmp_path):
+    """A miss returns what a later hit returns (the stored bytes, read back): same arrays, same
+    JSON-shaped truth (tuples as lists), so scores never depend on the cache's state."""
+    cache = RenderCache(tmp_path, renders_type=CachedRenders)
+    fresh = cache.get_or_render(KEY_A, Counter())
+    cached = cache.get_or_render(KEY_A, Counter())
+    original = _renders()
+    for r in (fresh, cached):
+        assert set(r.arrays) == set(original.arrays)
+        for k, v in original.arrays.items():
+            assert r.arrays[k].dtype == v.dtype and np.array_equal(r.arrays[k], v)
+        assert r.truth == {"seed": 0, "pose": [1.0, 2.0], "nested": {"k": [0.5]}}
+    assert (cache.stats.hits, cache.stats.misses, cache.stats.renders) == (1, 1, 1)
+
+
+def test_renders_each_key_once(tmp_path):
+    cache = RenderCache(tmp_path, renders_type=CachedRenders)
+    fn = Counter()
+    for _ in range(3):
+        cache.get_or_render(KEY_A, fn)
+    cache.get_or_render(KEY_B, fn)
+    assert fn.calls == 2
+    assert cache.stats.renders == 2 and cache.stats.hits == 2
+    assert cache.get(KEY_C) is None and cache.stats.misses == 3
+
+
+@pytest.mark.parametrize("damage", ["flip", "truncate", "header"])
+def test_a_corrupt_entry_is_detected_rerendered_and_warned(tmp_path, damage):
+    cache = RenderCache(tmp_path, renders_type=CachedRenders)
+    cache.get_or_render(KEY_A, Counter())
+    path = cache.path(KEY_A)
+    blob = bytearray(path.read_bytes())
+    if damage == "flip":
+        blob[len(blob) // 2] ^= 0x01  # one bit inside the radiance
+    elif damage == "truncate":
+        blob = blob[: len(blob) // 3]
+    else:
+        blob[:4] = b"JUNK"
+    path.write_bytes(bytes(blob))
+    fn = Counter()
+    with pytest.warns(CacheCorruptionWarning, match="corrupt"):
+        r = cache.get_or_render(KEY_A, fn)
+    assert fn.calls == 1 and cache.stats.corrupt == 1 and cache.stats.renders == 2
+    assert np.array_equal(r.arrays["radiance"], _renders().arrays["radiance"])
+    decode(path.read_bytes())  # the entry was rewritten whole
+
+
+def test_decode_rejects_a_body_whose_hash_does_not_match():
+    blob = bytearray(encode({"x": np.ones(4)}, {"a": 1}))
+    assert blob.startswith(MAGIC)
+    blob[-1] ^= 0xFF
+    with pytest.raises(CorruptEntry, match="hash mismatch"):
+        decode(bytes(blob))
+
+
+def _set_last_use(cache, key, t):
+    os.utime(cache.path(key), (t, t))
+
+
+def test_lru_eviction_under_a_size_limit(tmp_path):
+    """Room for two entries: after A and B, a hit on A makes B the least recently used, so C evicts B."""
+    probe = RenderCache(tmp_path / "probe", max_bytes=None, renders_type=CachedRenders)
+    probe.put(KEY_A, _renders())
+    size = probe.size_bytes()
+    cache = RenderCache(tmp_path / "c", max_bytes=int(2.5 * size), renders_type=CachedRenders)
+    cache.get_or_render(KEY_A, Counter(0))
+    cache.get_or_render(KEY_B, Counter(1))
+    now = time.time()
+    _set_last_use(cache, KEY_A, now - 100)
+    _set_last_use(cache, KEY_B, now - 50)
+    assert cache.get(KEY_A) is not None  # A is now the most recently used
+    cache.get_or_render(KEY_C, Counter(2))
+    assert cache.contains(KEY_A) and cache.contains(KEY_C) and not cache.contains(KEY_B)
+    assert cache.stats.evictions == 1
+    assert cache.size_bytes() <= cache.max_bytes
+    fn = Counter(1)
+    cache.get_or_render(KEY_B, fn)  # evicted: rendered again
+    assert fn.calls == 1
+
+
+def test_an_entry_larger_than_the_limit_is_kept_alone(tmp_path):
+    cache = RenderCache(tmp_path, max_bytes=10, renders_type=CachedRenders)
+    cache.get_or_render(KEY_A, Counter())
+    cache.get_or_render(KEY_B, Counter())
+    assert not cache.contains(KEY_A) and cache.contains(KEY_B)
+
+
+def test_pickles_as_its_settings_with_fresh_counters(tmp_path):
+    cache = RenderCache(tmp_path, max_bytes=1234, renders_type=CachedRenders)
+    cache.get_or_render(KEY_A, Counter())
+    copy = pickle.loads(pickle.dumps(cache))
+    assert (copy.root, copy.max_bytes) == (cache.root, 1234)
+    assert copy.stats.renders == 0
+    assert copy.get(KEY_A) is not None
+
+
+def test_rejects_keys_that_are_not_content_addresses(tmp_path):
+    with pytest.raises(ValueError, match="not a render key"):
+        RenderCache(tmp_path).path("../../etc/passwd")
+
+
+def _slow_render_in_process(root: str, marker_dir: str) -> None:
+    def render():
+        # Leave a mark per render and hold the lock long enough for the other process to queue.
+        Path(marker_dir, f"render-{os.getpid()}").write_text("x")
+        time.sleep(0.5)
+        return _renders()
+    RenderCache(root, renders_type=CachedRenders).get_or_render(KEY_A, render)
+
+
+def test_two_processes_render_a_key_once(tmp_path):
+    """The per-key lock: the second process waits for the first one's entry instead of rendering."""
+    marks = tmp_path / "marks"
+    marks.mkdir()
+    ctx = multiprocessing.get_context("spawn")
+    procs = [ctx.Process(target=_slow_render_in_process, args=(str(tmp_path / "c"), str(marks))) for _ in range(2)]
+    for p in procs:
+        p.start()
+    for p in procs:
+        p.join(60)
+        assert p.exitcode == 0
+    assert len(list(marks.iterdir())) == 1
