@@ -20,7 +20,8 @@ BENCHMARKS: dict[str, tuple[str, int]] = {
     "stereo": ("harness.benchmarks.stereo", 30),
     "sway": ("harness.benchmarks.sway", 500),
     "render": ("harness.benchmarks.render", 5),
-    "sequence": ("harness.benchmarks.sequence", 1),
+    "sequence": ("harness.benchmarks.sequence", 20),
+    "engine": ("harness.benchmarks.engine", 5),
 }
 
 
