@@ -8,6 +8,10 @@ sees no transition at all in a dim frame ("does not work in darkness") and the f
 from the left may be a dust speck or a column edge instead of the rope. Its failures are what the
 refined mode is measured against, so none are papered over here; the only guard is that rows
 without a transition give no edge, and too few edge rows give ``rope_not_found``.
+
+The sensor (:mod:`sensors.sway.sensor`) puts the fitted edge line through the same calibration
+chain as refined mode (roll, plane mapping, zero), so that a comparison of the two modes is a
+comparison of their image processing alone; the pivot is not used (the paper had none).
 """
 from __future__ import annotations
 
