@@ -62,7 +62,7 @@ class SwayCalibration:
     zero_deg: float = 0.0
     roi_cols: tuple[int, int] | None = None
     polarity: str = "dark"
-    rope_width_px: tuple[float, float] = (6.0, 24.0)
+    rope_width_px: tuple[float, float] = (3.0, 24.0)
     plane_matrix: tuple[tuple[float, float], tuple[float, float]] = _IDENTITY
     pivot_sigma_px: float | None = 0.1
     pivot_tolerance_px: float | None = 25.0
