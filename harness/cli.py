@@ -93,6 +93,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--repeats", type=int, default=None)
     b.add_argument("--json", action="store_true", help="machine-readable output")
     b.set_defaults(func=cmd_bench)
+
+    from harness.cli_sweep import add_parsers as add_sweep_parsers  # sweep, results (issue 6)
+    add_sweep_parsers(sub)
     return p
 
 

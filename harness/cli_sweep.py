@@ -1,0 +1,109 @@
+"""The ``craneval sweep`` and ``craneval results`` subcommands (registered by :mod:`harness.cli`).
+
+Everything a user can get wrong — the sweep file, its base, every expanded task, the modules under
+test, the scheduler address, the output directory — is checked before the output directory is
+created, so a failed start leaves nothing behind (exit 2, one message listing every problem).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def _progress(total_hint: str):
+    from tqdm import tqdm
+    state: dict = {}
+
+    def update(result, done: int, total: int):
+        if result is None:
+            state["bar"] = tqdm(total=total, initial=done, desc=total_hint, unit="task", file=sys.stderr,
+                                disable=None, smoothing=0.1, dynamic_ncols=True)
+            state["failed"] = 0
+            return
+        bar = state["bar"]
+        state["failed"] += not result.ok
+        bar.set_postfix(failed=state["failed"], renders=result.renders, refresh=False)
+        bar.update(1)
+
+    def close():
+        if "bar" in state:
+            state["bar"].close()
+    return update, close
+
+
+def cmd_sweep(args) -> int:
+    from harness.cache import DEFAULT_MAX_BYTES, RenderCache, default_cache_dir
+    from harness.executor import DaskExecutor, LocalExecutor, default_task, load_task_function, run_sweep
+    from harness.modules import parse_module_option
+    from harness.errors import UsageError
+    from harness.sweep import load_sweep
+    overrides = list(args.set) + [parse_module_option(m) for m in args.module]
+    sweep = load_sweep(args.sweep, overrides=overrides)  # every task validated; nothing written yet
+    task_fn = load_task_function(args.task_fn) if args.task_fn else default_task
+    if args.cache_size_gib is not None and args.cache_size_gib <= 0:
+        raise UsageError(f"--cache-size-gib must be positive, got {args.cache_size_gib}")
+    max_bytes = int(args.cache_size_gib * 2**30) if args.cache_size_gib is not None else DEFAULT_MAX_BYTES
+    cache = RenderCache(args.cache or default_cache_dir(), max_bytes=max_bytes)
+    executor = DaskExecutor(args.scheduler) if args.scheduler else LocalExecutor(args.workers)
+    if args.dry_run:
+        from harness.modules import check_modules
+        check_modules(t.experiment.modules for t in sweep.tasks)
+        keys = len({t.render_key for t in sweep.tasks})
+        print(f"craneval sweep: {sweep.spec.name!r}: {sweep.n_points} points, {len(sweep.tasks)} tasks, "
+              f"{keys} distinct renders; valid (dry run: nothing run or written)")
+        for t in sweep.tasks[: args.dry_run_list]:
+            print(f"  {t.describe()}")
+        return 0
+    update, close = _progress(f"sweep {sweep.spec.name}")
+    try:
+        report = run_sweep(sweep, Path(args.out), executor=executor, cache=cache, task_fn=task_fn,
+                           resume=args.resume, retry_failed=args.retry_failed, progress=update)
+    finally:
+        close()
+    print(f"craneval sweep: {report.line()}; results in {report.out_dir}")
+    return 0
+
+
+def cmd_results(args) -> int:
+    from harness.results import ResultsStore, summary
+    print(summary(args.dir, by=args.by))
+    if args.csv:
+        n = ResultsStore.open(args.dir).to_csv(args.csv)
+        print(f"craneval results: wrote {n} rows to {args.csv}")
+    return 0
+
+
+def add_parsers(sub) -> None:
+    """Register ``sweep`` and ``results`` on the ``craneval`` subparsers."""
+    s = sub.add_parser("sweep", help="run a sweep file: expand, validate, render (cached), score, store")
+    s.add_argument("sweep", help="sweep TOML file (base, [set], [sampler], [[axes]])")
+    s.add_argument("--out", required=True, help="output directory (plan.json, tasks/, results.parquet)")
+    where = s.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=None,
+                       help="local worker processes (default: one per core; renderer threads = cores / workers)")
+    where.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                       help="run on a Dask cluster, e.g. tcp://scheduler:8786")
+    s.add_argument("--resume", action="store_true",
+                   help="continue the sweep in --out: run only the tasks without a result")
+    s.add_argument("--retry-failed", action="store_true", help="with --resume: run failed tasks again too")
+    s.add_argument("-s", "--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override an experiment key in every task, e.g. -s render.spp=16 (repeatable)")
+    s.add_argument("--module", action="append", default=[], metavar="ROLE=PKG.MOD:FACTORY",
+                   help="module under test, e.g. --module sway=mycompany.sway:Sensor (repeatable)")
+    s.add_argument("--cache", default=None, metavar="DIR",
+                   help="render cache directory (default: $CRANEVAL_CACHE or ~/.cache/craneval/renders)")
+    s.add_argument("--cache-size-gib", type=float, default=None, help="render cache size limit (default 20)")
+    s.add_argument("--task-fn", default=None, metavar="MODULE:NAME",
+                   help="task function fn(experiment, *, cache) (default: render, sense, score; "
+                        "harness.benchmarks.engine:fake_task exercises the engine without Mitsuba)")
+    s.add_argument("--dry-run", action="store_true", help="validate and list the tasks; run and write nothing")
+    s.add_argument("--dry-run-list", type=int, default=20, help=argparse.SUPPRESS)
+    s.set_defaults(func=cmd_sweep)
+
+    r = sub.add_parser("results", help="summary table of a sweep's results; CSV export")
+    r.add_argument("dir", help="a sweep's output directory")
+    r.add_argument("--csv", default=None, metavar="FILE", help="also write every row to FILE as CSV")
+    r.add_argument("--by", default=None, metavar="KEY", help="statistics per value of a swept key")
+    r.set_defaults(func=cmd_results)
+
