@@ -78,10 +78,11 @@ def machine_description() -> dict:
 
 
 def format_table(stats: list[TimingStats]) -> str:
-    head = f"{'series':44s} {'n':>5s} {'median':>9s} {'IQR':>8s} {'min':>8s} {'p99':>8s} {'max':>8s}  [ms]"
+    head = (f"{'series':44s} {'n':>5s} {'median':>9s} {'IQR':>8s} {'sigma':>8s} {'min':>8s} {'p99':>8s} "
+            f"{'max':>8s}  [ms]")
     rows = [head, "-" * len(head)]
     for s in stats:
-        rows.append(f"{s.name:44s} {s.n:5d} {s.median_ms:9.3f} {s.iqr_ms:8.3f} {s.min_ms:8.3f} "
+        rows.append(f"{s.name:44s} {s.n:5d} {s.median_ms:9.3f} {s.iqr_ms:8.3f} {s.std_ms:8.3f} {s.min_ms:8.3f} "
                     f"{s.p99_ms:8.3f} {s.max_ms:8.3f}")
     return "\n".join(rows)
 

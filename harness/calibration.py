@@ -45,4 +45,8 @@ def sway_calibration(scn: Scenario) -> SwayCalibration:
     pivot = project(spec, camera_pose(scn, "sway_camera", pose), rope_pivot(scn, pose))
     h = spec.height_px
     half = max(4, round(h * SWAY_ROI_HEIGHT_FRACTION / 2))
-    return SwayCalibration(roi_rows=(h // 2 - half, h // 2 + half), pivot_px=(float(pivot[0]), float(pivot[1])))
+    # The rope's expected width in pixels follows the resolution (diameter x fx / distance).
+    dist_m = abs(float(np.asarray(scn.sway_camera.forward) @ (rope_pivot(scn, pose) - camera_pose(scn, "sway_camera", pose).centre_m)))
+    width_px = scn.rope.diameter_m * spec.fx_px / max(dist_m, 1e-6)
+    return SwayCalibration(roi_rows=(h // 2 - half, h // 2 + half), pivot_px=(float(pivot[0]), float(pivot[1])),
+                           rope_width_px=(max(2.0, 0.4 * width_px), 2.5 * width_px + 3.0))
