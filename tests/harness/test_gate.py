@@ -38,6 +38,8 @@ N_BASELINE, N_FRESH, N_FRESH_NULL = 10, 5, 10
 NULL_REPS = 200
 POWER_DRAWS = 10
 ALPHA = 0.05
+#: Binomial slack on a family-wise rate measured over NULL_REPS repetitions (about 2 standard errors).
+FWER_SLACK = 0.03
 #: Monte-Carlo bootstrap vs the exact law: 200 000 resamples give a standard error below 0.0011.
 MC_TOL = 0.005
 
@@ -186,7 +188,7 @@ def test_holm_holds_the_family_wise_level_without_thresholds():
     """
     zero = G.GateConfig(thresholds={split_metric_name(n)[0]: 0.0 for n in SUITE_METRICS})
     rate = _false_alarm_rate(MW_CONDITIONS, N_FRESH_NULL, config=zero, reps=NULL_REPS)
-    assert rate <= ALPHA + 0.03
+    assert rate <= ALPHA + FWER_SLACK
 
 
 def test_noise_within_the_threshold_is_flagged():

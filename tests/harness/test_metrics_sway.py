@@ -11,6 +11,10 @@ from harness.metrics import (MetricInputError, lag_by_xcorr, latency_stats, pend
 EXACT = 1e-12
 #: The lag must come back within this fraction of a frame period (noise and dropouts included).
 LAG_TOL_SAMPLES = 0.05
+#: paper.md quotes phase lags to the nearest degree (17°, 34°) and one decimal (4.5°).
+PAPER_DEG_TOL, PAPER_TENTH_DEG_TOL = 0.5, 0.05
+#: Lag of a noise-free 100 Hz series [ms], and the phase it implies [deg].
+CLEAN_LAG_TOL_MS, CLEAN_PHASE_TOL_DEG = 0.5, 0.1
 #: The paper's sway camera runs at about 16 Hz (Tab. 3); a faster sensor at 100 Hz.
 FRAME_RATES_HZ = (16.0, 100.0)
 
@@ -33,7 +37,7 @@ def test_nothing_measured():
 def test_latency_hand_computed():
     """[10, 20, 30, -, 40] ms: median 25; p99 at position 2.97 of 4 sorted values = 39.7."""
     s = latency_stats([10.0, 20.0, 30.0, np.nan, 40.0])
-    assert s.median_ms == 25.0 and s.p99_ms == pytest.approx(39.7, abs=1e-9) and s.n == 4
+    assert s.median_ms == 25.0 and s.p99_ms == pytest.approx(39.7, abs=EXACT) and s.n == 4
     assert np.isnan(latency_stats([np.nan]).median_ms)
     with pytest.raises(MetricInputError, match="latency_ms"):
         latency_stats([-1.0])
@@ -42,10 +46,10 @@ def test_latency_hand_computed():
 def test_phase_lag_matches_the_paper_note():
     """paper.md: a 100 Hz sensor with 20 ms latency (+ half a frame of hold: 25 ms) costs ~4.5° at L = 1 m;
     the paper's loop (62.74 ms + half of it) about 17° at 1 m and 34° at 0.25 m."""
-    assert phase_lag_deg(0.025, frequency_hz=pendulum_frequency_hz(1.0)) == pytest.approx(4.5, abs=0.05)
+    assert phase_lag_deg(0.025, frequency_hz=pendulum_frequency_hz(1.0)) == pytest.approx(4.5, abs=PAPER_TENTH_DEG_TOL)
     loop = 0.06274 * 1.5
-    assert phase_lag_deg(loop, frequency_hz=pendulum_frequency_hz(1.0)) == pytest.approx(17, abs=0.5)
-    assert phase_lag_deg(loop, frequency_hz=pendulum_frequency_hz(0.25)) == pytest.approx(34, abs=0.5)
+    assert phase_lag_deg(loop, frequency_hz=pendulum_frequency_hz(1.0)) == pytest.approx(17, abs=PAPER_DEG_TOL)
+    assert phase_lag_deg(loop, frequency_hz=pendulum_frequency_hz(0.25)) == pytest.approx(34, abs=PAPER_DEG_TOL)
     with pytest.raises(MetricInputError, match="frequency_hz"):
         phase_lag_deg(0.1, frequency_hz=0.0)
     with pytest.raises(MetricInputError, match="rope_length_m"):
@@ -115,7 +119,7 @@ def test_score_sway_bundle():
     s = score_sway(t, truth, np.sin(2 * np.pi * f * (t - 0.02)) + 0.1, latency_ms=np.full(t.size, 20.0),
                    frequency_hz=f)
     m = s.as_metrics()
-    assert m["sway.lag_ms"] == pytest.approx(20.0, abs=0.5)
-    assert m["sway.phase_lag_deg"] == pytest.approx(360 * f * 0.02, abs=0.1)
+    assert m["sway.lag_ms"] == pytest.approx(20.0, abs=CLEAN_LAG_TOL_MS)
+    assert m["sway.phase_lag_deg"] == pytest.approx(360 * f * 0.02, abs=CLEAN_PHASE_TOL_DEG)
     assert m["sway.latency_median_ms"] == 20.0
     assert np.isnan(score_sway(t, truth, truth).as_metrics()["sway.phase_lag_deg"])   # no frequency given
