@@ -7,7 +7,8 @@
   set so that workers x threads = cores (the worker initialiser calls
   ``harness.backend.mitsuba(threads=n)``).
 * :class:`DaskExecutor`: the same task function on a ``dask.distributed`` cluster
-  (``--scheduler ADDRESS``); a worker plugin sets the renderer threads per host the same way.
+  (``--scheduler ADDRESS``); each worker process gives itself its share of its host's cores the
+  same way before its first task.
 * :func:`run_sweep`: validates modules and connects the executor before anything is written, then
   writes each result the moment it arrives (:class:`harness.results.ResultsStore`). A sweep killed
   with SIGKILL and run again with ``resume=True`` runs exactly the tasks without a record: nothing

@@ -178,8 +178,14 @@ class ResultsStore:
     def write(self, result: TaskResult, *, provenance: dict) -> None:
         """Store one task's record (atomically: a reader sees the whole record or none)."""
         record = {"format": RESULTS_FORMAT, **dataclasses.asdict(result), "provenance": provenance}
+        try:
+            text = json.dumps(record, default=_json_default, allow_nan=True)
+        except (TypeError, ValueError) as exc:
+            # A module's free-form details must not cost the task its scores.
+            record["details"] = {"unrecorded": f"details are not JSON-serialisable ({exc})"}
+            text = json.dumps(record, default=_json_default, allow_nan=True)
         with atomic_path(self.record_path(result.task_id), suffix=".tmp") as tmp:
-            tmp.write_text(json.dumps(record, default=_json_default, allow_nan=True))
+            tmp.write_text(text)
 
     def read(self, task_id: str) -> dict | None:
         try:

@@ -110,3 +110,12 @@ def test_stale_temporaries_of_a_killed_writer_are_removed(tmp_path):
     (store.tasks_dir / f".{0:016x}.json.x1y2.tmp").write_text('{"half')
     assert store.completed() == {}
     assert store.remove_stale_temporaries() == 1
+
+
+def test_details_that_json_cannot_hold_do_not_cost_the_scores(tmp_path):
+    store = ResultsStore.create(tmp_path / "out", _plan())
+    result = _ok(0)
+    result.details = {"module": object()}
+    store.write(result, provenance=PROV)
+    rec = store.read(f"{0:016x}")
+    assert rec["metrics"]["m.err_m"] == 0.0 and "not JSON-serialisable" in rec["details"]["unrecorded"]
