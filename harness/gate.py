@@ -468,7 +468,7 @@ def _robust_sigma(x: np.ndarray) -> float:
     return 1.4826 * mad if mad > 0 else float(np.std(x, ddof=1)) if x.size > 1 else math.nan
 
 
-def _provenance_problem(metric_name: str, cond: str, bp: Provenance, cp: Provenance) -> str | None:
+def _provenance_problem(metric_name: str, bp: Provenance, cp: Provenance) -> str | None:
     m = get_metric(metric_name)
     vb, vc = bp.metric_versions.get(m.name), cp.metric_versions.get(m.name)
     if vb is None or vc is None or vb != vc:
@@ -592,7 +592,7 @@ def _metric_comparison(cond, name, b_metrics, c_metrics, bp, cp, config, scen):
     if name not in b_metrics or name not in c_metrics:
         side = "baseline" if name not in b_metrics else "candidate"
         return Comparison(status="not comparable", reason=f"not in the {side}", **common)
-    problem = scen or _provenance_problem(name, cond, bp, cp)
+    problem = scen or _provenance_problem(name, bp, cp)
     threshold = config.threshold_for(name)
     b_all, c_all = _as_floats(b_metrics[name]), _as_floats(c_metrics[name])
     b, c = b_all[np.isfinite(b_all)], c_all[np.isfinite(c_all)]

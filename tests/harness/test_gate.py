@@ -10,7 +10,6 @@ false-alarm rates and power (``.venv/bin/python tests/harness/test_gate.py``).
 from __future__ import annotations
 
 import json
-import math
 import xml.etree.ElementTree as ET
 
 import numpy as np
