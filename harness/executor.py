@@ -345,7 +345,7 @@ class DaskExecutor:
     def __init__(self, address: str | None = None, *, client=None, connect_timeout_s: float = 30.0):
         if address is None and client is None:
             raise UsageError("the Dask executor needs a scheduler address")
-        self.address = address or str(getattr(client, "scheduler", "") and client.scheduler.address)
+        self.address = address or client.scheduler.address
         self._client = client
         self._own_client = client is None
         self.connect_timeout_s = connect_timeout_s

@@ -7,13 +7,16 @@ that follow the contract (:class:`FakeStereo`, :class:`FakeSway`). Its outputs d
 experiment: the scenario seed and ``render.spp`` change the renders; ``stereo_sensor.read_noise_e``
 and the modules change only the scores. The engine's tests use it too.
 
-Series of :func:`run` (ms, one sample per repetition; ``TASKS`` tasks per sweep):
+Series of :func:`run` (ms, one sample per repetition; ``TASKS`` tasks per sweep, each a fake
+render of ``RENDER_UNITS`` work units and a scoring of ``EVALUATE_UNITS``):
 
-* ``engine.render_per_task``        mean time of one fake render inside a worker
-* ``engine.cold.1worker``           a sweep with an empty render cache, 1 worker
-* ``engine.overhead_per_task``      (that sweep's wall time - the tasks' own time) / tasks: pool
-                                    start, pickling, cache write and read-back, result records,
-                                    Parquet, all included
+* ``engine.render_per_task``        mean time of one fake render (the busy work alone) in a worker
+* ``engine.cold.1worker``           wall time of a sweep with an empty render cache, 1 worker
+* ``engine.overhead_per_task``      (that wall time - the tasks' own render and scoring time) /
+                                    tasks: everything the engine adds — pool start, pickling, the
+                                    cache's write and read-back, result records, Parquet
+* ``engine.overhead_steady``        the same from the first task's start to the last one's end
+                                    (the pool start left out): the cost per task of a long sweep
 * ``engine.rescore.1worker``        the same sweep after a change to a module under test (new task
                                     ids, same renders: cache hits only), 1 worker
 * ``engine.cold.2workers``          the cold sweep with 2 workers
@@ -146,9 +149,15 @@ class FakeTask:
             if not marker.exists():
                 marker.write_text("first attempt failed\n")
                 raise OSError("fake transient failure (first attempt)")
+        spent = {"render": 0.0}
+
+        def render():
+            t = time.perf_counter()
+            r = fake_render(exp, units=self.render_units, image_px=self.image_px)
+            spent["render"] = (time.perf_counter() - t) * 1e3
+            return r
         t0 = time.perf_counter()
-        renders = cache.get_or_render(render_key(exp),
-                                      lambda: fake_render(exp, units=self.render_units, image_px=self.image_px))
+        renders = cache.get_or_render(render_key(exp), render)
         t1 = time.perf_counter()
         busy(self.evaluate_units)
         noise_e = exp.stereo_sensor.read_noise_e
@@ -160,7 +169,8 @@ class FakeTask:
                    "fake.mean_dn": float(dn.mean()), "fake.no_measurement": math.nan}
         t2 = time.perf_counter()
         return FakeOutcome(metrics, {"fake.pixels": int(dn[0].size)},
-                           {"fake.renders": (t1 - t0) * 1e3, "fake.evaluate": (t2 - t1) * 1e3},
+                           {"fake.renders": (t1 - t0) * 1e3, "fake.render_only": spent["render"],
+                            "fake.evaluate": (t2 - t1) * 1e3},
                            {"truth_mean": renders.truth["mean"], "pid": os.getpid(),
                             "renderer_threads": os.environ.get("CRANEVAL_THREADS")})
 
@@ -190,22 +200,35 @@ def _timed_sweep(sweep, out: Path, cache, workers: int, task_fn) -> tuple[float,
     return wall * 1e3, recs
 
 
+def _own_ms(rec: dict) -> float:
+    t = rec["timings_ms"]
+    return t["fake.render_only"] + t["fake.evaluate"]
+
+
+def _span_ms(recs: list[dict]) -> float:
+    from datetime import datetime
+    start = min(datetime.fromisoformat(r["started_at"]) for r in recs)
+    end = max(datetime.fromisoformat(r["finished_at"]) for r in recs)
+    return (end - start).total_seconds() * 1e3
+
+
 def run(*, repeats: int) -> dict[str, list[float]]:
     from harness.cache import RenderCache
     task_fn = FakeTask(render_units=RENDER_UNITS, evaluate_units=EVALUATE_UNITS)
     first, changed = _sweep(TASKS), _sweep(TASKS, stereo="harness.benchmarks.engine:FakeStereoV2")
     out: dict[str, list[float]] = {k: [] for k in (
-        "engine.render_per_task", "engine.cold.1worker", "engine.overhead_per_task",
+        "engine.render_per_task", "engine.cold.1worker", "engine.overhead_per_task", "engine.overhead_steady",
         "engine.rescore.1worker", "engine.cold.2workers")}
     for _ in range(repeats):
         root = Path(tempfile.mkdtemp(prefix="craneval-engine-bench-"))
         try:
             cache = RenderCache(root / "cache", renders_type=FakeRenders)
             wall, recs = _timed_sweep(first, root / "cold1", cache, 1, task_fn)
-            own = sum(r["wall_ms"] for r in recs)
+            own = sum(_own_ms(r) for r in recs)
             out["engine.cold.1worker"].append(wall)
-            out["engine.render_per_task"].append(float(np.mean([r["timings_ms"]["fake.renders"] for r in recs])))
+            out["engine.render_per_task"].append(float(np.mean([r["timings_ms"]["fake.render_only"] for r in recs])))
             out["engine.overhead_per_task"].append((wall - own) / len(recs))
+            out["engine.overhead_steady"].append((_span_ms(recs) - own) / len(recs))
             wall, _ = _timed_sweep(changed, root / "rescore1", cache, 1, task_fn)
             out["engine.rescore.1worker"].append(wall)
             cache2 = RenderCache(root / "cache2", renders_type=FakeRenders)
@@ -217,13 +240,19 @@ def run(*, repeats: int) -> dict[str, list[float]]:
 
 
 def main(repeats: int = 3) -> None:
+    load_before = os.getloadavg()
+    t0 = time.perf_counter()
     series = run(repeats=repeats)
+    load_after = os.getloadavg()
     med = {k: float(np.median(v)) for k, v in series.items()}
     for k, v in series.items():
         print(f"{k:28s} median {med[k]:9.1f} ms   samples {', '.join(f'{x:.1f}' for x in v)}")
-    print(f"overhead per task / render time:  {100 * med['engine.overhead_per_task'] / med['engine.render_per_task']:.2f} %")
+    print(f"overhead per task / render time:  {100 * med['engine.overhead_per_task'] / med['engine.render_per_task']:.2f} % "
+          f"(steady: {100 * med['engine.overhead_steady'] / med['engine.render_per_task']:.2f} %)")
     print(f"first run / re-score:             {med['engine.cold.1worker'] / med['engine.rescore.1worker']:.1f} x")
     print(f"speed-up of 2 workers over 1:     {med['engine.cold.1worker'] / med['engine.cold.2workers']:.2f} x")
+    print(f"machine: {os.cpu_count()} cores; load average (1 min) {load_before[0]:.2f} before, "
+          f"{load_after[0]:.2f} after {time.perf_counter() - t0:.0f} s (other processes compete for the cores)")
 
 
 if __name__ == "__main__":
