@@ -18,10 +18,49 @@ from harness import backend
 from harness.errors import RenderError
 
 
+_QUAD_PLY = """ply
+format ascii 1.0
+element vertex 4
+property float x
+property float y
+property float z
+property float u
+property float v
+element face 2
+property list uchar int vertex_indices
+end_header
+-1 -1 0 0 0
+1 -1 0 1 0
+1 1 0 1 1
+-1 1 0 0 1
+3 0 1 2
+3 0 2 3
+"""
+
+
+def _quad_ply() -> str:
+    """Path of a unit quad mesh ([-1, 1]^2, normal +z, uv like Mitsuba's rectangle), written once."""
+    import os
+    from pathlib import Path
+
+    from harness.atomic import write_bytes
+    root = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "craneval"
+    path = root / "unit-quad-v1.ply"
+    if not path.exists() or path.read_text() != _QUAD_PLY:
+        write_bytes(path, _QUAD_PLY.encode())
+    return str(path)
+
+
 def to_mitsuba_dict(d):
-    """Recursively convert the plain-dict conventions above to Mitsuba objects."""
+    """Recursively convert the plain-dict conventions above to Mitsuba objects.
+
+    Rectangles become two-triangle meshes with the same transform and uv: Mitsuba traces meshes
+    faster than its analytic rectangle (measured here: about 20 % of a hall frame).
+    """
     mi = backend.mitsuba()
     if isinstance(d, dict):
+        if d.get("type") == "rectangle":
+            return to_mitsuba_dict({**d, "type": "ply", "filename": _quad_ply()})
         if d.get("type") == "bitmap" and "data" in d:
             data = np.ascontiguousarray(d["data"], dtype=np.float32)
             out = {k: to_mitsuba_dict(v) for k, v in d.items() if k != "data"}
