@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from harness import metrics as metrics_lib
 from harness import seeds
 from harness.calibration import stereo_calibration, sway_calibration
 from harness.camera_sensor import CameraSensor
@@ -157,16 +158,12 @@ def evaluate_stereo(exp: Experiment, renders: Renders) -> Outcome:
                        error_m=e.range_m - m["range_m"], error_pct=100 * (e.range_m - m["range_m"]) / m["range_m"])
         markers.append(row)
     found = [r for r in markers if "error_m" in r]
-    rel = np.array([r["error_pct"] for r in found]) if found else np.array([np.nan])
-    z = np.array([r["error_m"] / r["uncertainty_m"] for r in found]) if found else np.array([np.nan])
-    metrics = {
-        "stereo.marker_rms_rel_pct": float(np.sqrt(np.mean(rel ** 2))),
-        "stereo.marker_max_abs_rel_pct": float(np.max(np.abs(rel))),
-        "stereo.marker_mean_rel_pct": float(np.mean(rel)),
-        "stereo.marker_coverage_2sigma": float(np.mean(np.abs(z) <= 2.0)),
-        "stereo.markers_found": float(len(found)),
-    }
-    metrics.update(_disparity_metrics(renders, result.disparity_px))
+    ids = [r["id"] for r in markers]
+    metrics = metrics_lib.marker_range_errors(
+        np.array([r["range_true_m"] for r in markers]),
+        np.array([r.get("range_est_m", np.nan) for r in markers]),
+        sigma_m=np.array([r.get("uncertainty_m", np.nan) for r in markers]), marker_ids=ids).as_metrics()
+    metrics.update(_dense_metrics(exp, renders, result))
     bl = result.baseline
     details = {"markers": markers, "baseline": {"baseline_m": bl.baseline_m, "sigma_m": bl.sigma_m, "source": bl.source,
                                                "true_m": renders.truth["stereo"]["true_baseline_m"]},
@@ -175,16 +172,39 @@ def evaluate_stereo(exp: Experiment, renders: Renders) -> Outcome:
                    {"stereo.total": wall_ms, **{f"stereo.{k}": v for k, v in result.timings_ms.items()}}, details)
 
 
-def _disparity_metrics(renders: Renders, est: np.ndarray) -> dict[str, float]:
+#: Cell size of the workspace height map that is scored [m].
+HEIGHTMAP_CELL_M = 0.05
+
+
+def _dense_metrics(exp: Experiment, renders: Renders, result) -> dict[str, float]:
+    """Disparity (Middlebury, ETH3D, KITTI; all and nonocc masks), z-depth and height map."""
     truth = renders.arrays["stereo/disparity_px"]
-    nonocc = renders.arrays["stereo/visible_both"].astype(bool) & np.isfinite(truth)
-    err = np.abs(est - truth)[nonocc]
-    have = np.isfinite(err)
-    if not have.any():
-        return {"stereo.dense_density": 0.0}
-    e = err[have]
-    return {"stereo.dense_density": float(have.mean()), "stereo.dense_bad1_pct": float(100 * np.mean(e > 1.0)),
-            "stereo.dense_a50_px": float(np.median(e)), "stereo.dense_rms_px": float(np.sqrt(np.mean(e ** 2)))}
+    nonocc = renders.arrays["stereo/visible_both"].astype(bool)
+    out = metrics_lib.score_disparity(truth, result.disparity_px, nonocc=nonocc).as_metrics()
+    out.update(metrics_lib.depth_errors(renders.arrays["stereo/depth_z_m"], result.depth_m).as_metrics())
+    try:
+        from sensors.stereo.workspace import height_map
+        est = height_map(result, stereo_calibration(exp.scenario), cell_m=HEIGHTMAP_CELL_M, statistic="median")
+    except (ImportError, ValueError):
+        return out
+    pos = renders.arrays["stereo/position_m"].reshape(-1, 3)
+    pos = pos[np.isfinite(pos).all(axis=1)]
+    ny, nx = est.height_m.shape
+    ix = np.floor((pos[:, 0] - est.x0_m) / est.cell_m).astype(int)
+    iy = np.floor((pos[:, 1] - est.y0_m) / est.cell_m).astype(int)
+    ok = (ix >= 0) & (ix < nx) & (iy >= 0) & (iy < ny)
+    # The same statistic as the estimate (median per cell) over the truth pass's surface points.
+    cell = iy[ok] * nx + ix[ok]
+    z = pos[ok, 2]
+    order = np.lexsort((z, cell))
+    cell, z = cell[order], z[order]
+    starts = np.flatnonzero(np.r_[True, np.diff(cell) != 0])
+    counts = np.diff(np.r_[starts, len(cell)])
+    truth_h = np.full(ny * nx, np.nan)
+    truth_h[cell[starts]] = 0.5 * (z[starts + (counts - 1) // 2] + z[starts + counts // 2])
+    truth_h = truth_h.reshape(ny, nx)
+    out.update(metrics_lib.heightmap_errors(truth_h, est.height_m).as_metrics())
+    return out
 
 
 def evaluate_sway(exp: Experiment, renders: Renders) -> Outcome:
@@ -204,19 +224,15 @@ def evaluate_sway(exp: Experiment, renders: Renders) -> Outcome:
             reasons[r.reason] = reasons.get(r.reason, 0) + 1
     est = np.asarray(est)
     ok = np.isfinite(est)
-    err = est[ok] - truth[ok]
-    nan = float("nan")
-    metrics = {
-        "sway.rmse_deg": float(np.sqrt(np.mean(err ** 2))) if ok.any() else nan,
-        "sway.bias_deg": float(np.mean(err)) if ok.any() else nan,
-        "sway.max_abs_deg": float(np.max(np.abs(err))) if ok.any() else nan,
-        "sway.dropout_rate": float(1 - ok.mean()),
-        "sway.latency_ms_median": float(np.median(lat)),
-    }
+    times = np.asarray(renders.truth["sway"]["timestamp_s"])
+    rope_m = float(np.median(renders.truth["sway"]["rope_length_m"]))
+    scores = metrics_lib.score_sway(times, truth, est, latency_ms=np.asarray(lat),
+                                    frequency_hz=metrics_lib.pendulum_frequency_hz(rope_m))
+    metrics = scores.as_metrics()
     return Outcome(metrics, {"sway.dropouts": int((~ok).sum()), **{f"sway.no_measurement.{k}": v for k, v in reasons.items()}},
                    {"sway.per_frame_median": float(np.median(lat))},
-                   {"sway_est_deg": est.tolist(), "sway_true_deg": truth.tolist(),
-                    "timestamp_s": renders.truth["sway"]["timestamp_s"]})
+                   {"sway_est_deg": est.tolist(), "sway_true_deg": truth.tolist(), "timestamp_s": times.tolist(),
+                    "latency_ms": lat, "reasons": reasons})
 
 
 def evaluate(exp: Experiment, renders: Renders) -> Outcome:
