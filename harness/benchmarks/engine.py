@@ -20,6 +20,11 @@ render of ``RENDER_UNITS`` work units and a scoring of ``EVALUATE_UNITS``):
 * ``engine.rescore.1worker``        the same sweep after a change to a module under test (new task
                                     ids, same renders: cache hits only), 1 worker
 * ``engine.cold.2workers``          the cold sweep with 2 workers
+* ``engine.ceiling.1proc``, ``engine.ceiling.2procs``
+                                    the same busy work (``CEILING_TASKS`` renders' worth) in 1 and
+                                    2 bare processes, no engine: what the cores give right now. On
+                                    a shared machine the 2-worker speed-up is only meaningful next
+                                    to this ceiling.
 
 Run ``python -m harness.benchmarks.engine`` for the figures and their ratios.
 """
@@ -40,7 +45,8 @@ from harness.seeds import rng
 #: Iterations of the busy loop per work unit (about 1 ms of one core of the reference machine).
 UNIT_ITERATIONS = 6_000
 #: Tasks per benchmark sweep and the fake render's cost in units.
-TASKS = 16
+TASKS = 24
+CEILING_TASKS = 8
 RENDER_UNITS = 1000
 EVALUATE_UNITS = 5
 FAKE_MODULES = {"modules.stereo": "harness.benchmarks.engine:FakeStereo",
@@ -212,13 +218,26 @@ def _span_ms(recs: list[dict]) -> float:
     return (end - start).total_seconds() * 1e3
 
 
+def _busy_task(units: int) -> int:
+    return busy(units)
+
+
+def _ceiling_ms(procs: int) -> float:
+    import multiprocessing
+    with multiprocessing.get_context("spawn").Pool(procs) as pool:
+        pool.map(_busy_task, [1] * procs)  # started and warm before the clock runs
+        t0 = time.perf_counter()
+        pool.map(_busy_task, [RENDER_UNITS] * CEILING_TASKS, chunksize=1)
+        return (time.perf_counter() - t0) * 1e3
+
+
 def run(*, repeats: int) -> dict[str, list[float]]:
     from harness.cache import RenderCache
     task_fn = FakeTask(render_units=RENDER_UNITS, evaluate_units=EVALUATE_UNITS)
     first, changed = _sweep(TASKS), _sweep(TASKS, stereo="harness.benchmarks.engine:FakeStereoV2")
     out: dict[str, list[float]] = {k: [] for k in (
         "engine.render_per_task", "engine.cold.1worker", "engine.overhead_per_task", "engine.overhead_steady",
-        "engine.rescore.1worker", "engine.cold.2workers")}
+        "engine.rescore.1worker", "engine.cold.2workers", "engine.ceiling.1proc", "engine.ceiling.2procs")}
     for _ in range(repeats):
         root = Path(tempfile.mkdtemp(prefix="craneval-engine-bench-"))
         try:
@@ -234,6 +253,8 @@ def run(*, repeats: int) -> dict[str, list[float]]:
             cache2 = RenderCache(root / "cache2", renders_type=FakeRenders)
             wall, _ = _timed_sweep(first, root / "cold2", cache2, 2, task_fn)
             out["engine.cold.2workers"].append(wall)
+            out["engine.ceiling.1proc"].append(_ceiling_ms(1))
+            out["engine.ceiling.2procs"].append(_ceiling_ms(2))
         finally:
             shutil.rmtree(root, ignore_errors=True)
     return out
@@ -250,7 +271,8 @@ def main(repeats: int = 3) -> None:
     print(f"overhead per task / render time:  {100 * med['engine.overhead_per_task'] / med['engine.render_per_task']:.2f} % "
           f"(steady: {100 * med['engine.overhead_steady'] / med['engine.render_per_task']:.2f} %)")
     print(f"first run / re-score:             {med['engine.cold.1worker'] / med['engine.rescore.1worker']:.1f} x")
-    print(f"speed-up of 2 workers over 1:     {med['engine.cold.1worker'] / med['engine.cold.2workers']:.2f} x")
+    print(f"speed-up of 2 workers over 1:     {med['engine.cold.1worker'] / med['engine.cold.2workers']:.2f} x "
+          f"(bare processes right now: {med['engine.ceiling.1proc'] / med['engine.ceiling.2procs']:.2f} x)")
     print(f"machine: {os.cpu_count()} cores; load average (1 min) {load_before[0]:.2f} before, "
           f"{load_after[0]:.2f} after {time.perf_counter() - t0:.0f} s (other processes compete for the cores)")
 
