@@ -201,10 +201,11 @@ def test_unreachable_scheduler_is_a_usage_error_before_anything_is_written(tmp_p
 @pytest.mark.skipif(importlib.util.find_spec("harness.pipeline") is None,
                     reason="harness.pipeline (render_experiment, evaluate) is not in this checkout yet")
 def test_end_to_end_with_the_real_pipeline(tmp_path):
-    """A tiny real sweep: Mitsuba renders once, the second task (new read noise) re-uses it."""
+    """A tiny real sweep: Mitsuba renders once, the second task (new read noise) re-uses it.
+    (3 sway frames: the sway lag metric needs at least 3.)"""
     sweep = sweep_from_mapping({"base": "paper-lab",
                                 "set": {"render.resolution_scale": 0.1, "render.spp": 2,
-                                        "sway_sequence.timing.n_frames": 2},
+                                        "sway_sequence.timing.n_frames": 3},
                                 "axes": [{"key": "stereo_sensor.read_noise_e", "values": [2.0, 20.0]}]})
     report = run_sweep(sweep, tmp_path / "out", executor=LocalExecutor(1), cache=RenderCache(tmp_path / "cache"))
     rows = ResultsStore(tmp_path / "out").rows()
