@@ -257,7 +257,12 @@ def score_sway(time_s, sway_true_deg, sway_est_deg, *, latency_ms=None, frequenc
     if frequency_hz is not None and not (np.isfinite(frequency_hz) and frequency_hz > 0):
         raise MetricInputError(f"frequency_hz must be a positive frequency in Hz, got {frequency_hz!r}")
     errors = sway_errors(sway_true_deg, sway_est_deg)
-    lag = lag_by_xcorr(time_s, sway_true_deg, sway_est_deg, max_lag_s=max_lag_s)
+    n_frames = np.asarray(time_s).size
+    if n_frames < 3:
+        # A run of one or two frames still has errors and latency; it just has no lag to find.
+        lag = NoLag("too_few_frames", f"a lag needs at least 3 frames, the run has {n_frames}")
+    else:
+        lag = lag_by_xcorr(time_s, sway_true_deg, sway_est_deg, max_lag_s=max_lag_s)
     latency = latency_stats(latency_ms) if latency_ms is not None else None
     phase = phase_lag_deg(lag.lag_s, frequency_hz=frequency_hz) if (lag and frequency_hz is not None) else float("nan")
     return SwayScores(errors=errors, latency=latency, lag=lag, phase_lag_deg=phase)

@@ -123,3 +123,12 @@ def test_score_sway_bundle():
     assert m["sway.phase_lag_deg"] == pytest.approx(360 * f * 0.02, abs=CLEAN_PHASE_TOL_DEG)
     assert m["sway.latency_median_ms"] == 20.0
     assert np.isnan(score_sway(t, truth, truth).as_metrics()["sway.phase_lag_deg"])   # no frequency given
+
+
+def test_short_runs_score_without_a_lag():
+    """One or two frames: errors and latency are defined, the lag is not (NaN, not an error)."""
+    from harness.metrics import score_sway
+    m = score_sway(np.array([0.0, 0.1]), np.array([1.0, 2.0]), np.array([1.0, 2.1]),
+                   latency_ms=np.array([1.0, 1.0]), frequency_hz=0.5).as_metrics()
+    assert m["sway.max_abs_deg"] == pytest.approx(0.1)
+    assert np.isnan(m["sway.lag_ms"]) and np.isnan(m["sway.phase_lag_deg"])
