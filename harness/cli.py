@@ -96,6 +96,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     from harness.cli_sweep import add_parsers as add_sweep_parsers  # sweep, results (issue 6)
     add_sweep_parsers(sub)
+    from harness.paper import add_parser as add_paper_parser  # paper (issue 7)
+    add_paper_parser(sub)
     return p
 
 
