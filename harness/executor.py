@@ -230,8 +230,10 @@ class LocalExecutor:
         return ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx, initializer=_init_worker,
                                    initargs=(self.threads_per_worker, uses_renderer, os.getpid(), ready_dir))
 
-    def run(self, tasks: Iterable[Task], *, cache: RenderCache, task_fn: Callable) -> Iterator[TaskResult]:
-        """Results in completion order.
+    def run(self, tasks: Iterable[Task], *, cache: RenderCache, task_fn: Callable,
+            start_renderer: bool | None = None) -> Iterator[TaskResult]:
+        """Results in completion order. ``start_renderer`` (default: the task function's
+        ``uses_renderer``) starts Mitsuba in each worker's initialiser.
 
         A worker that dies takes the pool with it; which of the tasks in flight killed it is
         unknown, so each of them counts one crash and is re-run alone in a fresh pool: the one
@@ -240,15 +242,16 @@ class LocalExecutor:
         queue = collections.deque(tasks)
         ready_dir = tempfile.mkdtemp(prefix="craneval-workers-")
         try:
-            yield from self._run(queue, cache, task_fn, ready_dir)
+            if start_renderer is None:
+                start_renderer = bool(getattr(task_fn, "uses_renderer", False))
+            yield from self._run(queue, cache, task_fn, ready_dir, start_renderer)
         finally:
             shutil.rmtree(ready_dir, ignore_errors=True)
 
     def _run(self, queue: collections.deque, cache: RenderCache, task_fn: Callable,
-             ready_dir: str) -> Iterator[TaskResult]:
+             ready_dir: str, uses_renderer: bool) -> Iterator[TaskResult]:
         suspects: collections.deque = collections.deque()
         crashes: collections.Counter = collections.Counter()
-        uses_renderer = bool(getattr(task_fn, "uses_renderer", False))
         window = self.workers * QUEUE_PER_WORKER
         while queue or suspects:
             pool = self._pool(uses_renderer, ready_dir)
@@ -308,7 +311,8 @@ class InlineExecutor:
     def close(self) -> None:
         pass
 
-    def run(self, tasks: Iterable[Task], *, cache: RenderCache, task_fn: Callable) -> Iterator[TaskResult]:
+    def run(self, tasks: Iterable[Task], *, cache: RenderCache, task_fn: Callable,
+            start_renderer: bool | None = None) -> Iterator[TaskResult]:
         for t in tasks:
             yield run_task(t, cache=cache, task_fn=task_fn)
 
@@ -319,7 +323,8 @@ class InlineExecutor:
 _CONFIGURED: dict = {}
 
 
-def _dask_task(task: Task, *, cache: RenderCache, task_fn: Callable, processes_by_host: dict[str, int]):
+def _dask_task(task: Task, *, cache: RenderCache, task_fn: Callable, processes_by_host: dict[str, int],
+               start_renderer: bool):
     """run_task on a Dask worker, after giving its process its share of the host's cores (once;
     in the task rather than a worker plugin so that workers joining later get it too)."""
     if "threads" not in _CONFIGURED:
@@ -328,7 +333,7 @@ def _dask_task(task: Task, *, cache: RenderCache, task_fn: Callable, processes_b
         procs = processes_by_host.get(worker.address.split("://")[-1].rsplit(":", 1)[0], 1)
         threads = max(1, available_cores() // max(1, procs * worker.state.nthreads))
         os.environ["CRANEVAL_THREADS"] = str(threads)
-        if getattr(task_fn, "uses_renderer", False):
+        if start_renderer:
             from harness import backend
             backend.mitsuba(threads=threads)
         _CONFIGURED["threads"] = threads
@@ -366,7 +371,8 @@ class DaskExecutor:
             self._client.close()
             self._client = None
 
-    def run(self, tasks: Iterable[Task], *, cache: RenderCache, task_fn: Callable) -> Iterator[TaskResult]:
+    def run(self, tasks: Iterable[Task], *, cache: RenderCache, task_fn: Callable,
+            start_renderer: bool | None = None) -> Iterator[TaskResult]:
         from distributed import as_completed
         self.start()
         client = self._client
@@ -376,10 +382,12 @@ class DaskExecutor:
             info = client.scheduler_info()
         workers = info["workers"].values()
         by_host = dict(collections.Counter(w["host"] for w in workers))
+        if start_renderer is None:
+            start_renderer = bool(getattr(task_fn, "uses_renderer", False))
         futures = {}
         for t in tasks:
             fut = client.submit(_dask_task, t, cache=cache, task_fn=task_fn, processes_by_host=by_host,
-                                key=f"craneval-task-{t.task_id}", pure=False)
+                                start_renderer=start_renderer, key=f"craneval-task-{t.task_id}", pure=False)
             futures[fut.key] = (fut, t)
         for fut in as_completed([f for f, _ in futures.values()]):
             t = futures.pop(fut.key)[1]
@@ -487,7 +495,11 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, *, executor, cache: RenderCache
         n_ok = n_failed = renders = hits = corrupt = 0
         t0 = time.perf_counter()
         try:
-            for result in executor.run(schedule_order(todo), cache=cache, task_fn=task_fn):
+            # Re-scoring a sweep whose renders are all cached needs no renderer in the workers.
+            start_renderer = bool(getattr(task_fn, "uses_renderer", False)) and \
+                not all(cache.contains(t.render_key) for t in todo)
+            for result in executor.run(schedule_order(todo), cache=cache, task_fn=task_fn,
+                                       start_renderer=start_renderer):
                 store.write(result, provenance=provenance)
                 n_done += 1
                 n_ok += result.ok
