@@ -103,6 +103,16 @@ def test_workers_that_cannot_start_stop_the_sweep_instead_of_failing_every_task(
     assert ResultsStore(tmp_path / "out").completed() == {}
 
 
+def test_a_rescore_with_every_render_cached_starts_no_renderer(tmp_path, monkeypatch):
+    """Same impossible renderer as above, but nothing to render: the workers never start it."""
+    cache = _cache(tmp_path)
+    run_sweep(_sweep(seeds=1), tmp_path / "a", executor=InlineExecutor(), cache=cache, task_fn=FakeTask())
+    monkeypatch.setenv("CRANEVAL_VARIANT", "no_such_variant")
+    report = run_sweep(_sweep(seeds=1, **{"modules.stereo": "harness.benchmarks.engine:FakeStereoV2"}),
+                       tmp_path / "b", executor=LocalExecutor(2), cache=cache, task_fn=RendererTask())
+    assert (report.n_ok, report.renders) == (3, 0)
+
+
 def test_sensor_and_module_changes_reuse_the_renders(tmp_path):
     """Renders depend on the scenario only: a new read noise or a new module under test re-senses
     and re-scores the cached renders (0 renders, counted in the workers), and the scores change."""
