@@ -25,8 +25,6 @@ import importlib
 import multiprocessing
 import os
 import pickle
-import shutil
-import tempfile
 import threading
 import time
 import traceback
@@ -184,10 +182,10 @@ def _watch_parent(ppid: int) -> None:
             os._exit(1)
 
 
-def _init_worker(threads: int, uses_renderer: bool, ppid: int, ready_dir: str) -> None:
+def _init_worker(threads: int, uses_renderer: bool, ppid: int, ready) -> None:
     """Worker initialiser: thread share of every pool a task may use, renderer started early;
-    leaves a mark in ``ready_dir`` when done, so that a pool that breaks is known to have broken
-    in a task (not in start-up)."""
+    counts itself in the shared ``ready`` counter when done, so that a pool that breaks is known
+    to have broken in a task (not in start-up)."""
     os.environ["CRANEVAL_THREADS"] = str(threads)
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = str(threads)
@@ -200,7 +198,8 @@ def _init_worker(threads: int, uses_renderer: bool, ppid: int, ready_dir: str) -
             cv2.setNumThreads(threads)
         except ImportError:  # pragma: no cover - OpenCV is a dependency
             pass
-    Path(ready_dir, f"ready-{os.getpid()}").touch()
+    with ready.get_lock():
+        ready.value += 1
 
 
 class LocalExecutor:
@@ -225,10 +224,10 @@ class LocalExecutor:
     def close(self) -> None:
         pass
 
-    def _pool(self, uses_renderer: bool, ready_dir: str) -> ProcessPoolExecutor:
+    def _pool(self, uses_renderer: bool, ready) -> ProcessPoolExecutor:
         ctx = multiprocessing.get_context(self.start_method)
         return ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx, initializer=_init_worker,
-                                   initargs=(self.threads_per_worker, uses_renderer, os.getpid(), ready_dir))
+                                   initargs=(self.threads_per_worker, uses_renderer, os.getpid(), ready))
 
     def run(self, tasks: Iterable[Task], *, cache: RenderCache, task_fn: Callable,
             start_renderer: bool | None = None) -> Iterator[TaskResult]:
@@ -239,22 +238,18 @@ class LocalExecutor:
         unknown, so each of them counts one crash and is re-run alone in a fresh pool: the one
         that crashes alone too is recorded as failed, the others finish normally.
         """
-        queue = collections.deque(tasks)
-        ready_dir = tempfile.mkdtemp(prefix="craneval-workers-")
-        try:
-            if start_renderer is None:
-                start_renderer = bool(getattr(task_fn, "uses_renderer", False))
-            yield from self._run(queue, cache, task_fn, ready_dir, start_renderer)
-        finally:
-            shutil.rmtree(ready_dir, ignore_errors=True)
+        if start_renderer is None:
+            start_renderer = bool(getattr(task_fn, "uses_renderer", False))
+        ready = multiprocessing.get_context(self.start_method).Value("i", 0)
+        yield from self._run(collections.deque(tasks), cache, task_fn, ready, start_renderer)
 
     def _run(self, queue: collections.deque, cache: RenderCache, task_fn: Callable,
-             ready_dir: str, uses_renderer: bool) -> Iterator[TaskResult]:
+             ready, uses_renderer: bool) -> Iterator[TaskResult]:
         suspects: collections.deque = collections.deque()
         crashes: collections.Counter = collections.Counter()
         window = self.workers * QUEUE_PER_WORKER
         while queue or suspects:
-            pool = self._pool(uses_renderer, ready_dir)
+            pool = self._pool(uses_renderer, ready)
             inflight: dict = {}
             broken = None
             try:
@@ -280,7 +275,7 @@ class LocalExecutor:
                         del inflight[fut]
                         yield result
                 if broken is not None:
-                    if not any(Path(ready_dir).iterdir()):
+                    if ready.value == 0:
                         # No worker ever got through start-up: no task is to blame, and every
                         # task would "fail" the same way. Stop the sweep instead.
                         raise RenderError(
