@@ -125,12 +125,23 @@ def load_experiment(path: str | Path, *, overrides=()) -> Experiment:
 
 
 def render_relevant(exp: Experiment) -> dict:
-    """What the rendered radiance and truth depend on: the scenario and the cameras' exposure
-    windows (flicker integrates over them; the sway frames' motion blur too)."""
-    d = to_dict(exp.scenario)
+    """What the rendered radiance and truth depend on.
+
+    The scenario, and a camera's exposure only where it changes the render: flicker integrates
+    over the exposure window, and the sway frames' motion blur spans it. With no flicker and one
+    sub-frame per frame, an exposure change only scales photons, so the renders are re-used
+    (the frame's timestamp moves with the exposure's middle; the cached truth keeps the image's).
+    """
+    scn = exp.scenario
+    d = to_dict(scn)
     d.pop("name", None)
-    return {"scenario": d, "sway_exposure_s": exp.sway_sensor.exposure_s,
-            "stereo_exposure_s": exp.stereo_sensor.exposure_s}
+    flicker = scn.lighting.flicker.modulation_depth > 0
+    out = {"scenario": d}
+    if flicker or scn.sway_sequence.timing.blur_samples > 1:
+        out["sway_exposure_s"] = exp.sway_sensor.exposure_s
+    if flicker:
+        out["stereo_exposure_s"] = exp.stereo_sensor.exposure_s
+    return out
 
 
 def render_key(exp: Experiment) -> str:

@@ -7,7 +7,6 @@ electronics or a module under test changed.
 """
 from __future__ import annotations
 
-import importlib
 import time
 from dataclasses import dataclass, field
 
@@ -18,8 +17,8 @@ from harness import seeds
 from harness.calibration import stereo_calibration, sway_calibration
 from harness.camera_sensor import CameraSensor
 from harness.capture import capture_stereo
-from harness.errors import ContractError
 from harness.experiment import Experiment, camera_sensor_spec
+from harness.modules import build_module
 from harness.render import HallRenderer
 from harness.sequence import render_sway_sequence
 from sensors.common import EncoderCounts, Frame
@@ -71,22 +70,6 @@ def render_experiment(exp: Experiment, *, progress=None) -> Renders:
         "sway": seq.truth,
     }
     return Renders(arrays, truth)
-
-
-def load_factory(path: str, *, role: str):
-    """Import ``package.module:Factory``; ContractError with the reason if that fails."""
-    mod_name, _, attr = path.partition(":")
-    try:
-        mod = importlib.import_module(mod_name)
-    except ImportError as exc:
-        raise ContractError(f"modules.{role} = {path!r}: cannot import {mod_name!r} ({exc})") from None
-    try:
-        factory = getattr(mod, attr)
-    except AttributeError:
-        raise ContractError(f"modules.{role} = {path!r}: {mod_name} has no attribute {attr!r}") from None
-    if not callable(factory):
-        raise ContractError(f"modules.{role} = {path!r} is not callable")
-    return factory
 
 
 def _luminance(rgb: np.ndarray) -> np.ndarray:
@@ -141,8 +124,7 @@ def _match_markers(truth: list[dict], estimates) -> list[tuple[dict, object]]:
 
 def evaluate_stereo(exp: Experiment, renders: Renders) -> Outcome:
     scn = exp.scenario
-    factory = load_factory(exp.modules.stereo, role="stereo")
-    module = factory(stereo_calibration(scn), mode=exp.modules.stereo_mode)
+    module = build_module(exp.modules.stereo, stereo_calibration(scn), mode=exp.modules.stereo_mode, role="stereo")
     f1, f2 = stereo_frames(exp, renders)
     t0 = time.perf_counter()
     result = module.measure(f1, f2)
@@ -208,8 +190,7 @@ def _dense_metrics(exp: Experiment, renders: Renders, result) -> dict[str, float
 
 
 def evaluate_sway(exp: Experiment, renders: Renders) -> Outcome:
-    factory = load_factory(exp.modules.sway, role="sway")
-    module = factory(sway_calibration(exp.scenario), mode=exp.modules.sway_mode)
+    module = build_module(exp.modules.sway, sway_calibration(exp.scenario), mode=exp.modules.sway_mode, role="sway")
     truth = np.asarray(renders.truth["sway"]["sway_x_deg"])
     est, lat = [], []
     reasons: dict[str, int] = {}

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
 import math
 import types
 import typing
@@ -131,8 +132,14 @@ def _convert(tp, value, path: str, meta: dict, problems: list[str]):
     return None
 
 
+@functools.lru_cache(maxsize=None)
+def _hints(cls) -> dict:
+    # get_type_hints re-evaluates every annotation string: ~5 ms per scenario without the cache.
+    return typing.get_type_hints(cls, include_extras=False)
+
+
 def _build(cls, data: dict, prefix: str, problems: list[str]):
-    hints = typing.get_type_hints(cls, include_extras=False)
+    hints = _hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     unknown = [k for k in data if k not in fields]
     for k in unknown:
