@@ -37,6 +37,7 @@ MODES = ("paper", "refined")
 #: The two rails of Tab. 2: name -> camera rotation of the second shot [mrad] (camera frame x, y, z).
 #: The yaw (about the image's y axis) shifts every disparity by about fx * 1 mrad = 1.08 px.
 RAILS = {"level": (0.0, 0.0, 0.0), "yaw_1mrad": (0.0, 1.0, 0.0)}
+_RAIL_TEXT = {"level": "level rail", "yaw_1mrad": "1 mrad yaw"}
 
 
 @dataclass(frozen=True)
@@ -142,7 +143,7 @@ class PaperPlan:
 # The stereo pairs stay at full resolution even in --quick: at half resolution the refined
 # module's marker ranges fall apart (errors of 1-100 %), which would say nothing about the paper.
 PLANS: dict[str, PaperPlan] = {
-    "default": PaperPlan(name="default", stereo_pairs=10, stereo_spp=16, sway_frames=24, sway_frame_rate_hz=10.0,
+    "default": PaperPlan(name="default", stereo_pairs=10, stereo_spp=16, sway_frames=30, sway_frame_rate_hz=10.0,
                          sway_spp=36),
     "quick": PaperPlan(name="quick", stereo_pairs=3, stereo_spp=16, sway_frames=16, sway_frame_rate_hz=10.0,
                        sway_spp=36, sway_resolution_scale=0.5),
@@ -478,11 +479,11 @@ def _write_inputs(tmp: Path, stereo_inputs: dict, sway: dict) -> dict:
         for v in range(2):
             name = f"inputs/stereo/{rail}_{k:02d}_view{v}_dn.png"
             _write_png(tmp / name, dn[v])
-            files[name] = f"stereo pair {k} ({rail} rail), view {v}: the DN image the modules measured ({bits}-bit)"
+            files[name] = f"stereo pair {k} ({_RAIL_TEXT[rail]}), view {v}: the DN image the modules measured ({bits}-bit)"
             if radiance is not None:
                 name = f"inputs/stereo/{rail}_{k:02d}_view{v}.exr"
                 write_exr(tmp / name, {"RGB": radiance[v]})
-                files[name] = f"stereo pair {k} ({rail}), view {v}: linear RGB radiance (Y = cd/m^2 scale)"
+                files[name] = f"stereo pair {k} ({_RAIL_TEXT[rail]}), view {v}: linear RGB radiance (Y = cd/m^2 scale)"
     for i, dn in enumerate(sway["frames"]):
         name = f"inputs/sway/frame_{i:04d}_dn.png"
         _write_png(tmp / name, dn)

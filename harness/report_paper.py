@@ -14,6 +14,9 @@ import numpy as np
 MODES = ("paper", "refined")
 _COLOUR = {"paper": "#c0392b", "refined": "#1f6fb2", "published": "#444444", "true": "#222222"}
 _RAIL_LABEL = {"level": "level rail", "rotated": "1 mrad yaw between the shots"}
+#: Sideways shift of each point series in Fig. 4/5 [m], so that markers at one range stay apart.
+_SHIFT_M = {("paper", "level"): 0.015, ("paper", "rotated"): 0.03, ("refined", "level"): -0.03,
+            ("refined", "rotated"): -0.015}
 
 
 def _pyplot():
@@ -52,7 +55,9 @@ def plot_uncertainty(summary: dict, path: Path) -> None:
         for mode in (("refined",) if zoom else MODES):
             for rail, marker, fill in (("level", "o", "full"), ("rotated", "^", "none")):
                 rows = st[mode]["markers"] if rail == "level" else st[mode]["rotated"]["markers"]
-                ax.errorbar([m["range_true_m"] for m in rows], [m["error_m"] for m in rows],
+                # a small sideways shift per series keeps points at the same range apart
+                dx = _SHIFT_M[mode, rail] if not zoom else _SHIFT_M[mode, rail] - _SHIFT_M["refined", "level"]
+                ax.errorbar([m["range_true_m"] + dx for m in rows], [m["error_m"] for m in rows],
                             yerr=[m["error_sd_m"] for m in rows], fmt=marker, fillstyle=fill, color=_COLOUR[mode],
                             capsize=3, label=f"ours, {mode} mode, {_RAIL_LABEL[rail]}")
         ax.set_xlabel("range to the marker [m]")
@@ -91,7 +96,9 @@ def plot_sway(summary: dict, series: dict, path: Path) -> None:
         ok = np.isfinite(est)
         axes[0].plot(t[ok], est[ok], mk, fillstyle="none", color=_COLOUR[mode], label=f"measured, {mode} mode")
     axes[0].set_ylabel("sway angle [deg]")
-    axes[0].legend(fontsize=8, loc="upper right")
+    lo, hi = axes[0].get_ylim()
+    axes[0].set_ylim(lo, hi + 0.3 * (hi - lo))  # headroom: the legend sits above the swing, not on it
+    axes[0].legend(fontsize=8, loc="upper center", ncol=3)
     axes[0].grid(alpha=0.3)
     axes[0].set_title("(a) free sway, true and measured angle")
     for ax, mode, tag in zip(axes[1:], MODES, ("b", "c")):
@@ -133,8 +140,8 @@ main { max-width: 1180px; margin: 0 auto; padding: 24px 32px 64px; background: #
 h1 { font-size: 26px; margin: 0 0 4px; } h2 { font-size: 20px; margin: 36px 0 8px; border-bottom: 1px solid #ddd; }
 .sub { color: #666; margin: 0 0 16px; }
 table { border-collapse: collapse; margin: 8px 0 4px; font-variant-numeric: tabular-nums; }
-th, td { padding: 4px 10px; border-bottom: 1px solid #e4e4e4; text-align: right; vertical-align: top; white-space: nowrap; }
-td.wrap, th.wrap { white-space: normal; }
+th, td { padding: 4px 8px; border-bottom: 1px solid #e4e4e4; text-align: right; vertical-align: top; white-space: nowrap; }
+.scroll { overflow-x: auto; } table.left td { text-align: left; }
 th { background: #f3f5f7; font-weight: 600; } td:first-child, th:first-child { text-align: left; }
 td small, th small { color: #777; display: block; font-size: 12px; font-weight: normal; }
 .bad { color: #b03a2e; } .good { color: #1e7b3c; }
@@ -162,11 +169,11 @@ def _pct(x: float, nd: int = 2) -> str:
     return f"{x:+.{nd}f}"
 
 
-def _table(head: list[str], rows: list[list[str]]) -> str:
-    """A table from pre-escaped cell HTML."""
-    th = "".join(f"<th>{h}</th>" for h in head)
+def _table(head: list[str] | None, rows: list[list[str]], *, cls: str = "") -> str:
+    """A table from pre-escaped cell HTML (``head`` None: no header row)."""
+    th = "" if head is None else "<thead><tr>" + "".join(f"<th>{h}</th>" for h in head) + "</tr></thead>"
     body = "".join("<tr>" + "".join(f"<td>{c}</td>" for c in r) + "</tr>" for r in rows)
-    return f"<table><thead><tr>{th}</tr></thead><tbody>{body}</tbody></table>"
+    return f'<div class="scroll"><table class="{cls}">{th}<tbody>{body}</tbody></table></div>'.replace(' class=""', "")
 
 
 def _tab2(summary: dict, rail: str) -> str:
@@ -174,9 +181,9 @@ def _tab2(summary: dict, rail: str) -> str:
     rows_by_mode = {m: (st[m]["markers"] if rail == "level" else st[m]["rotated"]["markers"]) for m in MODES}
     out = []
     for i, pm in enumerate(summary["paper_reference"]["tab2"]):
-        row = [f"{pm['id']}", f"{_f(pm['range_real_m'])}",
-               f"{_f(pm['range_est_m'])} ± {_f(pm['uncertainty_m'])}"
-               f"<small>{_pct(100 * (pm['range_est_m'] - pm['range_real_m']) / pm['range_real_m'], 1)} %</small>"]
+        row = [f"{pm['id']}", f"{_f(pm['range_real_m'])}<small>ours {_f(rows_by_mode['refined'][i]['range_true_m'], 4)}"
+               "</small>", f"{_f(pm['range_est_m'])} ± {_f(pm['uncertainty_m'])}"
+               f"<small>error {_pct(100 * (pm['range_est_m'] - pm['range_real_m']) / pm['range_real_m'], 1)} %</small>"]
         for m in MODES:
             r = rows_by_mode[m][i]
             found = "" if r["pairs_found"] == r["pairs"] else \
@@ -184,15 +191,14 @@ def _tab2(summary: dict, rail: str) -> str:
             row.append(f"{_f(r['range_est_m'], 4)} ± {_f(r['uncertainty_m'], 4)}"
                        f"<small>sd {_f(r['range_est_sd_m'], 4)}</small>{found}")
             row.append(f"{_pct(r['error_pct'])}<small>sd {_f(r['error_sd_pct'], 2)}</small>")
-        row.insert(1, f"{_f(rows_by_mode['refined'][i]['range_true_m'], 4)}")
         out.append(row)
-    agg = ["RMS error", "", "", f"{summary['paper_reference']['tab2_rms_rel_pct']:.1f} %"]
+    agg = ["RMS error", "", f"{summary['paper_reference']['tab2_rms_rel_pct']:.1f} %"]
     for m in MODES:
         s = st[m] if rail == "level" else st[m]["rotated"]
         agg += ["", f"{s['rms_rel_pct']:.2f} %<small>max {s['max_abs_rel_pct']:.2f} %</small>"]
     out.append([f"<b>{c}</b>" if c else "" for c in agg])
     n = st["paper"]["pairs"]
-    head = ["marker", "true range, ours [m]", "real range, paper [m]", "paper's estimate [m]",
+    head = ["marker", "real range [m]", "paper's estimate [m]",
             f"ours, paper mode [m]<small>mean of {n} pairs</small>", "error [%]",
             f"ours, refined [m]<small>mean of {n} pairs</small>", "error [%]"]
     return _table(head, out)
@@ -274,7 +280,7 @@ def _inputs(summary: dict) -> str:
     if sway:
         pick += [sway[i] for i in sorted({round(j * (len(sway) - 1) / 3) for j in range(4)})]
     thumbs = "".join(f'<figure><a href="{_e(n)}"><img src="{_e(n)}" alt="{_e(n)}"></a>'
-                     f"<figcaption>{_e(files[n])}</figcaption></figure>" for n in pick)
+                     f"<figcaption>{_e(files[n].split(':')[0])}</figcaption></figure>" for n in pick)
     listing = "".join(f'<li><a href="{_e(n)}">{_e(n)}</a> — {_e(m)}</li>'
                       for n, m in files.items() if not n.endswith("_dn.png") or n in pick)
     n_dn = sum(n.endswith("_dn.png") for n in files)
@@ -303,11 +309,12 @@ def write_page(out_dir: Path, summary: dict) -> None:
     git = prov["git"]
     commit = f"{git['commit'][:12]}{' (uncommitted changes)' if git['dirty'] else ''}"
     b = prov["backend"]
-    versions = _table(["", ""], [[k, _e(v)] for k, v in (
+    versions = _table(None, [[k, _e(v)] for k, v in (
         ("command", prov["command"]), ("git commit", commit), ("backend", b["variant"]),
         ("mitsuba / drjit", f"{b['mitsuba_version']} / {b['drjit_version']}"),
         ("python", prov["machine"]["python"]), ("platform", prov["machine"]["platform"]),
-        ("started", prov["started_at"]), ("extra overrides", " ".join(prov["overrides_user"]) or "none"))])
+        ("started", prov["started_at"]), ("extra overrides", " ".join(prov["overrides_user"]) or "none"))],
+                      cls="left")
     model = summary["stereo"]["refined"]["uncertainty_model"]
     body = f"""
 <h1>The paper's experiments in the synthetic hall</h1>
@@ -319,8 +326,8 @@ def write_page(out_dir: Path, summary: dict) -> None:
 {_tab2(summary, 'level')}
 <p class="note">Each of ours is the mean over the pairs ± the module's stated uncertainty (paper mode: eq. (2) at
 ±0.5 px, as the paper quotes it; refined: one standard deviation), with the spread (sd) of the estimates over the
-pairs beneath. Errors are against each pair's own true range (the trolley offset moves it by a few mm; the mean true
-range is the second column).</p>
+pairs beneath. Errors are against each pair's own true range (the trolley offset moves it by a few mm; their mean is
+beneath the paper's real range).</p>
 
 <h2>Tab. 2 — with a 1 mrad camera yaw between the shots</h2>
 {_tab2(summary, 'rotated')}
@@ -331,7 +338,8 @@ and rectifies.</p>
 
 <h2>Fig. 4/5 — uncertainty against distance</h2>
 <figure><img src="fig4_uncertainty.png" alt="range error and uncertainty bands against distance">
-<figcaption>Error bars on our points are the spread over the pairs. Our band is fitted to the refined mode's stated
+<figcaption>Error bars on our points are the spread over the pairs; the series are shifted sideways by up to 3 cm
+so that points at one range stay apart. Our band is fitted to the refined mode's stated
 uncertainties: σ² = (a·r)² + (σ<sub>d</sub>·r²/K)² with a = {model['baseline_rel'] * 100:.3f} % (baseline) and
 σ<sub>d</sub> = {model['disparity_sigma_px']:.3f} px (disparity), K = B·f/φ = {model['k_px_m']:.2f} px·m.</figcaption></figure>
 
