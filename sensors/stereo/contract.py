@@ -123,10 +123,12 @@ class StereoCalibration:
 class BaselineEstimate:
     """The camera translation between the two shots, and where its length came from.
 
-    ``source`` is ``"encoders"`` (counts x resolution only), ``"fused"`` (encoders and the
-    levelling staff, weighted by their variances) or ``"staff"`` (the staff, with the encoders
-    carrying under 10 % of the weight; they still resolve the staff's period ambiguity).
-    ``staff_baseline_m`` is the staff's own reading (None when the staff was not usable;
+    ``source`` is ``"encoders"`` (counts x resolution only), ``"fused"`` (encoders and image
+    references of known size, weighted by their variances) or ``"images"`` (the image references,
+    with the encoders carrying under 10 % of the weight; they still resolve the staff's period
+    ambiguity). ``references`` names the image references used: ``"staff"`` (the levelling staff's
+    graduation) and ``"marker <index>"`` (a checkerboard's known square). ``staff_baseline_m`` is the
+    staff's own reading at zero rotation offset (None when the staff was not usable;
     ``staff_rejected`` then says why). ``translation_cam_m`` is the translation in first-camera axes.
     """
 
@@ -139,6 +141,7 @@ class BaselineEstimate:
     staff_sigma_m: float | None = None
     translation_cam_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     staff_rejected: NoMeasurement | None = None
+    references: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from scipy.optimize import nnls
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
@@ -179,3 +180,248 @@ def reading_order(centres: np.ndarray, heights: np.ndarray) -> np.ndarray:
             current.append(i)
     rows.append(current)
     return np.array([i for r in rows for i in sorted(r, key=lambda k: centres[k, 0])])
+
+
+@dataclass(frozen=True)
+class LatticeSteps:
+    """A board's corner lattice as a similarity: the square's size in pixels and how well it fits.
+
+    ``scale_px`` is the common length of the column and row steps (least squares over all corners),
+    ``sigma_px`` its 1-sigma from the fit's residuals, ``anisotropy`` the larger of the relative
+    difference of the affine column and row step lengths and the cosine of the angle between them
+    (0 for a board that faces the camera).
+    """
+
+    scale_px: float
+    sigma_px: float
+    anisotropy: float
+
+
+def lattice_steps(corners: np.ndarray, cols: int, rows: int) -> LatticeSteps:
+    """Fit ``corner(i, j) = c + a (i, j) + b (-j, i)`` (and an affine lattice for the anisotropy)."""
+    pts = np.asarray(corners, float).reshape(rows * cols, 2)
+    i, j = np.meshgrid(np.arange(cols, dtype=float), np.arange(rows, dtype=float))
+    i, j = i.ravel() - i.mean(), j.ravel() - j.mean()
+    one, zero = np.ones_like(i), np.zeros_like(i)
+    A = np.concatenate([np.column_stack([one, zero, i, -j]), np.column_stack([zero, one, j, i])])
+    y = np.concatenate([pts[:, 0], pts[:, 1]])
+    p, *_ = np.linalg.lstsq(A, y, rcond=None)
+    res = y - A @ p
+    s2 = float(res @ res) / max(1, len(y) - 4)
+    cov = s2 * np.linalg.inv(A.T @ A)
+    a, b = p[2], p[3]
+    scale = float(np.hypot(a, b))
+    sigma = float(np.sqrt(max(a * a * cov[2, 2] + b * b * cov[3, 3] + 2 * a * b * cov[2, 3], 0.0))) / max(scale, 1e-12)
+    G = np.column_stack([one, i, j])
+    (_, U0, V0), *_ = np.linalg.lstsq(G, pts[:, 0], rcond=None)
+    (_, U1, V1), *_ = np.linalg.lstsq(G, pts[:, 1], rcond=None)
+    U, V = np.array([U0, U1]), np.array([V0, V1])
+    nu, nv = np.linalg.norm(U), np.linalg.norm(V)
+    aniso = max(abs(nu - nv) / max(0.5 * (nu + nv), 1e-12), abs(float(U @ V)) / max(nu * nv, 1e-12))
+    return LatticeSteps(scale, sigma, float(aniso))
+
+
+#: Column fit: a board counts as axis-aligned when its rows drift by less than this share of a
+#: column step per column (1.1 degrees); others keep their corner positions.
+COLUMN_FIT_MAX_TILT = 0.02
+#: Column fit: pixels on each side of an edge that enter the fit.
+COLUMN_FIT_HALF_WIDTH_PX = 2
+#: Column fit: soft-clip temperature of the saturation model [DN].
+COLUMN_FIT_SOFT_CLIP_DN = 1.5
+#: Column fit: starting white level where the whites saturate, as a multiple of the clip level
+#: (the fit then finds it from the edges; starting from 1.05 to 2.4 gives the same results).
+COLUMN_FIT_WHITE_START = 1.3
+#: Column fit: largest Gauss-Newton step of the lattice position, step and shear per iteration [px].
+COLUMN_FIT_MAX_STEP = 0.3
+#: Column fit: floor of the pixel noise variance model [DN^2] (quantisation alone is 1/12).
+COLUMN_FIT_MIN_VAR_DN2 = 0.1
+#: Column fit: a pixel this close to the saturation level counts as clipped [share of it].
+CLIPPED_SHARE = 0.97
+
+
+@dataclass(frozen=True)
+class ColumnFit:
+    """A board's column lattice fitted to its square-row profiles with a model of the pixels.
+
+    ``centre_x_px`` is the x of the inner-corner centre (array coordinates, at the board's middle
+    row), ``step_px`` the column step (the square's width in pixels), both with 1-sigma from the fit,
+    ``white_dn`` the fitted white level (above the clip level when the whites saturate) and
+    ``rms_dn`` the fit's residual in units of the modelled pixel noise (about 1 for a good fit).
+    """
+
+    centre_x_px: float
+    step_px: float
+    sigma_centre_px: float
+    sigma_step_px: float
+    white_dn: float
+    rms_dn: float
+
+
+def fit_columns(items: list[tuple[np.ndarray, Board]], inner_corners: tuple[int, int], saturation_dn: float
+                ) -> list[ColumnFit | None]:
+    """Sub-pixel column positions of axis-aligned boards, robust to saturated white squares.
+
+    Why: the white squares of a well-lit board saturate; then an edge pixel's value says where the
+    edge is only for some sub-pixel phases, and the corner refinement locks to the pixel grid
+    (``cornerSubPix`` on the rendered paper-lab boards: up to 0.04 px of board-mean error, 0.3 % of
+    the far marker's range, the same at 16 and 256 spp). Here every square row of the board is
+    averaged into one profile and all its edges are fitted at once with the box-sampled pixel
+    model ``I = G (W - (W - B) beta)``, soft-clipped at the saturation level: ``beta`` is the black
+    share of the pixel, ``W`` the (possibly unobservable) white level, ``B`` black, ``G`` a linear
+    gain across the board (vignetting, lamps). The lattice (left boundary, step, row shear) ties the
+    edges together, so the edges whose phase is informative fix ``W`` and the others follow.
+    Measured on drawn boards (12 px squares, white 1.2 to 1.8 times the clip): 0.0005 px rms, where
+    the corners are off by 0.02 px.
+
+    ``items`` are (float image, board) pairs, fitted in one vectorised Gauss-Newton; a board that is
+    not axis-aligned (see :data:`COLUMN_FIT_MAX_TILT`) or too close to the image border gives None.
+    """
+    cols, rows = inner_corners
+    nsq = cols + 1
+    off_e = np.arange(-COLUMN_FIT_HALF_WIDTH_PX, COLUMN_FIT_HALF_WIDTH_PX + 1)
+    off_i = np.arange(-2, 3)
+    m_idx = np.arange(nsq + 1, dtype=float)
+    rowc = 0.5 * rows
+    probs: list[dict | None] = []
+    for img, board in items:
+        C = board.corners.reshape(rows, cols, 2)
+        q0 = float((C[:, -1, 0] - C[:, 0, 0]).mean()) / max(cols - 1, 1)
+        qy = float((C[-1, :, 1] - C[0, :, 1]).mean()) / max(rows - 1, 1)
+        drift = float((C[:, -1, 1] - C[:, 0, 1]).mean()) / max(cols - 1, 1)
+        if q0 <= 0 or qy <= 0 or abs(drift) > COLUMN_FIT_MAX_TILT * q0:
+            probs.append(None)
+            continue
+        # column 0 of the inner corners against the corner row: x = a + kappa j
+        jj = np.arange(rows, dtype=float) - 0.5 * (rows - 1)
+        col0 = C[:, 0, 0]
+        kappa = float(jj @ (col0 - col0.mean()) / max(jj @ jj, 1e-12)) if rows > 1 else 0.0
+        # left boundary of the checker area at the board's middle row (square-row coordinate 0)
+        x0 = float(col0.mean()) - q0
+        ytop = float(C[0, :, 1].mean()) - qy
+        ka, kb = int(np.floor(x0 - abs(kappa) * rowc - 0.7 * q0)), int(np.ceil(x0 + abs(kappa) * rowc + (nsq + 0.7) * q0))
+        r0 = np.ceil(ytop + (np.arange(rows + 1) + 0.2) * qy).astype(int)
+        r1 = np.floor(ytop + (np.arange(rows + 1) + 0.8) * qy).astype(int) + 1
+        h, w = img.shape
+        if ka < 0 or r0[0] < 0 or kb >= w or r1[-1] > h or np.any(r1 <= r0):
+            probs.append(None)
+            continue
+        cs = np.cumsum(np.asarray(img[r0[0]:r1[-1], ka:kb + 1], np.float64), axis=0)
+        cs = np.vstack([np.zeros((1, cs.shape[1])), cs])
+        P = (cs[r1 - r0[0]] - cs[r0 - r0[0]]) / (r1 - r0)[:, None]           # (R, L) square-row profiles
+        jr = np.arange(rows + 1) - rowc                                         # square-row offsets
+        x0r = x0 + kappa * jr                                                   # (R,)
+        centres = x0r[:, None] + (np.arange(nsq) + 0.5) * q0                    # (R, nsq)
+        cv = np.take_along_axis(P, np.clip(np.rint(centres).astype(int) - ka, 0, P.shape[1] - 1), axis=1)
+        black = cv < 0.5 * (cv.max() + cv.min())
+        colour = np.pad(black, ((0, 0), (1, 1)))                                # white margins
+        is_edge = colour[:, :-1] != colour[:, 1:]                               # (R, nsq + 1)
+        e = x0r[:, None] + m_idx[None, :] * q0
+        ke = np.rint(e)[..., None].astype(int) + off_e                          # (R, nsq + 1, 2H + 1)
+        ki = np.rint(centres)[..., None].astype(int) + off_i                    # (R, nsq, 5)
+        r_e = np.broadcast_to(np.arange(rows + 1)[:, None, None], ke.shape)[is_edge]
+        r_i = np.broadcast_to(np.arange(rows + 1)[:, None, None], ki.shape)[black]
+        k_e, k_i = ke[is_edge], ki[black]
+        sel_e = np.broadcast_to(np.where(colour[:, 1:], 1.0, -1.0)[..., None], ke.shape)[is_edge]
+        m_e = np.broadcast_to(m_idx[None, :, None], ke.shape)[is_edge]
+        k = np.concatenate([k_e.ravel(), k_i.ravel()])
+        rr = np.concatenate([r_e.ravel(), r_i.ravel()])
+        if k.min() - ka < 0 or k.max() - ka >= P.shape[1]:
+            probs.append(None)
+            continue
+        y = P[rr, k - ka]
+        whites = cv[~black]
+        sat_level = CLIPPED_SHARE * saturation_dn
+        clipped = whites.size > 0 and np.mean(whites >= sat_level) > 0.5
+        probs.append(dict(k=k.astype(float), j=jr[rr], m=np.concatenate([m_e.ravel(), np.full(k_i.size, -1.0)]),
+                          s=np.concatenate([sel_e.ravel(), np.zeros(k_i.size)]), y=y,
+                          x0=x0, q0=q0, kappa=kappa, xc=x0 + 0.5 * nsq * q0,
+                          S=float(np.median(whites[whites >= sat_level])) if clipped else np.inf,
+                          W0=float(np.median(whites)) if whites.size else float(saturation_dn),
+                          B0=float(np.median(P[rr[-k_i.size:], k_i.ravel() - ka])) if k_i.size else float(y.min())))
+    live = [i for i, p in enumerate(probs) if p is not None]
+    out: list[ColumnFit | None] = [None] * len(items)
+    if not live:
+        return out
+    n = max(probs[i]["k"].size for i in live)
+
+    def pad(key: str) -> np.ndarray:
+        a = np.zeros((len(live), n))
+        for r, i in enumerate(live):
+            v = probs[i][key]
+            a[r, :v.size] = v
+        return a
+
+    K, J, M, Sg, Y = pad("k"), pad("j"), pad("m"), pad("s"), pad("y")
+    valid = np.zeros((len(live), n))
+    for r, i in enumerate(live):
+        valid[r, :probs[i]["k"].size] = 1.0
+    S = np.array([[probs[i]["S"]] for i in live])
+    XC = np.array([[probs[i]["xc"]] for i in live])
+    finite = np.isfinite(S)
+    S_safe = np.where(finite, S, 0.0)
+    soft = COLUMN_FIT_SOFT_CLIP_DN
+    edge = Sg != 0
+    dK = K - XC
+
+    def evaluate(th):
+        x0, q, kap, W, Bk, g = (th[:, i:i + 1] for i in range(6))
+        e = x0 + kap * J + M * q
+        raw = np.where(Sg > 0, K + 0.5 - e, e - K + 0.5)
+        beta = np.where(edge, np.clip(raw, 0.0, 1.0), 1.0)
+        dbeta_de = np.where(edge & (raw > 0.0) & (raw < 1.0), -Sg, 0.0)
+        G = 1.0 + g * dK
+        base = W - (W - Bk) * beta
+        I = G * base
+        z = (S_safe - I) / soft
+        Mv = np.where(finite, S_safe - soft * np.logaddexp(0.0, z), I)
+        dM = np.where(finite, 0.5 * (1.0 + np.tanh(0.5 * z)), 1.0)             # sigmoid(z)
+        dI_de = -G * (W - Bk) * dbeta_de
+        Jm = np.stack([dI_de, dI_de * M, dI_de * J, G * (1.0 - beta), G * beta, dK * base], axis=-1)
+        return Mv, Jm * dM[..., None]
+
+    def gauss_newton(th, sw, iters, free_w):
+        for _ in range(iters):
+            Mv, Jm = evaluate(th)
+            r = (Y - Mv) * sw
+            Jm = Jm * sw[..., None]
+            if not free_w:
+                Jm[..., 3] = 0.0
+            A = Jm.swapaxes(-1, -2) @ Jm + 1e-9 * np.eye(6)
+            if not free_w:
+                A[:, 3, 3] = 1.0
+            step = np.linalg.solve(A, (Jm.swapaxes(-1, -2) @ r[..., None]))[..., 0]
+            np.clip(step[:, :3], -COLUMN_FIT_MAX_STEP, COLUMN_FIT_MAX_STEP, out=step[:, :3])
+            th = th + step
+            th[:, 3] = np.maximum(th[:, 3], th[:, 4] + 1.0)
+            if np.max(np.abs(step[:, :2])) < 1e-5:
+                break
+        Mv, Jm = evaluate(th)
+        return th, (Y - Mv) * sw, Jm * sw[..., None], Mv
+
+    W0 = np.array([COLUMN_FIT_WHITE_START * probs[i]["S"] if np.isfinite(probs[i]["S"]) else probs[i]["W0"]
+                   for i in live])
+    th = np.array([[probs[i]["x0"], probs[i]["q0"], probs[i]["kappa"], W0[r], probs[i]["B0"], 0.0]
+                   for r, i in enumerate(live)])
+    th, *_ = gauss_newton(th, valid, 2, False)
+    th, r, Jm, Mv = gauss_newton(th, valid, 5, True)
+    # The noise grows with the signal (shot noise, and a renderer's Monte-Carlo noise is a share of
+    # the radiance): edge pixels, half white, are far noisier than the black interiors. Fit one
+    # variance model var = a + c M^2 to all unclipped residuals, refit with its weights, and take
+    # the sandwich covariance, which stays honest where that model is only roughly right.
+    use = (valid > 0) & (Mv < S_safe - 3.0 * soft) | ((valid > 0) & ~finite)
+    if np.count_nonzero(use) > 20:
+        X = np.column_stack([np.ones(np.count_nonzero(use)), Mv[use] ** 2])
+        coef, _ = nnls(X, r[use] ** 2)
+        var = np.maximum(coef[0] + coef[1] * Mv ** 2, COLUMN_FIT_MIN_VAR_DN2)
+        th, r, Jm, Mv = gauss_newton(th, valid / np.sqrt(var), 3, True)
+    A = Jm.swapaxes(-1, -2) @ Jm + 1e-9 * np.eye(6)
+    Ai = np.linalg.pinv(A)
+    cov = Ai @ ((Jm * r[..., None] ** 2).swapaxes(-1, -2) @ Jm) @ Ai
+    s2 = (r ** 2).sum(-1) / np.maximum(valid.sum(-1) - 6, 1)
+    gvec = np.array([1.0, 0.5 * nsq, 0, 0, 0, 0])
+    for r_, i in enumerate(live):
+        out[i] = ColumnFit(centre_x_px=float(th[r_, 0] + 0.5 * nsq * th[r_, 1]), step_px=float(th[r_, 1]),
+                           sigma_centre_px=float(np.sqrt(max(gvec @ cov[r_] @ gvec, 0.0))),
+                           sigma_step_px=float(np.sqrt(max(cov[r_, 1, 1], 0.0))), white_dn=float(th[r_, 3]),
+                           rms_dn=float(np.sqrt(s2[r_])))
+    return out

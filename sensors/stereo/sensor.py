@@ -8,10 +8,16 @@ Refined pipeline, one pair:
    distorts), so that matches lie on the same row;
 4. dense disparity on the rectified pair (:mod:`.dense`);
 5. find the checkerboards in both original images, refine their corners, carry the corners into
-   the rectified frame analytically (no resampling blur) and pair boards across the views;
-6. read the levelling staff and fuse it with the encoders and the rotation fit (:mod:`.baseline`);
-7. range the markers from their corner disparities with propagated uncertainty; turn the dense
-   disparity into depth on the first image's grid.
+   the rectified frame analytically (no resampling blur) and pair boards across the views; fit
+   each axis-aligned board's columns with a model of its (possibly saturated) pixels
+   (:func:`.markers.fit_columns`) for its disparity and square size;
+6. read the levelling staff's band edges in both original images and carry them into the
+   rectified frame; fuse encoders, rotation fit, staff and the boards' known squares
+   (:mod:`.baseline`): references at different depths separate the baseline from the offset
+   that the rotation fit leaves;
+7. range the markers from their disparities, each with the baseline fitted without its own size
+   reading, with propagated uncertainty; turn the dense disparity into depth on the first image's
+   grid.
 """
 from __future__ import annotations
 
@@ -26,10 +32,11 @@ from sensors.stereo import dense as dense_mod
 from sensors.stereo import markers as markers_mod
 from sensors.stereo import paper as paper_mod
 from sensors.stereo import rectify as rect_mod
-from sensors.stereo.baseline import camera_centre_crane_m, encoder_translation, fuse
+from sensors.stereo.baseline import ScaleReading, camera_centre_crane_m, encoder_translation, fuse
+from sensors.stereo.markers import lattice_steps
 from sensors.stereo.contract import MarkerRange, StereoCalibration, StereoResult
 from sensors.stereo.dense import DenseMatcherSpec
-from sensors.stereo.staff import find_staff_rows, measure_staff
+from sensors.stereo.staff import find_staff_rows, staff_edges, staff_from_edges
 
 #: Reason codes of the NoMeasurement values this sensor returns (stable: harnesses count them).
 REASONS = {
@@ -63,9 +70,22 @@ PAIR_ROW_TOL_PAPER_PX = 6.0
 CORNER_ROW_TOL_PX = 1.0
 #: Floor on a marker's mean corner-disparity sigma [px] (sub-pixel corners are not better).
 MARKER_DISPARITY_SIGMA_FLOOR_PX = 0.01
+#: Floor on a board's relative square-size sigma (its lattice fit is not better than this).
+MARKER_SCALE_SIGMA_FLOOR = 5e-4
+#: A board is a size reference only if its column and row steps agree (and are square) to this
+#: share: a board tilted by 10 degrees shortens one of them by 1.5 %.
+BOARD_ANISOTROPY_MAX = 0.015
+#: Floor on the column fit's board-centre sigma per view [px]: the fit's own sigma counts only the
+#: residual noise; where the whites saturate, edges at some pixel phases carry no position (measured
+#: on the rendered paper-lab pairs at 16 spp: 0.008 to 0.019 px rms per view, against 0.002 to
+#: 0.005 px stated by the fit).
+COLUMN_FIT_SIGMA_FLOOR_PX = 0.015
 #: 1-sigma disparity precision assumed for the dense map in refined mode [px] (the Motorcycle A50
 #: of 0.12 px is a median absolute error, i.e. about 0.18 px sigma; synthetic floors do better).
 DENSE_SIGMA_PX = 0.15
+#: The staff is read from row profiles of the original images: it may cross at most this many rows
+#: from one image edge to the other (a 2 mrad roll tilts it by 1.3 px over 640 columns) [px].
+STAFF_MAX_TILT_PX = 4.0
 
 
 @dataclass(frozen=True)
@@ -77,6 +97,27 @@ class _Prepared:
     t_cam: np.ndarray
     encoder_b: float
     encoder_sigma: float
+    saturation_dn: float = 255.0
+
+
+@dataclass(frozen=True)
+class _PairedBoard:
+    """A board seen in both views: corners, rectified corners and its measured disparity.
+
+    ``disparity_px`` holds one rectified disparity per corner (before the offset correction);
+    when the column fit worked (``fitted``) their mean is the fit's, otherwise the corners'.
+    ``step_px`` is the square's size in the rectified views (mean of both) with its sigma.
+    """
+
+    index: int
+    corners1: np.ndarray
+    c1r: np.ndarray
+    c2r: np.ndarray
+    disparity_px: np.ndarray
+    sigma_disparity_px: float
+    step_px: float
+    sigma_step_px: float
+    fitted: bool
 
 
 class MotionStereo:
@@ -137,7 +178,7 @@ class MotionStereo:
             u1 = u1.astype(np.uint8)
         if u2.dtype != np.uint8:
             u2 = u2.astype(np.uint8)
-        return _Prepared(g1, g2, u1, u2, cal.R @ t_crane, b, sigma)
+        return _Prepared(g1, g2, u1, u2, cal.R @ t_crane, b, sigma, float(min(sat1, sat2)))
 
     def measure(self, first: Frame, second: Frame) -> StereoResult | NoMeasurement:
         """Measure one pair; see :class:`sensors.stereo.StereoSensor`."""
@@ -188,13 +229,16 @@ class MotionStereo:
         # residual horizontal offset from the rotation about the rectified vertical axis
         cov_rect = rect.R_rect @ rot.cov @ rect.R_rect.T
         sigma_eps = float(cal.fx_px * np.sqrt(max(cov_rect[1, 1], 1e-18)))
-        staff = self._staff(prep, rect, first_r_u8, second_r_u8)
+        staff, staff_ref = self._staff(prep, rect, R)
+        matched, missing = boards
+        paired = self._measure_pairs(prep, rect, matched)
+        refs = [staff_ref] if staff_ref is not None else []
+        refs += [r for r in (self._board_reference(b) for b in paired) if r is not None]
         fit = fuse(encoder_baseline_m=prep.encoder_b, encoder_sigma_m=prep.encoder_sigma, sigma_eps_px=sigma_eps,
-                   staff=staff, graduation_m=cal.staff_graduation_m, translation_cam_m=prep.t_cam)
+                   references=refs, staff=staff, translation_cam_m=prep.t_cam)
         lap("baseline")
 
-        matched, missing = boards
-        ranges = [self._range_refined(i, c1o, c1r, c2r, fit, rect) for i, c1o, c1r, c2r in matched]
+        ranges = [self._range_refined(b, fit, rect) for b in paired]
         lap("markers_range")
 
         disparity, depth, depth_sigma = self._depth_refined(disp_r, fit, rect)
@@ -208,27 +252,123 @@ class MotionStereo:
                             camera_centre_crane_m=centre, rotation_sigma_rad=tuple(float(v) for v in sig),
                             n_features=rot.n_matches)
 
-    def _staff(self, prep: _Prepared, rect, first_r, second_r):
+    def _staff(self, prep: _Prepared, rect, R: np.ndarray):
+        """Read the levelling staff: band edges found in each original image, carried analytically.
+
+        The edges are located on each image's own pixel grid and only their coordinates are moved
+        into the rectified frame (as the marker corners are): resampling the image first would bias
+        them (see :func:`sensors.stereo.staff.staff_from_edges`).
+        """
         cal = self.cal
         if cal.staff_graduation_m is None:
-            return None
+            return None, None
+        reading, edges = self._read_staff(prep, rect, R)
+        if isinstance(reading, NoMeasurement):
+            return reading, None
+        x = (np.concatenate(edges[0]) - (cal.cx_px - 0.5)) / cal.fx_px
+        return reading, ScaleReading("staff", cal.staff_graduation_m, reading.period_px, reading.ratio,
+                                     reading.sigma_ratio, gain=float(np.mean(1.0 + x * x)))
+
+    def _read_staff(self, prep: _Prepared, rect, R: np.ndarray):
+        cal = self.cal
         # the staff lies along crane x; it helps only if the baseline runs along it, and then it
         # lies along the rectified rows
         staff_dir = rect.R_rect @ cal.R @ np.array([1.0, 0.0, 0.0])
         if abs(staff_dir[0]) < 0.999:
             return NoMeasurement("staff_not_along_baseline",
-                                 f"the staff's direction in the rectified image is {np.round(staff_dir, 3).tolist()}")
+                                 f"the staff's direction in the rectified image is {np.round(staff_dir, 3).tolist()}"), None
         floor_z = float(cal.camera_origin_crane_m[2])
         p_pred = cal.fx_px * cal.staff_graduation_m / floor_z
         d_pred = prep.encoder_b * p_pred / cal.staff_graduation_m
-        first_f = prep.g1 if rect.first_identity else first_r.astype(np.float32)
-        rows = find_staff_rows(first_f, p_pred)
-        if isinstance(rows, NoMeasurement):
-            return rows
-        lo, hi = rows
-        second_rows = rect_mod.warp_rows_exact(prep.g2, cal, rect.R_second, lo, hi + 1)
-        return measure_staff(first_f[lo:hi + 1], second_rows, predicted_period_px=p_pred,
-                             predicted_disparity_px=d_pred, rows=rows)
+        edges, band = [], None
+        for img, R_cam, R_param in ((prep.g1, np.eye(3), None if rect.first_identity else rect.R_rect),
+                                    (prep.g2, R, rect.R_second)):
+            # in each original image the staff must run along the rows (to within a pixel or so
+            # across the image); the row band is shrunk by the tilt so that it stays on the staff
+            d = R_cam @ cal.R @ np.array([1.0, 0.0, 0.0])
+            slope = abs(d[1] / d[0]) if abs(d[0]) > 1e-9 else np.inf
+            tilt_px = slope * cal.width_px
+            if tilt_px > STAFF_MAX_TILT_PX:
+                return NoMeasurement("staff_not_along_baseline",
+                                     f"the staff crosses {tilt_px:.1f} image rows from edge to edge (at most "
+                                     f"{STAFF_MAX_TILT_PX:g}); its edges cannot be read from row profiles"), None
+            rows = find_staff_rows(img, p_pred)
+            if isinstance(rows, NoMeasurement):
+                return rows, None
+            lo, hi = rows
+            shrink = int(np.ceil(0.5 * tilt_px))
+            if hi - lo - 2 * shrink >= 2:
+                lo, hi = lo + shrink, hi - shrink
+            band = band or (lo, hi)
+            v_mid = 0.5 * (lo + hi)
+            carried = []
+            for u in staff_edges(img[lo:hi + 1], p_pred):
+                if R_param is None or u.size == 0:
+                    carried.append(u)
+                else:
+                    pts = np.column_stack([u, np.full(u.size, v_mid)])
+                    carried.append(rect_mod.to_rectified(pts, cal, R_param)[:, 0])
+            edges.append(tuple(carried))
+        return staff_from_edges(edges[0], edges[1], predicted_period_px=p_pred, predicted_disparity_px=d_pred,
+                                rows=band), edges
+
+    def _measure_pairs(self, prep: _Prepared, rect, matched) -> list[_PairedBoard]:
+        """Disparity and square size of each paired board: from the column fit where it applies.
+
+        The column fit (:func:`sensors.stereo.markers.fit_columns`) models the saturated white
+        squares; the corners stay for the rows, the rays and for boards it cannot fit.
+        """
+        cal = self.cal
+        cols, rows = cal.inner_corners
+        items = []
+        for _, c1o, c2o, _, _ in matched:
+            items += [(prep.g1, markers_mod.Board(c1o, 0.0)), (prep.g2, markers_mod.Board(c2o, 0.0))]
+        fits = markers_mod.fit_columns(items, cal.inner_corners, prep.saturation_dn) if items else []
+        out = []
+        for n, (i, c1o, c2o, c1r, c2r) in enumerate(matched):
+            d = c1r[:, 0] - c2r[:, 0]
+            f1, f2 = fits[2 * n], fits[2 * n + 1]
+            lat = [lattice_steps(c, cols, rows) for c in (c1r, c2r)]
+            if f1 is not None and f2 is not None:
+                # the fitted board centres (at the middle row), carried into the rectified frame
+                p1 = np.array([[f1.centre_x_px, c1o[:, 1].mean()]])
+                p2 = np.array([[f2.centre_x_px, c2o[:, 1].mean()]])
+                p1r = p1 if rect.first_identity else rect_mod.to_rectified(p1, cal, rect.R_rect)
+                p2r = rect_mod.to_rectified(p2, cal, rect.R_second)
+                d = d - d.mean() + float(p1r[0, 0] - p2r[0, 0])
+                sig_d = float(np.hypot(max(f1.sigma_centre_px, COLUMN_FIT_SIGMA_FLOOR_PX),
+                                       max(f2.sigma_centre_px, COLUMN_FIT_SIGMA_FLOOR_PX)))
+                step = 0.5 * (f1.step_px + f2.step_px)
+                sig_step = float(np.sqrt(0.5 * (f1.sigma_step_px ** 2 + f2.sigma_step_px ** 2)))
+                fitted = True
+            else:
+                sig_d = max(float(d.std(ddof=1)) / np.sqrt(cols), MARKER_DISPARITY_SIGMA_FLOOR_PX)
+                step = 0.5 * (lat[0].scale_px + lat[1].scale_px)
+                # the two views' lattice errors are largely common (same rows, same pixel phase)
+                sig_step = float(np.sqrt(0.5 * (lat[0].sigma_px ** 2 + lat[1].sigma_px ** 2)))
+                fitted = False
+            if max(lt.anisotropy for lt in lat) > BOARD_ANISOTROPY_MAX:
+                sig_step = np.inf  # not fronto-parallel: no size reference
+            out.append(_PairedBoard(i, c1o, c1r, c2r, d, sig_d, step, max(sig_step, MARKER_SCALE_SIGMA_FLOOR * step),
+                                    fitted))
+        return out
+
+    def _board_reference(self, b: _PairedBoard) -> ScaleReading | None:
+        """A paired board as a reference of known size: its square in pixels and its disparity.
+
+        Only for a board that faces the camera: its corner lattice must be a similarity (equal
+        column and row steps, square angles) to within :data:`BOARD_ANISOTROPY_MAX` in both views;
+        a tilted board's square shrinks along the tilt and would read a wrong depth.
+        """
+        cal = self.cal
+        if not np.isfinite(b.sigma_step_px):
+            return None
+        q = b.step_px
+        ratio = float(b.disparity_px.mean()) / q
+        sigma_ratio = float(np.hypot(b.sigma_disparity_px / q, ratio * b.sigma_step_px / q))
+        x = (b.c1r[:, 0] - (cal.cx_px - 0.5)) / cal.fx_px
+        return ScaleReading(f"marker {b.index}", cal.marker_square_m, q, ratio, sigma_ratio,
+                            gain=float(np.mean(1.0 + x * x)))
 
     def _pair_boards(self, prep: _Prepared, rect, *, subpixel: bool):
         """Boards in both views, paired; returns ([(index, c1_orig, c1_rect, c2_rect)], [NoMeasurement])."""
@@ -276,7 +416,7 @@ class MotionStereo:
                 used.add(best)
                 continue
             used.add(best)
-            matched.append((i, b.corners, c1, c2))
+            matched.append((i, b.corners, b2[best].corners, c1, c2))
         for j, bb in enumerate(b2):
             if j not in used:
                 u, v = bb.centre + 0.5
@@ -290,32 +430,35 @@ class MotionStereo:
                                              f"{name} image do not make a complete board"))
         return matched, missing
 
-    def _range_refined(self, index, c1_orig, c1r, c2r, fit, rect) -> MarkerRange:
+    def _range_refined(self, b: _PairedBoard, fit, rect) -> MarkerRange:
+        """Range one board with the baseline fitted without its own size reading (independent errors)."""
         cal = self.cal
-        B = fit.estimate.baseline_m
-        d = (c1r[:, 0] - c2r[:, 0]) - fit.eps_px
+        B, eps, cov = fit.without(f"marker {b.index}")
         Kinv = np.linalg.inv(cal.K)
+        rays = (Kinv @ np.vstack([b.c1r.T, np.ones(len(b.c1r))])).T
+        gain = 1.0 + rays[:, 0] ** 2
+        d = b.disparity_px - eps * gain
         z_r = cal.fx_px * B / d
-        rays = (Kinv @ np.vstack([c1r.T, np.ones(len(c1r))])).T
         X = (rays * z_r[:, None]) @ rect.R_rect  # rows of R_rect^T X_rect: first-camera axes
         c = X.mean(axis=0)
         r = float(np.linalg.norm(c))
         dm = float(d.mean())
-        sigma_d = max(float(d.std(ddof=1)) / np.sqrt(len(d)), MARKER_DISPARITY_SIGMA_FLOOR_PX)
-        # r is proportional to B / (d_raw - eps): dr/dB = r / B, dr/deps = r / d
-        J = np.array([r / B, r / dm])
-        var_shared = float(J @ fit.cov @ J)
-        sig_disp = r / dm * sigma_d
+        # r is proportional to B / (d_raw - gain eps): dr/dB = r / B, dr/deps = r gain / d
+        J = np.array([r / B, r * float(gain.mean()) / dm])
+        var_shared = float(J @ cov @ J)
+        sig_disp = r / dm * b.sigma_disparity_px
         sigma = float(np.sqrt(var_shared + sig_disp ** 2))
-        u, v = c1_orig.mean(axis=0) + 0.5
-        return MarkerRange(index=index, centre_px=(float(u), float(v)), range_m=r, z_m=float(c[2]), sigma_m=sigma,
+        u, v = b.corners1.mean(axis=0) + 0.5
+        return MarkerRange(index=b.index, centre_px=(float(u), float(v)), range_m=r, z_m=float(c[2]), sigma_m=sigma,
                            sigma_baseline_m=float(np.sqrt(var_shared)), sigma_disparity_m=float(sig_disp),
-                           disparity_px=dm, corners_px=c1_orig + 0.5)
+                           disparity_px=dm, corners_px=b.corners1 + 0.5)
 
     def _depth_refined(self, disp_r: np.ndarray, fit, rect):
         cal = self.cal
         B = fit.estimate.baseline_m
-        d_r = disp_r - np.float32(fit.eps_px)
+        x = (np.arange(disp_r.shape[1], dtype=np.float32) - np.float32(cal.cx_px - 0.5)) / np.float32(cal.fx_px)
+        gain = (1.0 + x * x)[None, :]
+        d_r = disp_r - np.float32(fit.eps_px) * gain
         with np.errstate(divide="ignore", invalid="ignore"):
             z_r = np.where(d_r > 0, np.float32(cal.fx_px * B) / d_r, np.nan).astype(np.float32)
         disparity, factor = rect_mod.to_first_grid(d_r.astype(np.float32), cal, rect)
@@ -323,8 +466,11 @@ class MotionStereo:
         depth = (z_r1 * factor).astype(np.float32)
         # eq. (2) at the dense matcher's precision, plus the shared baseline / offset part
         k = depth ** 2 / np.float32(cal.fx_px * B)
-        var = (k * DENSE_SIGMA_PX) ** 2 + (depth / B) ** 2 * fit.cov[0, 0] + k ** 2 * fit.cov[1, 1] \
-            + 2 * (depth / B) * k * fit.cov[0, 1]
+        gain1 = gain if rect.first_identity else rect_mod.to_first_grid(
+            np.broadcast_to(gain, disp_r.shape).astype(np.float32), cal, rect)[0]
+        kg = k * gain1
+        var = (k * DENSE_SIGMA_PX) ** 2 + (depth / B) ** 2 * fit.cov[0, 0] + kg ** 2 * fit.cov[1, 1] \
+            + 2 * (depth / B) * kg * fit.cov[0, 1]
         return disparity.astype(np.float32), depth, np.sqrt(np.maximum(var, 0)).astype(np.float32)
 
     # ------------------------------------------------------------------ paper
@@ -344,7 +490,7 @@ class MotionStereo:
         clock = now
         matched, missing = self._pair_boards(prep, None, subpixel=False)
         ranges = []
-        for i, c1, _, c2 in matched:
+        for i, c1, _, _, c2 in matched:
             d = float(np.round(np.mean(c1[:, 0] - c2[:, 0])))
             if d <= 0:
                 missing.append(NoMeasurement("marker_mismatch", f"marker {i}: whole-pixel disparity {d:.0f}"))

@@ -87,23 +87,47 @@ def find_staff_rows(first: np.ndarray, predicted_period_px: float) -> tuple[int,
     return rows
 
 
+def staff_edges(rows_img: np.ndarray, predicted_period_px: float) -> tuple[np.ndarray, np.ndarray]:
+    """Band edges (rising, falling) of the staff's rows in one image, as sub-pixel columns.
+
+    The rows are averaged into one profile first, so an edge found here lies on the staff's middle
+    row ``(lo + hi) / 2`` (exactly so for a band edge that is tilted by a small rotation).
+    """
+    return _crossings(np.asarray(rows_img, np.float64).mean(axis=0), 2.0 * predicted_period_px)
+
+
 def measure_staff(first_rows: np.ndarray, second_rows: np.ndarray, *, predicted_period_px: float,
                   predicted_disparity_px: float, rows: tuple[int, int] = (0, 0)) -> StaffReading | NoMeasurement:
-    """Read the staff from its rows in a rectified pair (float arrays, rows along the baseline).
+    """Read the staff from its rows in a pair whose rows already run along the baseline.
 
-    ``first_rows`` / ``second_rows`` hold only the staff's rows (see :func:`find_staff_rows`; ``rows``
-    is recorded in the reading). ``predicted_period_px`` (pixels per graduation) sets the edge
-    detector's scale; ``predicted_disparity_px`` (from the encoders) resolves the period ambiguity.
-    The second image's rows must be resampled in floating point: OpenCV's ``remap`` rounds its maps
-    to 1/32 px, which is a bias of up to 0.016 px here (0.14 % of the staff's disparity).
+    Convenience wrapper of :func:`staff_from_edges` for images that need no rectification (or that
+    were resampled: then the resampling's interpolation bias goes into the reading, see
+    :func:`staff_from_edges`).
+    """
+    return staff_from_edges(staff_edges(first_rows, predicted_period_px), staff_edges(second_rows, predicted_period_px),
+                            predicted_period_px=predicted_period_px, predicted_disparity_px=predicted_disparity_px,
+                            rows=rows)
+
+
+def staff_from_edges(first_edges: tuple[np.ndarray, np.ndarray], second_edges: tuple[np.ndarray, np.ndarray], *,
+                     predicted_period_px: float, predicted_disparity_px: float,
+                     rows: tuple[int, int] = (0, 0)) -> StaffReading | NoMeasurement:
+    """The staff's period and disparity from its band edges in both views, in rectified columns.
+
+    ``first_edges`` / ``second_edges`` are (rising, falling) edge columns (see :func:`staff_edges`)
+    already carried into the rectified frame. Carry the *edges*, not the images: resampling the
+    second image's rows bilinearly before finding the edges moves them by a phase-dependent amount,
+    which on the rendered paper-lab staff (3.7 px bands, sharp edges) was a +0.046 px bias in the
+    staff's disparity at a 0.16 px shift (+0.4 % of the baseline, five times the stated sigma).
+    ``predicted_period_px`` (pixels per graduation) and ``predicted_disparity_px`` (from the
+    encoders) resolve the period ambiguity; ``rows`` is recorded in the reading.
     """
     p2 = 2.0 * predicted_period_px
     lo, hi = rows
-    prof1 = first_rows.mean(axis=0)
-    prof2 = second_rows.mean(axis=0)
     js, us, groups = [], [], []
-    for img_i, prof in enumerate((prof1, prof2)):
-        for pol, u in enumerate(_crossings(prof, p2)):
+    for img_i, edges in enumerate((first_edges, second_edges)):
+        for pol, u in enumerate(edges):
+            u = np.sort(np.asarray(u, np.float64))
             if u.size < MIN_EDGES // 2:
                 return NoMeasurement("staff_not_found",
                                      f"only {u.size} band edges of one polarity in image {img_i + 1} (rows {lo}-{hi})")

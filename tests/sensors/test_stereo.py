@@ -98,20 +98,33 @@ def test_paper_mode_lands_in_the_papers_regime_under_rotation():
     assert all(float(m.disparity_px).is_integer() for m in res.markers)
 
 
-def test_baseline_is_fused_with_the_staff():
-    """The staff is drawn with 10 mm bands; its reading brings B nearer the truth than the counts."""
+def test_baseline_is_fused_with_the_staff_and_the_boards():
+    """The staff is drawn with 10 mm bands and the boards with 27 mm squares; read together at their
+    different depths they bring B nearer the truth than the counts (and separate it from the
+    rotation offset, which the staff alone cannot)."""
     p, res = measured(start_x_m=1.2345)
     b = res.baseline
-    assert b.source in ("fused", "staff")
+    assert b.source in ("fused", "images")
+    assert "staff" in b.references and sum(r.startswith("marker") for r in b.references) == 6
     assert b.staff_baseline_m is not None
     assert abs(b.baseline_m - p.baseline_m) < abs(b.encoder_baseline_m - p.baseline_m)
     assert b.sigma_m < b.encoder_sigma_m
 
 
-def test_no_staff_falls_back_to_encoders():
+def test_no_staff_leaves_the_boards_as_references():
+    """Without the staff the boards' squares still separate B from the rotation offset."""
     p, res = measured(staff=False)
-    assert res.baseline.source == "encoders"
     assert res.baseline.staff_rejected is not None and res.baseline.staff_rejected.reason == "staff_not_found"
+    assert "staff" not in res.baseline.references and len(res.baseline.references) == 6
+    err = rel_errors_pct(p, res)
+    assert np.max(np.abs(err)) <= MAX_ERR_PCT, err
+
+
+def test_no_references_fall_back_to_encoders():
+    """No staff and no boards: the counts are all there is, with their quantisation as sigma."""
+    p, res = measured(staff=False, drop=(0, 1, 2, 3, 4, 5))
+    assert res.baseline.source == "encoders" and res.baseline.references == ()
+    assert res.baseline.sigma_m == pytest.approx(S.calibration().trolley_m_per_count / np.sqrt(6))
 
 
 def test_dense_disparity_matches_truth():
