@@ -5,7 +5,7 @@ setup:
 	@bash tools/setup.sh
 
 demo: setup
-	.venv/bin/craneval render scenes/presets/paper-lab.toml --out out/paper-lab
+	.venv/bin/craneval paper --out out/paper
 
 test: setup
 	.venv/bin/python -m pytest -q
