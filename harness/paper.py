@@ -363,7 +363,7 @@ class _OneCore:
 def _run_stereo(stereo_exps: dict, bar) -> tuple[list[PairResult], dict]:
     from harness.capture import capture_stereo
     from harness.pipeline import evaluate_stereo, stereo_frames
-    from harness.render import HallRenderer, release
+    from harness.render import HallRenderer
     base = stereo_exps["level", 0]
     part = _scene_part(base)
     odd = [k for k, e in stereo_exps.items() if _scene_part(e) != part]
@@ -387,24 +387,24 @@ def _run_stereo(stereo_exps: dict, bar) -> tuple[list[PairResult], dict]:
         pairs.append(PairResult(rail, k, exp.scenario.seed, exp.scenario.stereo.trolley_start_offset_m,
                                 cap.rotation_rad.tolist(), {m["id"]: m["range_m"] for m in cap.markers[0]},
                                 est, reason, ms))
+        # the same seeded camera noise as the frames evaluate_stereo measured
         inputs[rail, k] = ([f.image for f in stereo_frames(exp, renders)],
                            cap.radiance if (rail, k) == ("level", 0) else None, exp.stereo_sensor.bit_depth)
-    release(renderer.scene)
-    del renderer
+    del renderer  # free this scene before the sway renderer loads its own
     gc.collect()
     return pairs, inputs
 
 
 def _run_sway(exp, bar) -> tuple[dict, dict]:
     from harness.pipeline import Renders, evaluate_sway, sway_frames
-    from harness.render import HallRenderer, release
+    from harness.render import HallRenderer
     from harness.sequence import render_sway_sequence
     bar.set_description("sway frames")
     renderer = HallRenderer(exp.scenario)
     seq = render_sway_sequence(exp.scenario, renderer, exposure_s=exp.sway_sensor.exposure_s,
                                progress=lambda n: bar.update(n))
-    release(renderer.scene)
     del renderer
+    gc.collect()
     renders = Renders({"sway/radiance": seq.radiance}, {"sway": seq.truth})
     results, series = {}, {"timestamp_s": list(seq.truth["timestamp_s"]), "true_deg": list(seq.truth["sway_x_deg"])}
     with _OneCore():
