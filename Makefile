@@ -5,7 +5,7 @@ setup:
 	@bash tools/setup.sh
 
 demo: setup
-	.venv/bin/craneval paper --out out/paper
+	.venv/bin/craneval paper --out out/paper --force
 
 test: setup
 	.venv/bin/python -m pytest -q

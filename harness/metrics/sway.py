@@ -262,7 +262,11 @@ def score_sway(time_s, sway_true_deg, sway_est_deg, *, latency_ms=None, frequenc
         # A run of one or two frames still has errors and latency; it just has no lag to find.
         lag = NoLag("too_few_frames", f"a lag needs at least 3 frames, the run has {n_frames}")
     else:
-        lag = lag_by_xcorr(time_s, sway_true_deg, sway_est_deg, max_lag_s=max_lag_s)
+        # The lag search needs two frame periods inside its window: a slow camera (say 5 Hz with
+        # the default 0.25 s window) gets a wider window rather than an exception.
+        period = float(np.median(np.diff(np.sort(np.asarray(time_s, float).ravel()))))
+        window = max(max_lag_s, 2.0 * period * 1.001) if np.isfinite(period) and period > 0 else max_lag_s
+        lag = lag_by_xcorr(time_s, sway_true_deg, sway_est_deg, max_lag_s=window)
     latency = latency_stats(latency_ms) if latency_ms is not None else None
     phase = phase_lag_deg(lag.lag_s, frequency_hz=frequency_hz) if (lag and frequency_hz is not None) else float("nan")
     return SwayScores(errors=errors, latency=latency, lag=lag, phase_lag_deg=phase)

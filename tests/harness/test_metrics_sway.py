@@ -132,3 +132,13 @@ def test_short_runs_score_without_a_lag():
                    latency_ms=np.array([1.0, 1.0]), frequency_hz=0.5).as_metrics()
     assert m["sway.max_abs_deg"] == pytest.approx(0.1)
     assert np.isnan(m["sway.lag_ms"]) and np.isnan(m["sway.phase_lag_deg"])
+
+
+def test_slow_cameras_get_a_lag_window_of_two_frames():
+    """5 Hz frames with the default 0.25 s window: scored (window widened), not an exception."""
+    from harness.metrics import score_sway
+    t = np.arange(20) / 5.0
+    truth = 10 * np.cos(2 * np.pi * 0.5 * t)
+    m = score_sway(t, truth, truth, latency_ms=np.ones(20), frequency_hz=0.5).as_metrics()
+    assert m["sway.rmse_deg"] == 0.0
+    assert abs(m["sway.lag_ms"]) < 1.0
