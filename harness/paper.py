@@ -321,28 +321,6 @@ def _scene_part(exp) -> dict:
     return d
 
 
-def _stereo_renders(exp, renderer, capture):
-    """The stereo half of :func:`harness.pipeline.render_experiment` (everything ``evaluate_stereo``
-    reads), without the sway sequence that function would render for every pair.
-    ``tests/harness/test_paper.py`` checks that the keys stay those of ``render_experiment``."""
-    from harness.pipeline import Renders
-    st, view = capture, capture.views[0]
-    arrays = {"stereo/radiance": np.stack(st.radiance).astype(np.float32),
-              "stereo/disparity_px": st.disparity_px.astype(np.float32),
-              "stereo/visible_both": st.visible_both,
-              "stereo/depth_z_m": view.depth_z_m.astype(np.float32),
-              "stereo/position_m": view.position_m.astype(np.float32),
-              "stereo/object_id": view.object_id}
-    truth = {"objects": renderer.object_names,
-             "stereo": {"counts": st.counts, "timestamps_s": st.timestamps_s, "rotation_rad": st.rotation_rad.tolist(),
-                        "true_baseline_m": float(np.linalg.norm(st.poses[1].centre_m - st.poses[0].centre_m)),
-                        "markers": st.markers[0], "render_seeds": st.render_seeds,
-                        "camera_centre_m": np.asarray(st.poses[0].centre_m).tolist()},
-             "lighting": {"lamp_scale": renderer.lamp_scale,
-                          "target_illuminance_lux": exp.scenario.lighting.target_illuminance_lux}}
-    return Renders(arrays, truth)
-
-
 def _with_mode(exp, mode: str):
     return replace(exp, modules=replace(exp.modules, stereo_mode=mode, sway_mode=mode))
 
@@ -362,7 +340,7 @@ class _OneCore:
 
 def _run_stereo(stereo_exps: dict, bar) -> tuple[list[PairResult], dict]:
     from harness.capture import capture_stereo
-    from harness.pipeline import evaluate_stereo, stereo_frames
+    from harness.pipeline import evaluate_stereo, stereo_frames, stereo_renders
     from harness.render import HallRenderer
     base = stereo_exps["level", 0]
     part = _scene_part(base)
@@ -375,7 +353,7 @@ def _run_stereo(stereo_exps: dict, bar) -> tuple[list[PairResult], dict]:
         bar.set_description(f"stereo {rail} {k + 1}/{sum(1 for r, _ in stereo_exps if r == rail)}")
         cap = capture_stereo(exp.scenario, renderer, exposure_s=exp.stereo_sensor.exposure_s,
                              progress=lambda n: bar.update(n))
-        renders = _stereo_renders(exp, renderer, cap)
+        renders = stereo_renders(exp, renderer, cap)
         est, reason, ms = {}, {}, {}
         with _OneCore():
             for mode in MODES:

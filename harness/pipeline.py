@@ -45,31 +45,38 @@ class Outcome:
     details: dict = field(default_factory=dict)
 
 
-def render_experiment(exp: Experiment, *, progress=None) -> Renders:
-    scn = exp.scenario
-    r = HallRenderer(scn)
-    st = capture_stereo(scn, r, exposure_s=exp.stereo_sensor.exposure_s, progress=progress)
-    seq = render_sway_sequence(scn, r, exposure_s=exp.sway_sensor.exposure_s, progress=progress)
+def stereo_renders(exp: Experiment, renderer: HallRenderer, st) -> Renders:
+    """The stereo half of the renders (everything ``evaluate_stereo`` reads) from a capture."""
+    view = st.views[0]
     arrays = {
         "stereo/radiance": np.stack(st.radiance).astype(np.float32),
         "stereo/disparity_px": st.disparity_px.astype(np.float32),
         "stereo/visible_both": st.visible_both,
-        "stereo/depth_z_m": st.views[0].depth_z_m.astype(np.float32),
-        "stereo/position_m": st.views[0].position_m.astype(np.float32),
-        "stereo/object_id": st.views[0].object_id,
-        "sway/radiance": seq.radiance,
+        "stereo/depth_z_m": view.depth_z_m.astype(np.float32),
+        "stereo/position_m": view.position_m.astype(np.float32),
+        "stereo/object_id": view.object_id,
     }
     truth = {
-        "objects": r.object_names,
+        "objects": renderer.object_names,
         "stereo": {"counts": st.counts, "timestamps_s": st.timestamps_s, "rotation_rad": st.rotation_rad.tolist(),
                    "true_baseline_m": float(np.linalg.norm(st.poses[1].centre_m - st.poses[0].centre_m)),
                    "markers": st.markers[0], "render_seeds": st.render_seeds,
                    "camera_centre_m": np.asarray(st.poses[0].centre_m).tolist()},
-        "lighting": {"lamp_scale": r.lamp_scale,
+        "lighting": {"lamp_scale": renderer.lamp_scale,
                      "target_illuminance_lux": exp.scenario.lighting.target_illuminance_lux},
-        "sway": seq.truth,
     }
     return Renders(arrays, truth)
+
+
+def render_experiment(exp: Experiment, *, progress=None) -> Renders:
+    scn = exp.scenario
+    r = HallRenderer(scn)
+    st = capture_stereo(scn, r, exposure_s=exp.stereo_sensor.exposure_s, progress=progress)
+    out = stereo_renders(exp, r, st)
+    seq = render_sway_sequence(scn, r, exposure_s=exp.sway_sensor.exposure_s, progress=progress)
+    out.arrays["sway/radiance"] = seq.radiance
+    out.truth["sway"] = seq.truth
+    return out
 
 
 def _luminance(rgb: np.ndarray) -> np.ndarray:

@@ -140,22 +140,6 @@ def test_force_replaces_the_directory(tmp_path):
     assert not (out / "stale.txt").exists() and (out / "index.html").is_file()
 
 
-def test_stereo_renders_carry_what_render_experiment_gives_the_evaluation():
-    """``paper._stereo_renders`` copies the stereo half of ``pipeline.render_experiment``: same keys."""
-    from harness.capture import capture_stereo
-    from harness.experiment import experiment_from_mapping
-    from harness.pipeline import render_experiment
-    from harness.render import HallRenderer
-    exp = experiment_from_mapping({"preset": "paper-lab"}, overrides=[
-        "render.spp=1", "render.resolution_scale=0.1", "sway_sequence.timing.n_frames=1"])
-    full = render_experiment(exp)
-    r = HallRenderer(exp.scenario)
-    ours = paper._stereo_renders(exp, r, capture_stereo(exp.scenario, r, exposure_s=exp.stereo_sensor.exposure_s))
-    assert set(ours.arrays) == {k for k in full.arrays if k.startswith("stereo/")}
-    assert set(ours.truth) == set(full.truth) - {"sway"}
-    assert set(ours.truth["stereo"]) == set(full.truth["stereo"])
-
-
 # --- the statistics ------------------------------------------------------------------------------
 
 def test_sway_statistics_over_measured_frames():
