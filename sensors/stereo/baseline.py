@@ -68,7 +68,8 @@ class StaffReading:
 
     ``period_px`` is pixels per graduation (one band), ``disparity_px`` the staff's disparity with the
     period ambiguity resolved by the encoders, ``ratio`` = ``disparity_px / period_px`` with its
-    1-sigma ``sigma_ratio``; ``n_edges`` band edges were used.
+    1-sigma ``sigma_ratio``; ``n_edges`` band edges were used; ``rows`` (first, last) and
+    ``columns`` (first and last edge) say where the staff lies in the first (rectified) image.
     """
 
     period_px: float
@@ -77,6 +78,7 @@ class StaffReading:
     sigma_ratio: float
     n_edges: int
     rows: tuple[int, int]
+    columns: tuple[float, float] = (0.0, 0.0)
 
 
 @dataclass(frozen=True)

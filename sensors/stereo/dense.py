@@ -25,9 +25,13 @@ import numpy as np
 
 from sensors.common import SensorInputError
 
-#: Profiles of the matcher. "two_costs" is the accurate default; "single" runs only the intensity
-#: SGBM (about half the time) and marks everything it is unsure of as a hole.
-PROFILES = ("two_costs", "single")
+#: Profiles of the matcher. "two_costs" is the accurate default (the Middlebury numbers); "single"
+#: runs only the intensity SGBM (about a third of the time) and marks everything it is unsure of as
+#: a hole; "fast" runs that SGBM on row pairs averaged into one row (half the rows, full columns, so
+#: the horizontal sub-pixel disparity keeps its precision) and interpolates the rows back: about
+#: 60 % of "single"'s time at the same median error on the paper-lab pairs (the real-time profile
+#: of :class:`sensors.stereo.MotionStereo`).
+PROFILES = ("two_costs", "single", "fast")
 
 #: Holes wider than this (along a row or column) are not filled: nothing reliable spans them.
 FILL_REACH_PX = 128
@@ -197,6 +201,8 @@ def match(left: np.ndarray, right: np.ndarray, spec: DenseMatcherSpec = DenseMat
         raise SensorInputError(f"match needs uint8 images, got {left.dtype} and {right.dtype}")
     pad = spec.levels + max(spec.min_disparity_px, 0)
     matcher = _sgbm(spec)
+    if spec.profile == "fast":
+        return _match_row_pairs(matcher, left, right, pad, spec)
     d_int = _sgbm_padded(matcher, left, right, pad)
     if spec.profile == "single":
         out = d_int
@@ -206,6 +212,36 @@ def match(left: np.ndarray, right: np.ndarray, spec: DenseMatcherSpec = DenseMat
         out = _combine(d_int, d_rank, spec)
     if spec.smooth_window_px:
         out = _robust_smooth(out, spec.smooth_window_px, spec.smooth_tol_px)
+    return out
+
+
+def _match_row_pairs(matcher: cv2.StereoSGBM, left: np.ndarray, right: np.ndarray, pad: int,
+                     spec: DenseMatcherSpec) -> np.ndarray:
+    """The "fast" profile: SGBM on row-pair averages, robust smoothing, rows interpolated back.
+
+    Rectified matches lie on one row, so averaging two rows keeps every column (and the
+    disparity's sub-pixel precision) and halves the matcher's work; it also averages the two rows'
+    noise. A half-height row ``i`` sits at full-height row ``2 i + 0.5``: full row ``2 i`` is
+    ``3/4 d[i] + 1/4 d[i - 1]``, row ``2 i + 1`` is ``3/4 d[i] + 1/4 d[i + 1]``, except across a
+    depth edge (neighbours more than ``agree_tol_px`` apart) or next to a hole, where the nearer
+    half row is taken alone: mixing a board's and the floor's disparities would invent a surface.
+    """
+    h, w = left.shape
+    if h < 4:
+        return _sgbm_padded(matcher, left, right, pad)
+    hh = h // 2
+    lh = cv2.resize(left[:2 * hh], (w, hh), interpolation=cv2.INTER_AREA)
+    rh = cv2.resize(right[:2 * hh], (w, hh), interpolation=cv2.INTER_AREA)
+    d = _sgbm_padded(matcher, lh, rh, pad)
+    if spec.smooth_window_px:
+        d = _robust_smooth(d, spec.smooth_window_px, spec.smooth_tol_px)
+    out = np.full((h, w), np.nan, np.float32)
+    for parity, nb in ((0, np.vstack([d[:1], d[:-1]])), (1, np.vstack([d[1:], d[-1:]]))):
+        with np.errstate(invalid="ignore"):
+            mix = np.abs(nb - d) <= spec.agree_tol_px
+        out[parity:2 * hh:2] = np.where(mix, np.float32(0.75) * d + np.float32(0.25) * nb, d)
+    if h > 2 * hh:
+        out[-1] = out[-2]
     return out
 
 

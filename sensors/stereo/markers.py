@@ -57,19 +57,32 @@ class PartialBoard:
 
 
 def _saddles(gray: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    g = cv2.GaussianBlur(gray, (0, 0), 1.2)
+    """X-corner candidates (whole pixels, full resolution) and their saddle strength.
+
+    Found at half resolution: ``pyrDown``'s 5-tap blur stands in for the smoothing the Hessian
+    needs, and the smallest boards' 12 px squares are still 6 px there; a quarter of the pixels
+    (the ring test and ``cornerSubPix`` work at full resolution).
+    """
+    g = cv2.pyrDown(np.asarray(gray, np.float32))
     gxx = cv2.Sobel(g, cv2.CV_32F, 2, 0, ksize=3)
     gyy = cv2.Sobel(g, cv2.CV_32F, 0, 2, ksize=3)
     gxy = cv2.Sobel(g, cv2.CV_32F, 1, 1, ksize=3)
     s = np.maximum(gxy * gxy - gxx * gyy, 0)
-    peak = cv2.dilate(s, np.ones((7, 7), np.uint8))
+    peak = cv2.dilate(s, np.ones((5, 5), np.uint8))
     thr = SADDLE_REL_MIN * float(s.max())
     ys, xs = np.nonzero((s >= peak) & (s > thr) & (s > 0))
     # stay clear of the border so that the ring and the sub-pixel window fit
-    m = 8
-    keep = (xs >= m) & (ys >= m) & (xs < gray.shape[1] - m) & (ys < gray.shape[0] - m)
-    pts = np.column_stack([xs[keep], ys[keep]]).astype(np.float32)
-    return pts, s[ys[keep], xs[keep]]
+    m = 4
+    keep = (xs >= m) & (ys >= m) & (xs < g.shape[1] - m) & (ys < g.shape[0] - m)
+    xs, ys = xs[keep], ys[keep]
+    # a parabola through the peak and its neighbours puts the candidate within about half a
+    # full-resolution pixel (whole half-resolution pixels would be up to 1.4 px off)
+    c, l, r_, u, d = s[ys, xs], s[ys, xs - 1], s[ys, xs + 1], s[ys - 1, xs], s[ys + 1, xs]
+    dx = np.clip(0.5 * (l - r_) / np.minimum(l + r_ - 2 * c, -1e-12), -0.5, 0.5)
+    dy = np.clip(0.5 * (u - d) / np.minimum(u + d - 2 * c, -1e-12), -0.5, 0.5)
+    # pyrDown's pixel i is centred on full-resolution pixel 2 i
+    pts = 2.0 * np.column_stack([xs + dx, ys + dy]).astype(np.float32)
+    return pts, c
 
 
 def _ring_ok(gray: np.ndarray, pts: np.ndarray) -> np.ndarray:
@@ -88,18 +101,24 @@ def _ring_ok(gray: np.ndarray, pts: np.ndarray) -> np.ndarray:
     return (changes == 4) & (asym < RING_SYMMETRY_MAX * contrast) & strong
 
 
-def _clusters(pts: np.ndarray) -> list[np.ndarray]:
+def _clusters(pts: np.ndarray, min_size: int = 1) -> list[np.ndarray]:
+    """Candidates linked when closer than 1.5 times their nearest-neighbour spacing; groups of at
+    least ``min_size``."""
     n = len(pts)
     if n == 0:
         return []
-    d = np.linalg.norm(pts[:, None, :] - pts[None, :, :], axis=2)
+    diff = pts[:, None, :] - pts[None, :, :]
+    d = np.hypot(diff[..., 0], diff[..., 1])
     np.fill_diagonal(d, np.inf)
     nn = d.min(axis=1)
     link = d < 1.5 * np.minimum(nn[:, None], nn[None, :])
     i, j = np.nonzero(link)
     graph = coo_matrix((np.ones(len(i)), (i, j)), shape=(n, n))
-    k, labels = connected_components(graph, directed=False)
-    return [np.flatnonzero(labels == c) for c in range(k)]
+    _, labels = connected_components(graph, directed=False)
+    sizes = np.bincount(labels)
+    order = np.argsort(labels, kind="stable")
+    groups = np.split(order, np.cumsum(sizes)[:-1])
+    return [g for g in groups if g.size >= min_size]
 
 
 def _order_lattice(pts: np.ndarray, cols: int, rows: int) -> tuple[np.ndarray, float] | None:
@@ -143,8 +162,7 @@ def detect_boards(gray: np.ndarray, inner_corners: tuple[int, int], *, subpixel:
     ok = _ring_ok(gray, pts)
     pts, strength = pts[ok], strength[ok]
     boards, partial = [], []
-    smooth = None
-    for idx in _clusters(pts):
+    for idx in _clusters(pts, min_size=min(4, need)):
         if len(idx) > need:
             idx = idx[np.argsort(strength[idx])[::-1][:need]]
         if len(idx) < need:
@@ -157,13 +175,23 @@ def detect_boards(gray: np.ndarray, inner_corners: tuple[int, int], *, subpixel:
             continue
         corners, spacing = lat
         if subpixel:
-            if smooth is None:
-                smooth = cv2.GaussianBlur(gray, (0, 0), SUBPIX_BLUR_PX)
-            half = int(np.clip(round(0.5 * spacing), 3, 8))
-            corners = cv2.cornerSubPix(smooth, corners.reshape(-1, 1, 2).astype(np.float32), (half, half), (-1, -1),
-                                       (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 50, 1e-4)).reshape(-1, 2)
+            corners = _subpixel(gray, corners, spacing)
         boards.append(Board(corners.astype(np.float64), spacing))
     return boards, partial
+
+
+def _subpixel(gray: np.ndarray, corners: np.ndarray, spacing: float) -> np.ndarray:
+    """``cornerSubPix`` on the blurred image, blurring only the board's neighbourhood."""
+    half = int(np.clip(round(0.5 * spacing), 3, 8))
+    reach = half + int(np.ceil(4 * SUBPIX_BLUR_PX)) + 3
+    h, w = gray.shape
+    x0, y0 = (max(int(v), 0) for v in np.floor(corners.min(axis=0)) - reach)
+    x1, y1 = int(min(np.ceil(corners[:, 0].max()) + reach, w)), int(min(np.ceil(corners[:, 1].max()) + reach, h))
+    roi = cv2.GaussianBlur(np.ascontiguousarray(gray[y0:y1, x0:x1], np.float32), (0, 0), SUBPIX_BLUR_PX,
+                           borderType=cv2.BORDER_REPLICATE)
+    c = (corners - np.array([x0, y0], float)).reshape(-1, 1, 2).astype(np.float32)
+    c = cv2.cornerSubPix(roi, c, (half, half), (-1, -1), (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 50, 1e-4))
+    return c.reshape(-1, 2).astype(np.float64) + np.array([x0, y0], float)
 
 
 def reading_order(centres: np.ndarray, heights: np.ndarray) -> np.ndarray:
@@ -277,86 +305,86 @@ def fit_columns(items: list[tuple[np.ndarray, Board]], inner_corners: tuple[int,
     not axis-aligned (see :data:`COLUMN_FIT_MAX_TILT`) or too close to the image border gives None.
     """
     cols, rows = inner_corners
-    nsq = cols + 1
-    off_e = np.arange(-COLUMN_FIT_HALF_WIDTH_PX, COLUMN_FIT_HALF_WIDTH_PX + 1)
-    off_i = np.arange(-2, 3)
-    m_idx = np.arange(nsq + 1, dtype=float)
-    rowc = 0.5 * rows
-    probs: list[dict | None] = []
-    for img, board in items:
-        C = board.corners.reshape(rows, cols, 2)
-        q0 = float((C[:, -1, 0] - C[:, 0, 0]).mean()) / max(cols - 1, 1)
-        qy = float((C[-1, :, 1] - C[0, :, 1]).mean()) / max(rows - 1, 1)
-        drift = float((C[:, -1, 1] - C[:, 0, 1]).mean()) / max(cols - 1, 1)
-        if q0 <= 0 or qy <= 0 or abs(drift) > COLUMN_FIT_MAX_TILT * q0:
-            probs.append(None)
-            continue
-        # column 0 of the inner corners against the corner row: x = a + kappa j
-        jj = np.arange(rows, dtype=float) - 0.5 * (rows - 1)
-        col0 = C[:, 0, 0]
-        kappa = float(jj @ (col0 - col0.mean()) / max(jj @ jj, 1e-12)) if rows > 1 else 0.0
-        # left boundary of the checker area at the board's middle row (square-row coordinate 0)
-        x0 = float(col0.mean()) - q0
-        ytop = float(C[0, :, 1].mean()) - qy
-        ka, kb = int(np.floor(x0 - abs(kappa) * rowc - 0.7 * q0)), int(np.ceil(x0 + abs(kappa) * rowc + (nsq + 0.7) * q0))
-        r0 = np.ceil(ytop + (np.arange(rows + 1) + 0.2) * qy).astype(int)
-        r1 = np.floor(ytop + (np.arange(rows + 1) + 0.8) * qy).astype(int) + 1
-        h, w = img.shape
-        if ka < 0 or r0[0] < 0 or kb >= w or r1[-1] > h or np.any(r1 <= r0):
-            probs.append(None)
-            continue
-        cs = np.cumsum(np.asarray(img[r0[0]:r1[-1], ka:kb + 1], np.float64), axis=0)
-        cs = np.vstack([np.zeros((1, cs.shape[1])), cs])
-        P = (cs[r1 - r0[0]] - cs[r0 - r0[0]]) / (r1 - r0)[:, None]           # (R, L) square-row profiles
-        jr = np.arange(rows + 1) - rowc                                         # square-row offsets
-        x0r = x0 + kappa * jr                                                   # (R,)
-        centres = x0r[:, None] + (np.arange(nsq) + 0.5) * q0                    # (R, nsq)
-        cv = np.take_along_axis(P, np.clip(np.rint(centres).astype(int) - ka, 0, P.shape[1] - 1), axis=1)
-        black = cv < 0.5 * (cv.max() + cv.min())
-        colour = np.pad(black, ((0, 0), (1, 1)))                                # white margins
-        is_edge = colour[:, :-1] != colour[:, 1:]                               # (R, nsq + 1)
-        e = x0r[:, None] + m_idx[None, :] * q0
-        ke = np.rint(e)[..., None].astype(int) + off_e                          # (R, nsq + 1, 2H + 1)
-        ki = np.rint(centres)[..., None].astype(int) + off_i                    # (R, nsq, 5)
-        r_e = np.broadcast_to(np.arange(rows + 1)[:, None, None], ke.shape)[is_edge]
-        r_i = np.broadcast_to(np.arange(rows + 1)[:, None, None], ki.shape)[black]
-        k_e, k_i = ke[is_edge], ki[black]
-        sel_e = np.broadcast_to(np.where(colour[:, 1:], 1.0, -1.0)[..., None], ke.shape)[is_edge]
-        m_e = np.broadcast_to(m_idx[None, :, None], ke.shape)[is_edge]
-        k = np.concatenate([k_e.ravel(), k_i.ravel()])
-        rr = np.concatenate([r_e.ravel(), r_i.ravel()])
-        if k.min() - ka < 0 or k.max() - ka >= P.shape[1]:
-            probs.append(None)
-            continue
-        y = P[rr, k - ka]
-        whites = cv[~black]
-        sat_level = CLIPPED_SHARE * saturation_dn
-        clipped = whites.size > 0 and np.mean(whites >= sat_level) > 0.5
-        probs.append(dict(k=k.astype(float), j=jr[rr], m=np.concatenate([m_e.ravel(), np.full(k_i.size, -1.0)]),
-                          s=np.concatenate([sel_e.ravel(), np.zeros(k_i.size)]), y=y,
-                          x0=x0, q0=q0, kappa=kappa, xc=x0 + 0.5 * nsq * q0,
-                          S=float(np.median(whites[whites >= sat_level])) if clipped else np.inf,
-                          W0=float(np.median(whites)) if whites.size else float(saturation_dn),
-                          B0=float(np.median(P[rr[-k_i.size:], k_i.ravel() - ka])) if k_i.size else float(y.min())))
-    live = [i for i, p in enumerate(probs) if p is not None]
+    nsq, R = cols + 1, rows + 1
     out: list[ColumnFit | None] = [None] * len(items)
-    if not live:
+    if not items:
         return out
-    n = max(probs[i]["k"].size for i in live)
-
-    def pad(key: str) -> np.ndarray:
-        a = np.zeros((len(live), n))
-        for r, i in enumerate(live):
-            v = probs[i][key]
-            a[r, :v.size] = v
-        return a
-
-    K, J, M, Sg, Y = pad("k"), pad("j"), pad("m"), pad("s"), pad("y")
-    valid = np.zeros((len(live), n))
-    for r, i in enumerate(live):
-        valid[r, :probs[i]["k"].size] = 1.0
-    S = np.array([[probs[i]["S"]] for i in live])
-    XC = np.array([[probs[i]["xc"]] for i in live])
+    He = COLUMN_FIT_HALF_WIDTH_PX
+    off_e = np.arange(-He, He + 1)
+    off_i = np.arange(-2, 3)
+    rowc = 0.5 * rows
+    C = np.stack([np.asarray(b.corners, float).reshape(rows, cols, 2) for _, b in items])   # (N, rows, cols, 2)
+    q0 = (C[:, :, -1, 0] - C[:, :, 0, 0]).mean(axis=1) / max(cols - 1, 1)
+    qy = (C[:, -1, :, 1] - C[:, 0, :, 1]).mean(axis=1) / max(rows - 1, 1)
+    drift = (C[:, :, -1, 1] - C[:, :, 0, 1]).mean(axis=1) / max(cols - 1, 1)
+    jj = np.arange(rows, dtype=float) - 0.5 * (rows - 1)
+    col0 = C[:, :, 0, 0]
+    kappa = ((col0 - col0.mean(axis=1, keepdims=True)) @ jj) / max(float(jj @ jj), 1e-12) if rows > 1 else 0 * q0
+    # left boundary of the checker area at the board's middle row (square-row coordinate 0)
+    x0 = col0.mean(axis=1) - q0
+    ytop = C[:, 0, :, 1].mean(axis=1) - qy
+    ka = np.floor(x0 - np.abs(kappa) * rowc - 0.7 * q0).astype(int)
+    kb = np.ceil(x0 + np.abs(kappa) * rowc + (nsq + 0.7) * q0).astype(int)
+    r0 = np.ceil(ytop[:, None] + (np.arange(R) + 0.2) * qy[:, None]).astype(int)
+    r1 = np.floor(ytop[:, None] + (np.arange(R) + 0.8) * qy[:, None]).astype(int) + 1
+    shapes = np.array([img.shape for img, _ in items])
+    live = ((q0 > 0) & (qy > 0) & (np.abs(drift) <= COLUMN_FIT_MAX_TILT * np.maximum(q0, 1e-9))
+            & (ka >= 0) & (r0[:, 0] >= 0) & (kb < shapes[:, 1]) & (r1[:, -1] <= shapes[:, 0]) & np.all(r1 > r0, axis=1))
+    idx = np.flatnonzero(live)
+    if idx.size == 0:
+        return out
+    q0, qy, kappa, x0, ka, r0, r1 = q0[idx], qy[idx], kappa[idx], x0[idx], ka[idx], r0[idx], r1[idx]
+    Lmax = int((kb[idx] - ka).max()) + 1
+    N = idx.size
+    P = np.zeros((N, R, Lmax))
+    for n, i in enumerate(idx):
+        img = items[i][0]
+        x1 = min(ka[n] + Lmax, img.shape[1])
+        cs = np.cumsum(np.asarray(img[r0[n, 0]:r1[n, -1], ka[n]:x1], np.float64), axis=0)
+        cs = np.vstack([np.zeros((1, cs.shape[1])), cs])
+        P[n, :, :x1 - ka[n]] = (cs[r1[n] - r0[n, 0]] - cs[r0[n] - r0[n, 0]]) / (r1[n] - r0[n])[:, None]
+    jr = np.arange(R) - rowc                                                    # square-row offsets
+    x0r = x0[:, None] + kappa[:, None] * jr                                     # (N, R)
+    centres = x0r[..., None] + (np.arange(nsq) + 0.5) * q0[:, None, None]       # (N, R, nsq)
+    kc = np.clip(np.rint(centres).astype(int) - ka[:, None, None], 0, Lmax - 1)
+    cv = np.take_along_axis(P, kc, axis=2)
+    lo_v, hi_v = cv.min(axis=(1, 2), keepdims=True), cv.max(axis=(1, 2), keepdims=True)
+    black = cv < 0.5 * (lo_v + hi_v)
+    colour = np.pad(black, ((0, 0), (0, 0), (1, 1)))                            # white margins
+    is_edge = colour[..., :-1] != colour[..., 1:]                               # (N, R, nsq + 1)
+    m_idx = np.arange(nsq + 1, dtype=float)
+    e = x0r[..., None] + m_idx * q0[:, None, None]
+    ke = np.rint(e)[..., None].astype(int) + off_e                              # (N, R, nsq + 1, 2He + 1)
+    ki = np.rint(centres)[..., None].astype(int) + off_i                        # (N, R, nsq, 5)
+    shape_e, shape_i = ke.shape, ki.shape
+    K = np.concatenate([ke.reshape(N, -1), ki.reshape(N, -1)], axis=1).astype(float)
+    J = np.concatenate([np.broadcast_to(jr[None, :, None, None], shape_e).reshape(N, -1),
+                        np.broadcast_to(jr[None, :, None, None], shape_i).reshape(N, -1)], axis=1)
+    M = np.concatenate([np.broadcast_to(m_idx[None, None, :, None], shape_e).reshape(N, -1),
+                        np.full((N, int(np.prod(shape_i[1:]))), -1.0)], axis=1)
+    Sg = np.concatenate([np.broadcast_to(np.where(colour[..., 1:], 1.0, -1.0)[..., None], shape_e).reshape(N, -1),
+                         np.zeros((N, int(np.prod(shape_i[1:]))))], axis=1)
+    valid = np.concatenate([np.broadcast_to(is_edge[..., None], shape_e).reshape(N, -1),
+                            np.broadcast_to(black[..., None], shape_i).reshape(N, -1)], axis=1).astype(float)
+    rows_of = np.concatenate([np.broadcast_to(np.arange(R)[None, :, None, None], shape_e).reshape(N, -1),
+                              np.broadcast_to(np.arange(R)[None, :, None, None], shape_i).reshape(N, -1)], axis=1)
+    kk = K.astype(int) - ka[:, None]
+    inside = (kk >= 0) & (kk < Lmax)
+    valid *= inside
+    Y = P[np.arange(N)[:, None], rows_of, np.clip(kk, 0, Lmax - 1)]
+    Sg = np.where(valid > 0, Sg, 0.0)
+    # the clip level: where most white square centres sit near saturation, their median
+    sat_level = CLIPPED_SHARE * saturation_dn
+    wmask = ~black
+    nw = np.maximum(wmask.sum(axis=(1, 2)), 1)
+    clipped_share = ((cv >= sat_level) & wmask).sum(axis=(1, 2)) / nw
+    cmask = wmask & (cv >= sat_level)
+    S = np.where(clipped_share > 0.5, (cv * cmask).sum(axis=(1, 2)) / np.maximum(cmask.sum(axis=(1, 2)), 1), np.inf)[:, None]
+    W_data = (cv * wmask).sum(axis=(1, 2)) / nw
+    n_int = int(np.prod(shape_i[1:]))
+    vi = valid[:, -n_int:]
+    B0 = np.where(vi.sum(axis=1) > 0, (Y[:, -n_int:] * vi).sum(axis=1) / np.maximum(vi.sum(axis=1), 1), lo_v[:, 0, 0])
+    XC = (x0 + 0.5 * nsq * q0)[:, None]
     finite = np.isfinite(S)
     S_safe = np.where(finite, S, 0.0)
     soft = COLUMN_FIT_SOFT_CLIP_DN
@@ -398,12 +426,10 @@ def fit_columns(items: list[tuple[np.ndarray, Board]], inner_corners: tuple[int,
         Mv, Jm = evaluate(th)
         return th, (Y - Mv) * sw, Jm * sw[..., None], Mv
 
-    W0 = np.array([COLUMN_FIT_WHITE_START * probs[i]["S"] if np.isfinite(probs[i]["S"]) else probs[i]["W0"]
-                   for i in live])
-    th = np.array([[probs[i]["x0"], probs[i]["q0"], probs[i]["kappa"], W0[r], probs[i]["B0"], 0.0]
-                   for r, i in enumerate(live)])
-    th, *_ = gauss_newton(th, valid, 2, False)
-    th, r, Jm, Mv = gauss_newton(th, valid, 5, True)
+    W0 = np.where(np.isfinite(S[:, 0]), COLUMN_FIT_WHITE_START * np.where(np.isfinite(S[:, 0]), S[:, 0], 0.0), W_data)
+    th = np.column_stack([x0, q0, kappa, W0, B0, np.zeros(N)])
+    th, *_ = gauss_newton(th, valid, 1, False)
+    th, r, Jm, Mv = gauss_newton(th, valid, 3, True)
     # The noise grows with the signal (shot noise, and a renderer's Monte-Carlo noise is a share of
     # the radiance): edge pixels, half white, are far noisier than the black interiors. Fit one
     # variance model var = a + c M^2 to all unclipped residuals, refit with its weights, and take
@@ -413,13 +439,13 @@ def fit_columns(items: list[tuple[np.ndarray, Board]], inner_corners: tuple[int,
         X = np.column_stack([np.ones(np.count_nonzero(use)), Mv[use] ** 2])
         coef, _ = nnls(X, r[use] ** 2)
         var = np.maximum(coef[0] + coef[1] * Mv ** 2, COLUMN_FIT_MIN_VAR_DN2)
-        th, r, Jm, Mv = gauss_newton(th, valid / np.sqrt(var), 3, True)
+        th, r, Jm, Mv = gauss_newton(th, valid / np.sqrt(var), 2, True)
     A = Jm.swapaxes(-1, -2) @ Jm + 1e-9 * np.eye(6)
     Ai = np.linalg.pinv(A)
     cov = Ai @ ((Jm * r[..., None] ** 2).swapaxes(-1, -2) @ Jm) @ Ai
     s2 = (r ** 2).sum(-1) / np.maximum(valid.sum(-1) - 6, 1)
     gvec = np.array([1.0, 0.5 * nsq, 0, 0, 0, 0])
-    for r_, i in enumerate(live):
+    for r_, i in enumerate(idx):
         out[i] = ColumnFit(centre_x_px=float(th[r_, 0] + 0.5 * nsq * th[r_, 1]), step_px=float(th[r_, 1]),
                            sigma_centre_px=float(np.sqrt(max(gvec @ cov[r_] @ gvec, 0.0))),
                            sigma_step_px=float(np.sqrt(max(cov[r_, 1, 1], 0.0))), white_dn=float(th[r_, 3]),

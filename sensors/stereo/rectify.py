@@ -23,6 +23,12 @@ import numpy as np
 from sensors.common import NoMeasurement
 from sensors.stereo.contract import StereoCalibration
 
+#: Corners tracked across the pair (at most).
+TRACK_MAX_POINTS = 300
+#: Lucas-Kanade window [px] and pyramid levels above full resolution (level 2 halves twice, so a
+#: 15 px window follows the up to 32 px of disparity from a mid-range start).
+TRACK_WINDOW_PX = 15
+TRACK_PYRAMID_LEVELS = 2
 #: Matches whose forward-backward tracking error exceeds this are dropped [px].
 FB_MAX_PX = 0.25
 #: Fewer matches than this: the rotation is not estimated.
@@ -62,19 +68,26 @@ def rectifying_rotation(t_dir: np.ndarray) -> np.ndarray:
 
 
 def track(first_u8: np.ndarray, second_u8: np.ndarray, flow_guess_px: np.ndarray,
-          max_points: int = 600) -> tuple[np.ndarray, np.ndarray]:
-    """Corners of the first image and their positions in the second (array coordinates), checked both ways."""
-    pts = cv2.goodFeaturesToTrack(first_u8, maxCorners=max_points, qualityLevel=0.01, minDistance=12, blockSize=7)
+          max_points: int = TRACK_MAX_POINTS) -> tuple[np.ndarray, np.ndarray]:
+    """Corners of the first image and their positions in the second (array coordinates), checked both ways.
+
+    The corners are picked at half resolution (a quarter of the work; Lucas-Kanade refines them
+    at full resolution anyway). OpenCV 5's Python binding does not take prebuilt pyramids, so each
+    pass builds its own.
+    """
+    win = (TRACK_WINDOW_PX, TRACK_WINDOW_PX)
+    half = cv2.pyrDown(first_u8)
+    pts = cv2.goodFeaturesToTrack(half, maxCorners=max_points, qualityLevel=0.01, minDistance=6, blockSize=5)
     if pts is None:
         return np.empty((0, 2), np.float32), np.empty((0, 2), np.float32)
-    p1 = pts.reshape(-1, 2).astype(np.float32)
+    p1 = (pts.reshape(-1, 2) * 2.0).astype(np.float32)
     guess = (p1 + flow_guess_px.astype(np.float32)).reshape(-1, 1, 2)
-    crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.003)
-    p2, st, _ = cv2.calcOpticalFlowPyrLK(first_u8, second_u8, p1.reshape(-1, 1, 2), guess.copy(),
-                                         winSize=(21, 21), maxLevel=3, criteria=crit,
+    crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 20, 0.003)
+    p2, st, _ = cv2.calcOpticalFlowPyrLK(first_u8, second_u8, p1.reshape(-1, 1, 2), guess.copy(), winSize=win,
+                                         maxLevel=TRACK_PYRAMID_LEVELS, criteria=crit,
                                          flags=cv2.OPTFLOW_USE_INITIAL_FLOW)
-    p1b, st2, _ = cv2.calcOpticalFlowPyrLK(second_u8, first_u8, p2, p1.reshape(-1, 1, 2).copy(),
-                                           winSize=(21, 21), maxLevel=3, criteria=crit,
+    p1b, st2, _ = cv2.calcOpticalFlowPyrLK(second_u8, first_u8, p2, p1.reshape(-1, 1, 2).copy(), winSize=win,
+                                           maxLevel=TRACK_PYRAMID_LEVELS, criteria=crit,
                                            flags=cv2.OPTFLOW_USE_INITIAL_FLOW)
     p2 = p2.reshape(-1, 2)
     fb = np.linalg.norm(p1b.reshape(-1, 2) - p1, axis=1)

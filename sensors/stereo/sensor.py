@@ -32,7 +32,7 @@ from sensors.stereo import dense as dense_mod
 from sensors.stereo import markers as markers_mod
 from sensors.stereo import paper as paper_mod
 from sensors.stereo import rectify as rect_mod
-from sensors.stereo.baseline import ScaleReading, camera_centre_crane_m, encoder_translation, fuse
+from sensors.stereo.baseline import ScaleReading, StaffReading, camera_centre_crane_m, encoder_translation, fuse
 from sensors.stereo.markers import lattice_steps
 from sensors.stereo.contract import MarkerRange, StereoCalibration, StereoResult
 from sensors.stereo.dense import DenseMatcherSpec
@@ -83,9 +83,33 @@ COLUMN_FIT_SIGMA_FLOOR_PX = 0.015
 #: 1-sigma disparity precision assumed for the dense map in refined mode [px] (the Motorcycle A50
 #: of 0.12 px is a median absolute error, i.e. about 0.18 px sigma; synthetic floors do better).
 DENSE_SIGMA_PX = 0.15
+#: Rows beyond the staff's core rows that take its disparity in the dense map (its outer rows
+#: mix staff and floor, which lie 6 mm apart: 0.02 px of disparity).
+STAFF_DENSE_MARGIN_ROWS = 2
+#: Dense profile of the refined mode (see :data:`sensors.stereo.dense.PROFILES`): the real-time one.
+DEFAULT_DENSE_PROFILE = "fast"
 #: The staff is read from row profiles of the original images: it may cross at most this many rows
 #: from one image edge to the other (a 2 mrad roll tilts it by 1.3 px over 640 columns) [px].
 STAFF_MAX_TILT_PX = 4.0
+
+
+def _frame_stats(img: np.ndarray, saturation_dn: int) -> tuple[float, float, float]:
+    """99th percentile, share at saturation and standard deviation of a frame, in one pass.
+
+    Integer frames go through a histogram (``bincount``): far cheaper than sorting for a
+    percentile; float (colour-averaged) frames fall back to NumPy.
+    """
+    if np.issubdtype(img.dtype, np.integer) and img.size:
+        h = np.bincount(img.ravel(), minlength=int(saturation_dn) + 1).astype(np.float64)
+        v = np.arange(h.size, dtype=np.float64)
+        n = h.sum()
+        c = np.cumsum(h)
+        p99 = float(np.searchsorted(c, 0.99 * n))
+        mean = float(h @ v) / n
+        std = float(np.sqrt(max(float(h @ (v * v)) / n - mean * mean, 0.0)))
+        return p99, float(h[int(saturation_dn):].sum() / n), std
+    g = np.asarray(img, np.float32)
+    return float(np.percentile(g, 99)), float(np.mean(g >= saturation_dn)), float(g.std())
 
 
 @dataclass(frozen=True)
@@ -137,7 +161,8 @@ class MotionStereo:
         self.cal = cal
         self.mode = mode
         lo, hi = cal.disparity_range_px
-        self.dense_spec = dense or DenseMatcherSpec(min_disparity_px=int(lo), num_disparities=int(hi - lo))
+        self.dense_spec = dense or DenseMatcherSpec(min_disparity_px=int(lo), num_disparities=int(hi - lo),
+                                                    profile=DEFAULT_DENSE_PROFILE)
         self.compute_dense = compute_dense
 
     # ------------------------------------------------------------------ input checks
@@ -158,13 +183,13 @@ class MotionStereo:
         for name, f in (("first", first), ("second", second)):
             g = f.gray()
             sat = f.saturation_dn
-            if np.percentile(g, 99) < BLACK_P99_SHARE * sat:
-                return NoMeasurement("frame_black", f"{name} frame: 99th percentile {np.percentile(g, 99):.1f} DN of {sat}")
-            share = float(np.mean(g >= sat))
+            p99, share, std = _frame_stats(f.image if f.image.ndim == 2 else g, sat)
+            if p99 < BLACK_P99_SHARE * sat:
+                return NoMeasurement("frame_black", f"{name} frame: 99th percentile {p99:.1f} DN of {sat}")
             if share >= SATURATED_SHARE:
                 return NoMeasurement("frame_saturated", f"{name} frame: {share:.0%} of pixels at {sat} DN")
-            if float(g.std()) * 255.0 / sat < CONSTANT_STD_DN:
-                return NoMeasurement("frame_constant", f"{name} frame: standard deviation {g.std():.3f} DN")
+            if std * 255.0 / sat < CONSTANT_STD_DN:
+                return NoMeasurement("frame_constant", f"{name} frame: standard deviation {std:.3f} DN")
             grays.append((g, sat))
         t_crane, sigma = encoder_translation(cal, first.counts, second.counts)
         b = float(np.linalg.norm(t_crane))
@@ -223,19 +248,25 @@ class MotionStereo:
             disp_r = np.full(first_r_u8.shape, np.nan, np.float32)
         lap("dense")
 
-        boards = self._pair_boards(prep, rect, subpixel=True)
+        matched, missing = self._pair_boards(prep, rect, subpixel=True)
+        paired = self._measure_pairs(prep, rect, matched)
         lap("markers_detect")
 
         # residual horizontal offset from the rotation about the rectified vertical axis
         cov_rect = rect.R_rect @ rot.cov @ rect.R_rect.T
         sigma_eps = float(cal.fx_px * np.sqrt(max(cov_rect[1, 1], 1e-18)))
         staff, staff_ref = self._staff(prep, rect, R)
-        matched, missing = boards
-        paired = self._measure_pairs(prep, rect, matched)
         refs = [staff_ref] if staff_ref is not None else []
         refs += [r for r in (self._board_reference(b) for b in paired) if r is not None]
         fit = fuse(encoder_baseline_m=prep.encoder_b, encoder_sigma_m=prep.encoder_sigma, sigma_eps_px=sigma_eps,
                    references=refs, staff=staff, translation_cam_m=prep.t_cam)
+        if self.compute_dense and isinstance(staff, StaffReading) and rect.first_identity:
+            # A periodic pattern along the baseline is ambiguous for any matcher (SGBM can lock a
+            # few band periods off, 15 px on the drawn staff); the staff's own lattice reading is not.
+            lo, hi = staff.rows
+            c0, c1 = staff.columns
+            r0, r1 = max(lo - STAFF_DENSE_MARGIN_ROWS, 0), min(hi + STAFF_DENSE_MARGIN_ROWS + 1, disp_r.shape[0])
+            disp_r[r0:r1, max(int(np.floor(c0)), 0):int(np.ceil(c1)) + 1] = np.float32(staff.disparity_px)
         lap("baseline")
 
         ranges = [self._range_refined(b, fit, rect) for b in paired]
@@ -480,7 +511,7 @@ class MotionStereo:
         clock = time.perf_counter()
         if self.compute_dense:
             spec = DenseMatcherSpec(min_disparity_px=self.dense_spec.min_disparity_px,
-                                    num_disparities=self.dense_spec.num_disparities, profile="single",
+                                    num_disparities=self.dense_spec.num_disparities, profile="fast",
                                     smooth_window_px=0)
             disp = np.round(dense_mod.match(prep.u1, prep.u2, spec)).astype(np.float32)
         else:

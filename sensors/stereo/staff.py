@@ -9,6 +9,7 @@ modulo ``2 p``; the encoders' prediction ``B_enc p / g`` picks the period.
 from __future__ import annotations
 
 import numpy as np
+import scipy.fft
 
 from sensors.common import NoMeasurement
 from sensors.stereo.baseline import StaffReading
@@ -25,8 +26,10 @@ SIGMA_RATIO_FLOOR = 2e-4
 
 def _staff_rows(img: np.ndarray, period2_px: float) -> tuple[int, int] | None:
     """The run of rows whose profile is dominated by the staff's band frequency."""
-    x = img - img.mean(axis=1, keepdims=True)
-    spec = np.abs(np.fft.rfft(x, axis=1)) ** 2
+    a = np.asarray(img, np.float32)
+    x = a - a.mean(axis=1, keepdims=True)
+    X = scipy.fft.rfft(x, axis=1)  # float32 in, complex64 out: a seventh of NumPy's float64 time
+    spec = X.real ** 2 + X.imag ** 2
     f = np.fft.rfftfreq(img.shape[1])
     f0 = 1.0 / period2_px
     band = (f > 0.75 * f0) & (f < 1.33 * f0)
@@ -176,5 +179,7 @@ def staff_from_edges(first_edges: tuple[np.ndarray, np.ndarray], second_edges: t
     var_p = 0.25 * cov[0, 0]
     ratio = d / p
     sigma_ratio = float(np.sqrt(var_d / p ** 2 + ratio ** 2 * var_p / p ** 2))
+    first_u = np.concatenate([np.asarray(e, float) for e in first_edges])
     return StaffReading(period_px=p, disparity_px=float(d), ratio=float(ratio),
-                        sigma_ratio=max(sigma_ratio, SIGMA_RATIO_FLOOR), n_edges=int(ub.size), rows=(lo, hi))
+                        sigma_ratio=max(sigma_ratio, SIGMA_RATIO_FLOOR), n_edges=int(ub.size), rows=(lo, hi),
+                        columns=(float(first_u.min()), float(first_u.max())))
