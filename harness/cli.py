@@ -98,6 +98,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_sweep_parsers(sub)
     from harness.paper import add_parser as add_paper_parser  # paper (issue 7)
     add_paper_parser(sub)
+    from harness.cli_gate import add_parsers as add_gate_parsers  # gate, report (issue 7)
+    add_gate_parsers(sub)
     return p
 
 

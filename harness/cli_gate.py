@@ -1,0 +1,462 @@
+"""The ``craneval gate`` and ``craneval report`` subcommands (registered by :mod:`harness.cli`).
+
+``craneval gate --baseline reports/baseline.json`` runs the fixed suite ``scenes/sweeps/gate.toml``
+(or reads a finished sweep with ``--from-results DIR``), groups the tasks per *condition* — a task's
+specification without its seed — and compares each of :data:`GATE_METRICS` per condition with the
+baseline through :func:`harness.gate.compare` (significance after Holm over the suite **and** a
+change beyond the metric's threshold). Exit 1 on a worse or newly failing comparison, 2 on a usage
+error, 0 otherwise. ``--update-baseline`` runs the suite's conditions with
+:data:`BASELINE_SEED_OFFSET`-based seeds instead (at least :data:`BASELINE_MIN_SEEDS`, and as many as
+exact Mann–Whitney needs to reach Holm's α/m) and writes the baseline atomically.
+
+What the gate compares (one place):
+
+* :data:`GATE_METRICS`: a dozen headline metrics, not all fifty: every metric is a comparison and
+  Holm's α/m shrinks with each.
+* Conditions are named by their swept values (``lighting.flicker.modulation_depth=0.5, ...``) and
+  identified by a hash of the resolved specification without seed and modules, plus the scene-code
+  and renderer versions: a condition whose scene changed is *not comparable*, never silently
+  compared.
+* No measurement, per condition: the tasks that gave nothing at all (the task failed, the stereo
+  module returned NoMeasurement, or every sway frame dropped out) out of its tasks. Per-frame
+  dropouts and missing markers are metrics of their own (``sway.dropout_rate``,
+  ``marker.missing_count``).
+* :data:`RELATIVE_TOLERANCES`: wall-clock metrics (the sway latency) depend on the machine and its
+  load, so they are compared only against a baseline made on the same host (``created_by`` holds
+  ``user@host``) and with a threshold relative to the baseline's median instead of the registry's
+  absolute one (5 ms suits full-size frames; the suite's small frames take under 1 ms).
+  ``--no-timing`` leaves them out.
+
+:func:`guarded_task` is the task function the gate runs: the default one with a cap on the size
+of the workspace height map, see :func:`height_map_guard`.
+"""
+from __future__ import annotations
+
+import contextlib
+import copy
+import dataclasses
+import getpass
+import hashlib
+import importlib.metadata as md
+import json
+import math
+import shutil
+import socket
+import sys
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterable, Mapping
+
+import scenes
+
+#: The fixed gate suite.
+SUITE = Path(scenes.__file__).resolve().parent / "sweeps" / "gate.toml"
+#: Baseline runs use seeds from here on, so that a gate run's seeds (the suite's, from 0) are fresh.
+BASELINE_SEED_OFFSET = 1000
+#: Fewest seeds per condition in a baseline (more when exact Mann-Whitney needs them).
+BASELINE_MIN_SEEDS = 10
+#: What the gate compares per condition: headline metrics of both modules.
+GATE_METRICS: tuple[str, ...] = (
+    "sway.rmse_deg", "sway.bias_deg", "sway.p95_abs_deg", "sway.max_abs_deg", "sway.dropout_rate",
+    "sway.latency_median_ms",
+    "marker.range_error_mean_pct", "marker.range_abs_error_mean_pct", "marker.rms_rel_error_pct",
+    "marker.max_abs_rel_error_pct", "marker.coverage_2sigma", "marker.missing_count",
+)
+#: Wall-clock metrics: name -> threshold as a share of the baseline's median (smallest over the
+#: conditions). Compared only against a baseline from the same host.
+RELATIVE_TOLERANCES: dict[str, float] = {"sway.latency_median_ms": 0.25}
+#: Largest workspace height map the guard lets through [cells] (100 m x 100 m at 5 cm).
+MAX_HEIGHT_MAP_CELLS = 4_000_000
+
+
+# ---------------------------------------------------------------------------------------------
+# The task function
+
+
+@contextlib.contextmanager
+def height_map_guard(max_cells: int = MAX_HEIGHT_MAP_CELLS):
+    """Refuse (ValueError) a workspace height map larger than ``max_cells`` instead of allocating it.
+
+    ``sensors.stereo.workspace.height_map`` sizes its grid by the extent of the dense points; a few
+    wild depths (a near-zero disparity gives kilometres) make it ask for tens of GiB, which on a
+    shared machine gets the process — or a neighbour's — killed by the kernel. The pipeline treats
+    a ValueError from it as "no height map" and scores everything else. Until the height map bounds
+    itself, the gate and its tests run under this guard.
+    """
+    import numpy as np
+
+    import sensors.stereo.workspace as ws
+    original = ws.height_map
+
+    def guarded(result, cal, *, cell_m: float = 0.05, **kwargs):
+        pts = ws.points_crane_m(result, cal)
+        if len(pts) and cell_m > 0:
+            lo = np.floor(pts[:, :2].min(axis=0) / cell_m) * cell_m
+            nx, ny = np.floor((pts[:, :2].max(axis=0) - lo) / cell_m) + 1
+            if float(nx) * float(ny) > max_cells:
+                raise ValueError(f"height map of {nx:.3g} x {ny:.3g} cells refused (more than {max_cells}): "
+                                 f"the dense depth spans {float(np.ptp(pts[:, 0])):.3g} m x "
+                                 f"{float(np.ptp(pts[:, 1])):.3g} m")
+        return original(result, cal, cell_m=cell_m, **kwargs)
+
+    ws.height_map = guarded
+    try:
+        yield
+    finally:
+        ws.height_map = original
+
+
+def guarded_task(exp, *, cache):
+    """The default task (render through the cache, sense, score) under :func:`height_map_guard`."""
+    from harness.executor import default_task
+    with height_map_guard():
+        return default_task(exp, cache=cache)
+
+
+guarded_task.uses_renderer = True
+
+
+# ---------------------------------------------------------------------------------------------
+# Conditions and samples
+
+
+@dataclass(frozen=True)
+class GateRecord:
+    """One task as the gate sees it: its condition, seed, scores, and whether it ran at all."""
+
+    condition_id: str
+    condition_hash: str
+    seed: int
+    ok: bool
+    metrics: Mapping[str, float] = field(default_factory=dict)
+    counts: Mapping[str, int] = field(default_factory=dict)
+
+
+def _value_text(v) -> str:
+    if isinstance(v, float) and v.is_integer() and abs(v) < 1e15:
+        return repr(v)
+    return json.dumps(v) if isinstance(v, (list, dict, bool, str)) or v is None else repr(v)
+
+
+def condition_id(params: Iterable[tuple[str, object]]) -> str:
+    """A condition's name: its swept values, ``key=value`` joined by ", "; "nominal" without axes."""
+    parts = [f"{k}={_value_text(v)}" for k, v in params if k != "seed"]
+    return ", ".join(parts) or "nominal"
+
+
+def condition_hash(exp) -> str:
+    """sha256 of what a condition is: the resolved specification without name, seed and modules,
+    with the scene-code and renderer versions (as the render cache keys them)."""
+    from harness.experiment import SCENE_CODE_VERSION
+    d = exp.to_dict()
+    for k in ("name", "seed", "modules"):
+        d.pop(k, None)
+    payload = {"spec": d, "scene_code": SCENE_CODE_VERSION, "mitsuba": md.version("mitsuba"),
+               "drjit": md.version("drjit")}
+    blob = json.dumps(payload, sort_keys=True, separators=(",", ":"), allow_nan=False).encode()
+    return hashlib.sha256(blob).hexdigest()
+
+
+def module_identities(tasks) -> dict[str, str]:
+    """role -> ``path[mode]`` of the modules under test, the same in every task (else a usage error)."""
+    from harness.errors import UsageError
+    seen = {(t.experiment.modules.stereo, t.experiment.modules.stereo_mode,
+             t.experiment.modules.sway, t.experiment.modules.sway_mode) for t in tasks}
+    if len(seen) != 1:
+        raise UsageError(f"the suite's tasks run {len(seen)} different module set-ups; the gate compares one")
+    stereo, stereo_mode, sway, sway_mode = seen.pop()
+    return {"stereo": f"{stereo}[{stereo_mode}]", "sway": f"{sway}[{sway_mode}]"}
+
+
+def no_output(rec: GateRecord) -> bool:
+    """The task gave nothing: it failed, the stereo module gave no measurement, or every sway frame dropped."""
+    return (not rec.ok or rec.counts.get("stereo.no_measurement", 0) > 0
+            or rec.metrics.get("sway.dropout_rate", 0.0) >= 1.0)
+
+
+def host_name() -> str:
+    return socket.gethostname()
+
+
+def who() -> str:
+    """``user@host``: the gate compares wall-clock metrics only between runs of one host."""
+    try:
+        user = getpass.getuser()
+    except Exception:  # no user database in some containers
+        user = "?"
+    return f"{user}@{host_name()}"
+
+
+def samples_from_records(records: Iterable[GateRecord], *, modules: Mapping[str, str],
+                         metrics: Iterable[str] = GATE_METRICS, commit: str = "", created_by: str | None = None):
+    """The gate's view of a run: per condition, per metric, one value per seed (seed order)."""
+    from harness.gate import NoMeasurementCount, Provenance, RunSamples
+    from harness.errors import UsageError
+    metrics = tuple(metrics)
+    by_cond: dict[str, list[GateRecord]] = {}
+    hashes: dict[str, str] = {}
+    for r in records:
+        by_cond.setdefault(r.condition_id, []).append(r)
+        if hashes.setdefault(r.condition_id, r.condition_hash) != r.condition_hash:
+            raise UsageError(f"condition {r.condition_id!r} names two different specifications")
+    samples, no_meas = {}, {}
+    for cond, recs in by_cond.items():
+        recs = sorted(recs, key=lambda r: r.seed)
+        samples[cond] = {m: [float(r.metrics.get(m, math.nan)) if r.ok else math.nan for r in recs]
+                         for m in metrics}
+        no_meas[cond] = NoMeasurementCount(sum(no_output(r) for r in recs), len(recs))
+    seeds = tuple(sorted({r.seed for recs in by_cond.values() for r in recs}))
+    prov = Provenance.now(modules=dict(modules), scenarios=hashes, seeds=seeds, commit=commit,
+                          created_by=created_by if created_by is not None else who())
+    return RunSamples(samples=samples, no_measurement=no_meas, provenance=prov)
+
+
+def records_from_results(tasks, rows: list[dict]) -> list[GateRecord]:
+    """Gate records of a sweep's tasks from its result rows (tasks without a row are left out)."""
+    by_id = {r["task_id"]: r for r in rows}
+    out = []
+    for t in tasks:
+        row = by_id.get(t.task_id)
+        if row is None:
+            continue
+        metrics = {k[len("metric."):]: (math.nan if v is None else float(v)) for k, v in row.items()
+                   if k.startswith("metric.")}
+        counts = {k[len("count."):]: int(v) for k, v in row.items() if k.startswith("count.") and v is not None}
+        out.append(GateRecord(condition_id(t.params), condition_hash(t.experiment), t.seed,
+                              row.get("status") == "ok", metrics, counts))
+    return out
+
+
+def _baseline_host(baseline) -> str:
+    who_ = baseline.provenance.created_by
+    return who_.rsplit("@", 1)[1] if "@" in who_ else ""
+
+
+def _without(run, names: set[str]):
+    return dataclasses.replace(run, samples={c: {m: v for m, v in ms.items() if m not in names}
+                                             for c, ms in run.samples.items()})
+
+
+def gate_config_and_runs(baseline, candidate, *, timing: bool = True, host: str | None = None):
+    """The GateConfig for this pair of runs, the runs as compared, and notes on what was left out.
+
+    Wall-clock metrics (:data:`RELATIVE_TOLERANCES`) are compared only when ``timing`` is on and
+    the baseline comes from ``host`` (default: this one); their threshold is the relative
+    tolerance times the smallest baseline median over the conditions.
+    """
+    from harness.gate import GateConfig
+    host = host if host is not None else host_name()
+    notes: list[str] = []
+    timed = set(RELATIVE_TOLERANCES)
+    b_host = _baseline_host(baseline)
+    if not timing:
+        notes.append(f"wall-clock metrics left out (--no-timing): {', '.join(sorted(timed))}")
+    elif b_host != host:
+        notes.append(f"wall-clock metrics left out: the baseline was timed on {b_host or 'an unnamed host'}, "
+                     f"this run on {host}: {', '.join(sorted(timed))}")
+        timing = False
+    thresholds: dict[str, float] = {}
+    if timing:
+        for name, share in RELATIVE_TOLERANCES.items():
+            meds = []
+            for metrics in baseline.samples.values():
+                vals = sorted(v for v in metrics.get(name, ()) if v is not None and math.isfinite(v))
+                if vals:
+                    n = len(vals)
+                    meds.append(0.5 * (vals[(n - 1) // 2] + vals[n // 2]))
+            if meds:
+                thresholds[name] = share * min(meds)
+                notes.append(f"{name}: threshold {thresholds[name]:.3g} = {share:.0%} of the smallest baseline "
+                             f"median (same host {host}; wall clock, so the machine's load shows in it)")
+    else:
+        baseline, candidate = _without(baseline, timed), _without(candidate, timed)
+    return GateConfig(thresholds=thresholds), baseline, candidate, notes
+
+
+def judge(baseline, candidate, *, timing: bool = True, host: str | None = None):
+    """compare() with the gate's configuration; the notes on what was left out join the result's."""
+    from harness.gate import compare
+    config, b, c, notes = gate_config_and_runs(baseline, candidate, timing=timing, host=host)
+    result = compare(b, c, config=config)
+    return dataclasses.replace(result, notes=tuple(notes) + result.notes)
+
+
+# ---------------------------------------------------------------------------------------------
+# Running the suite
+
+
+def baseline_seed_count(n_fresh: int, n_conditions: int, n_metrics: int = len(GATE_METRICS)) -> int:
+    """Seeds per condition for a baseline: enough for exact Mann-Whitney at Holm's α/m, at least the minimum."""
+    from harness.gate import min_baseline_seeds
+    return max(BASELINE_MIN_SEEDS, min_baseline_seeds(n_fresh, n_conditions * n_metrics))
+
+
+def load_suite(path: str | Path, *, baseline: bool = False):
+    """The suite as a Sweep; with ``baseline`` its conditions with the baseline's seeds instead."""
+    from harness.sweep import load_sweep, sweep_from_mapping
+    from scenes.scenario import _read_toml
+    path = Path(path)
+    sweep = load_sweep(path)
+    if not baseline:
+        return sweep
+    data = copy.deepcopy(_read_toml(path))
+    n_fresh = sweep.spec.sampler.seeds_per_point
+    set_table = data.setdefault("set", {})
+    set_table.pop("seed", None)
+    set_table["seed"] = BASELINE_SEED_OFFSET
+    sampler = data.setdefault("sampler", {})
+    sampler["seeds_per_point"] = baseline_seed_count(n_fresh, sweep.n_points)
+    return sweep_from_mapping(data, source=str(path), base_dir=path.parent, name=path.stem)
+
+
+def sweep_of_results(out_dir: str | Path):
+    """A finished sweep's tasks, rebuilt from its plan and checked against the ids it recorded."""
+    from harness.errors import UsageError
+    from harness.results import ResultsStore
+    from harness.sweep import sweep_from_mapping
+    from scenes.errors import ScenarioError
+    store = ResultsStore.open(out_dir)
+    spec = dict(store.plan["sweep"])
+    source = spec.pop("source", None)
+    spec["sampler"] = {k: v for k, v in spec.get("sampler", {}).items() if v is not None}
+    base_dir = Path(source).parent if source else Path(".")
+    try:
+        sweep = sweep_from_mapping(spec, source=source, base_dir=base_dir)
+    except ScenarioError as exc:
+        raise UsageError(f"{out_dir}: its sweep no longer expands ({exc}); the gate cannot tell which "
+                         f"conditions it measured") from None
+    if [t.task_id for t in sweep.tasks] != store.task_ids:
+        raise UsageError(f"{out_dir}: its sweep ({source or spec.get('base')}) now resolves to other specifications "
+                         f"than the ones it ran (the base or preset changed since); run it again")
+    return sweep, store.rows()
+
+
+def run_suite(sweep, out_dir: Path, *, cache, workers: int | None = None, quiet: bool = False) -> list[dict]:
+    """Run every task of ``sweep`` into ``out_dir`` (resuming what is there) and return its rows."""
+    from harness.cli_sweep import _progress
+    from harness.executor import LocalExecutor, run_sweep
+    from harness.results import ResultsStore
+    update, close = _progress(f"gate {sweep.spec.name}") if not quiet else (None, lambda: None)
+    try:
+        run_sweep(sweep, out_dir, executor=LocalExecutor(workers), cache=cache, task_fn=guarded_task,
+                  resume=out_dir.exists(), progress=update)
+    finally:
+        close()
+    return ResultsStore(out_dir).rows()
+
+
+def _commit() -> str:
+    from harness.results import git_commit
+    sha, dirty = git_commit()
+    return f"{sha}{' (uncommitted changes)' if dirty else ''}"
+
+
+def _software() -> str:
+    from harness.results import software_versions
+    return ", ".join(f"{k} {v}" for k, v in software_versions().items() if v)
+
+
+# ---------------------------------------------------------------------------------------------
+# Commands
+
+
+def cmd_gate(args) -> int:
+    from harness.cache import RenderCache, default_cache_dir
+    from harness.errors import UsageError
+    from harness.gate import read_baseline, render_markdown, write_baseline, write_junit, write_markdown
+    baseline_path = Path(args.baseline)
+    if not args.update_baseline:
+        baseline = read_baseline(baseline_path)  # a bad baseline fails before anything runs
+    for opt, p in (("--junit", args.junit), ("--markdown", args.markdown)):
+        if p and Path(p).is_dir():
+            raise UsageError(f"{opt} {p} is a directory; give a file name")
+    tmp = None
+    if args.from_results:
+        sweep, rows = sweep_of_results(args.from_results)
+        where = f"the sweep in {args.from_results}"
+    else:
+        sweep = load_suite(args.suite, baseline=args.update_baseline)  # validated before anything runs
+        from harness.modules import check_modules
+        check_modules(t.experiment.modules for t in sweep.tasks)
+        if args.out:
+            out = Path(args.out)
+        else:
+            tmp = Path(tempfile.mkdtemp(prefix="craneval-gate-"))
+            out = tmp / "suite"
+        cache = RenderCache(args.cache or default_cache_dir())
+        try:
+            rows = run_suite(sweep, out, cache=cache, workers=args.workers)
+            if args.out:
+                from harness.report_sweep import report_after_sweep
+                report_after_sweep(out, cache=cache)
+        finally:
+            if tmp is not None:
+                shutil.rmtree(tmp, ignore_errors=True)
+        where = f"the suite {args.suite}" + (f" (results in {args.out})" if args.out else "")
+    records = records_from_results(sweep.tasks, rows)
+    if not records:
+        raise UsageError(f"{where}: no task has a result")
+    run = samples_from_records(records, modules=module_identities(sweep.tasks), commit=_commit())
+    failed = sum(not r.ok for r in records)
+    if args.update_baseline:
+        if failed:
+            print(f"craneval gate: warning: {failed} of {len(records)} tasks failed; their seeds are empty "
+                  f"in the baseline", file=sys.stderr)
+        prov = dataclasses.replace(run.provenance, modules={**run.provenance.modules, "software": _software()})
+        write_baseline(baseline_path, dataclasses.replace(run, provenance=prov))
+        print(f"craneval gate: wrote {baseline_path}: {len(run.samples)} conditions x {len(GATE_METRICS)} "
+              f"metrics, seeds {prov.seeds[0]}..{prov.seeds[-1]} ({len(prov.seeds)}), commit {prov.commit or '-'}")
+        return 0
+    result = judge(baseline, run, timing=not args.no_timing)
+    if args.markdown:
+        write_markdown(args.markdown, result)
+    if args.junit:
+        write_junit(args.junit, result)
+    print(render_markdown(result, all_rows=False), end="")
+    counts = ", ".join(f"{n} {s}" for s, n in result.counts.items() if n)
+    verdict = "FAIL" if result.exit_code else "PASS"
+    print(f"craneval gate: {verdict} ({counts}; {len(records)} tasks of {where}, {failed} failed)")
+    return result.exit_code
+
+
+def cmd_report(args) -> int:
+    from harness.cache import RenderCache, default_cache_dir
+    from harness.report_sweep import write_report
+    path = write_report(args.dir, cache=RenderCache(args.cache or default_cache_dir()))
+    print(f"craneval report: wrote {path}")
+    return 0
+
+
+def add_parsers(sub) -> None:
+    """Register ``gate`` and ``report`` on the ``craneval`` subparsers."""
+    g = sub.add_parser("gate", help="regression gate: the fixed suite (or a finished sweep) against a baseline")
+    g.add_argument("--baseline", required=True, metavar="FILE", help="baseline JSON, e.g. reports/baseline.json")
+    g.add_argument("--junit", default=None, metavar="FILE", help="also write JUnit XML (one test case per comparison)")
+    g.add_argument("--markdown", default=None, metavar="FILE", help="also write the full Markdown summary")
+    g.add_argument("--from-results", default=None, metavar="DIR",
+                   help="judge a finished sweep's results instead of running the suite")
+    g.add_argument("--update-baseline", action="store_true",
+                   help=f"run the suite's conditions with baseline seeds (from {BASELINE_SEED_OFFSET}) and write "
+                        f"--baseline; with --from-results, write that sweep's results as the baseline")
+    g.add_argument("--suite", default=str(SUITE), metavar="SWEEP.toml", help="the gate suite (default: %(default)s)")
+    g.add_argument("--out", default=None, metavar="DIR",
+                   help="keep the suite's results (and its sweep report) in DIR; reruns resume it")
+    g.add_argument("--workers", type=int, default=None, help="local worker processes (default: one per core)")
+    g.add_argument("--cache", default=None, metavar="DIR",
+                   help="render cache directory (default: $CRANEVAL_CACHE or ~/.cache/craneval/renders)")
+    g.add_argument("--no-timing", action="store_true",
+                   help="leave out wall-clock metrics (" + ", ".join(RELATIVE_TOLERANCES) + ")")
+    g.set_defaults(func=cmd_gate)
+
+    r = sub.add_parser("report", help="(re)write a sweep's report: DIR/index.html with its plots")
+    r.add_argument("dir", help="a sweep's output directory")
+    r.add_argument("--cache", default=None, metavar="DIR",
+                   help="render cache to re-sense the failure gallery from (default: as craneval sweep)")
+    r.set_defaults(func=cmd_report)
+
+
+__all__ = ["SUITE", "GATE_METRICS", "RELATIVE_TOLERANCES", "BASELINE_SEED_OFFSET", "BASELINE_MIN_SEEDS",
+           "GateRecord", "condition_id", "condition_hash", "module_identities", "no_output", "samples_from_records",
+           "records_from_results", "gate_config_and_runs", "judge", "baseline_seed_count", "load_suite",
+           "sweep_of_results", "run_suite", "guarded_task", "height_map_guard", "add_parsers"]

@@ -1,0 +1,116 @@
+"""The real sensors wrapped with known regressions, to measure what the regression gate catches.
+
+Each factory has the module contract (``Factory(calibration, mode=...)``, ``measure``), so that an
+experiment names it like any module under test, e.g. ``modules.sway =
+"harness.testing.injected:SwayBias"``; it builds the production sensor and changes its output by
+a stated amount:
+
+==================  ======  ==============================================================
+factory             role    regression
+==================  ======  ==============================================================
+``SwayBias``        sway    every reading's angle + :data:`SWAY_BIAS_DEG` (0.1 deg)
+``MarkerScale``     stereo  every marker range x (1 + :data:`RANGE_SCALE`) (+1 %)
+``SwayDropouts``    sway    :data:`EXTRA_DROPOUT_SHARE` (10 %) of the frames seen so far, rounded
+                            half up, turned from readings into NoMeasurement: +10 percentage
+                            points of dropout rate over 20 frames exactly
+``SwayLatency``     sway    a real sleep of :data:`LATENCY_FACTOR` (50 %) of the time the real
+                            ``measure`` took on the same frame
+==================  ======  ==============================================================
+
+Latency: the harness times each ``measure`` call with a wall clock (exposure to output inside the
+module, :func:`harness.pipeline.evaluate_sway`), so only time actually spent inside ``measure``
+shows in ``sway.latency_median_ms``; a sleep is what a slower module looks like from outside.
+The sleep overshoots by the scheduler's wake-up latency (about 0.1-0.3 ms here), so the
+measured rise is at least 50 %.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+from sensors.common import NoMeasurement
+from sensors.stereo import MotionStereo
+from sensors.sway import RopeSwaySensor
+
+#: Added to every sway reading [deg].
+SWAY_BIAS_DEG = 0.1
+#: Relative change of every marker range [1].
+RANGE_SCALE = 0.01
+#: Share of the frames seen that are turned into dropouts [1].
+EXTRA_DROPOUT_SHARE = 0.10
+#: Sleep after each measure, as a share of the time that measure took [1].
+LATENCY_FACTOR = 0.5
+
+__all__ = ["SWAY_BIAS_DEG", "RANGE_SCALE", "EXTRA_DROPOUT_SHARE", "LATENCY_FACTOR", "SwayBias", "MarkerScale",
+           "SwayDropouts", "SwayLatency", "INJECTED"]
+
+
+class _Wrapped:
+    inner_factory = RopeSwaySensor
+
+    def __init__(self, calibration, mode: str = "refined"):
+        self.inner = self.inner_factory(calibration, mode=mode)
+        self.mode = f"{getattr(self.inner, 'mode', mode)}+{type(self).__name__}"
+
+
+class SwayBias(_Wrapped):
+    """The sway sensor with every angle :data:`SWAY_BIAS_DEG` too large."""
+
+    def measure(self, frame):
+        r = self.inner.measure(frame)
+        return dataclasses.replace(r, sway_deg=r.sway_deg + SWAY_BIAS_DEG) if r else r
+
+
+class SwayDropouts(_Wrapped):
+    """The sway sensor, dropping a reading whenever fewer than round(10 % of the frames seen) were dropped.
+
+    Deterministic (no random draw): over n frames exactly ``floor(0.1 n + 0.5)`` readings more are
+    dropouts, as long as the real sensor measures enough frames. One instance serves one run.
+    """
+
+    def __init__(self, calibration, mode: str = "refined"):
+        super().__init__(calibration, mode)
+        self.seen = 0
+        self.extra = 0
+
+    def measure(self, frame):
+        r = self.inner.measure(frame)
+        self.seen += 1
+        if r and self.extra < math.floor(EXTRA_DROPOUT_SHARE * self.seen + 0.5):
+            self.extra += 1
+            return NoMeasurement("fit_uncertain", "injected dropout (harness.testing.injected.SwayDropouts)")
+        return r
+
+
+class SwayLatency(_Wrapped):
+    """The sway sensor, sleeping :data:`LATENCY_FACTOR` of its own measure time after each frame."""
+
+    def measure(self, frame):
+        t0 = time.perf_counter()
+        r = self.inner.measure(frame)
+        time.sleep(LATENCY_FACTOR * (time.perf_counter() - t0))
+        return r
+
+
+class MarkerScale(_Wrapped):
+    """The motion-stereo sensor with every marker range (and its depth) :data:`RANGE_SCALE` too long."""
+
+    inner_factory = MotionStereo
+
+    def measure(self, first, second):
+        r = self.inner.measure(first, second)
+        if not r:
+            return r
+        k = 1.0 + RANGE_SCALE
+        markers = tuple(dataclasses.replace(m, range_m=m.range_m * k, z_m=m.z_m * k) for m in r.markers)
+        return dataclasses.replace(r, markers=markers)
+
+
+#: name -> (role, import path) of every injected regression.
+INJECTED: dict[str, tuple[str, str]] = {
+    "sway bias +0.1 deg": ("sway", f"{__name__}:SwayBias"),
+    "marker range +1 %": ("stereo", f"{__name__}:MarkerScale"),
+    "sway dropouts +10 %": ("sway", f"{__name__}:SwayDropouts"),
+    "sway latency +50 %": ("sway", f"{__name__}:SwayLatency"),
+}
