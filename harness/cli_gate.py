@@ -32,6 +32,7 @@ of the workspace height map, see :func:`height_map_guard`.
 """
 from __future__ import annotations
 
+import argparse
 import contextlib
 import copy
 import dataclasses
@@ -332,14 +333,15 @@ def sweep_of_results(out_dir: str | Path):
     return sweep, store.rows()
 
 
-def run_suite(sweep, out_dir: Path, *, cache, workers: int | None = None, quiet: bool = False) -> list[dict]:
+def run_suite(sweep, out_dir: Path, *, cache, workers: int | None = None, quiet: bool = False,
+              task_fn=None) -> list[dict]:
     """Run every task of ``sweep`` into ``out_dir`` (resuming what is there) and return its rows."""
     from harness.cli_sweep import _progress
     from harness.executor import LocalExecutor, run_sweep
     from harness.results import ResultsStore
     update, close = _progress(f"gate {sweep.spec.name}") if not quiet else (None, lambda: None)
     try:
-        run_sweep(sweep, out_dir, executor=LocalExecutor(workers), cache=cache, task_fn=guarded_task,
+        run_sweep(sweep, out_dir, executor=LocalExecutor(workers), cache=cache, task_fn=task_fn or guarded_task,
                   resume=out_dir.exists(), progress=update)
     finally:
         close()
@@ -386,7 +388,11 @@ def cmd_gate(args) -> int:
             out = tmp / "suite"
         cache = RenderCache(args.cache or default_cache_dir())
         try:
-            rows = run_suite(sweep, out, cache=cache, workers=args.workers)
+            task_fn = None
+            if args.task_fn:
+                from harness.executor import load_task_function
+                task_fn = load_task_function(args.task_fn)
+            rows = run_suite(sweep, out, cache=cache, workers=args.workers, task_fn=task_fn)
             if args.out:
                 from harness.report_sweep import report_after_sweep
                 report_after_sweep(out, cache=cache)
@@ -447,6 +453,7 @@ def add_parsers(sub) -> None:
                    help="render cache directory (default: $CRANEVAL_CACHE or ~/.cache/craneval/renders)")
     g.add_argument("--no-timing", action="store_true",
                    help="leave out wall-clock metrics (" + ", ".join(RELATIVE_TOLERANCES) + ")")
+    g.add_argument("--task-fn", default=None, metavar="MODULE:NAME", help=argparse.SUPPRESS)  # tests
     g.set_defaults(func=cmd_gate)
 
     r = sub.add_parser("report", help="(re)write a sweep's report: DIR/index.html with its plots")

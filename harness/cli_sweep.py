@@ -62,6 +62,8 @@ def cmd_sweep(args) -> int:
     finally:
         close()
     print(f"craneval sweep: {report.line()}; results in {report.out_dir}")
+    from harness.report_sweep import report_after_sweep  # DIR/index.html (issue 7)
+    report_after_sweep(report.out_dir, cache=cache)
     return 0
 
 

@@ -44,6 +44,9 @@ PAGE = "index.html"
 #: An axis with more distinct values than this is cut into quantile bins.
 MAX_DISCRETE_VALUES = 8
 N_BINS = 6
+#: Up to this many pairs of axes get one heat-map figure each (a panel per metric); more get one
+#: figure per metric (a panel per pair).
+MAX_PAIR_FIGURES = 3
 #: Tasks in the failure gallery.
 GALLERY_SIZE = 6
 #: Earlier runs shown in the trend, newest last.
@@ -95,13 +98,18 @@ class Axis:
     unit: str
 
     @property
-    def label(self) -> str:
+    def name(self) -> str:
+        """The key's last part in words, without its unit suffix: ``target illuminance``."""
         name = self.key.rsplit(".", 1)[-1]
         for suffix, unit in _UNIT_SUFFIXES:
             if name.endswith(suffix) and unit == self.unit:
                 name = name[: -len(suffix)]
                 break
-        return name.replace("_", " ") + (f" [{self.unit}]" if self.unit else "")
+        return name.replace("_", " ")
+
+    @property
+    def label(self) -> str:
+        return self.name + (f" [{self.unit}]" if self.unit else "")
 
 
 def _axis_unit(key: str) -> str:
@@ -119,6 +127,8 @@ def _is_number(v) -> bool:
 def _value_label(v) -> str:
     if _is_number(v):
         return f"{float(v):.4g}"
+    if isinstance(v, (list, tuple)) and all(_is_number(x) for x in v):
+        return "[" + ", ".join(f"{float(x):g}" for x in v) + "]"
     return json.dumps(v) if not isinstance(v, str) else v
 
 
@@ -204,6 +214,7 @@ def tolerance_text(metric: str) -> str:
     tol = TOLERANCES[metric].value
     op = "≥" if better == "higher" else "≤"
     who = f"|{metric}|" if better == "zero" else metric
+    unit = "" if unit == "count" else unit
     return f"{who} {op} {tol:g}{' ' + unit if unit else ''}"
 
 
@@ -363,9 +374,11 @@ def envelope(data: SweepData, metric: str) -> Envelope:
             flo, fhi = min(map(float, full)), max(map(float, full))
             klo, khi = min(map(float, kept)), max(map(float, kept))
             box[a.key] = (klo, khi)
-            name = a.key.rsplit(".", 1)[-1].replace("_", " ")
+            name = a.name
             u = f" {a.unit}" if a.unit else ""
-            if klo > flo and khi < fhi:
+            if klo == khi and (klo > flo or khi < fhi):
+                clauses.append(f"{name} = {klo:.3g}{u}")
+            elif klo > flo and khi < fhi:
                 clauses.append(f"{name} from {klo:.3g} to {khi:.3g}{u}")
             elif klo > flo:
                 clauses.append(f"{name} ≥ {klo:.3g}{u}")
@@ -375,7 +388,7 @@ def envelope(data: SweepData, metric: str) -> Envelope:
             labs = sorted({_value_label(v) for v in kept})
             box[a.key] = labs
             if len(labs) < len({_value_label(v) for v in full}):
-                clauses.append(f"{a.key.rsplit('.', 1)[-1].replace('_', ' ')} in {{{', '.join(labs)}}}")
+                clauses.append(f"{a.name} in {{{', '.join(labs)}}}")
     n_in = sum(ok)
     if not box_pts:
         best_i = _best_point(points, metric)
@@ -451,11 +464,7 @@ def _axis_panel(ax, data: SweepData, axis: Axis, bins: list[Bin], metric: str, *
     ax.plot(x[fin], means[fin], "o-" if axis.numeric else "o", color="#1f6fb2", ms=4, lw=1.5, zorder=3,
             label="mean")
     if metric in TOLERANCES:
-        _, better = metric_info(metric)
-        tol = TOLERANCES[metric].value
-        ax.axhline(tol, color="#c0392b", ls="--", lw=1, zorder=2, label="tolerance")
-        if better == "zero":
-            ax.axhline(-tol, color="#c0392b", ls="--", lw=1, zorder=2)
+        _tolerance_line(ax, metric, np.concatenate([means, lo, hi]))
     nan = sum(s.n_nan for s in stats)
     if nan:
         ax.text(0.99, 0.02, f"{nan} tasks without a value", transform=ax.transAxes, ha="right", va="bottom",
@@ -463,6 +472,24 @@ def _axis_panel(ax, data: SweepData, axis: Axis, bins: list[Bin], metric: str, *
     if axis.numeric and axis.log and np.all(x > 0):
         ax.set_xscale("log")
     ax.grid(alpha=0.3)
+
+
+def _tolerance_line(ax, metric: str, ys: np.ndarray) -> None:
+    """The tolerance as a dashed line, or a note when it lies far off the data's scale."""
+    _, better = metric_info(metric)
+    tol = TOLERANCES[metric].value
+    ys = ys[np.isfinite(ys)]
+    if ys.size:
+        lo, hi = float(ys.min()), float(ys.max())
+        span = max(hi - lo, 0.1 * max(abs(lo), abs(hi)), 1e-12)
+        near = lo - 3 * span <= tol <= hi + 3 * span or (hi > 0 and 0 <= tol <= 4 * hi)
+        if not (near or (better == "zero" and lo - 3 * span <= -tol)):
+            ax.text(0.02, 0.96, f"tolerance {tol:g} off the scale", transform=ax.transAxes, ha="left",
+                    va="top", fontsize=6.5, color="#c0392b")
+            return
+    ax.axhline(tol, color="#c0392b", ls="--", lw=1, zorder=2, label="tolerance")
+    if better == "zero":
+        ax.axhline(-tol, color="#c0392b", ls="--", lw=1, zorder=2)
 
 
 def plot_axis(data: SweepData, axis: Axis, metrics: list[str], path: Path, *, ncols: int, scatter: bool,
@@ -483,9 +510,13 @@ def plot_axis(data: SweepData, axis: Axis, metrics: list[str], path: Path, *, nc
         ax.tick_params(labelsize=7)
         if i // ncols == nrows - 1 or i + ncols >= n:
             ax.set_xlabel(axis.label, fontsize=8)
-    handles, labels = axes.flat[0].get_legend_handles_labels()
-    if handles:
-        fig.legend(handles, labels, loc="outside upper right", ncol=3, fontsize=7.5, frameon=False)
+    legend = {}
+    for ax in axes.flat:
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            legend.setdefault(lab, h)
+    if legend:
+        fig.legend(list(legend.values()), list(legend), loc="outside upper right", ncol=3, fontsize=7.5,
+                   frameon=False)
     fig.savefig(path, dpi=dpi)
     plt.close(fig)
 
@@ -498,67 +529,98 @@ def _cell_stat(rows: list[dict], metric: str) -> float:
     return float(np.nanmean(np.abs(vals) if better == "zero" else vals))
 
 
+def _heat_grid(data: SweepData, bins_i: list[Bin], bins_j: list[Bin], metric: str):
+    """Mean of ``metric`` (|mean| for signed errors) per (j, i) cell, and the tasks per cell."""
+    g = np.full((len(bins_j), len(bins_i)), np.nan)
+    cnt = np.zeros(g.shape, dtype=int)
+    for a, bi in enumerate(bins_i):
+        si = {id(r) for r in bi.rows}
+        for b, bj in enumerate(bins_j):
+            rows = [r for r in bj.rows if id(r) in si]
+            cnt[b, a] = len(rows)
+            g[b, a] = _cell_stat(rows, metric)
+    return g, cnt
+
+
+def _heat_norm(metric: str, values):
+    """Colour map and norm: green within, red beyond the tolerance (diverging at it when inside the range)."""
+    from matplotlib.colors import Normalize, TwoSlopeNorm
+    plt = _pyplot()
+    _, better = metric_info(metric)
+    tol = TOLERANCES[metric].value if metric in TOLERANCES else None
+    vals = [v for v in values if math.isfinite(v)]
+    vmin, vmax = (min(vals), max(vals)) if vals else (0.0, 1.0)
+    cmap = plt.get_cmap("RdYlGn" if better == "higher" else "RdYlGn_r" if tol is not None else "viridis")
+    cmap = cmap.with_extremes(bad="#d0d0d0")
+    if tol is not None and vmin < tol < vmax:
+        return cmap, TwoSlopeNorm(vcenter=tol, vmin=vmin, vmax=vmax)
+    lo, hi = (min(vmin, tol), max(vmax, tol)) if tol is not None else (vmin, vmax)
+    return cmap, Normalize(lo, hi if hi > lo else lo + 1e-12)
+
+
+def _heat_panel(ax, g, cnt, bins_i, bins_j, axis_i: Axis, axis_j: Axis, cmap, norm):
+    im = ax.imshow(np.ma.masked_invalid(g), origin="lower", aspect="auto", cmap=cmap, norm=norm)
+    ax.set_xticks(range(len(bins_i)), [b.label[:12] for b in bins_i], fontsize=6.5,
+                  rotation=30 if len(bins_i) > 3 else 0)
+    ax.set_yticks(range(len(bins_j)), [b.label[:12] for b in bins_j], fontsize=6.5)
+    if g.size <= 36:
+        for (yy, xx), v in np.ndenumerate(g):
+            if cnt[yy, xx]:
+                ax.text(xx, yy, "–" if not math.isfinite(v) else f"{v:.2g}", ha="center", va="center", fontsize=7.5,
+                        bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.6))
+    ax.set_xlabel(axis_i.label, fontsize=7)
+    ax.set_ylabel(axis_j.label, fontsize=7)
+    return im
+
+
+def plot_pair_heatmaps(data: SweepData, i: int, j: int, metrics: list[str], path: Path, *, ncols: int = 4) -> None:
+    """One pair of axes, one panel per metric, each coloured around its own tolerance."""
+    plt = _pyplot()
+    ai, aj = data.axes[i], data.axes[j]
+    bi, bj = bins_of(data, ai), bins_of(data, aj)
+    n = len(metrics)
+    nrows = max(1, math.ceil(n / ncols))
+    fig, axs = plt.subplots(nrows, ncols, figsize=(3.3 * ncols, 2.7 * nrows), squeeze=False, layout="constrained")
+    for k, ax in enumerate(axs.flat):
+        if k >= n:
+            ax.axis("off")
+            continue
+        m = metrics[k]
+        g, cnt = _heat_grid(data, bi, bj, m)
+        cmap, norm = _heat_norm(m, g.ravel())
+        im = _heat_panel(ax, g, cnt, bi, bj, ai, aj, cmap, norm)
+        cb = fig.colorbar(im, ax=ax, shrink=0.85)
+        cb.ax.tick_params(labelsize=6)
+        tol = f" (tol. {TOLERANCES[m].value:g})" if m in TOLERANCES else ""
+        ax.set_title(_metric_label(m) + tol, fontsize=8)
+    fig.savefig(path, dpi=85)
+    plt.close(fig)
+
+
 def plot_heatmaps(data: SweepData, metric: str, path: Path) -> None:
-    """Every pair of axes: the mean of ``metric`` per cell, diverging around its tolerance."""
-    from matplotlib.colors import TwoSlopeNorm
+    """Every pair of axes for one metric (the lower triangle), one colour scale around its tolerance."""
     plt = _pyplot()
     axes_ = data.axes
     k = len(axes_)
-    bins = {a.key: bins_of(data, a) for a in axes_}
-    pairs = [(i, j) for i in range(k) for j in range(i + 1, k)]
-    grids = {}
-    allv = []
-    for i, j in pairs:
-        bi, bj = bins[axes_[i].key], bins[axes_[j].key]
-        ids_i = [{id(r) for r in b.rows} for b in bi]
-        ids_j = [{id(r) for r in b.rows} for b in bj]
-        g = np.full((len(bj), len(bi)), np.nan)
-        cnt = np.zeros_like(g, dtype=int)
-        for a, si in enumerate(ids_i):
-            for b, sj in enumerate(ids_j):
-                rows = [r for r in data.rows if id(r) in si and id(r) in sj]
-                cnt[b, a] = len(rows)
-                g[b, a] = _cell_stat(rows, metric)
-        grids[i, j] = (g, cnt)
-        allv.extend(g[np.isfinite(g)].ravel().tolist())
-    _, better = metric_info(metric)
-    tol = TOLERANCES[metric].value if metric in TOLERANCES else None
-    vmin, vmax = (min(allv), max(allv)) if allv else (0.0, 1.0)
-    cmap = plt.get_cmap("RdYlGn" if better == "higher" else "RdYlGn_r").copy()
-    cmap.set_bad("#d0d0d0")
-    if tol is not None and vmin < tol < vmax:
-        norm = TwoSlopeNorm(vcenter=tol, vmin=vmin, vmax=vmax)
-    else:
-        from matplotlib.colors import Normalize
-        lo_, hi_ = (min(vmin, tol), max(vmax, tol)) if tol is not None else (vmin, vmax)
-        norm = Normalize(lo_, hi_ if hi_ > lo_ else lo_ + 1e-12)
+    bins = [bins_of(data, a) for a in axes_]
+    grids = {(i, j): _heat_grid(data, bins[i], bins[j], metric) for i in range(k) for j in range(i + 1, k)}
+    cmap, norm = _heat_norm(metric, [v for g, _ in grids.values() for v in g.ravel()])
     n = k - 1
-    fig, axs = plt.subplots(n, n, figsize=(2.7 * n + 1.2, 2.4 * n + 0.6), squeeze=False, layout="constrained")
+    fig, axs = plt.subplots(n, n, figsize=(2.8 * n + 1.2, 2.4 * n + 0.6), squeeze=False, layout="constrained")
     im = None
     for r in range(n):
         for c in range(n):
-            ax = axs[r][c]
             i, j = c, r + 1
             if i >= j:
-                ax.axis("off")
+                axs[r][c].axis("off")
                 continue
             g, cnt = grids[i, j]
-            im = ax.imshow(np.ma.masked_invalid(g), origin="lower", aspect="auto", cmap=cmap, norm=norm)
-            bi, bj = bins[axes_[i].key], bins[axes_[j].key]
-            ax.set_xticks(range(len(bi)), [b.label[:9] for b in bi], fontsize=6, rotation=30)
-            ax.set_yticks(range(len(bj)), [b.label[:9] for b in bj], fontsize=6)
-            if g.size <= 36:
-                for (yy, xx), v in np.ndenumerate(g):
-                    if cnt[yy, xx]:
-                        ax.text(xx, yy, "–" if not math.isfinite(v) else f"{v:.2g}", ha="center", va="center",
-                                fontsize=6)
-            if r == n - 1 or True:
-                ax.set_xlabel(axes_[i].label, fontsize=7)
-            ax.set_ylabel(axes_[j].label, fontsize=7)
+            im = _heat_panel(axs[r][c], g, cnt, bins[i], bins[j], axes_[i], axes_[j], cmap, norm)
     if im is not None:
-        cb = fig.colorbar(im, ax=axs, shrink=0.6, location="right")
-        cb.set_label(("|mean| " if better == "zero" else "mean ") + _metric_label(metric)
-                     + (f"; tolerance {tol:g}" if tol is not None else ""), fontsize=8)
+        _, better = metric_info(metric)
+        cb = fig.colorbar(im, ax=axs, shrink=0.5, location="right")
+        tol = f", tolerance {TOLERANCES[metric].value:g}" if metric in TOLERANCES else ""
+        cb.set_label(("|mean|" if better == "zero" else "mean") + tol, fontsize=8)
         cb.ax.tick_params(labelsize=7)
     fig.suptitle(f"{_metric_label(metric)}: mean per cell (grey: no value)", fontsize=10)
     fig.savefig(path, dpi=80)
@@ -725,10 +787,16 @@ def plot_case(data: SweepData, case: Case, path: Path, *, cache) -> str:
                 ax.plot(e.centre_px[0] - 0.5, e.centre_px[1] - 0.5, "x", color="#e74c3c", ms=7, mew=1.5)
         for m in stereo_d.get("markers", []):
             t = next((x for x in truth if x.get("id") == m.get("id")), None)
-            if t is not None:
-                txt = (f"{m['error_pct']:+.2f} %" if "error_pct" in m else "missing")
-                ax.annotate(txt, (t["centre_px"][0], t["centre_px"][1]), xytext=(5, -8), textcoords="offset points",
-                            color="#f1c40f", fontsize=7)
+            if t is None:
+                continue
+            missing = "error_pct" not in m
+            if missing:
+                ax.plot(t["centre_px"][0] - 0.5, t["centre_px"][1] - 0.5, "o", ms=22, mfc="none", mec="#e74c3c",
+                        mew=2)
+            ax.annotate("missing" if missing else f"{m['error_pct']:+.2f} %", (t["centre_px"][0], t["centre_px"][1]),
+                        xytext=(8, -14), textcoords="offset points", color="white", fontsize=7,
+                        bbox=dict(boxstyle="round,pad=0.2", fc="#c0392b" if missing else "#1d2733", ec="none",
+                                  alpha=0.8))
         ax.set_title("stereo view 1: + true marker centre, × estimate, range error", fontsize=8)
         if not res:
             ax.set_title(f"stereo view 1: no measurement ({getattr(res, 'reason', '?')})", fontsize=8)
@@ -1002,10 +1070,19 @@ def _build(data: SweepData, assets: Path, *, cache) -> str:
         parts.append('<h2 id="heat-maps">Heat maps for pairs of axes</h2>')
         parts.append("<p>Mean per cell over its tasks (|mean| for signed errors), coloured green within and red "
                      "beyond the tolerance; grey: no value.</p>")
-        for m in head or data.metrics[:6]:
-            name = f"heat-{_slug(m)}.png"
-            plot_heatmaps(data, m, assets / name)
-            parts.append(f"<h3>{_e(m)}</h3>" + _img(a + name, f"heat maps of {m}"))
+        shown = head or data.metrics[:8]
+        pairs = [(i, j) for i in range(len(data.axes)) for j in range(i + 1, len(data.axes))]
+        if len(pairs) <= MAX_PAIR_FIGURES:  # few pairs: one figure per pair, a panel per metric
+            for i, j in pairs:
+                name = f"heat-{i}-{j}.png"
+                plot_pair_heatmaps(data, i, j, shown, assets / name)
+                parts.append(f"<h3>{_e(data.axes[j].key)} against {_e(data.axes[i].key)}</h3>"
+                             + _img(a + name, f"heat maps over {data.axes[i].key} and {data.axes[j].key}"))
+        else:  # many pairs: one figure per metric, a panel per pair
+            for m in shown:
+                name = f"heat-{_slug(m)}.png"
+                plot_heatmaps(data, m, assets / name)
+                parts.append(f"<h3>{_e(m)}</h3>" + _img(a + name, f"heat maps of {m}"))
 
     # gallery
     parts.append('<h2 id="gallery">Failure gallery</h2>')

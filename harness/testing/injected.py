@@ -22,12 +22,17 @@ module, :func:`harness.pipeline.evaluate_sway`), so only time actually spent ins
 shows in ``sway.latency_median_ms``; a sleep is what a slower module looks like from outside.
 The sleep overshoots by the scheduler's wake-up latency (about 0.1-0.3 ms here), so the
 measured rise is at least 50 %.
+
+:class:`FakeScores` is a task function without rendering whose scores carry the registry's names,
+for testing the gate and the sweep report quickly (``--task-fn
+harness.testing.injected:fake_scores_task``; ``biased_fake_scores_task`` adds the sway bias).
 """
 from __future__ import annotations
 
 import dataclasses
 import math
 import time
+from dataclasses import dataclass
 
 from sensors.common import NoMeasurement
 from sensors.stereo import MotionStereo
@@ -43,7 +48,7 @@ EXTRA_DROPOUT_SHARE = 0.10
 LATENCY_FACTOR = 0.5
 
 __all__ = ["SWAY_BIAS_DEG", "RANGE_SCALE", "EXTRA_DROPOUT_SHARE", "LATENCY_FACTOR", "SwayBias", "MarkerScale",
-           "SwayDropouts", "SwayLatency", "INJECTED"]
+           "SwayDropouts", "SwayLatency", "INJECTED", "FakeScores", "fake_scores_task", "biased_fake_scores_task"]
 
 
 class _Wrapped:
@@ -114,3 +119,63 @@ INJECTED: dict[str, tuple[str, str]] = {
     "sway dropouts +10 %": ("sway", f"{__name__}:SwayDropouts"),
     "sway latency +50 %": ("sway", f"{__name__}:SwayLatency"),
 }
+
+
+# ---------------------------------------------------------------------------------------------
+# A fake task with the registry's metric names, for testing the gate and the sweep report without
+# rendering (``craneval gate --task-fn``, ``craneval sweep --task-fn``).
+
+
+@dataclass
+class FakeOutcome:
+    metrics: dict
+    counts: dict
+    timings_ms: dict
+    details: dict
+
+
+class FakeScores:
+    """Scores of known shape from one seeded draw per task; no render, no module.
+
+    ``sway.rmse_deg`` is 0.15° where the light is under 40 lx or the haze visibility under 15 m,
+    else 0.05° (seed noise 0.003°): the sweep report's envelope for it is known by construction.
+    Every other gate metric is a constant plus seed noise well inside its gate threshold;
+    ``sway_bias_deg`` is added to the sway bias (an injected regression).
+    """
+
+    uses_renderer = False
+
+    def __init__(self, sway_bias_deg: float = 0.0):
+        self.sway_bias_deg = sway_bias_deg
+
+    def __call__(self, exp, *, cache):
+        import numpy as np
+
+        from harness.seeds import rng
+        scn = exp.scenario
+        g = rng(scn.seed, "fake-scores")
+        lux = scn.lighting.target_illuminance_lux or 300.0
+        vis = scn.haze.visibility_m if scn.haze.enabled else math.inf
+        rmse = (0.15 if lux < 40.0 or vis < 15.0 else 0.05) + 0.003 * g.standard_normal()
+        n = 20
+        t = np.arange(n) / 16.0
+        true = 2.0 * np.cos(2 * np.pi * 0.5 * t)
+        err = self.sway_bias_deg + rmse * g.standard_normal(n)
+        metrics = {
+            "sway.rmse_deg": rmse, "sway.bias_deg": self.sway_bias_deg + 0.003 * g.standard_normal(),
+            "sway.p95_abs_deg": 2 * rmse, "sway.max_abs_deg": 3 * rmse, "sway.dropout_rate": 0.0,
+            "sway.latency_median_ms": 1.0 + 0.01 * g.standard_normal(),
+            "marker.range_error_mean_pct": 0.05 * g.standard_normal(),
+            "marker.range_abs_error_mean_pct": 0.15 + 0.02 * g.standard_normal(),
+            "marker.rms_rel_error_pct": 0.2 + 0.02 * g.standard_normal(),
+            "marker.max_abs_rel_error_pct": 0.35 + 0.03 * g.standard_normal(),
+            "marker.coverage_2sigma": 1.0, "marker.missing_count": 0.0,
+        }
+        details = {"sway": {"timestamp_s": t.tolist(), "sway_true_deg": true.tolist(),
+                            "sway_est_deg": (true + err).tolist()}}
+        return FakeOutcome(metrics, {"sway.dropouts": 0}, {}, details)
+
+
+#: The fake task, unchanged and with the sway bias regression.
+fake_scores_task = FakeScores()
+biased_fake_scores_task = FakeScores(sway_bias_deg=SWAY_BIAS_DEG)
