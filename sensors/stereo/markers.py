@@ -18,8 +18,6 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 from scipy.optimize import nnls
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 #: Candidates weaker than this share of the strongest saddle are ignored.
 SADDLE_REL_MIN = 0.08
@@ -107,14 +105,21 @@ def _clusters(pts: np.ndarray, min_size: int = 1) -> list[np.ndarray]:
     n = len(pts)
     if n == 0:
         return []
-    diff = pts[:, None, :] - pts[None, :, :]
-    d = np.hypot(diff[..., 0], diff[..., 1])
-    np.fill_diagonal(d, np.inf)
-    nn = d.min(axis=1)
-    link = d < 1.5 * np.minimum(nn[:, None], nn[None, :])
-    i, j = np.nonzero(link)
-    graph = coo_matrix((np.ones(len(i)), (i, j)), shape=(n, n))
-    _, labels = connected_components(graph, directed=False)
+    q = np.asarray(pts, np.float64)
+    d2 = (q[:, None, 0] - q[None, :, 0]) ** 2 + (q[:, None, 1] - q[None, :, 1]) ** 2   # (np.hypot is 7x slower)
+    np.fill_diagonal(d2, np.inf)
+    nn2 = d2.min(axis=1)
+    link = d2 < 2.25 * np.minimum(nn2[:, None], nn2[None, :])
+    # connected components by label propagation: each candidate takes the smallest label among
+    # its links until nothing changes (a board's lattice is a few links across)
+    np.fill_diagonal(link, True)
+    labels = np.arange(n)
+    while True:
+        new = np.where(link, labels[None, :], n).min(axis=1)
+        if np.array_equal(new, labels):
+            break
+        labels = new
+    _, labels = np.unique(labels, return_inverse=True)
     sizes = np.bincount(labels)
     order = np.argsort(labels, kind="stable")
     groups = np.split(order, np.cumsum(sizes)[:-1])
@@ -123,28 +128,29 @@ def _clusters(pts: np.ndarray, min_size: int = 1) -> list[np.ndarray]:
 
 def _order_lattice(pts: np.ndarray, cols: int, rows: int) -> tuple[np.ndarray, float] | None:
     """Order points as a ``cols`` x ``rows`` lattice (row by row); None if they are not one."""
-    c = pts.mean(axis=0)
-    _, _, vt = np.linalg.svd(pts - c)
-    e1 = vt[0] if cols >= rows else vt[1]
+    p = np.asarray(pts, np.float64)
+    c = p.mean(axis=0)
+    q = p - c
+    # principal axis of the 2-D cloud from its 2x2 scatter matrix (closed form, no SVD)
+    sxx, syy, sxy = float(q[:, 0] @ q[:, 0]), float(q[:, 1] @ q[:, 1]), float(q[:, 0] @ q[:, 1])
+    theta = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
+    major = np.array([np.cos(theta), np.sin(theta)])
+    e1 = major if cols >= rows else np.array([-major[1], major[0]])
     if e1[0] < 0 or (abs(e1[0]) < 1e-9 and e1[1] < 0):
         e1 = -e1
     e2 = np.array([-e1[1], e1[0]])
     if e2[1] < 0:
         e2 = -e2
-    a, b = (pts - c) @ e1, (pts - c) @ e2
-    order = np.argsort(b)
-    grid = []
-    for r in range(rows):
-        idx = order[r * cols:(r + 1) * cols]
-        grid.append(idx[np.argsort(a[idx])])
-    grid = np.array(grid)
+    a, b = q @ e1, q @ e2
+    grid = np.argsort(b).reshape(rows, cols)
+    grid = np.take_along_axis(grid, np.argsort(a[grid], axis=1), axis=1)
     # the gap between rows must exceed the spread inside a row
     rb = b[grid]
     if rows > 1 and np.min(rb[1:].min(axis=1) - rb[:-1].max(axis=1)) <= 0:
         return None
-    g = pts[grid]
-    steps = np.concatenate([np.linalg.norm(np.diff(g, axis=1), axis=2).ravel(),
-                            np.linalg.norm(np.diff(g, axis=0), axis=2).ravel()])
+    g = p[grid]
+    dc, dr = np.diff(g, axis=1), np.diff(g, axis=0)
+    steps = np.sqrt(np.concatenate([(dc * dc).sum(axis=2).ravel(), (dr * dr).sum(axis=2).ravel()]))
     med = float(np.median(steps))
     if med <= 0 or np.max(np.abs(steps - med)) > LATTICE_TOL * med:
         return None
@@ -190,7 +196,7 @@ def _subpixel(gray: np.ndarray, corners: np.ndarray, spacing: float) -> np.ndarr
     roi = cv2.GaussianBlur(np.ascontiguousarray(gray[y0:y1, x0:x1], np.float32), (0, 0), SUBPIX_BLUR_PX,
                            borderType=cv2.BORDER_REPLICATE)
     c = (corners - np.array([x0, y0], float)).reshape(-1, 1, 2).astype(np.float32)
-    c = cv2.cornerSubPix(roi, c, (half, half), (-1, -1), (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 50, 1e-4))
+    c = cv2.cornerSubPix(roi, c, (half, half), (-1, -1), (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 1e-3))
     return c.reshape(-1, 2).astype(np.float64) + np.array([x0, y0], float)
 
 
@@ -223,6 +229,16 @@ class LatticeSteps:
     scale_px: float
     sigma_px: float
     anisotropy: float
+
+
+def lattice_anisotropy(corners: np.ndarray, cols: int, rows: int) -> float:
+    """How far a corner lattice is from a square one: the larger of the relative difference of its
+    mean column and row steps and the cosine between them (0 for a board facing the camera)."""
+    C = np.asarray(corners, float).reshape(rows, cols, 2)
+    U = (C[:, -1] - C[:, 0]).mean(axis=0) / max(cols - 1, 1)
+    V = (C[-1] - C[0]).mean(axis=0) / max(rows - 1, 1)
+    nu, nv = float(np.hypot(*U)), float(np.hypot(*V))
+    return max(abs(nu - nv) / max(0.5 * (nu + nv), 1e-12), abs(float(U @ V)) / max(nu * nv, 1e-12))
 
 
 def lattice_steps(corners: np.ndarray, cols: int, rows: int) -> LatticeSteps:
@@ -371,6 +387,12 @@ def fit_columns(items: list[tuple[np.ndarray, Board]], inner_corners: tuple[int,
     kk = K.astype(int) - ka[:, None]
     inside = (kk >= 0) & (kk < Lmax)
     valid *= inside
+    # drop the sample slots no board uses (white squares, non-edges): about half of them
+    used = valid.any(axis=0)
+    used[-int(np.prod(shape_i[1:])):] |= False
+    n_int_all = int(np.prod(shape_i[1:]))
+    int_used = used[-n_int_all:]
+    K, J, M, Sg, valid, rows_of, kk = (a[:, used] for a in (K, J, M, Sg, valid, rows_of, kk))
     Y = P[np.arange(N)[:, None], rows_of, np.clip(kk, 0, Lmax - 1)]
     Sg = np.where(valid > 0, Sg, 0.0)
     # the clip level: where most white square centres sit near saturation, their median
@@ -381,9 +403,10 @@ def fit_columns(items: list[tuple[np.ndarray, Board]], inner_corners: tuple[int,
     cmask = wmask & (cv >= sat_level)
     S = np.where(clipped_share > 0.5, (cv * cmask).sum(axis=(1, 2)) / np.maximum(cmask.sum(axis=(1, 2)), 1), np.inf)[:, None]
     W_data = (cv * wmask).sum(axis=(1, 2)) / nw
-    n_int = int(np.prod(shape_i[1:]))
-    vi = valid[:, -n_int:]
-    B0 = np.where(vi.sum(axis=1) > 0, (Y[:, -n_int:] * vi).sum(axis=1) / np.maximum(vi.sum(axis=1), 1), lo_v[:, 0, 0])
+    n_int = int(np.count_nonzero(int_used))
+    vi = valid[:, valid.shape[1] - n_int:]
+    B0 = np.where(vi.sum(axis=1) > 0, (Y[:, valid.shape[1] - n_int:] * vi).sum(axis=1) / np.maximum(vi.sum(axis=1), 1),
+                  lo_v[:, 0, 0])
     XC = (x0 + 0.5 * nsq * q0)[:, None]
     finite = np.isfinite(S)
     S_safe = np.where(finite, S, 0.0)
@@ -407,39 +430,45 @@ def fit_columns(items: list[tuple[np.ndarray, Board]], inner_corners: tuple[int,
         Jm = np.stack([dI_de, dI_de * M, dI_de * J, G * (1.0 - beta), G * beta, dK * base], axis=-1)
         return Mv, Jm * dM[..., None]
 
-    def gauss_newton(th, sw, iters, free_w):
+    def gauss_newton(th, sw, iters, free_w, model):
+        """``iters`` steps from ``th`` whose model ``(Mv, Jm)`` is given; returns the new ones."""
+        Mv, Jm = model
         for _ in range(iters):
-            Mv, Jm = evaluate(th)
             r = (Y - Mv) * sw
-            Jm = Jm * sw[..., None]
+            Jw = Jm * sw[..., None]
             if not free_w:
-                Jm[..., 3] = 0.0
-            A = Jm.swapaxes(-1, -2) @ Jm + 1e-9 * np.eye(6)
+                Jw[..., 3] = 0.0
+            A = Jw.swapaxes(-1, -2) @ Jw + 1e-9 * np.eye(6)
             if not free_w:
                 A[:, 3, 3] = 1.0
-            step = np.linalg.solve(A, (Jm.swapaxes(-1, -2) @ r[..., None]))[..., 0]
+            step = np.linalg.solve(A, (Jw.swapaxes(-1, -2) @ r[..., None]))[..., 0]
             np.clip(step[:, :3], -COLUMN_FIT_MAX_STEP, COLUMN_FIT_MAX_STEP, out=step[:, :3])
             th = th + step
             th[:, 3] = np.maximum(th[:, 3], th[:, 4] + 1.0)
+            Mv, Jm = evaluate(th)
             if np.max(np.abs(step[:, :2])) < 1e-5:
                 break
-        Mv, Jm = evaluate(th)
-        return th, (Y - Mv) * sw, Jm * sw[..., None], Mv
+        return th, (Mv, Jm)
 
     W0 = np.where(np.isfinite(S[:, 0]), COLUMN_FIT_WHITE_START * np.where(np.isfinite(S[:, 0]), S[:, 0], 0.0), W_data)
     th = np.column_stack([x0, q0, kappa, W0, B0, np.zeros(N)])
-    th, *_ = gauss_newton(th, valid, 1, False)
-    th, r, Jm, Mv = gauss_newton(th, valid, 3, True)
+    th, model = gauss_newton(th, valid, 1, False, evaluate(th))
+    th, model = gauss_newton(th, valid, 3, True, model)
     # The noise grows with the signal (shot noise, and a renderer's Monte-Carlo noise is a share of
     # the radiance): edge pixels, half white, are far noisier than the black interiors. Fit one
     # variance model var = a + c M^2 to all unclipped residuals, refit with its weights, and take
     # the sandwich covariance, which stays honest where that model is only roughly right.
+    Mv = model[0]
+    r = (Y - Mv) * valid
+    sw = valid
     use = (valid > 0) & (Mv < S_safe - 3.0 * soft) | ((valid > 0) & ~finite)
     if np.count_nonzero(use) > 20:
         X = np.column_stack([np.ones(np.count_nonzero(use)), Mv[use] ** 2])
         coef, _ = nnls(X, r[use] ** 2)
-        var = np.maximum(coef[0] + coef[1] * Mv ** 2, COLUMN_FIT_MIN_VAR_DN2)
-        th, r, Jm, Mv = gauss_newton(th, valid / np.sqrt(var), 2, True)
+        sw = valid / np.sqrt(np.maximum(coef[0] + coef[1] * Mv ** 2, COLUMN_FIT_MIN_VAR_DN2))
+        th, model = gauss_newton(th, sw, 2, True, model)
+    r = (Y - model[0]) * sw
+    Jm = model[1] * sw[..., None]
     A = Jm.swapaxes(-1, -2) @ Jm + 1e-9 * np.eye(6)
     Ai = np.linalg.pinv(A)
     cov = Ai @ ((Jm * r[..., None] ** 2).swapaxes(-1, -2) @ Jm) @ Ai

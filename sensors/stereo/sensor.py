@@ -33,7 +33,7 @@ from sensors.stereo import markers as markers_mod
 from sensors.stereo import paper as paper_mod
 from sensors.stereo import rectify as rect_mod
 from sensors.stereo.baseline import ScaleReading, StaffReading, camera_centre_crane_m, encoder_translation, fuse
-from sensors.stereo.markers import lattice_steps
+from sensors.stereo.markers import lattice_anisotropy, lattice_steps
 from sensors.stereo.contract import MarkerRange, StereoCalibration, StereoResult
 from sensors.stereo.dense import DenseMatcherSpec
 from sensors.stereo.staff import find_staff_rows, staff_edges, staff_from_edges
@@ -76,10 +76,11 @@ MARKER_SCALE_SIGMA_FLOOR = 5e-4
 #: share: a board tilted by 10 degrees shortens one of them by 1.5 %.
 BOARD_ANISOTROPY_MAX = 0.015
 #: Floor on the column fit's board-centre sigma per view [px]: the fit's own sigma counts only the
-#: residual noise; where the whites saturate, edges at some pixel phases carry no position (measured
-#: on the rendered paper-lab pairs at 16 spp: 0.008 to 0.019 px rms per view, against 0.002 to
-#: 0.005 px stated by the fit).
-COLUMN_FIT_SIGMA_FLOOR_PX = 0.015
+#: pixel noise; where the whites saturate, edges at some pixel phases carry no position. Measured on
+#: 24 rendered paper-lab pairs at 16 spp (12 of them rotated): 0.006 to 0.017 px rms per view; with
+#: this floor the marker z-scores have an rms of 0.8 and 99 % lie inside 2 sigma (0.010 gives 0.9
+#: and 97 %, 0.008 gives 1.0 and 94 %).
+COLUMN_FIT_SIGMA_FLOOR_PX = 0.012
 #: 1-sigma disparity precision assumed for the dense map in refined mode [px] (the Motorcycle A50
 #: of 0.12 px is a median absolute error, i.e. about 0.18 px sigma; synthetic floors do better).
 DENSE_SIGMA_PX = 0.15
@@ -355,30 +356,34 @@ class MotionStereo:
         for _, c1o, c2o, _, _ in matched:
             items += [(prep.g1, markers_mod.Board(c1o, 0.0)), (prep.g2, markers_mod.Board(c2o, 0.0))]
         fits = markers_mod.fit_columns(items, cal.inner_corners, prep.saturation_dn) if items else []
+        # the fitted board centres (at each board's middle row), carried into the rectified frame
+        # in one call per view
+        both = [n for n in range(len(matched)) if fits[2 * n] is not None and fits[2 * n + 1] is not None]
+        p1 = np.array([[fits[2 * n].centre_x_px, matched[n][1][:, 1].mean()] for n in both]).reshape(-1, 2)
+        p2 = np.array([[fits[2 * n + 1].centre_x_px, matched[n][2][:, 1].mean()] for n in both]).reshape(-1, 2)
+        if both:
+            p1r = p1 if rect.first_identity else rect_mod.to_rectified(p1, cal, rect.R_rect)
+            p2r = rect_mod.to_rectified(p2, cal, rect.R_second)
+        fitted_d = {n: float(p1r[k, 0] - p2r[k, 0]) for k, n in enumerate(both)}
         out = []
         for n, (i, c1o, c2o, c1r, c2r) in enumerate(matched):
             d = c1r[:, 0] - c2r[:, 0]
             f1, f2 = fits[2 * n], fits[2 * n + 1]
-            lat = [lattice_steps(c, cols, rows) for c in (c1r, c2r)]
-            if f1 is not None and f2 is not None:
-                # the fitted board centres (at the middle row), carried into the rectified frame
-                p1 = np.array([[f1.centre_x_px, c1o[:, 1].mean()]])
-                p2 = np.array([[f2.centre_x_px, c2o[:, 1].mean()]])
-                p1r = p1 if rect.first_identity else rect_mod.to_rectified(p1, cal, rect.R_rect)
-                p2r = rect_mod.to_rectified(p2, cal, rect.R_second)
-                d = d - d.mean() + float(p1r[0, 0] - p2r[0, 0])
+            if n in fitted_d:
+                d = d - d.mean() + fitted_d[n]
                 sig_d = float(np.hypot(max(f1.sigma_centre_px, COLUMN_FIT_SIGMA_FLOOR_PX),
                                        max(f2.sigma_centre_px, COLUMN_FIT_SIGMA_FLOOR_PX)))
                 step = 0.5 * (f1.step_px + f2.step_px)
                 sig_step = float(np.sqrt(0.5 * (f1.sigma_step_px ** 2 + f2.sigma_step_px ** 2)))
                 fitted = True
             else:
+                lat = [lattice_steps(c, cols, rows) for c in (c1r, c2r)]
                 sig_d = max(float(d.std(ddof=1)) / np.sqrt(cols), MARKER_DISPARITY_SIGMA_FLOOR_PX)
                 step = 0.5 * (lat[0].scale_px + lat[1].scale_px)
                 # the two views' lattice errors are largely common (same rows, same pixel phase)
                 sig_step = float(np.sqrt(0.5 * (lat[0].sigma_px ** 2 + lat[1].sigma_px ** 2)))
                 fitted = False
-            if max(lt.anisotropy for lt in lat) > BOARD_ANISOTROPY_MAX:
+            if max(lattice_anisotropy(c, cols, rows) for c in (c1r, c2r)) > BOARD_ANISOTROPY_MAX:
                 sig_step = np.inf  # not fronto-parallel: no size reference
             out.append(_PairedBoard(i, c1o, c1r, c2r, d, sig_d, step, max(sig_step, MARKER_SCALE_SIGMA_FLOOR * step),
                                     fitted))
@@ -419,8 +424,9 @@ class MotionStereo:
             to_r1 = (lambda c: c) if rect.first_identity else (lambda c: rect_mod.to_rectified(c, cal, rect.R_rect))
             to_r2 = lambda c: rect_mod.to_rectified(c, cal, rect.R_second)  # noqa: E731
             row_tol = PAIR_ROW_TOL_PX
-        r1 = [to_r1(b.corners) for b in b1]
-        r2 = [to_r2(b.corners) for b in b2]
+        # all boards of a view carried in one call
+        r1 = np.split(to_r1(np.concatenate([b.corners for b in b1])), len(b1)) if b1 else []
+        r2 = np.split(to_r2(np.concatenate([b.corners for b in b2])), len(b2)) if b2 else []
         lo, hi = cal.disparity_range_px
         used = set()
         matched = []
@@ -484,25 +490,69 @@ class MotionStereo:
                            sigma_baseline_m=float(np.sqrt(var_shared)), sigma_disparity_m=float(sig_disp),
                            disparity_px=dm, corners_px=b.corners1 + 0.5)
 
-    def _depth_refined(self, disp_r: np.ndarray, fit, rect):
+    def _floor_drop(self, shape) -> np.ndarray:
+        """Per pixel of the first image: how much crane height a unit of z-depth takes away
+        (``-(R^T ray)_z`` for the ray with z = 1); 1 everywhere for a camera looking straight down."""
         cal = self.cal
+        key = (shape, cal)
+        if getattr(self, "_floor_drop_key", None) != key:
+            x = (np.arange(shape[1], dtype=np.float32) + np.float32(0.5 - cal.cx_px)) / np.float32(cal.fx_px)
+            y = (np.arange(shape[0], dtype=np.float32) + np.float32(0.5 - cal.cy_px)) / np.float32(cal.fy_px)
+            # crane z of a camera-axes vector v is R[:, 2] . v (X_crane = R^T X_cam)
+            a, b, c = (np.float32(-v) for v in (cal.R[0, 2], cal.R[1, 2], cal.R[2, 2]))
+            self._floor_drop_cache = (a * x[None, :] + b * y[:, None] + c).astype(np.float32)
+            self._floor_drop_key = key
+        return self._floor_drop_cache
+
+    def _below_floor_to_holes(self, depth: np.ndarray, baseline_m: float) -> np.ndarray:
+        cal = self.cal
+        height = float(cal.camera_origin_crane_m[2])
+        drop = self._floor_drop(depth.shape)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            z_floor = np.where(drop > 1e-3, np.float32(height) / drop, np.inf)
+            # one pixel of disparity at the floor's depth: z^2 / (f B)
+            limit = z_floor + z_floor * z_floor * np.float32(1.0 / (cal.fx_px * baseline_m))
+            bad = depth > limit
+        if np.any(bad):
+            depth = depth.copy()
+            depth[bad] = np.nan
+        return depth
+
+    def _depth_refined(self, disp_r: np.ndarray, fit, rect):
+        """Disparity, z-depth and its sigma on the first image's grid, all float32.
+
+        Every scalar is cast to float32 first: a NumPy float64 scalar (the covariance entries)
+        would silently promote each full-image temporary to float64.
+        """
+        cal = self.cal
+        f32 = np.float32
         B = fit.estimate.baseline_m
-        x = (np.arange(disp_r.shape[1], dtype=np.float32) - np.float32(cal.cx_px - 0.5)) / np.float32(cal.fx_px)
-        gain = (1.0 + x * x)[None, :]
-        d_r = disp_r - np.float32(fit.eps_px) * gain
+        x = (np.arange(disp_r.shape[1], dtype=np.float32) - f32(cal.cx_px - 0.5)) / f32(cal.fx_px)
+        gain = (f32(1.0) + x * x)[None, :]
+        d_r = disp_r - f32(fit.eps_px) * gain
         with np.errstate(divide="ignore", invalid="ignore"):
-            z_r = np.where(d_r > 0, np.float32(cal.fx_px * B) / d_r, np.nan).astype(np.float32)
-        disparity, factor = rect_mod.to_first_grid(d_r.astype(np.float32), cal, rect)
-        z_r1, _ = rect_mod.to_first_grid(z_r, cal, rect)
-        depth = (z_r1 * factor).astype(np.float32)
-        # eq. (2) at the dense matcher's precision, plus the shared baseline / offset part
-        k = depth ** 2 / np.float32(cal.fx_px * B)
-        gain1 = gain if rect.first_identity else rect_mod.to_first_grid(
-            np.broadcast_to(gain, disp_r.shape).astype(np.float32), cal, rect)[0]
+            z_r = f32(cal.fx_px * B) / d_r
+        z_r[~(d_r > 0)] = np.nan
+        if rect.first_identity:
+            disparity, depth, gain1 = d_r, z_r, gain
+        else:
+            disparity, _ = rect_mod.to_first_grid(d_r, cal, rect)
+            z_r1, factor = rect_mod.to_first_grid(z_r, cal, rect)
+            depth = z_r1 * factor
+            gain1 = rect_mod.to_first_grid(np.broadcast_to(gain, disp_r.shape).astype(np.float32), cal, rect)[0]
+        # Nothing lies below the floor: a depth that puts its point more than one pixel of
+        # disparity beyond it is a mismatch (SGBM's 0 px would be a point at infinity), a hole.
+        depth = self._below_floor_to_holes(depth, B)
+        disparity = np.where(np.isfinite(depth), disparity, np.float32(np.nan)).astype(np.float32)
+        # eq. (2) at the dense matcher's precision, plus the shared baseline / offset part:
+        # depth = f B / (d - gain eps): d depth / dB = depth / B, d depth / d eps = gain depth^2 / (f B)
+        k = depth * depth * f32(1.0 / (cal.fx_px * B))
+        db = depth * f32(1.0 / B)
         kg = k * gain1
-        var = (k * DENSE_SIGMA_PX) ** 2 + (depth / B) ** 2 * fit.cov[0, 0] + kg ** 2 * fit.cov[1, 1] \
-            + 2 * (depth / B) * kg * fit.cov[0, 1]
-        return disparity.astype(np.float32), depth, np.sqrt(np.maximum(var, 0)).astype(np.float32)
+        c00, c11, c01 = (f32(v) for v in (fit.cov[0, 0], fit.cov[1, 1], fit.cov[0, 1]))
+        var = (k * f32(DENSE_SIGMA_PX)) ** 2 + db * db * c00 + kg * kg * c11 + f32(2.0) * db * kg * c01
+        return disparity.astype(np.float32, copy=False), depth.astype(np.float32, copy=False), \
+            np.sqrt(np.maximum(var, f32(0.0)))
 
     # ------------------------------------------------------------------ paper
     def _paper(self, prep: _Prepared, timings: dict, centre) -> StereoResult:

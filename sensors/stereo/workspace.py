@@ -15,6 +15,8 @@ import numpy as np
 
 from sensors.stereo.contract import StereoCalibration, StereoResult
 
+#: Largest height map [cells]: a depth map with stray far points would otherwise ask for gigabytes.
+MAX_CELLS = 4_000_000
 #: Cell statistics: name -> reducer over the heights that fall into one cell.
 STATISTICS = ("max", "median", "mean")
 
@@ -57,6 +59,11 @@ def height_map(result: StereoResult, cal: StereoCalibration, *, cell_m: float = 
     if not cell_m > 0:
         raise ValueError(f"cell_m must be positive, got {cell_m!r}")
     pts = points_crane_m(result, cal)
+    if len(pts):
+        extent = np.ptp(pts[:, :2], axis=0) / cell_m
+        if float(extent[0] + 1) * float(extent[1] + 1) > MAX_CELLS:
+            raise ValueError(f"the points span {np.ptp(pts[:, 0]):.1f} x {np.ptp(pts[:, 1]):.1f} m, more than "
+                             f"{MAX_CELLS} cells of {cell_m} m; filter the depth map or use larger cells")
     x0, y0 = np.floor(pts[:, :2].min(axis=0) / cell_m) * cell_m if len(pts) else (0.0, 0.0)
     ix = ((pts[:, 0] - x0) / cell_m).astype(int)
     iy = ((pts[:, 1] - y0) / cell_m).astype(int)
