@@ -275,6 +275,9 @@ COLUMN_FIT_SOFT_CLIP_DN = 1.5
 #: Column fit: starting white level where the whites saturate, as a multiple of the clip level
 #: (the fit then finds it from the edges; starting from 1.05 to 2.4 gives the same results).
 COLUMN_FIT_WHITE_START = 1.3
+#: Column fit: Gauss-Newton steps unweighted, then with the fitted noise model (more change nothing
+#: measurable on the rendered boards; fewer lose up to 0.1 % on the most saturated ones).
+COLUMN_FIT_ITERATIONS = (3, 1)
 #: Column fit: largest Gauss-Newton step of the lattice position, step and shear per iteration [px].
 COLUMN_FIT_MAX_STEP = 0.3
 #: Column fit: floor of the pixel noise variance model [DN^2] (quantisation alone is 1/12).
@@ -389,7 +392,6 @@ def fit_columns(items: list[tuple[np.ndarray, Board]], inner_corners: tuple[int,
     valid *= inside
     # drop the sample slots no board uses (white squares, non-edges): about half of them
     used = valid.any(axis=0)
-    used[-int(np.prod(shape_i[1:])):] |= False
     n_int_all = int(np.prod(shape_i[1:]))
     int_used = used[-n_int_all:]
     K, J, M, Sg, valid, rows_of, kk = (a[:, used] for a in (K, J, M, Sg, valid, rows_of, kk))
@@ -430,17 +432,13 @@ def fit_columns(items: list[tuple[np.ndarray, Board]], inner_corners: tuple[int,
         Jm = np.stack([dI_de, dI_de * M, dI_de * J, G * (1.0 - beta), G * beta, dK * base], axis=-1)
         return Mv, Jm * dM[..., None]
 
-    def gauss_newton(th, sw, iters, free_w, model):
+    def gauss_newton(th, sw, iters, model):
         """``iters`` steps from ``th`` whose model ``(Mv, Jm)`` is given; returns the new ones."""
         Mv, Jm = model
         for _ in range(iters):
             r = (Y - Mv) * sw
             Jw = Jm * sw[..., None]
-            if not free_w:
-                Jw[..., 3] = 0.0
             A = Jw.swapaxes(-1, -2) @ Jw + 1e-9 * np.eye(6)
-            if not free_w:
-                A[:, 3, 3] = 1.0
             step = np.linalg.solve(A, (Jw.swapaxes(-1, -2) @ r[..., None]))[..., 0]
             np.clip(step[:, :3], -COLUMN_FIT_MAX_STEP, COLUMN_FIT_MAX_STEP, out=step[:, :3])
             th = th + step
@@ -452,8 +450,7 @@ def fit_columns(items: list[tuple[np.ndarray, Board]], inner_corners: tuple[int,
 
     W0 = np.where(np.isfinite(S[:, 0]), COLUMN_FIT_WHITE_START * np.where(np.isfinite(S[:, 0]), S[:, 0], 0.0), W_data)
     th = np.column_stack([x0, q0, kappa, W0, B0, np.zeros(N)])
-    th, model = gauss_newton(th, valid, 1, False, evaluate(th))
-    th, model = gauss_newton(th, valid, 3, True, model)
+    th, model = gauss_newton(th, valid, COLUMN_FIT_ITERATIONS[0], evaluate(th))
     # The noise grows with the signal (shot noise, and a renderer's Monte-Carlo noise is a share of
     # the radiance): edge pixels, half white, are far noisier than the black interiors. Fit one
     # variance model var = a + c M^2 to all unclipped residuals, refit with its weights, and take
@@ -466,7 +463,7 @@ def fit_columns(items: list[tuple[np.ndarray, Board]], inner_corners: tuple[int,
         X = np.column_stack([np.ones(np.count_nonzero(use)), Mv[use] ** 2])
         coef, _ = nnls(X, r[use] ** 2)
         sw = valid / np.sqrt(np.maximum(coef[0] + coef[1] * Mv ** 2, COLUMN_FIT_MIN_VAR_DN2))
-        th, model = gauss_newton(th, sw, 2, True, model)
+        th, model = gauss_newton(th, sw, COLUMN_FIT_ITERATIONS[1], model)
     r = (Y - model[0]) * sw
     Jm = model[1] * sw[..., None]
     A = Jm.swapaxes(-1, -2) @ Jm + 1e-9 * np.eye(6)

@@ -35,6 +35,10 @@ FB_MAX_PX = 0.25
 MIN_MATCHES = 30
 #: Huber threshold in robust sigmas.
 HUBER_K = 1.5
+#: Gauss-Newton iterations of the rotation fit (at most), and the step that ends them [rad]
+#: (1e-7 rad moves a point by 1e-4 px).
+ROTATION_MAX_ITERATIONS = 8
+ROTATION_STEP_TOL_RAD = 1e-7
 #: Floor on the per-match epipolar residual sigma [px] (tracking is not better than this).
 RESIDUAL_SIGMA_FLOOR_PX = 0.02
 
@@ -111,6 +115,31 @@ def _residuals_px(w: np.ndarray, x1: np.ndarray, x2: np.ndarray, t: np.ndarray, 
     return f * np.einsum("ij,ij->i", y2, n) / (y2[:, 2] * np.hypot(n[:, 0], n[:, 1]))
 
 
+def _residuals_and_jacobian(w: np.ndarray, x2: np.ndarray, n: np.ndarray, n_xy: np.ndarray, f: float
+                            ) -> tuple[np.ndarray, np.ndarray]:
+    """Epipolar residuals [px] (as :func:`_residuals_px`, with ``n = t x x1``) and their Jacobian [px/rad].
+
+    With ``y2 = R(w)^T x2`` and ``r = f (y2 . n) / (y2_z |n_xy|)``, a small extra turn ``d`` moves
+    ``y2`` by ``y2 x d``, so ``dr/dd = g x y2`` with ``g = dr/dy2 = f (n - (y2 . n / y2_z) e_z) /
+    (y2_z |n_xy|)``: exact for the composed turn and to first order in ``w`` for the Rodrigues
+    parameters (a few mrad here), so Gauss-Newton converges as with the numerical Jacobian, at a
+    quarter of the residual evaluations.
+    """
+    y2 = x2 @ rodrigues(w)
+    dot = (y2 * n).sum(axis=1)
+    scale = f / (y2[:, 2] * n_xy)
+    r = dot * scale
+    g = n * scale[:, None]
+    g[:, 2] -= (dot / y2[:, 2]) * scale
+    return r, _cross(g, y2)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of (N, 3) arrays (``np.cross`` costs 5x more at this size)."""
+    return np.column_stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+                            a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]])
+
+
 def estimate_rotation(p1_px: np.ndarray, p2_px: np.ndarray, cal: StereoCalibration,
                       t_dir: np.ndarray) -> RotationEstimate | NoMeasurement:
     """Robust Gauss-Newton fit of the relative rotation, with its covariance."""
@@ -120,22 +149,20 @@ def estimate_rotation(p1_px: np.ndarray, p2_px: np.ndarray, cal: StereoCalibrati
     x1, x2 = normalised(p1_px, cal), normalised(p2_px, cal)
     t = np.asarray(t_dir, float) / np.linalg.norm(t_dir)
     f = float(np.sqrt(cal.fx_px * cal.fy_px))
+    n = _cross(np.broadcast_to(t, x1.shape), x1)
+    n_xy = np.sqrt(n[:, 0] ** 2 + n[:, 1] ** 2)
     w = np.zeros(3)
-    h = 1e-6
-    weights = np.ones(len(x1))
-    for _ in range(8):
-        r = _residuals_px(w, x1, x2, t, f)
-        J = np.column_stack([(_residuals_px(w + h * e, x1, x2, t, f) - r) / h for e in np.eye(3)])
+    for _ in range(ROTATION_MAX_ITERATIONS):
+        r, J = _residuals_and_jacobian(w, x2, n, n_xy, f)
         s = max(1.4826 * float(np.median(np.abs(r - np.median(r)))), RESIDUAL_SIGMA_FLOOR_PX)
         a = np.abs(r) / s
         weights = np.where(a <= HUBER_K, 1.0, HUBER_K / np.maximum(a, 1e-12))
         JW = J * weights[:, None]
         step = np.linalg.lstsq(JW.T @ J, -(JW.T @ r), rcond=None)[0]
         w = w + step
-        if np.max(np.abs(step)) < 1e-9:
+        if np.max(np.abs(step)) < ROTATION_STEP_TOL_RAD:
             break
-    r = _residuals_px(w, x1, x2, t, f)
-    J = np.column_stack([(_residuals_px(w + h * e, x1, x2, t, f) - r) / h for e in np.eye(3)])
+    r, J = _residuals_and_jacobian(w, x2, n, n_xy, f)
     inl = np.abs(r) < 3 * max(1.4826 * float(np.median(np.abs(r))), RESIDUAL_SIGMA_FLOOR_PX)
     Ji, ri = J[inl], r[inl]
     dof = max(1, int(inl.sum()) - 3)
@@ -165,7 +192,15 @@ def rectification(cal: StereoCalibration, R: np.ndarray, t_dir: np.ndarray) -> R
 
 
 def warp(img: np.ndarray, cal: StereoCalibration, R_param: np.ndarray) -> np.ndarray:
-    """The image as seen by the rectified camera ``R_param`` (OpenCV's rectification rotation)."""
+    """The image as seen by the rectified camera ``R_param`` (OpenCV's rectification rotation).
+
+    Without distortion the rectification is the homography ``K R_param K^-1``: ``warpPerspective``
+    gives the same pixels as ``initUndistortRectifyMap`` + ``remap`` at a quarter of the time.
+    """
+    if not cal.has_distortion:
+        M = cal.K @ np.asarray(R_param, float).T @ np.linalg.inv(cal.K)   # rectified pixel -> original
+        return cv2.warpPerspective(img, M, (cal.width_px, cal.height_px),
+                                   flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REPLICATE)
     mx, my = cv2.initUndistortRectifyMap(cal.K, np.asarray(cal.dist_coeffs, float), R_param, cal.K,
                                          (cal.width_px, cal.height_px), cv2.CV_32FC1)
     return cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
