@@ -6,7 +6,13 @@ Public API::
     sensor = MotionStereo(cal, mode="refined")       # or "paper"
     result = sensor.measure(first_frame, second_frame)
 
-See :mod:`sensors.stereo.contract` for the conventions (pixel centres, frames, rotation).
+See :mod:`sensors.stereo.contract` for the conventions (pixel centres, frames, rotation) and
+:mod:`sensors.stereo.sensor` for the refined pipeline. In short: the baseline comes from the counts
+fused with references of known size seen at different depths (the levelling staff's graduation and
+the boards' squares), which also fixes the offset the rotation fit leaves; the boards' disparities
+come from a model fit of their columns that copes with saturated white squares. Dense profiles
+(:data:`sensors.stereo.dense.PROFILES`): the sensor runs "fast" (real time, paper-lab pairs);
+"two_costs" is the accurate one that the Middlebury test holds to the issue's numbers.
 """
 from sensors.stereo.contract import (BaselineEstimate, MarkerRange, StereoCalibration, StereoResult,
                                      StereoSensor)

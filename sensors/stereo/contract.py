@@ -151,11 +151,12 @@ class MarkerRange:
     ``index`` counts the markers found in the first image in reading order (rows top to bottom,
     left to right within a row). ``range_m`` is the Euclidean distance from the first camera centre
     to the board centre, ``z_m`` its depth along the optical axis. ``sigma_m`` is the 1-sigma of
-    ``range_m``; ``sigma_baseline_m`` is the part of it that all markers share: the baseline length
-    and the residual rotation offset estimated together with it (so it is correlated across
-    markers); ``sigma_disparity_m`` is the marker's own corner-disparity part. ``disparity_px`` is
-    the mean corner disparity after rectification; ``corners_px`` the inner corners in the first
-    image, (N, 2) as (u, v), row by row.
+    ``range_m``; ``sigma_baseline_m`` is the part of it from the baseline length and the residual
+    rotation offset estimated with it (fitted without this marker's own square-size reading, so
+    the two parts are independent; across markers this part is correlated);
+    ``sigma_disparity_m`` is the marker's own disparity part. ``disparity_px`` is the mean
+    disparity of its corners after rectification and the offset correction; ``corners_px`` the
+    inner corners in the first image, (N, 2) as (u, v), row by row.
     """
 
     index: int

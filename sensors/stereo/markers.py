@@ -157,12 +157,21 @@ def _order_lattice(pts: np.ndarray, cols: int, rows: int) -> tuple[np.ndarray, f
     return g.reshape(-1, 2), med
 
 
-def detect_boards(gray: np.ndarray, inner_corners: tuple[int, int], *, subpixel: bool = True
-                  ) -> tuple[list[Board], list[PartialBoard]]:
-    """All complete boards (and partial clusters) in a float32 gray image."""
+def detect_boards(gray: np.ndarray, inner_corners: tuple[int, int], *, subpixel: bool = True,
+                  regions: np.ndarray | None = None) -> tuple[list[Board], list[PartialBoard]]:
+    """All complete boards (and partial clusters) in a float32 gray image.
+
+    ``regions`` (K, 4) of (x0, y0, x1, y1) limits the search to candidates inside those boxes
+    (where boards can be, e.g. the second view of boards found in the first).
+    """
     cols, rows = inner_corners
     need = cols * rows
     pts, strength = _saddles(gray)
+    if regions is not None and len(pts):
+        reg = np.asarray(regions, float).reshape(-1, 4)
+        inside = ((pts[:, None, 0] >= reg[None, :, 0]) & (pts[:, None, 1] >= reg[None, :, 1])
+                  & (pts[:, None, 0] <= reg[None, :, 2]) & (pts[:, None, 1] <= reg[None, :, 3])).any(axis=1)
+        pts, strength = pts[inside], strength[inside]
     if len(pts) == 0:
         return [], []
     ok = _ring_ok(gray, pts)

@@ -226,6 +226,15 @@ def to_rectified(points_px: np.ndarray, cal: StereoCalibration, R_param: np.ndar
     return out.reshape(-1, 2)
 
 
+def from_rectified(points_px: np.ndarray, cal: StereoCalibration, R_param: np.ndarray) -> np.ndarray:
+    """Pixels of the rectified image ``R_param`` -> array-coordinate pixels of the original image."""
+    p = np.asarray(points_px, float).reshape(-1, 2)
+    rays = np.column_stack([p, np.ones(len(p))]) @ np.linalg.inv(cal.K).T @ np.asarray(R_param, float)
+    out, _ = cv2.projectPoints(rays.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), cal.K,
+                               np.asarray(cal.dist_coeffs, float))
+    return out.reshape(-1, 2)
+
+
 @lru_cache(maxsize=8)
 def _first_grid_maps(cal: StereoCalibration, R_rect_key: tuple) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """For every first-image pixel: its rectified position (maps) and the depth factor z1 / z_rect."""

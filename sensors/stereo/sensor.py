@@ -47,7 +47,8 @@ REASONS = {
     "baseline_zero": "trolley and bridge counts did not change between the shots",
     "too_few_features": "too few features tracked across the pair to estimate the rotation",
     "marker_not_in_second_view": "a marker found in the first image has no partner in the second",
-    "marker_not_in_first_view": "a marker found in the second image has no partner in the first",
+    "marker_not_in_first_view": "a marker found in the second image has no partner in the first (refined mode "
+                                "looks in the second image only where a first-view board can be)",
     "marker_incomplete": "a cluster of checkerboard corners that is not a complete board",
     "marker_mismatch": "a paired board's corners do not line up on the rectified rows",
     "staff_not_found": "no levelling staff in the image rows",
@@ -66,6 +67,8 @@ CONSTANT_STD_DN = 0.5
 PAIR_ROW_TOL_PX = 3.0
 #: In paper mode (no rectification) the rows can be off by the rotation: wider tolerance [px].
 PAIR_ROW_TOL_PAPER_PX = 6.0
+#: Margin beyond a board's predicted second-view box, on top of one square [px].
+SECOND_VIEW_MARGIN_PX = 6.0
 #: Largest per-corner row residual of a paired board in refined mode [px].
 CORNER_ROW_TOL_PX = 1.0
 #: Floor on a marker's mean corner-disparity sigma [px] (sub-pixel corners are not better).
@@ -406,12 +409,31 @@ class MotionStereo:
         return ScaleReading(f"marker {b.index}", cal.marker_square_m, q, ratio, sigma_ratio,
                             gain=float(np.mean(1.0 + x * x)))
 
+    def _second_view_regions(self, boards, rect) -> np.ndarray:
+        """Where each first-view board can be in the second image: its rectified box shifted over
+        the searched disparities (plus the pairing tolerances), carried back into the second image
+        and widened by a square; only there are candidates kept (the other candidates, mostly floor
+        texture, cost time and pair with nothing)."""
+        cal = self.cal
+        lo, hi = cal.disparity_range_px
+        out = []
+        for b in boards:
+            c = b.corners if rect.first_identity else rect_mod.to_rectified(b.corners, cal, rect.R_rect)
+            (x0, y0), (x1, y1) = c.min(axis=0), c.max(axis=0)
+            m = b.spacing_px + SECOND_VIEW_MARGIN_PX
+            box = np.array([[x0 - hi - 2, y0 - PAIR_ROW_TOL_PX], [x1 - lo + 2, y0 - PAIR_ROW_TOL_PX],
+                            [x0 - hi - 2, y1 + PAIR_ROW_TOL_PX], [x1 - lo + 2, y1 + PAIR_ROW_TOL_PX]])
+            q = rect_mod.from_rectified(box, cal, rect.R_second)
+            out.append([q[:, 0].min() - m, q[:, 1].min() - m, q[:, 0].max() + m, q[:, 1].max() + m])
+        return np.array(out).reshape(-1, 4)
+
     def _pair_boards(self, prep: _Prepared, rect, *, subpixel: bool):
         """Boards in both views, paired; returns ([(index, c1_orig, c1_rect, c2_rect)], [NoMeasurement])."""
         cal = self.cal
         inner = cal.inner_corners
         b1, part1 = markers_mod.detect_boards(prep.g1, inner, subpixel=subpixel)
-        b2, part2 = markers_mod.detect_boards(prep.g2, inner, subpixel=subpixel)
+        b2, part2 = markers_mod.detect_boards(prep.g2, inner, subpixel=subpixel,
+                                              regions=None if rect is None else self._second_view_regions(b1, rect))
         missing: list[NoMeasurement] = []
         if b1:
             centres = np.array([b.centre for b in b1])

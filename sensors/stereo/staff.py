@@ -3,8 +3,12 @@
 At the staff's depth Z one graduation g spans ``p = f g / Z`` pixels and the staff moves by
 ``d = f B / Z`` pixels between the shots, so ``d / p = B / g`` whatever f and Z are (the paper's
 Fig. 2 reads the camera shift off the staff in the same way). The staff must lie along the baseline
-(the rectified image rows). The band pattern repeats every two graduations, so ``d`` is known only
-modulo ``2 p``; the encoders' prediction ``B_enc p / g`` picks the period.
+(the rectified image rows) and along the rows of both original images, where its band edges are
+found (:func:`staff_edges`) before only their coordinates are carried into the rectified frame
+(:func:`staff_from_edges` says why). The band pattern repeats every two graduations, so ``d`` is
+known only modulo ``2 p``; the encoders' prediction ``B_enc p / g`` picks the period. The staff
+alone reads ``B / g + eps / p`` (``eps`` the offset a rotation error leaves); the known squares of
+the boards at other depths separate the two (:mod:`sensors.stereo.baseline`).
 """
 from __future__ import annotations
 
