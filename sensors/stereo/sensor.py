@@ -280,7 +280,11 @@ class MotionStereo:
         lap("depth")
         # the offset eps is a rotation about the rectified y axis that the features could not pin down
         w = rot.rotation_rad + rect.R_rect.T @ np.array([0.0, -fit.eps_px / cal.fx_px, 0.0])
-        sig = np.sqrt(np.clip(np.diag(rot.cov), 0, None))
+        # and the fusion pins that component down far better than the features did
+        cov_w = cov_rect.copy()
+        cov_w[1, :] = cov_w[:, 1] = 0.0
+        cov_w[1, 1] = float(fit.cov[1, 1]) / cal.fx_px ** 2
+        sig = np.sqrt(np.clip(np.diag(rect.R_rect.T @ cov_w @ rect.R_rect), 0, None))
         return StereoResult(mode="refined", baseline=fit.estimate, rotation_rad=tuple(float(v) for v in w),
                             markers=tuple(ranges), missing_markers=tuple(missing), disparity_px=disparity,
                             depth_m=depth, depth_sigma_m=depth_sigma, timings_ms=timings,

@@ -193,3 +193,27 @@ def draw_pair(*, scene: Scene | None = None, baseline_m: float = BASELINE_M,
     f1 = Frame(img1, 0.0, 8, EncoderCounts(c1, 0, 0))
     f2 = Frame(img2, 0.5, 8, EncoderCounts(c2, 0, 0))
     return Pair(f1, f2, scene, baseline_m, np.asarray(rotation_rad, float), (FX_PX * baseline_m / depth1).astype(np.float32))
+
+
+def draw_board(*, centre_px: tuple[float, float], square_px: float, white_dn: float, black_dn: float = 19.0,
+               clip_dn: float = 254.0, background_dn: float = 100.0, shape: tuple[int, int] = (160, 200),
+               squares: tuple[int, int] = SQUARES, noise_dn: float = 0.0, seed: int = 0) -> np.ndarray:
+    """One axis-aligned board, box-sampled exactly (as a renderer's box filter does), whites clipped.
+
+    ``centre_px`` is the inner corners' centre in array coordinates (pixel ``i`` centred on ``i``);
+    ``white_dn`` above ``clip_dn`` saturates the white squares and margin, as the paper-lab
+    exposure does. Returns float32 DN.
+    """
+    cols, rows = squares
+    v, u = np.mgrid[0:shape[0], 0:shape[1]].astype(np.float64)
+    cx, cy = centre_px
+    x = (u - cx) / square_px + cols / 2
+    y = (v - cy) / square_px + rows / 2
+    w = np.full_like(u, 1.0 / square_px)
+    inside_pattern = _box_inside(x, 0, cols, w) * _box_inside(y, 0, rows, w)
+    black = 0.5 * inside_pattern - 0.5 * _box_square_in(x, 1.0, cols, w) * _box_square_in(y, 1.0, rows, w)
+    board = _box_inside(x, -1, cols + 1, w) * _box_inside(y, -1, rows + 1, w)
+    img = board * (white_dn - (white_dn - black_dn) * black) + (1 - board) * background_dn
+    if noise_dn:
+        img = img + np.random.default_rng(seed).normal(0.0, noise_dn, img.shape)
+    return np.clip(np.round(np.minimum(img, clip_dn)), 0, 255).astype(np.float32)

@@ -187,3 +187,78 @@ def test_height_map_and_ply(tmp_path):
     head = path.read_bytes()[:200]
     assert head.startswith(b"ply\nformat binary_little_endian 1.0\n") and f"element vertex {n}".encode() in head
     assert not [f for f in os.listdir(tmp_path) if f != "cloud.ply"]
+
+
+#: Column fit on drawn saturated boards (12 px squares, whites 1.2 to 1.8 times the clip): its
+#: measured error is 0.0005 px rms, cornerSubPix's 0.013 to 0.021 px [px].
+COLUMN_FIT_TOL_PX = 0.003
+#: The staff read through carried edges: measured 0.001 px off [px].
+STAFF_CARRIED_TOL_PX = 0.005
+#: ... and through a bilinearly resampled second image: 0.047 px off at a 0.16 px shift [px].
+STAFF_RESAMPLED_MIN_BIAS_PX = 0.03
+
+
+@pytest.mark.parametrize("white_dn", [300.0, 450.0])
+def test_column_fit_locates_saturated_boards(white_dn):
+    """Boards whose white squares clip: the column fit's x is unbiased at every pixel phase, where
+    the corners lock to the pixel grid (the rendered paper-lab boards clip at 1.2 to 2 times)."""
+    from sensors.stereo import markers
+    corner_err, fit_err = [], []
+    for phase in np.linspace(0.0, 1.0, 10, endpoint=False):
+        centre = (100.0 + phase, 80.3)
+        img = S.draw_board(centre_px=centre, square_px=12.1625, white_dn=white_dn, noise_dn=1.0, seed=int(phase * 10))
+        boards, _ = markers.detect_boards(img, (4, 3))
+        fit = markers.fit_columns([(img, boards[0])], (4, 3), 255.0)[0]
+        corner_err.append(boards[0].corners[:, 0].mean() - centre[0])
+        fit_err.append(fit.centre_x_px - centre[0])
+        assert fit.step_px == pytest.approx(12.1625, abs=0.01)
+    rms_fit, rms_corners = np.sqrt(np.mean(np.square(fit_err))), np.sqrt(np.mean(np.square(corner_err)))
+    assert rms_fit <= COLUMN_FIT_TOL_PX and rms_fit < 0.25 * rms_corners, (rms_fit, rms_corners)
+
+
+def test_staff_edges_are_carried_not_resampled():
+    """A saturated 3.7 px band pattern shifted by 0.16 px in rectification: resampling the image
+    first biases the staff's disparity (what the rendered pairs showed: +0.4 % of B), carrying the
+    edges does not."""
+    from sensors.stereo import staff
+    import cv2
+    p, d, shift = 3.7356, 11.15, 0.16
+    u = np.arange(640, dtype=float)
+
+    def rows(offset):
+        prof = 174.5 + 152.5 * S._box_square(u - offset, p, np.ones_like(u))   # black 22, white 327 DN
+        return np.repeat(np.minimum(prof, 254.0)[None, :], 9, axis=0)
+
+    first, second = rows(-300.0), rows(-300.0 - d)
+    carried = staff.staff_from_edges(staff.staff_edges(first, p), tuple(e + shift for e in staff.staff_edges(second, p)),
+                                     predicted_period_px=p, predicted_disparity_px=d)
+    resampled_second = cv2.warpAffine(second.astype(np.float32), np.float32([[1, 0, shift], [0, 1, 0]]), (640, 9),
+                                      flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    resampled = staff.measure_staff(first, resampled_second.astype(np.float64), predicted_period_px=p,
+                                    predicted_disparity_px=d)
+    assert abs(carried.disparity_px - (d - shift)) <= STAFF_CARRIED_TOL_PX
+    assert resampled.disparity_px - (d - shift) >= STAFF_RESAMPLED_MIN_BIAS_PX
+
+
+def test_references_at_two_depths_separate_baseline_and_offset():
+    """One reference reads only B / g + eps / p; a second at another depth pins both (exact data)."""
+    from sensors.stereo.baseline import ScaleReading, fuse
+    B, eps = 0.029924, -0.15
+    refs = [ScaleReading("staff", 0.01, 3.7356, B / 0.01 + eps / 3.7356, 1e-4),
+            ScaleReading("marker 0", 0.027, 23.18, B / 0.027 + eps / 23.18, 1e-4)]
+    kw = dict(encoder_baseline_m=0.02983, encoder_sigma_m=1.28e-4, sigma_eps_px=0.2, translation_cam_m=np.array([B, 0, 0]))
+    both = fuse(references=refs, **kw)
+    assert both.estimate.baseline_m == pytest.approx(B, rel=2e-4) and both.eps_px == pytest.approx(eps, abs=0.01)
+    staff_only = fuse(references=refs[:1], **kw)
+    assert abs(staff_only.estimate.baseline_m - B) > 10 * abs(both.estimate.baseline_m - B)
+    # leave-one-out: a marker's own reading does not move the baseline it is ranged with
+    moved = [refs[0], ScaleReading("marker 0", 0.027, 23.18, refs[1].ratio * 1.01, 1e-4)]
+    assert fuse(references=moved, **kw).without("marker 0")[0] == pytest.approx(both.without("marker 0")[0], rel=1e-12)
+
+
+def test_no_depth_below_the_floor():
+    """A disparity that puts a point more than a pixel of disparity beyond the floor is a hole."""
+    p, res = measured()
+    floor = S.FLOOR_Z_M
+    limit = floor + floor ** 2 / (S.FX_PX * res.baseline.baseline_m)
+    assert np.nanmax(res.depth_m) <= limit
