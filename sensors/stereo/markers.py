@@ -205,7 +205,7 @@ def _subpixel(gray: np.ndarray, corners: np.ndarray, spacing: float) -> np.ndarr
     roi = cv2.GaussianBlur(np.ascontiguousarray(gray[y0:y1, x0:x1], np.float32), (0, 0), SUBPIX_BLUR_PX,
                            borderType=cv2.BORDER_REPLICATE)
     c = (corners - np.array([x0, y0], float)).reshape(-1, 1, 2).astype(np.float32)
-    c = cv2.cornerSubPix(roi, c, (half, half), (-1, -1), (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 1e-3))
+    c = cv2.cornerSubPix(roi, c, (half, half), (-1, -1), (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 10, 1e-2))
     return c.reshape(-1, 2).astype(np.float64) + np.array([x0, y0], float)
 
 

@@ -516,33 +516,24 @@ class MotionStereo:
                            sigma_baseline_m=float(np.sqrt(var_shared)), sigma_disparity_m=float(sig_disp),
                            disparity_px=dm, corners_px=b.corners1 + 0.5)
 
-    def _floor_drop(self, shape) -> np.ndarray:
-        """Per pixel of the first image: how much crane height a unit of z-depth takes away
-        (``-(R^T ray)_z`` for the ray with z = 1); 1 everywhere for a camera looking straight down."""
+    def _floor_disparity_scale(self, shape) -> np.ndarray:
+        """Per pixel of the first image: the floor's disparity divided by ``f B`` [1/m].
+
+        A ray with z = 1 loses ``-(R^T ray)_z`` of crane height per unit of z-depth (1 everywhere for
+        a camera looking straight down), so it meets the floor at ``z = h / drop`` and the floor's
+        disparity there is ``f B drop / h`` (``h`` the camera's height above the floor).
+        """
         cal = self.cal
         key = (shape, cal)
-        if getattr(self, "_floor_drop_key", None) != key:
+        if getattr(self, "_floor_key", None) != key:
             x = (np.arange(shape[1], dtype=np.float32) + np.float32(0.5 - cal.cx_px)) / np.float32(cal.fx_px)
             y = (np.arange(shape[0], dtype=np.float32) + np.float32(0.5 - cal.cy_px)) / np.float32(cal.fy_px)
             # crane z of a camera-axes vector v is R[:, 2] . v (X_crane = R^T X_cam)
             a, b, c = (np.float32(-v) for v in (cal.R[0, 2], cal.R[1, 2], cal.R[2, 2]))
-            self._floor_drop_cache = (a * x[None, :] + b * y[:, None] + c).astype(np.float32)
-            self._floor_drop_key = key
-        return self._floor_drop_cache
-
-    def _below_floor_to_holes(self, depth: np.ndarray, baseline_m: float) -> np.ndarray:
-        cal = self.cal
-        height = float(cal.camera_origin_crane_m[2])
-        drop = self._floor_drop(depth.shape)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            z_floor = np.where(drop > 1e-3, np.float32(height) / drop, np.inf)
-            # one pixel of disparity at the floor's depth: z^2 / (f B)
-            limit = z_floor + z_floor * z_floor * np.float32(1.0 / (cal.fx_px * baseline_m))
-            bad = depth > limit
-        if np.any(bad):
-            depth = depth.copy()
-            depth[bad] = np.nan
-        return depth
+            drop = a * x[None, :] + b * y[:, None] + c
+            self._floor_scale = (np.maximum(drop, 0.0) / np.float32(cal.camera_origin_crane_m[2])).astype(np.float32)
+            self._floor_key = key
+        return self._floor_scale
 
     def _depth_refined(self, disp_r: np.ndarray, fit, rect):
         """Disparity, z-depth and its sigma on the first image's grid, all float32.
@@ -553,12 +544,19 @@ class MotionStereo:
         cal = self.cal
         f32 = np.float32
         B = fit.estimate.baseline_m
+        fB = cal.fx_px * B
         x = (np.arange(disp_r.shape[1], dtype=np.float32) - f32(cal.cx_px - 0.5)) / f32(cal.fx_px)
         gain = (f32(1.0) + x * x)[None, :]
         d_r = disp_r - f32(fit.eps_px) * gain
+        if rect.first_identity:
+            # Nothing lies below the floor: a disparity more than one pixel short of the floor's
+            # is a mismatch (SGBM's 0 px would be a point at infinity), a hole.
+            with np.errstate(invalid="ignore"):
+                d_r[~(d_r > self._floor_disparity_scale(d_r.shape) * f32(fB) - f32(1.0))] = np.nan
+        else:
+            d_r[~(d_r > 0)] = np.nan
         with np.errstate(divide="ignore", invalid="ignore"):
-            z_r = f32(cal.fx_px * B) / d_r
-        z_r[~(d_r > 0)] = np.nan
+            z_r = f32(fB) / d_r
         if rect.first_identity:
             disparity, depth, gain1 = d_r, z_r, gain
         else:
@@ -566,19 +564,24 @@ class MotionStereo:
             z_r1, factor = rect_mod.to_first_grid(z_r, cal, rect)
             depth = z_r1 * factor
             gain1 = rect_mod.to_first_grid(np.broadcast_to(gain, disp_r.shape).astype(np.float32), cal, rect)[0]
-        # Nothing lies below the floor: a depth that puts its point more than one pixel of
-        # disparity beyond it is a mismatch (SGBM's 0 px would be a point at infinity), a hole.
-        depth = self._below_floor_to_holes(depth, B)
-        disparity = np.where(np.isfinite(depth), disparity, np.float32(np.nan)).astype(np.float32)
-        # eq. (2) at the dense matcher's precision, plus the shared baseline / offset part:
-        # depth = f B / (d - gain eps): d depth / dB = depth / B, d depth / d eps = gain depth^2 / (f B)
-        k = depth * depth * f32(1.0 / (cal.fx_px * B))
-        db = depth * f32(1.0 / B)
-        kg = k * gain1
-        c00, c11, c01 = (f32(v) for v in (fit.cov[0, 0], fit.cov[1, 1], fit.cov[0, 1]))
-        var = (k * f32(DENSE_SIGMA_PX)) ** 2 + db * db * c00 + kg * kg * c11 + f32(2.0) * db * kg * c01
-        return disparity.astype(np.float32, copy=False), depth.astype(np.float32, copy=False), \
-            np.sqrt(np.maximum(var, f32(0.0)))
+            # beyond the floor by more than a pixel: f B / depth < f B s - 1, i.e. depth (s - 1 / fB) > 1
+            with np.errstate(invalid="ignore"):
+                depth[depth * (self._floor_disparity_scale(depth.shape) - f32(1.0 / fB)) > f32(1.0)] = np.nan
+            disparity[~np.isfinite(depth)] = np.nan
+        # eq. (2) at the dense matcher's precision, plus the shared baseline / offset part, with
+        # depth = f B / (d - g eps): d depth / dB = depth / B, d depth / d eps = g depth^2 / (f B):
+        # var = z^2 (z^2 (s^2 / fB^2 + g^2 c11 / fB^2) + z (2 g c01 / (fB B)) + c00 / B^2)
+        c00, c11, c01 = (float(v) for v in (fit.cov[0, 0], fit.cov[1, 1], fit.cov[0, 1]))
+        a = (f32(DENSE_SIGMA_PX ** 2 / fB ** 2) + gain1 * gain1 * f32(c11 / fB ** 2)).astype(np.float32)
+        b = (gain1 * f32(2.0 * c01 / (fB * B))).astype(np.float32)
+        t = depth * a
+        t += b
+        t *= depth
+        t += f32(c00 / B ** 2)
+        np.maximum(t, f32(0.0), out=t)
+        sigma = np.sqrt(t)
+        sigma *= depth
+        return disparity.astype(np.float32, copy=False), depth.astype(np.float32, copy=False), sigma
 
     # ------------------------------------------------------------------ paper
     def _paper(self, prep: _Prepared, timings: dict, centre) -> StereoResult:

@@ -259,6 +259,7 @@ def test_references_at_two_depths_separate_baseline_and_offset():
 def test_no_depth_below_the_floor():
     """A disparity that puts a point more than a pixel of disparity beyond the floor is a hole."""
     p, res = measured()
-    floor = S.FLOOR_Z_M
-    limit = floor + floor ** 2 / (S.FX_PX * res.baseline.baseline_m)
-    assert np.nanmax(res.depth_m) <= limit
+    fB = S.FX_PX * res.baseline.baseline_m
+    limit = fB / (fB / S.FLOOR_Z_M - 1.0)   # the camera looks straight down: the floor is at one depth
+    assert np.nanmax(res.depth_m) <= limit * (1 + 1e-6)
+    assert np.nanmax(res.depth_m) > S.FLOOR_Z_M       # the floor itself stays
