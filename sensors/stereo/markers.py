@@ -151,7 +151,7 @@ def _order_lattice(pts: np.ndarray, cols: int, rows: int) -> tuple[np.ndarray, f
     g = p[grid]
     dc, dr = np.diff(g, axis=1), np.diff(g, axis=0)
     steps = np.sqrt(np.concatenate([(dc * dc).sum(axis=2).ravel(), (dr * dr).sum(axis=2).ravel()]))
-    med = float(np.median(steps))
+    med = float(np.partition(steps, steps.size // 2)[steps.size // 2])   # (upper) median, without np.median's overhead
     if med <= 0 or np.max(np.abs(steps - med)) > LATTICE_TOL * med:
         return None
     return g.reshape(-1, 2), med
@@ -215,8 +215,9 @@ def reading_order(centres: np.ndarray, heights: np.ndarray) -> np.ndarray:
         return np.empty(0, int)
     by_v = np.argsort(centres[:, 1])
     rows, current = [], [by_v[0]]
+    gap = 0.5 * float(np.median(heights))
     for i in by_v[1:]:
-        if centres[i, 1] - centres[current[-1], 1] > 0.5 * float(np.median(heights)):
+        if centres[i, 1] - centres[current[-1], 1] > gap:
             rows.append(current)
             current = [i]
         else:
@@ -365,12 +366,16 @@ def fit_columns(items: list[tuple[np.ndarray, Board]], inner_corners: tuple[int,
     Lmax = int((kb[idx] - ka).max()) + 1
     N = idx.size
     P = np.zeros((N, R, Lmax))
+    bounds = np.stack([r0, r1], axis=2).reshape(N, -1)                          # r0, r1 per square row
+    counts = (r1 - r0)[..., None]
     for n, i in enumerate(idx):
         img = items[i][0]
         x1 = min(ka[n] + Lmax, img.shape[1])
-        cs = np.cumsum(np.asarray(img[r0[n, 0]:r1[n, -1], ka[n]:x1], np.float64), axis=0)
-        cs = np.vstack([np.zeros((1, cs.shape[1])), cs])
-        P[n, :, :x1 - ka[n]] = (cs[r1[n] - r0[n, 0]] - cs[r0[n] - r0[n, 0]]) / (r1[n] - r0[n])[:, None]
+        # sums over [r0, r1) of each square row (the even slots of reduceat; odd ones are the gaps;
+        # the crop ends at the last r1, so that bound is left out)
+        sums = np.add.reduceat(img[r0[n, 0]:r1[n, -1], ka[n]:x1], bounds[n, :-1] - r0[n, 0], axis=0,
+                               dtype=np.float64)
+        P[n, :, :x1 - ka[n]] = sums[0::2] / counts[n]
     jr = np.arange(R) - rowc                                                    # square-row offsets
     x0r = x0[:, None] + kappa[:, None] * jr                                     # (N, R)
     centres = x0r[..., None] + (np.arange(nsq) + 0.5) * q0[:, None, None]       # (N, R, nsq)

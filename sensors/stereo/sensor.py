@@ -24,7 +24,6 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
 from sensors.common import Frame, NoMeasurement, SensorInputError
@@ -456,13 +455,13 @@ class MotionStereo:
         lo, hi = cal.disparity_range_px
         used = set()
         matched = []
+        means2 = [c2.mean(axis=0) for c2 in r2]
         for i, (b, c1) in enumerate(zip(b1, r1)):
             m1 = c1.mean(axis=0)
             best, best_dv = None, np.inf
-            for j, (bb, c2) in enumerate(zip(b2, r2)):
+            for j, (bb, m2) in enumerate(zip(b2, means2)):
                 if j in used:
                     continue
-                m2 = c2.mean(axis=0)
                 dv, du = abs(m1[1] - m2[1]), m1[0] - m2[0]
                 if dv < row_tol and lo - 2 <= du <= hi + 2 and abs(bb.spacing_px / b.spacing_px - 1) < 0.2 and dv < best_dv:
                     best, best_dv = j, dv
