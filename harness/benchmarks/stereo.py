@@ -13,7 +13,8 @@ The pair is drawn with ``tests/sensors/stereo_synth.py``'s paper-lab scene (2 mr
 Before/after on one machine: ``python -m harness.benchmarks.stereo --ab <git ref> [--repeats N]``
 loads ``sensors/stereo`` as it was at that commit next to the working tree's and times both on
 the same pair, interleaved in one process (the machines are shared, so only such a comparison
-means much); it prints each lap's medians and their ratio.
+means much); it prints each lap's medians and their ratio. ``--cpu`` times the laps in process CPU
+time (one core's work, less inflated by the other jobs than the wall clock).
 """
 from __future__ import annotations
 
@@ -106,15 +107,26 @@ def load_reference(ref: str, into: Path):
     return importlib.import_module("stereo_ref")
 
 
-def ab(ref: str, *, repeats: int = 21) -> dict[str, tuple[float, float]]:
-    """Median lap times [ms] of the stereo sensor at ``ref`` and in the working tree, interleaved."""
+def ab(ref: str, *, repeats: int = 21, cpu: bool = False) -> dict[str, tuple[float, float]]:
+    """Median lap times [ms] of the stereo sensor at ``ref`` and in the working tree, interleaved.
+
+    ``cpu=True`` switches both sensors' lap clocks to the process's CPU time: what one core spends,
+    less sensitive to the other jobs on a shared machine than the wall clock.
+    """
+    import sensors.stereo.sensor as work_sensor
     from sensors.stereo import MotionStereo
     threads = cv2.getNumThreads()
     cv2.setNumThreads(1)
+    clocks = []
     try:
         cal, f1, f2 = _synthetic_pair()
         with tempfile.TemporaryDirectory() as tmp:
             old = load_reference(ref, Path(tmp))
+            if cpu:
+                cpu_clock = type("CpuClock", (), {"perf_counter": staticmethod(time.process_time)})
+                for mod in (work_sensor, importlib.import_module("stereo_ref.sensor")):
+                    clocks.append((mod, mod.time))
+                    mod.time = cpu_clock
             fields = old.StereoCalibration.__dataclass_fields__
             old_cal = old.StereoCalibration(**{k: getattr(cal, k) for k in fields if hasattr(cal, k)})
             sensors = {"ref": old.MotionStereo(old_cal), "work": MotionStereo(cal)}
@@ -127,6 +139,8 @@ def ab(ref: str, *, repeats: int = 21) -> dict[str, tuple[float, float]]:
                         series[name][k].append(v)
         return {k: (float(np.median(series["ref"][k])), float(np.median(series["work"][k]))) for k in LAPS}
     finally:
+        for mod, clock in clocks:
+            mod.time = clock
         cv2.setNumThreads(threads)
 
 
@@ -134,8 +148,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--ab", metavar="REF", required=True, help="git commit to compare the working tree with")
     ap.add_argument("--repeats", type=int, default=21)
+    ap.add_argument("--cpu", action="store_true", help="time the laps in process CPU time instead of wall time")
     args = ap.parse_args(argv)
-    res = ab(args.ab, repeats=args.repeats)
+    res = ab(args.ab, repeats=args.repeats, cpu=args.cpu)
     print(f"{'lap [ms, median]':18s}{args.ab[:10]:>10s}{'working':>10s}{'ratio':>8s}")
     for k, (a, b) in res.items():
         print(f"{k:18s}{a:10.2f}{b:10.2f}{b / a:8.2f}")
