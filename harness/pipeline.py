@@ -156,7 +156,10 @@ def evaluate_stereo(exp: Experiment, renders: Renders) -> Outcome:
     bl = result.baseline
     details = {"markers": markers, "baseline": {"baseline_m": bl.baseline_m, "sigma_m": bl.sigma_m, "source": bl.source,
                                                "true_m": renders.truth["stereo"]["true_baseline_m"]},
-               "rotation_rad": result.rotation_rad, "true_rotation_rad": renders.truth["stereo"]["rotation_rad"]}
+               # The module reports R of X2 = R (X1 - t), the inverse of the second camera's own turn
+               # (which is what the truth stores), so the truth is given here in the module's sense.
+               "rotation_rad": result.rotation_rad,
+               "true_rotation_rad": (-np.asarray(renders.truth["stereo"]["rotation_rad"])).tolist()}
     return Outcome(metrics, {"stereo.missing_markers": len(markers) - len(found)},
                    {"stereo.total": wall_ms, **{f"stereo.{k}": v for k, v in result.timings_ms.items()}}, details)
 
