@@ -129,6 +129,10 @@ def _value_label(v) -> str:
         return f"{float(v):.4g}"
     if isinstance(v, (list, tuple)) and all(_is_number(x) for x in v):
         return "[" + ", ".join(f"{float(x):g}" for x in v) + "]"
+    if isinstance(v, dict):  # a whole-table axis value, e.g. haze = {enabled = true, visibility_m = 30}
+        return " ".join(f"{k}={_value_label(x)}" for k, x in v.items())
+    if isinstance(v, bool):
+        return "true" if v else "false"
     return json.dumps(v) if not isinstance(v, str) else v
 
 
@@ -388,7 +392,7 @@ def envelope(data: SweepData, metric: str) -> Envelope:
             labs = sorted({_value_label(v) for v in kept})
             box[a.key] = labs
             if len(labs) < len({_value_label(v) for v in full}):
-                clauses.append(f"{a.name} in {{{', '.join(labs)}}}")
+                clauses.append(f"{a.name} in {{{'; '.join(labs)}}}")
     n_in = sum(ok)
     if not box_pts:
         best_i = _best_point(points, metric)
@@ -447,7 +451,7 @@ def _axis_panel(ax, data: SweepData, axis: Axis, bins: list[Bin], metric: str, *
         x = np.array([b.x for b in bins])
     else:
         x = np.arange(len(bins), dtype=float)
-        ax.set_xticks(x, [b.label[:14] for b in bins], rotation=20 if len(bins) > 3 else 0, fontsize=7)
+        ax.set_xticks(x, [_tick(b.label) for b in bins], rotation=20 if len(bins) > 3 else 0, fontsize=7)
     if scatter:
         for xi, b in zip(x, bins):
             ys = np.array([value(r, metric) for r in b.rows])
@@ -495,19 +499,24 @@ def _tolerance_line(ax, metric: str, ys: np.ndarray) -> None:
 def plot_axis(data: SweepData, axis: Axis, metrics: list[str], path: Path, *, ncols: int, scatter: bool,
               size=(3.6, 2.5), dpi=90) -> None:
     plt = _pyplot()
+    from matplotlib.ticker import MaxNLocator
     bins = bins_of(data, axis)
     n = len(metrics)
     nrows = max(1, math.ceil(n / ncols))
-    fig, axes = plt.subplots(nrows, ncols, figsize=(size[0] * ncols, size[1] * nrows), squeeze=False,
-                             layout="constrained")
+    w, h = size[0] * ncols, size[1] * nrows + 0.5
+    # fixed margins in inches: the constrained layout costs seconds per figure of 80 panels
+    fig, axes = plt.subplots(nrows, ncols, figsize=(w, h), squeeze=False,
+                             gridspec_kw=dict(left=0.55 / w, right=1 - 0.15 / w, bottom=0.45 / h, top=1 - 0.55 / h,
+                                              wspace=0.32, hspace=0.55))
     for i, ax in enumerate(axes.flat):
         if i >= n:
             ax.axis("off")
             continue
         m = metrics[i]
         _axis_panel(ax, data, axis, bins, m, scatter=scatter)
-        ax.set_title(_metric_label(m), fontsize=8.5)
-        ax.tick_params(labelsize=7)
+        ax.set_title(_metric_label(m), fontsize=8.5 if scatter else 7.5)
+        ax.tick_params(labelsize=7 if scatter else 6)
+        ax.yaxis.set_major_locator(MaxNLocator(5 if scatter else 4))
         if i // ncols == nrows - 1 or i + ncols >= n:
             ax.set_xlabel(axis.label, fontsize=8)
     legend = {}
@@ -515,8 +524,8 @@ def plot_axis(data: SweepData, axis: Axis, metrics: list[str], path: Path, *, nc
         for h, lab in zip(*ax.get_legend_handles_labels()):
             legend.setdefault(lab, h)
     if legend:
-        fig.legend(list(legend.values()), list(legend), loc="outside upper right", ncol=3, fontsize=7.5,
-                   frameon=False)
+        fig.legend(list(legend.values()), list(legend), loc="upper right", ncol=3, fontsize=7.5,
+                   frameon=False, bbox_to_anchor=(1 - 0.15 / w, 1.0))
     fig.savefig(path, dpi=dpi)
     plt.close(fig)
 
@@ -558,11 +567,17 @@ def _heat_norm(metric: str, values):
     return cmap, Normalize(lo, hi if hi > lo else lo + 1e-12)
 
 
+def _tick(label: str) -> str:
+    """A tick label of at most two short lines."""
+    parts = label.split(" ")
+    return "\n".join(parts[:2])[:28] if len(label) > 12 else label
+
+
 def _heat_panel(ax, g, cnt, bins_i, bins_j, axis_i: Axis, axis_j: Axis, cmap, norm):
     im = ax.imshow(np.ma.masked_invalid(g), origin="lower", aspect="auto", cmap=cmap, norm=norm)
-    ax.set_xticks(range(len(bins_i)), [b.label[:12] for b in bins_i], fontsize=6.5,
+    ax.set_xticks(range(len(bins_i)), [_tick(b.label) for b in bins_i], fontsize=6.5,
                   rotation=30 if len(bins_i) > 3 else 0)
-    ax.set_yticks(range(len(bins_j)), [b.label[:12] for b in bins_j], fontsize=6.5)
+    ax.set_yticks(range(len(bins_j)), [_tick(b.label) for b in bins_j], fontsize=6.5)
     if g.size <= 36:
         for (yy, xx), v in np.ndenumerate(g):
             if cnt[yy, xx]:
