@@ -22,10 +22,12 @@ What the gate compares (one place):
   dropouts and missing markers are metrics of their own (``sway.dropout_rate``,
   ``marker.missing_count``).
 * :data:`RELATIVE_TOLERANCES`: wall-clock metrics (the sway latency) depend on the machine and its
-  load, so they are compared only against a baseline made on the same host (``created_by`` holds
-  ``user@host``) and with a threshold relative to the baseline's median instead of the registry's
-  absolute one (5 ms suits full-size frames; the suite's small frames take under 1 ms).
-  ``--no-timing`` leaves them out.
+  load: a run on a busy machine is "slower" with unchanged code (measured here: 0.56 ms baseline
+  median on a quiet machine, 1.03 ms while a sweep ran beside the gate). So they are compared only
+  with ``--timing``, only against a baseline made on the same host (``created_by`` holds
+  ``user@host``), and with a threshold relative to the baseline's median instead of the registry's
+  absolute one (5 ms suits full-size frames; the suite's small frames take under 1 ms). Use it on a
+  quiet machine, or compare timings within one run as ``tests/harness/test_gate_power.py`` does.
 
 :func:`guarded_task` is the task function the gate runs: the default one with a cap on the size
 of the workspace height map, see :func:`height_map_guard`.
@@ -252,7 +254,8 @@ def gate_config_and_runs(baseline, candidate, *, timing: bool = True, host: str 
     timed = set(RELATIVE_TOLERANCES)
     b_host = _baseline_host(baseline)
     if not timing:
-        notes.append(f"wall-clock metrics left out (--no-timing): {', '.join(sorted(timed))}")
+        notes.append(f"wall-clock metrics left out: {', '.join(sorted(timed))} (--timing compares them against a "
+                     f"baseline from this host; the machine's load then shows in them)")
     elif b_host != host:
         notes.append(f"wall-clock metrics left out: the baseline was timed on {b_host or 'an unnamed host'}, "
                      f"this run on {host}: {', '.join(sorted(timed))}")
@@ -414,7 +417,7 @@ def cmd_gate(args) -> int:
         print(f"craneval gate: wrote {baseline_path}: {len(run.samples)} conditions x {len(GATE_METRICS)} "
               f"metrics, seeds {prov.seeds[0]}..{prov.seeds[-1]} ({len(prov.seeds)}), commit {prov.commit or '-'}")
         return 0
-    result = judge(baseline, run, timing=not args.no_timing)
+    result = judge(baseline, run, timing=args.timing)
     if args.markdown:
         write_markdown(args.markdown, result)
     if args.junit:
@@ -451,8 +454,9 @@ def add_parsers(sub) -> None:
     g.add_argument("--workers", type=int, default=None, help="local worker processes (default: one per core)")
     g.add_argument("--cache", default=None, metavar="DIR",
                    help="render cache directory (default: $CRANEVAL_CACHE or ~/.cache/craneval/renders)")
-    g.add_argument("--no-timing", action="store_true",
-                   help="leave out wall-clock metrics (" + ", ".join(RELATIVE_TOLERANCES) + ")")
+    g.add_argument("--timing", action="store_true",
+                   help="also compare wall-clock metrics (" + ", ".join(RELATIVE_TOLERANCES) + ") with a baseline "
+                        "from this host; only meaningful on a quiet machine")
     g.add_argument("--task-fn", default=None, metavar="MODULE:NAME", help=argparse.SUPPRESS)  # tests
     g.set_defaults(func=cmd_gate)
 

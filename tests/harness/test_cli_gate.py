@@ -69,7 +69,7 @@ def test_update_baseline_writes_seeds_commit_and_versions(with_baseline):
 
 def test_unchanged_passes_and_writes_markdown_and_junit(with_baseline, tmp_path, capsys):
     md, junit = tmp_path / "gate.md", tmp_path / "gate.xml"
-    assert _gate(with_baseline, "--markdown", str(md), "--junit", str(junit)) == 0
+    assert _gate(with_baseline, "--markdown", str(md), "--junit", str(junit), "--timing") == 0
     out = capsys.readouterr().out
     assert "## craneval gate: PASS" in out and "craneval gate: PASS" in out
     assert "sway.latency_median_ms: threshold" in md.read_text()  # same host: latency compared, relatively
@@ -91,10 +91,9 @@ def test_from_results_judges_a_finished_sweep(with_baseline, tmp_path, capsys):
     assert (out / "index.html").is_file()  # the kept suite has its sweep report
     capsys.readouterr()
     assert main(["gate", "--baseline", str(with_baseline / "baseline.json"), "--from-results", str(out)]) == 1
-    assert "sway.bias_deg" in capsys.readouterr().out
-    assert main(["gate", "--baseline", str(with_baseline / "baseline.json"), "--from-results", str(out),
-                 "--no-timing"]) == 1
-    assert "wall-clock metrics left out (--no-timing)" in capsys.readouterr().out
+    text = capsys.readouterr().out
+    assert "sway.bias_deg" in text
+    assert "wall-clock metrics left out: sway.latency_median_ms (--timing" in text  # the default
 
 
 def test_a_changed_condition_is_not_comparable(with_baseline, capsys):
