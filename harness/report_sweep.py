@@ -442,6 +442,12 @@ def _metric_label(metric: str) -> str:
     return f"{metric} [{unit}]" if unit else metric
 
 
+def _log_axis(axis: Axis, x: np.ndarray) -> bool:
+    """A log scale for log-sampled axes and for positive values spanning a factor of 10 or more."""
+    x = x[np.isfinite(x)]
+    return bool(x.size and np.all(x > 0) and (axis.log or x.max() / x.min() >= 10))
+
+
 def _axis_panel(ax, data: SweepData, axis: Axis, bins: list[Bin], metric: str, *, scatter: bool):
     stats = [t_interval([value(r, metric) for r in b.rows]) for b in bins]
     means = np.array([s.mean for s in stats])
@@ -473,8 +479,16 @@ def _axis_panel(ax, data: SweepData, axis: Axis, bins: list[Bin], metric: str, *
     if nan:
         ax.text(0.99, 0.02, f"{nan} tasks without a value", transform=ax.transAxes, ha="right", va="bottom",
                 fontsize=6.5, color="#a04000")
-    if axis.numeric and axis.log and np.all(x > 0):
+    if axis.numeric and _log_axis(axis, x):
+        from matplotlib.ticker import LogLocator, NullFormatter, NullLocator, ScalarFormatter
         ax.set_xscale("log")
+        if len(bins) <= MAX_DISCRETE_VALUES and all(b.lo == b.hi for b in bins):
+            ax.set_xticks(x, [f"{v:g}" for v in x])
+            ax.xaxis.set_minor_locator(NullLocator())
+        else:
+            ax.xaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+            ax.xaxis.set_major_formatter(ScalarFormatter())
+            ax.xaxis.set_minor_formatter(NullFormatter())
     ax.grid(alpha=0.3)
 
 
@@ -486,7 +500,8 @@ def _tolerance_line(ax, metric: str, ys: np.ndarray) -> None:
     if ys.size:
         lo, hi = float(ys.min()), float(ys.max())
         span = max(hi - lo, 0.1 * max(abs(lo), abs(hi)), 1e-12)
-        near = lo - 3 * span <= tol <= hi + 3 * span or (hi > 0 and 0 <= tol <= 4 * hi)
+        near = (hi - lo < 1e-12 or lo - 3 * span <= tol <= hi + 3 * span  # constant data: the axis follows
+                or (hi > 0 and 0 <= tol <= 4 * hi))
         if not (near or (better == "zero" and lo - 3 * span <= -tol)):
             ax.text(0.02, 0.96, f"tolerance {tol:g} off the scale", transform=ax.transAxes, ha="left",
                     va="top", fontsize=6.5, color="#c0392b")
@@ -507,7 +522,7 @@ def plot_axis(data: SweepData, axis: Axis, metrics: list[str], path: Path, *, nc
     # fixed margins in inches: the constrained layout costs seconds per figure of 80 panels
     fig, axes = plt.subplots(nrows, ncols, figsize=(w, h), squeeze=False,
                              gridspec_kw=dict(left=0.55 / w, right=1 - 0.15 / w, bottom=0.45 / h, top=1 - 0.55 / h,
-                                              wspace=0.32, hspace=0.55))
+                                              wspace=0.32, hspace=0.5))
     for i, ax in enumerate(axes.flat):
         if i >= n:
             ax.axis("off")
