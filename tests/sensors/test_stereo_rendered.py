@@ -48,9 +48,8 @@ MAX_START_OFFSET_M = 0.04
 #: marker errors at 64 and 256 spp are the same within 0.05 %) and keeps a pair at about 6 s.
 SPP = 16
 #: The estimated rotation, every axis [mrad]. The module reports the rotation of the contract
-#: (``X_cam2 = R (X_cam1 - t)``, ``sensors/stereo/contract.py``); the harness's truth is the turn of
-#: the second camera itself (``scenes/camera.py: CameraPose.rotated``), whose point map is ``R^T``:
-#: the same rotation with the opposite sign.
+#: (``X_cam2 = R (X_cam1 - t)``, ``sensors/stereo/contract.py``); the scored details give the truth
+#: in that convention too (``harness/pipeline.py`` negates the second camera's own turn).
 ROT_TOL_MRAD = 0.15
 #: Paper mode (whole pixels, no rectification) on the same renders: "several percent".
 PAPER_MIN_WORST_PCT = 2.0
@@ -147,7 +146,7 @@ def test_refined_mode_with_rotation_meets_issue_4(scored):
     assert np.mean(np.abs(z) <= 2.0) >= MIN_COVERAGE_2SIGMA
     for r in rotated:
         est, true = np.asarray(r.details["rotation_rad"]), np.asarray(r.details["true_rotation_rad"])
-        assert np.max(np.abs(est + true)) * 1e3 <= ROT_TOL_MRAD, (est, true)
+        assert np.max(np.abs(est - true)) * 1e3 <= ROT_TOL_MRAD, (est, true)
 
 
 def test_paper_mode_lands_in_the_papers_regime(scored):
