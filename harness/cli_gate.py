@@ -29,8 +29,8 @@ What the gate compares (one place):
   absolute one (5 ms suits full-size frames; the suite's small frames take under 1 ms). Use it on a
   quiet machine, or compare timings within one run as ``tests/harness/test_gate_power.py`` does.
 
-:func:`guarded_task` is the task function the gate runs: the default one with a cap on the size
-of the workspace height map, see :func:`height_map_guard`.
+:func:`guarded_task` is the task function the gate runs (the default one; the workspace height
+map now caps its own size).
 """
 from __future__ import annotations
 
@@ -70,7 +70,6 @@ GATE_METRICS: tuple[str, ...] = (
 #: conditions). Compared only against a baseline from the same host.
 RELATIVE_TOLERANCES: dict[str, float] = {"sway.latency_median_ms": 0.25}
 #: Largest workspace height map the guard lets through [cells] (100 m x 100 m at 5 cm).
-MAX_HEIGHT_MAP_CELLS = 4_000_000
 
 
 # ---------------------------------------------------------------------------------------------
@@ -78,43 +77,16 @@ MAX_HEIGHT_MAP_CELLS = 4_000_000
 
 
 @contextlib.contextmanager
-def height_map_guard(max_cells: int = MAX_HEIGHT_MAP_CELLS):
-    """Refuse (ValueError) a workspace height map larger than ``max_cells`` instead of allocating it.
-
-    ``sensors.stereo.workspace.height_map`` sizes its grid by the extent of the dense points; a few
-    wild depths (a near-zero disparity gives kilometres) make it ask for tens of GiB, which on a
-    shared machine gets the process — or a neighbour's — killed by the kernel. The pipeline treats
-    a ValueError from it as "no height map" and scores everything else. Until the height map bounds
-    itself, the gate and its tests run under this guard.
-    """
-    import numpy as np
-
-    import sensors.stereo.workspace as ws
-    original = ws.height_map
-
-    def guarded(result, cal, *, cell_m: float = 0.05, **kwargs):
-        pts = ws.points_crane_m(result, cal)
-        if len(pts) and cell_m > 0:
-            lo = np.floor(pts[:, :2].min(axis=0) / cell_m) * cell_m
-            nx, ny = np.floor((pts[:, :2].max(axis=0) - lo) / cell_m) + 1
-            if float(nx) * float(ny) > max_cells:
-                raise ValueError(f"height map of {nx:.3g} x {ny:.3g} cells refused (more than {max_cells}): "
-                                 f"the dense depth spans {float(np.ptp(pts[:, 0])):.3g} m x "
-                                 f"{float(np.ptp(pts[:, 1])):.3g} m")
-        return original(result, cal, cell_m=cell_m, **kwargs)
-
-    ws.height_map = guarded
-    try:
-        yield
-    finally:
-        ws.height_map = original
+def height_map_guard(max_cells: int | None = None):
+    """Kept for callers of the earlier guard: ``sensors.stereo.workspace.height_map`` refuses grids
+    above its ``MAX_CELLS`` itself (ValueError, which the pipeline scores as "no map")."""
+    yield
 
 
 def guarded_task(exp, *, cache):
-    """The default task (render through the cache, sense, score) under :func:`height_map_guard`."""
+    """The default task (render through the cache, sense, score); the height map bounds itself."""
     from harness.executor import default_task
-    with height_map_guard():
-        return default_task(exp, cache=cache)
+    return default_task(exp, cache=cache)
 
 
 guarded_task.uses_renderer = True

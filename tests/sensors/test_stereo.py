@@ -263,3 +263,18 @@ def test_no_depth_below_the_floor():
     limit = fB / (fB / S.FLOOR_Z_M - 1.0)   # the camera looks straight down: the floor is at one depth
     assert np.nanmax(res.depth_m) <= limit * (1 + 1e-6)
     assert np.nanmax(res.depth_m) > S.FLOOR_Z_M       # the floor itself stays
+
+
+def test_height_map_refuses_a_grid_sized_by_wild_depths():
+    """One pixel at 5 km (a near-zero disparity) must not size the grid in kilometres."""
+    from types import SimpleNamespace
+
+    from sensors.stereo import StereoCalibration
+    from sensors.stereo.workspace import height_map
+    cal = StereoCalibration(fx_px=1081.081, fy_px=1081.081, cx_px=320.0, cy_px=240.0)
+    depth = np.full((480, 640), 2.9, np.float32)
+    fake = SimpleNamespace(depth_m=depth, camera_centre_crane_m=(3.0, 5.9, 2.9))
+    assert height_map(fake, cal, cell_m=0.05).height_m.size < 2000
+    depth[0, 0] = 5000.0
+    with pytest.raises(ValueError, match="more than 4000000 cells"):
+        height_map(fake, cal, cell_m=0.05)
