@@ -29,6 +29,7 @@ than the gate's regression thresholds in the metric registry); the headline metr
 from __future__ import annotations
 
 import html
+import itertools
 import json
 import math
 import re
@@ -324,88 +325,144 @@ def point_inside(point: Point, metric: str) -> bool:
 class Envelope:
     metric: str
     text: str                  # the sentence
-    inside: int                # conditions inside the box
+    inside: int                # conditions in the box that meet the tolerance
+    in_box: int                # conditions in the box
     total: int                 # conditions in the sweep
     box: dict                  # axis key -> (lo, hi) or allowed categories
 
 
+#: Keeping a condition that misses the tolerance in the envelope costs as much as dropping this
+#: many that meet it: a box edge moves past a slice of the sweep when that slice mostly misses.
+MISS_COST = 3.0
+
+
 def _fmt_num(v) -> str:
-    return f"{float(v):.3g}" if _is_number(v) else _value_label(v)
+    return _nice(float(v)) if _is_number(v) else _value_label(v)
+
+
+def _nice(v: float) -> str:
+    """Three significant digits without an exponent for hall-sized numbers (4010, 0.000315)."""
+    return f"{v:.0f}" if 1000 <= abs(v) < 1e6 else f"{v:.3g}"
+
+
+def _point_bins(data: SweepData, points: list[Point]) -> list[tuple[list, list[int]]]:
+    """Per axis: its bins (values, or quantile bins of a sampled axis) and each point's bin index."""
+    out = []
+    for a in data.axes:
+        bins = bins_of(data, a)
+        idx = []
+        for p in points:
+            v = p.params[a.key]
+            if not a.numeric:
+                idx.append(next(i for i, b in enumerate(bins) if b.label == _value_label(v)))
+                continue
+            x = float(v)
+            hit = [i for i, b in enumerate(bins) if b.lo <= x <= b.hi]
+            idx.append(hit[-1])  # a value on a quantile edge belongs to the bin it starts (as in bins_of)
+        out.append((bins, idx))
+    return out
 
 
 def envelope(data: SweepData, metric: str) -> Envelope:
-    """The largest box of swept values (greedy: trim the axis end that drops most outside and fewest
-    inside conditions, until none is outside) where the metric is within its tolerance."""
+    """The operating envelope of one metric: a box of swept values, one range (or set of
+    categories) per axis, whose conditions meet the tolerance.
+
+    Local search over slices of the sweep (an axis value, or a quantile bin of a sampled axis):
+    starting from the whole sweep, set the one axis (to any range of its slices, or any set of its
+    categories) that most increases ``kept conditions that meet it - MISS_COST x kept conditions
+    that miss it`` (ties: the larger box); stop when no axis change does; "nowhere" when the best box
+    scores 0 or less. On a grid this removes exactly the values where the metric fails; on a sampled design
+    single stray conditions stay in the box and are counted in the sentence, instead of each
+    cutting an axis of its own.
+    """
     points = points_of(data)
-    ok = [point_inside(p, metric) for p in points]
-    box_pts = list(range(len(points)))
-    tol = tolerance_text(metric)
-    while box_pts and not all(ok[i] for i in box_pts):
-        best = None
-        for a in data.axes:
-            present = [points[i].params[a.key] for i in box_pts]
-            if a.numeric:
-                vs = sorted({float(v) for v in present})
-                if len(vs) < 2 and len({_value_label(v) for v in present}) < 2:
-                    candidates = [("all", None)]
-                else:
-                    candidates = [("low", vs[0]), ("high", vs[-1])]
-            else:
-                candidates = [("drop", lab) for lab in sorted({_value_label(v) for v in present})]
-            for how, v in candidates:
-                if how == "all":
-                    removed = list(box_pts)
-                elif how == "drop":
-                    removed = [i for i in box_pts if _value_label(points[i].params[a.key]) == v]
-                else:
-                    removed = [i for i in box_pts if float(points[i].params[a.key]) == v]
-                out_r = sum(not ok[i] for i in removed)
-                in_r = len(removed) - out_r
-                score = (out_r - in_r, -in_r)
-                if out_r and (best is None or score > best[0]):
-                    best = (score, removed)
-        if best is None:  # no axes: the one point is outside
-            box_pts = []
-            break
-        box_pts = [i for i in box_pts if i not in set(best[1])]
-    clauses, box = [], {}
-    for a in data.axes:
-        full = [p.params[a.key] for p in points]
-        kept = [points[i].params[a.key] for i in box_pts]
-        if not kept:
-            continue
+    ok = np.array([point_inside(p, metric) for p in points], bool)
+    per_axis = _point_bins(data, points)
+    # the box: numeric axes as [first, last] bin index, categorical ones as a set of bin indices
+    box: list = [(0, len(bins) - 1) if a.numeric else set(range(len(bins)))
+                 for a, (bins, _) in zip(data.axes, per_axis)]
+    idx = [np.array(ix, int) for _, ix in per_axis]
+
+    def members(bx) -> np.ndarray:
+        m = np.ones(len(points), bool)
+        for a, lim, ix in zip(data.axes, bx, idx):
+            m &= (ix >= lim[0]) & (ix <= lim[1]) if a.numeric else np.isin(ix, sorted(lim))
+        return m
+
+    def score(m) -> float:
+        return float(ok[m].sum() - MISS_COST * (~ok[m]).sum())
+
+    # every range of slices of each numeric axis, every non-empty set of each categorical one's values
+    options = []
+    for a, (bins, _) in zip(data.axes, per_axis):
+        nb = len(bins)
         if a.numeric:
-            flo, fhi = min(map(float, full)), max(map(float, full))
-            klo, khi = min(map(float, kept)), max(map(float, kept))
-            box[a.key] = (klo, khi)
-            name = a.name
-            u = f" {a.unit}" if a.unit else ""
-            if klo == khi and (klo > flo or khi < fhi):
-                clauses.append(f"{name} = {klo:.3g}{u}")
-            elif klo > flo and khi < fhi:
-                clauses.append(f"{name} from {klo:.3g} to {khi:.3g}{u}")
-            elif klo > flo:
-                clauses.append(f"{name} ≥ {klo:.3g}{u}")
-            elif khi < fhi:
-                clauses.append(f"{name} ≤ {khi:.3g}{u}")
+            options.append([(lo, hi) for lo in range(nb) for hi in range(lo, nb)])
         else:
-            labs = sorted({_value_label(v) for v in kept})
-            box[a.key] = labs
-            if len(labs) < len({_value_label(v) for v in full}):
-                clauses.append(f"{a.name} in {{{'; '.join(labs)}}}")
-    n_in = sum(ok)
-    if not box_pts:
+            options.append([set(sub) for r in range(1, nb + 1) for sub in itertools.combinations(range(nb), r)])
+    current = members(box)
+    best = (score(current), int(current.sum()))
+    while True:  # local search: set one axis to its best range given the others, while that helps
+        top = None
+        for k, opts in enumerate(options):
+            for lim in opts:
+                if lim == box[k]:
+                    continue
+                trial = list(box)
+                trial[k] = lim
+                m = members(trial)
+                key = (score(m), int(m.sum()))  # ties: the larger box
+                if key > best and (top is None or key > top[0]):
+                    top = (key, k, lim)
+        if top is None:
+            break
+        best, box[top[1]] = top[0], top[2]
+        current = members(box)
+    best = best[0]
+    if best <= 0:  # no box holds more that meet it than the misses cost: "nowhere"
+        current = np.zeros(len(points), bool)
+    tol = tolerance_text(metric)
+    n_box, n_ok_box = int(current.sum()), int(ok[current].sum())
+    if n_box == 0 or n_ok_box == 0:
         best_i = _best_point(points, metric)
         where = ""
         if best_i is not None and data.axes:
-            where = "; best condition: " + ", ".join(f"{k.rsplit('.', 1)[-1]}={_fmt_num(v)}"
-                                                      for k, v in points[best_i].params.items())
-        text = f"{tol} nowhere in the sweep ({n_in} of {len(points)} conditions inside{where})"
-    elif clauses:
+            where = "; best condition: " + ", ".join(
+                f"{k.rsplit('.', 1)[-1]} {_fmt_num(v)}" if isinstance(v, dict) else f"{k.rsplit('.', 1)[-1]}={_fmt_num(v)}"
+                for k, v in points[best_i].params.items())
+        text = f"{tol} nowhere in the sweep ({int(ok.sum())} of {len(points)} conditions meet it{where})"
+        return Envelope(metric, text, 0, 0, len(points), {})
+    clauses, out_box = [], {}
+    for a, lim, (bins, _) in zip(data.axes, box, per_axis):
+        if a.numeric:
+            lo_b, hi_b = bins[lim[0]], bins[lim[1]]
+            out_box[a.key] = (lo_b.lo, hi_b.hi)
+            u = f" {a.unit}" if a.unit else ""
+            cut_lo, cut_hi = lim[0] > 0, lim[1] < len(bins) - 1
+            if cut_lo and cut_hi and lo_b is hi_b and lo_b.lo == lo_b.hi:
+                clauses.append(f"{a.name} = {_nice(lo_b.lo)}{u}")
+            elif cut_lo and cut_hi:
+                clauses.append(f"{a.name} from {_nice(lo_b.lo)} to {_nice(hi_b.hi)}{u}")
+            elif cut_lo:
+                clauses.append(f"{a.name} ≥ {_nice(lo_b.lo)}{u}")
+            elif cut_hi:
+                clauses.append(f"{a.name} ≤ {_nice(hi_b.hi)}{u}")
+        else:
+            labs = [bins[i].label for i in sorted(lim)]
+            out_box[a.key] = labs
+            if len(lim) < len(bins):
+                if len(labs) == 1:
+                    clauses.append(f"{a.name} {labs[0]}" if "=" in labs[0] else f"{a.name} = {labs[0]}")
+                else:
+                    clauses.append(f"{a.name} in {{{'; '.join(labs)}}}")
+    misses = n_box - n_ok_box
+    if clauses:
         text = f"{tol} for " + " and ".join(clauses)
     else:
         text = f"{tol} everywhere in the sweep"
-    return Envelope(metric, text, len(box_pts), len(points), box)
+    if misses:
+        text += f" (except {misses} of the {n_box} conditions there)"
+    return Envelope(metric, text, n_ok_box, n_box, len(points), out_box)
 
 
 def _best_point(points: list[Point], metric: str):
@@ -588,18 +645,30 @@ def _tick(label: str) -> str:
     return "\n".join(parts[:2])[:28] if len(label) > 12 else label
 
 
-def _heat_panel(ax, g, cnt, bins_i, bins_j, axis_i: Axis, axis_j: Axis, cmap, norm):
+def _short(b: Bin) -> str:
+    """A compact tick for a heat map: a sampled bin by its median, a table value by its last key."""
+    if b.x is not None and b.lo != b.hi:
+        return _nice(b.x)
+    if b.x is None and "=" in b.label:
+        return b.label.split(" ")[-1]
+    return b.label
+
+
+def _heat_panel(ax, g, cnt, bins_i, bins_j, axis_i: Axis, axis_j: Axis, cmap, norm, *, xlabels: bool = True,
+                ylabels: bool = True, annotate_max: int = 36):
     im = ax.imshow(np.ma.masked_invalid(g), origin="lower", aspect="auto", cmap=cmap, norm=norm)
-    ax.set_xticks(range(len(bins_i)), [_tick(b.label) for b in bins_i], fontsize=6.5,
-                  rotation=30 if len(bins_i) > 3 else 0)
-    ax.set_yticks(range(len(bins_j)), [_tick(b.label) for b in bins_j], fontsize=6.5)
-    if g.size <= 36:
+    ax.set_xticks(range(len(bins_i)), [_short(b) for b in bins_i] if xlabels else [], fontsize=6.5,
+                  rotation=45 if len(bins_i) > 3 else 0, ha="right" if len(bins_i) > 3 else "center")
+    ax.set_yticks(range(len(bins_j)), [_short(b) for b in bins_j] if ylabels else [], fontsize=6.5)
+    if g.size <= annotate_max:
         for (yy, xx), v in np.ndenumerate(g):
             if cnt[yy, xx]:
                 ax.text(xx, yy, "–" if not math.isfinite(v) else f"{v:.2g}", ha="center", va="center", fontsize=7.5,
                         bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.6))
-    ax.set_xlabel(axis_i.label, fontsize=7)
-    ax.set_ylabel(axis_j.label, fontsize=7)
+    if xlabels:
+        ax.set_xlabel(axis_i.label, fontsize=7)
+    if ylabels:
+        ax.set_ylabel(axis_j.label, fontsize=7)
     return im
 
 
@@ -636,7 +705,7 @@ def plot_heatmaps(data: SweepData, metric: str, path: Path) -> None:
     grids = {(i, j): _heat_grid(data, bins[i], bins[j], metric) for i in range(k) for j in range(i + 1, k)}
     cmap, norm = _heat_norm(metric, [v for g, _ in grids.values() for v in g.ravel()])
     n = k - 1
-    fig, axs = plt.subplots(n, n, figsize=(2.8 * n + 1.2, 2.4 * n + 0.6), squeeze=False, layout="constrained")
+    fig, axs = plt.subplots(n, n, figsize=(1.9 * n + 1.6, 1.7 * n + 1.0), squeeze=False, layout="constrained")
     im = None
     for r in range(n):
         for c in range(n):
@@ -645,7 +714,9 @@ def plot_heatmaps(data: SweepData, metric: str, path: Path) -> None:
                 axs[r][c].axis("off")
                 continue
             g, cnt = grids[i, j]
-            im = _heat_panel(axs[r][c], g, cnt, bins[i], bins[j], axes_[i], axes_[j], cmap, norm)
+            # a pair plot: x labels on the bottom row, y labels in the first column
+            im = _heat_panel(axs[r][c], g, cnt, bins[i], bins[j], axes_[i], axes_[j], cmap, norm,
+                             xlabels=r == n - 1, ylabels=c == 0, annotate_max=16)
     if im is not None:
         _, better = metric_info(metric)
         cb = fig.colorbar(im, ax=axs, shrink=0.5, location="right")
@@ -669,7 +740,8 @@ class Case:
 
 
 def worst_cases(data: SweepData, n: int = GALLERY_SIZE) -> list[Case]:
-    """Tasks ranked by how many headline metrics miss their tolerance, then by how far."""
+    """The worst task of each of the worst conditions: ranked by how many headline metrics miss their
+    tolerance, then by how far."""
     cases = []
     for r in data.rows:
         if r.get("status") != "ok":
@@ -693,7 +765,14 @@ def worst_cases(data: SweepData, n: int = GALLERY_SIZE) -> list[Case]:
             bad.sort(key=lambda e: -min(e[2], 1e6))
             cases.append(Case(r, [(m, v) for m, v, _ in bad], len(bad) + worst / (1 + worst)))
     cases.sort(key=lambda c: -c.score)
-    return cases[:n]
+    # one task per condition: its seeds usually fail alike, and the gallery should show how they differ
+    seen, out = set(), []
+    for c in cases:
+        key = json.dumps({k: v for k, v in c.row.items() if k.startswith("param.")}, sort_keys=True, default=str)
+        if key not in seen:
+            seen.add(key)
+            out.append(c)
+    return out[:n]
 
 
 def _toml_value(v) -> str:
@@ -1059,13 +1138,16 @@ def _build(data: SweepData, assets: Path, *, cache) -> str:
     else:
         envs = [envelope(data, m) for m in head]
         parts.append(
-            "<p>Per headline metric, the largest box of swept values in which every condition measured in every "
-            "task and the upper end of the 95 % interval of its mean over the seeds is within the tolerance. "
-            "The box's edges are where the metric crosses its tolerance.</p><ul>")
+            "<p>Per headline metric, a box of swept values — one range per axis — whose conditions meet the "
+            "tolerance: every task of the condition measured, and the upper end of the 95 % interval of its mean "
+            "over the seeds is within the tolerance. The box's edges are where the metric crosses its tolerance "
+            "(found by a local search over the axes' values or quantile bins; a condition that misses it inside the box "
+            f"counts as much as {MISS_COST:g} that meet it outside, and the sentence says how many).</p><ul>")
         for env in envs:
             cls = "ok" if "everywhere" in env.text else ("bad" if "nowhere" in env.text else "")
-            parts.append(f'<li class="{cls}">{_e(env.text)} <span class="meta">({env.inside} of {env.total} '
-                         f"conditions in the box)</span></li>")
+            held = (f' <span class="meta">(the box holds {env.in_box} of the {env.total} conditions)</span>'
+                    if env.in_box else "")
+            parts.append(f'<li class="{cls}">{_e(env.text)}{held}</li>')
         parts.append("</ul>")
         parts.append(_summary_table(data))
         parts.append("<details><summary>Where the tolerances come from</summary><table><tr><th>metric</th>"
@@ -1120,8 +1202,9 @@ def _build(data: SweepData, assets: Path, *, cache) -> str:
     if not cases:
         parts.append("<p>No task misses a tolerance.</p>" if head else "<p>No headline metrics to judge.</p>")
     else:
-        parts.append(f"<p>The {len(cases)} worst tasks (most headline metrics beyond tolerance, then by how far), "
-                     "re-sensed from the render cache. Each reproduces with its one-task sweep file.</p>")
+        parts.append(f"<p>The {len(cases)} worst conditions, each by its worst seed (most headline metrics beyond "
+                     "tolerance, then by how far), re-sensed from the render cache. Each reproduces with its one-task "
+                     "sweep file.</p>")
     for k, case in enumerate(cases):
         r = case.row
         params = ", ".join(f"{key.removeprefix('param.')}={_value_label(v)}" for key, v in r.items()
@@ -1136,7 +1219,8 @@ def _build(data: SweepData, assets: Path, *, cache) -> str:
             img = None
         final_case = data.root / ASSET_DIR / case_file.name
         cmd = f"craneval sweep {_cmd_path(final_case)} --out out/case-{r['task_id']}"
-        bad = "; ".join(f"{m} = {_num(v)} (tolerance {tolerance_text(m).split(' ', 1)[1]})" for m, v in case.bad[:5])
+        bad = "; ".join(f"{m} = {_num(v) if math.isfinite(v) else 'no measurement'} "
+                        f"(tolerance {tolerance_text(m).split(' ', 1)[1]})" for m, v in case.bad[:5])
         parts.append(f'<div class="case"><h3>{k + 1}. task {_e(r["task_id"])} · {_e(params or "nominal")}, '
                      f'seed {_e(r["seed"])}</h3><p class="bad">{_e(bad)}'
                      f'{" and " + str(len(case.bad) - 5) + " more" if len(case.bad) > 5 else ""}</p>'

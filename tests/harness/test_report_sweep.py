@@ -102,7 +102,7 @@ def test_envelope_is_where_the_metric_crosses_its_tolerance(envelope_sweep):
     """By construction (FakeScores) sway RMSE is 0.05° from 40 lx and 15 m up, 0.15° below either."""
     env = envelope(read_sweep(envelope_sweep), "sway.rmse_deg")
     assert env.text == "sway.rmse_deg ≤ 0.1 deg for target illuminance ≥ 50 lx and visibility ≥ 15 m"
-    assert (env.inside, env.total) == (6, 12)  # 3 illuminances x 2 visibilities
+    assert (env.inside, env.in_box, env.total) == (6, 6, 12)  # 3 illuminances x 2 visibilities
     assert envelope(read_sweep(envelope_sweep), "marker.rms_rel_error_pct").text == \
         "marker.rms_rel_error_pct ≤ 1 % everywhere in the sweep"
 
@@ -113,7 +113,7 @@ def test_envelope_of_a_metric_never_within_tolerance_says_so():
     from harness.report_sweep import Axis
     data = SweepData(Path("."), {}, rows, [Axis("render.spp", False, True, "")], ["sway.rmse_deg"])
     env = envelope(data, "sway.rmse_deg")
-    assert env.text.startswith("sway.rmse_deg ≤ 0.1 deg nowhere in the sweep (0 of 2 conditions inside")
+    assert env.text.startswith("sway.rmse_deg ≤ 0.1 deg nowhere in the sweep (0 of 2 conditions meet it")
 
 
 def test_a_condition_with_a_missing_value_is_outside_the_envelope():
@@ -141,7 +141,7 @@ def test_page_is_well_formed_and_every_image_and_link_exists(envelope_sweep):
     p = check_page(page)
     assert any(s.startswith(f"{ASSET_DIR}/axis-0-") for s in p.srcs)
     assert any(s.startswith(f"{ASSET_DIR}/heat-") for s in p.srcs)
-    assert sum(s.startswith(f"{ASSET_DIR}/case-") for s in p.srcs) == 6
+    assert sum(s.startswith(f"{ASSET_DIR}/case-") for s in p.srcs) == 6  # one per condition that misses: 6
     text = page.read_text()
     assert "target illuminance ≥ 50 lx and visibility ≥ 15 m" in text
     assert "Student-t" in text and "craneval sweep " in text
