@@ -69,7 +69,6 @@ GATE_METRICS: tuple[str, ...] = (
 #: Wall-clock metrics: name -> threshold as a share of the baseline's median (smallest over the
 #: conditions). Compared only against a baseline from the same host.
 RELATIVE_TOLERANCES: dict[str, float] = {"sway.latency_median_ms": 0.25}
-#: Largest workspace height map the guard lets through [cells] (100 m x 100 m at 5 cm).
 
 
 # ---------------------------------------------------------------------------------------------

@@ -9,7 +9,8 @@ windows of 5 (:data:`WINDOWS`) and, for the unchanged modules, on all 10 togethe
 candidate is judged the way ``craneval gate`` judges (:func:`harness.cli_gate.judge`: the gate's
 metrics, Holm over them, the registry thresholds, the latency's threshold relative to the
 baseline). Baseline and fresh seeds are evaluated in alternation, so that a change of the
-machine's load during the test reaches both sides of the wall-clock latency comparison.
+machine's load during the test reaches both sides of the wall-clock latency comparison, and every
+timed evaluation of a render follows an untimed one (warm caches for all).
 
 Expected values come from the injections themselves: each is far beyond its metric's threshold
 (0.1° vs 0.05°; 1 % vs 0.5 %; 10 percentage points vs 5; 50 % vs a 25 % latency tolerance) and
@@ -30,9 +31,10 @@ from harness.pipeline import Outcome, evaluate_stereo, evaluate_sway, render_exp
 from harness.testing.injected import INJECTED
 from scenes.scenario import _read_toml
 
-#: Baseline seeds: exact Mann-Whitney reaches Holm's α/m for this suite's comparisons with 5 fresh
-#: seeds (min_baseline_seeds(5, 12) = 6), with room for a close pair or two in the latency.
-BASELINE_SEEDS = tuple(range(1000, 1008))
+#: Baseline seeds, as many as the committed baseline's: exact Mann-Whitney reaches Holm's α/m for
+#: this suite's comparisons with 5 fresh seeds from 6 on (min_baseline_seeds(5, 12)); 10 leave room
+#: for a few close pairs in the wall-clock latency, whose seed-to-seed spread follows the load.
+BASELINE_SEEDS = tuple(range(1000, 1000 + cli_gate.BASELINE_MIN_SEEDS))
 #: Fresh seeds, and the windows of 5 that each make one gate run.
 FRESH_SEEDS = tuple(range(10))
 WINDOWS = (FRESH_SEEDS[:5], FRESH_SEEDS[5:])
@@ -72,20 +74,23 @@ def power_runs(tmp_path_factory):
     order += [s for s in BASELINE_SEEDS + FRESH_SEEDS if s not in order]
     out: dict[int, dict[str, Outcome]] = {}
     exps = {}
-    with cli_gate.height_map_guard():
-        for seed in order:
-            exp = experiment_from_mapping(mapping, overrides=overrides + [f"seed={seed}"])
-            exps[seed] = exp
-            renders = cache.get_or_render(render_key(exp), lambda: render_experiment(exp))
-            st, sw = evaluate_stereo(exp, renders), evaluate_sway(exp, renders)
-            out[seed] = {"unchanged": (st, sw)}
-            if seed in FRESH_SEEDS:
-                for name, (role, path) in INJECTED.items():
-                    changed = _with_module(exp, role, path)
-                    if role == "stereo":  # the other module's part is the unchanged one's
-                        out[seed][name] = (evaluate_stereo(changed, renders), sw)
-                    else:
-                        out[seed][name] = (st, evaluate_sway(changed, renders))
+    for seed in order:
+        exp = experiment_from_mapping(mapping, overrides=overrides + [f"seed={seed}"])
+        exps[seed] = exp
+        renders = cache.get_or_render(render_key(exp), lambda: render_experiment(exp))
+        # a first pass over the frames warms the caches, so that every timed pass (the baseline's,
+        # the unchanged candidate's, the injected ones') runs warm: otherwise the injections, timed
+        # second, would look faster than they are
+        evaluate_sway(exp, renders)
+        st, sw = evaluate_stereo(exp, renders), evaluate_sway(exp, renders)
+        out[seed] = {"unchanged": (st, sw)}
+        if seed in FRESH_SEEDS:
+            for name, (role, path) in INJECTED.items():
+                changed = _with_module(exp, role, path)
+                if role == "stereo":  # the other module's part is the unchanged one's
+                    out[seed][name] = (evaluate_stereo(changed, renders), sw)
+                else:
+                    out[seed][name] = (st, evaluate_sway(changed, renders))
     assert cache.stats.renders == len(order), "each seed is rendered once"
     return exps, out
 
