@@ -13,15 +13,14 @@ factory             role    regression
 ``SwayDropouts``    sway    :data:`EXTRA_DROPOUT_SHARE` (10 %) of the frames seen so far, rounded
                             half up, turned from readings into NoMeasurement: +10 percentage
                             points of dropout rate over 20 frames exactly
-``SwayLatency``     sway    a real sleep of :data:`LATENCY_FACTOR` (50 %) of the time the real
-                            ``measure`` took on the same frame
+``SwayLatency``     sway    extra computation of :data:`LATENCY_FACTOR` (50 %) of the CPU time
+                            the real ``measure`` took on the same frame
 ==================  ======  ==============================================================
 
 Latency: the harness times each ``measure`` call with a wall clock (exposure to output inside the
 module, :func:`harness.pipeline.evaluate_sway`), so only time actually spent inside ``measure``
-shows in ``sway.latency_median_ms``; a sleep is what a slower module looks like from outside.
-The sleep overshoots by the scheduler's wake-up latency (about 0.1-0.3 ms here), so the
-measured rise is at least 50 %.
+shows in ``sway.latency_median_ms``; extra computation is what a slower module is, and it scales
+with the machine's load as the real work does, so the measured rise is 50 % at any load.
 
 :class:`FakeScores` is a task function without rendering whose scores carry the registry's names,
 for testing the gate and the sweep report quickly (``--task-fn
@@ -89,12 +88,18 @@ class SwayDropouts(_Wrapped):
 
 
 class SwayLatency(_Wrapped):
-    """The sway sensor, sleeping :data:`LATENCY_FACTOR` of its own measure time after each frame."""
+    """The sway sensor doing :data:`LATENCY_FACTOR` more work: it spins for that share of the
+    CPU time its own ``measure`` took on the frame."""
 
     def measure(self, frame):
-        t0 = time.perf_counter()
+        t0 = time.thread_time()
         r = self.inner.measure(frame)
-        time.sleep(LATENCY_FACTOR * (time.perf_counter() - t0))
+        # Extra computation, not a sleep: on a loaded machine the spin is slowed by the same CPU
+        # share as the real work, so the wall-clock rise stays +50 % whatever the load (a sleep
+        # is not slowed, and load drift between seeds then hid it: measured in CI at load 5).
+        end = time.thread_time() + LATENCY_FACTOR * (time.thread_time() - t0)
+        while time.thread_time() < end:
+            pass
         return r
 
 
