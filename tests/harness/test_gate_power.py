@@ -9,8 +9,14 @@ windows of 5 (:data:`WINDOWS`) and, for the unchanged modules, on all 10 togethe
 candidate is judged the way ``craneval gate`` judges (:func:`harness.cli_gate.judge`: the gate's
 metrics, Holm over them, the registry thresholds, the latency's threshold relative to the
 baseline). Baseline and fresh seeds are evaluated in alternation, so that a change of the
-machine's load during the test reaches both sides of the wall-clock latency comparison, and every
-timed evaluation of a render follows an untimed one (warm caches for all).
+machine's load during the test reaches both sides of the wall-clock latency comparison.
+
+Latency is measured as a benchmark measures a deterministic computation: every sway evaluation
+(baseline, unchanged candidate, injected) is repeated in :data:`LATENCY_PASSES` rounds over all
+seeds, and the pass with the smallest median latency counts; its other scores are the same in
+every pass. This machine's speed drifts over seconds: with unchanged code and data the fastest
+frame of a 20-frame pass moved between 0.50 and 0.87 ms, and a single pass per seed then spreads
+the seeds as far as the injected +50 % (one window in two missed it, with a sleep and with a spin).
 
 Expected values come from the injections themselves: each is far beyond its metric's threshold
 (0.1° vs 0.05°; 1 % vs 0.5 %; 10 percentage points vs 5; 50 % vs a 25 % latency tolerance) and
@@ -35,6 +41,8 @@ from scenes.scenario import _read_toml
 #: this suite's comparisons with 5 fresh seeds from 6 on (min_baseline_seeds(5, 12)); 10 leave room
 #: for a few close pairs in the wall-clock latency, whose seed-to-seed spread follows the load.
 BASELINE_SEEDS = tuple(range(1000, 1000 + cli_gate.BASELINE_MIN_SEEDS))
+#: Timed passes (rounds over all seeds) per sway evaluation; the fastest counts.
+LATENCY_PASSES = 3
 #: Fresh seeds, and the windows of 5 that each make one gate run.
 FRESH_SEEDS = tuple(range(10))
 WINDOWS = (FRESH_SEEDS[:5], FRESH_SEEDS[5:])
@@ -67,31 +75,38 @@ def _with_module(exp, role: str, path: str):
 
 @pytest.fixture(scope="module")
 def power_runs(tmp_path_factory):
-    """seed -> {variant: Outcome}, for the unchanged modules and every injection (fresh seeds only)."""
+    """seed -> {variant: (stereo Outcome, sway Outcome)}, for the unchanged modules and every
+    injection (fresh seeds only)."""
     mapping, overrides = _nominal_mapping()
     cache = RenderCache(tmp_path_factory.mktemp("renders"), max_bytes=None)
     order = [s for pair in zip(BASELINE_SEEDS, FRESH_SEEDS) for s in pair]
     order += [s for s in BASELINE_SEEDS + FRESH_SEEDS if s not in order]
-    out: dict[int, dict[str, Outcome]] = {}
-    exps = {}
-    for seed in order:
-        exp = experiment_from_mapping(mapping, overrides=overrides + [f"seed={seed}"])
-        exps[seed] = exp
-        renders = cache.get_or_render(render_key(exp), lambda: render_experiment(exp))
-        # a first pass over the frames warms the caches, so that every timed pass (the baseline's,
-        # the unchanged candidate's, the injected ones') runs warm: otherwise the injections, timed
-        # second, would look faster than they are
-        evaluate_sway(exp, renders)
-        st, sw = evaluate_stereo(exp, renders), evaluate_sway(exp, renders)
-        out[seed] = {"unchanged": (st, sw)}
-        if seed in FRESH_SEEDS:
-            for name, (role, path) in INJECTED.items():
-                changed = _with_module(exp, role, path)
-                if role == "stereo":  # the other module's part is the unchanged one's
-                    out[seed][name] = (evaluate_stereo(changed, renders), sw)
-                else:
-                    out[seed][name] = (st, evaluate_sway(changed, renders))
+    exps = {seed: experiment_from_mapping(mapping, overrides=overrides + [f"seed={seed}"]) for seed in order}
+    stereo: dict[tuple[int, str], Outcome] = {}
+    sway: dict[tuple[int, str], list[Outcome]] = {}
+    for rnd in range(LATENCY_PASSES):
+        # the passes are whole rounds over every seed, so that they meet the machine at different moments
+        for seed in order:
+            exp = exps[seed]
+            renders = cache.get_or_render(render_key(exp), lambda: render_experiment(exp))
+            variants = {"unchanged": exp}
+            if seed in FRESH_SEEDS:
+                variants.update({name: _with_module(exp, role, path) for name, (role, path) in INJECTED.items()})
+            for name, e in variants.items():
+                role = INJECTED[name][0] if name in INJECTED else None
+                if rnd == 0 and role != "sway":
+                    stereo[seed, name] = evaluate_stereo(e, renders)
+                if role != "stereo":
+                    sway.setdefault((seed, name), []).append(evaluate_sway(e, renders))
     assert cache.stats.renders == len(order), "each seed is rendered once"
+    out: dict[int, dict[str, tuple[Outcome, Outcome]]] = {}
+    for seed in order:
+        for name in ["unchanged", *(INJECTED if seed in FRESH_SEEDS else ())]:
+            role = INJECTED[name][0] if name in INJECTED else None
+            passes = sway[seed, "unchanged" if role == "stereo" else name]
+            assert len({p.metrics["sway.dropout_rate"] for p in passes}) == 1, "scores must not depend on the pass"
+            fastest = min(passes, key=lambda p: p.metrics["sway.latency_median_ms"])
+            out.setdefault(seed, {})[name] = (stereo[seed, "unchanged" if role == "sway" else name], fastest)
     return exps, out
 
 
@@ -126,17 +141,8 @@ def test_unchanged_modules_never_fail_over_10_fresh_seeds(power_runs):
         assert result.exit_code == 0, result.to_markdown(all_rows=False)
 
 
-#: Open (issue 7): the wall-clock latency of a ~0.6 ms sway frame varies between seeds and with
-#: the machine's load by as much as the injected +50 %, so 5 fresh seeds against 8 baseline seeds
-#: do not always reach Holm's corrected level (measured: one of the two windows passes at load
-#: 1.5-5, with a sleep and with a CPU-proportional spin alike). Not strict: when it is caught, fine.
-_LATENCY_OPEN = pytest.mark.xfail(reason="gate power on +50 % sway latency is not yet reliable on a shared "
-                                         "machine (issue 7 note)", strict=False)
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize("name", [pytest.param(n, marks=_LATENCY_OPEN) if n == "sway latency +50 %" else n
-                                  for n in INJECTED])
+@pytest.mark.parametrize("name", list(INJECTED))
 def test_each_injected_regression_fails_every_time(power_runs, name):
     exps, outs = power_runs
     baseline = _run(exps, outs, BASELINE_SEEDS, "unchanged")
