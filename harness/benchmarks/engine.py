@@ -41,6 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from harness.seeds import rng
+from harness.pipeline import Outcome
 
 #: Iterations of the busy loop per work unit (about 1 ms of one core of the reference machine).
 UNIT_ITERATIONS = 6_000
@@ -69,12 +70,8 @@ class FakeRenders:
     truth: dict
 
 
-@dataclass
-class FakeOutcome:
-    metrics: dict
-    counts: dict
-    timings_ms: dict
-    details: dict
+# Fake tasks return the pipeline's own result type, so the engine handles them like real ones.
+FakeOutcome = Outcome
 
 
 class FakeStereo:

@@ -36,6 +36,7 @@ from dataclasses import dataclass
 from sensors.common import NoMeasurement
 from sensors.stereo import MotionStereo
 from sensors.sway import RopeSwaySensor
+from harness.pipeline import Outcome
 
 #: Added to every sway reading [deg].
 SWAY_BIAS_DEG = 0.1
@@ -131,12 +132,8 @@ INJECTED: dict[str, tuple[str, str]] = {
 # rendering (``craneval gate --task-fn``, ``craneval sweep --task-fn``).
 
 
-@dataclass
-class FakeOutcome:
-    metrics: dict
-    counts: dict
-    timings_ms: dict
-    details: dict
+# Fake tasks return the pipeline's own result type, so the engine handles them like real ones.
+FakeOutcome = Outcome
 
 
 class FakeScores:
