@@ -28,6 +28,7 @@ Nothing here imports Mitsuba: :func:`emitters` returns plain dicts that
 """
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import warnings
@@ -267,6 +268,8 @@ class LightingSpec:
     ==========================  ====  =========  ==================================================
     ``lamps``                   -     -          the luminaires
     ``dimming``                 1     [0, 1]     global dimmer on every lamp (not on daylight)
+    ``cct_k``                   K     [1000,     if set, every lamp's colour temperature (it
+                                      25000]     replaces each lamp's own ``cct_k``)
     ``target_illuminance_lux``  lx    > 0        if set, lamps are scaled so that a lux meter at
                                                  ``target_point_m`` reads this (daylight included)
     ``target_point_m``          m     -          P: the lux meter's position on the work plane
@@ -282,6 +285,9 @@ class LightingSpec:
     lamps: tuple[Luminaire, ...] = field(default=(Luminaire(),), metadata={"doc": "the hall's luminaires"})
     dimming: float = field(default=1.0, metadata={"unit": "1", "range": (0.0, 1.0),
                                                    "doc": "global dimmer on all lamps"})
+    cct_k: float | None = field(default=None, metadata={
+        "unit": "K", "range": (1000.0, 25000.0),
+        "doc": "if set, every lamp's colour temperature (replaces each lamp's own cct_k)"})
     target_illuminance_lux: float | None = field(default=None, metadata={
         "unit": "lx", "gt": 0.0, "doc": "E: scale the lamps so that the lux meter at target_point_m reads E"})
     target_point_m: tuple[float, float, float] = field(default=(0.0, 0.0, 0.0), metadata={
@@ -293,6 +299,11 @@ class LightingSpec:
 
     def __post_init__(self) -> None:
         _check_numbers(self)
+        if self.cct_k is not None:
+            # One key for the hall's light colour (what a sweep turns): written into every lamp, so
+            # everything downstream (emitters, manifest, cache key) sees one consistent spec.
+            object.__setattr__(self, "lamps", tuple(dataclasses.replace(lamp, cct_k=self.cct_k)
+                                                    for lamp in self.lamps))
         _vec3("LightingSpec", "target_point_m", self.target_point_m)
         _vec3("LightingSpec", "target_normal", self.target_normal, nonzero=True)
         keys = [lamp_key(lamp, i) for i, lamp in enumerate(self.lamps)]

@@ -264,3 +264,20 @@ def test_bad_lighting_values_name_the_field():
         L.DaylightSpec(sky_cct_k=3000.0)
     with pytest.raises(ValueError, match="cct_k must lie in"):
         L.cct_to_xy(500.0)
+
+
+def test_global_cct_replaces_every_lamps_own():
+    """``lighting.cct_k`` is the one key a sweep turns for the hall's light colour: each lamp's
+    emitter then has the Planckian colour of that temperature, whatever the lamp said itself."""
+    lamps = (L.Luminaire(kind="point", cct_k=2700.0, position_m=(0.0, 0.0, 3.0)),
+             L.Luminaire(kind="spot", cct_k=6500.0, position_m=(1.0, 0.0, 3.0), name="b"))
+    spec = L.LightingSpec(lamps=lamps, cct_k=3500.0)
+    assert [lamp.cct_k for lamp in spec.lamps] == [3500.0, 3500.0]
+    rgb = L.cct_to_linear_srgb(3500.0)
+    for d in L.emitters(spec).values():
+        v = np.asarray(d["intensity"]["value"])
+        assert np.allclose(v / v.max(), rgb / rgb.max(), rtol=1e-12)
+    unset = L.LightingSpec(lamps=lamps)
+    assert [lamp.cct_k for lamp in unset.lamps] == [2700.0, 6500.0]
+    with pytest.raises(ValueError, match=r"LightingSpec.cct_k must be in \[1000.0, 25000.0\] K, got 500.0"):
+        L.LightingSpec(lamps=lamps, cct_k=500.0)
