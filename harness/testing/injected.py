@@ -31,7 +31,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from dataclasses import dataclass
 
 from sensors.common import NoMeasurement
 from sensors.stereo import MotionStereo
