@@ -70,3 +70,29 @@ def assess(render_a: np.ndarray, render_b: np.ndarray, spec: CameraSensorSpec, *
                       f"(bound {MAX_RENDER_TO_SENSOR_NOISE:.2f}); about {out.recommended_spp} spp would meet it",
                       RenderNoiseWarning, stacklevel=2)
     return out
+
+
+#: The two renders an assessment compares (any two distinct seeds would do; these are recorded).
+ASSESSMENT_SEEDS = (1, 2)
+
+
+def assess_experiment(exp, renderer=None, *, spp: int | None = None, warn: bool = True) -> dict[str, Adequacy]:
+    """Render each camera's view twice (seeds :data:`ASSESSMENT_SEEDS`) at ``spp`` (default the
+    scenario's) and assess each against its own camera: ``{"stereo": ..., "sway": ...}``."""
+    from harness.experiment import camera_sensor_spec
+    from harness.render import HallRenderer, stratified_spp
+
+    spp = int(exp.scenario.render.spp if spp is None else spp)
+    renderer = renderer or HallRenderer(exp.scenario)
+    out = {}
+    for which in ("stereo", "sway"):
+        a, b = (renderer.radiance(f"{which}_camera", spp=spp, seed=s) for s in ASSESSMENT_SEEDS)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RenderNoiseWarning)
+            out[which] = assess(a, b, camera_sensor_spec(exp, which), spp=stratified_spp(spp), warn=False)
+        if warn and not out[which].adequate:
+            r = out[which]
+            warnings.warn(f"{which} camera: render noise is {r.ratio:.2f} x the camera's temporal noise at "
+                          f"{r.spp} spp (bound {MAX_RENDER_TO_SENSOR_NOISE:.2f}); about {r.recommended_spp} "
+                          f"spp would meet it", RenderNoiseWarning, stacklevel=2)
+    return out

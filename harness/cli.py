@@ -63,6 +63,32 @@ def cmd_render(args) -> int:
     return 0
 
 
+def cmd_adequacy(args) -> int:
+    import warnings
+
+    from harness import backend
+    from harness.adequacy import ASSESSMENT_SEEDS, MAX_RENDER_TO_SENSOR_NOISE, assess_experiment
+    from harness.experiment import load_experiment
+    if args.spp is not None and args.spp < 1:
+        raise HarnessError(f"--spp must be a positive sample count, got {args.spp}")
+    exp = load_experiment(args.scenario, overrides=args.set)
+    backend.mitsuba(threads=args.threads)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        res = assess_experiment(exp, spp=args.spp)
+    print(f"render adequacy of {exp.scenario.name} (max_depth {exp.scenario.render.max_depth}, "
+          f"seeds {ASSESSMENT_SEEDS[0]} and {ASSESSMENT_SEEDS[1]}); bound: render noise <= "
+          f"{MAX_RENDER_TO_SENSOR_NOISE:.2f} x camera noise")
+    print(f"{'camera':8s} {'spp':>6s} {'render DN':>10s} {'camera DN':>10s} {'ratio':>7s}  verdict       spp for bound")
+    for which, r in res.items():
+        verdict = "adequate" if r.adequate else "TOO NOISY"
+        print(f"{which:8s} {r.spp:6d} {r.render_noise_dn:10.3f} {r.sensor_noise_dn:10.3f} {r.ratio:7.3f}  "
+              f"{verdict:12s}  {r.recommended_spp}")
+    for w in caught:
+        print(f"warning: {w.message}", file=sys.stderr)
+    return 0
+
+
 def cmd_bench(args) -> int:
     from harness.bench import format_table, run_benchmarks, to_json
     stats = run_benchmarks(args.names or None, repeats=args.repeats,
@@ -87,6 +113,14 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--threads", type=int, default=None, help="renderer threads (default: all cores)")
     r.add_argument("--force", action="store_true", help="replace an existing output directory")
     r.set_defaults(func=cmd_render)
+
+    a = sub.add_parser("adequacy", help="is the path-tracing noise small against the cameras' own noise?")
+    a.add_argument("scenario", help="scenario TOML file")
+    a.add_argument("-s", "--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scenario key, e.g. -s render.max_depth=3 (repeatable)")
+    a.add_argument("--spp", type=int, default=None, help="samples per pixel (default: the scenario's)")
+    a.add_argument("--threads", type=int, default=None, help="renderer threads (default: all cores)")
+    a.set_defaults(func=cmd_adequacy)
 
     b = sub.add_parser("bench", help="benchmarks: medians and spreads of the hot paths")
     b.add_argument("names", nargs="*", help="benchmarks to run (default: all)")

@@ -18,7 +18,7 @@ from scenes.scenario import NON_SCENE_SECTIONS, Scenario, _read_toml, apply_over
 from scenes.spec import build, param, to_dict
 
 #: Bump when scene code changes what a given scenario renders (part of every cache key).
-SCENE_CODE_VERSION = 1
+SCENE_CODE_VERSION = 2  # 2: the hall renders with harness.integrators.DiffusePath
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from harness import render
+from harness import integrators, render
 from harness.errors import ScenarioError
 from scenes import lighting
 from scenes.haze import SENSOR_TYPES
@@ -180,7 +180,9 @@ def read_illuminance(scene: dict, *, point_m, normal=(0.0, 0.0, 1.0), spp: int =
     """
     d = meter_scene(scene, point_m=point_m, normal=normal, reflectance=reflectance)
     s = render.load_scene(d)
-    img = render.render(s, spp=spp, seed=seed, sensor=0)  # the meter is the scene's only sensor
+    # The meter is the scene's only sensor; it renders like the hall does (harness.integrators).
+    img = render.render(s, spp=spp, seed=seed, sensor=0,
+                        integrator=integrators.for_scene(s, d.get("integrator", {})))
     del s
     y = img[..., :3] @ np.asarray(lighting.LUMINANCE_WEIGHTS)
     e = illuminance_from_luminance(y, reflectance=reflectance).ravel()

@@ -14,7 +14,7 @@ import gc
 
 import numpy as np
 
-from harness import backend
+from harness import backend, integrators
 from harness.errors import RenderError
 
 
@@ -93,11 +93,16 @@ def stratified_spp(spp: int) -> int:
     return n * n
 
 
-def render(scene, *, spp: int, seed: int, sensor: int = 0) -> np.ndarray:
-    """Render one view at ``stratified_spp(spp)`` samples; the film as float32 (H, W, C)."""
+def render(scene, *, spp: int, seed: int, sensor: int = 0, integrator=None) -> np.ndarray:
+    """Render one view at ``stratified_spp(spp)`` samples; the film as float32 (H, W, C).
+
+    ``integrator`` None renders with the scene's own; pass :func:`harness.integrators.for_scene`'s
+    choice to use the hall's faster, less noisy one where the scene qualifies.
+    """
     mi = backend.mitsuba()
     dr = backend.drjit()
-    img = mi.render(scene, spp=stratified_spp(spp), seed=int(seed), sensor=int(sensor))
+    img = mi.render(scene, spp=stratified_spp(spp), seed=int(seed), sensor=int(sensor),
+                    integrator=integrator)
     out = np.array(img, dtype=np.float32)
     dr.sync_thread()
     return out
@@ -141,6 +146,7 @@ class HallRenderer:
                                   if isinstance(v, dict) and v.get("type") == "cube"}
         self._local_vertices: dict[str, np.ndarray] = {}
         self.scene = load_scene(d)
+        self.integrator = integrators.for_scene(self.scene, d.get("integrator", {}))
         self.params = mi.traverse(self.scene)
         self.object_names = [s.id() for s in self.scene.shapes()]
         # The aov's shape_index is the shape's registry id in JIT variants, not its list index.
@@ -205,7 +211,8 @@ class HallRenderer:
 
     def radiance(self, which: str, *, spp: int, seed: int) -> np.ndarray:
         """Linear radiance (H, W, 3) float32 of one camera."""
-        return render(self.scene, spp=spp, seed=seed, sensor=self._sensor_index[which])
+        return render(self.scene, spp=spp, seed=seed, sensor=self._sensor_index[which],
+                      integrator=self.integrator)
 
     def truth(self, which: str) -> tuple[np.ndarray, np.ndarray]:
         """(world position [m] (H, W, 3) float64, object id (H, W) int32, 0 = nothing hit)."""

@@ -180,7 +180,10 @@ class RenderSpec:
     """How the radiance is rendered."""
 
     spp: int = param(64, range=(1, 65536), doc="samples per pixel")
-    max_depth: int = param(3, range=(1, 64), doc="path length limit (2 = direct light only, 3 = one bounce)")
+    # Direct light by default: one bounce of interreflection adds about 8 % of the paper-lab
+    # stereo view's mean radiance but doubles the render time and brings path-tracing noise
+    # above the camera's own (README, "Render adequacy"); set 3 for it.
+    max_depth: int = param(2, range=(1, 64), doc="path length limit (2 = direct light only, 3 = one bounce)")
     resolution_scale: float = param(1.0, range=(0.05, 4.0), doc="pixels per side x this (lens unchanged; tests)")
 
 

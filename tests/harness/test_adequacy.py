@@ -43,3 +43,34 @@ def test_all_saturated_is_a_clear_error():
     hot = np.full((64, 64, 3), 1e6)
     with pytest.raises(ValueError, match="no pixel between dark and saturation"):
         assess(hot, hot, spec, spp=4)
+
+
+@pytest.mark.slow
+def test_default_preset_keeps_render_noise_under_the_bound(capsys):
+    """Issue 3: the default spp is chosen so that render noise stays <= 1/3 of the camera's, on
+    both cameras at full resolution; one bounce of interreflection at the same spp does not (the
+    check can fail: it is why max_depth defaults to 2)."""
+    from harness.cli import main
+    assert main(["adequacy", "scenes/presets/paper-lab.toml"]) == 0
+    out = capsys.readouterr()
+    rows = {line.split()[0]: line.split() for line in out.out.splitlines() if line.split()[:1] in (["stereo"], ["sway"])}
+    for which in ("stereo", "sway"):
+        assert rows[which][5] == "adequate", out.out
+        assert float(rows[which][4]) <= MAX_RENDER_TO_SENSOR_NOISE
+    assert "warning" not in out.err
+
+
+def test_one_bounce_warns_and_recommends_more_samples():
+    from harness.adequacy import assess_experiment
+    from harness.experiment import load_experiment
+    exp = load_experiment("scenes/presets/paper-lab.toml",
+                          overrides=["render.max_depth=3", "render.resolution_scale=0.25", "render.spp=16"])
+    with pytest.warns(RenderNoiseWarning, match=r"camera: render noise is .* spp would meet it"):
+        res = assess_experiment(exp)
+    assert all(not r.adequate and r.recommended_spp > 16 for r in res.values())
+
+
+def test_bad_spp_is_a_usage_error(capsys):
+    from harness.cli import main
+    assert main(["adequacy", "scenes/presets/paper-lab.toml", "--spp", "0"]) == 2
+    assert "--spp must be a positive sample count, got 0" in capsys.readouterr().err
