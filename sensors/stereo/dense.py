@@ -8,10 +8,16 @@ Why this design (measured on the Middlebury 2014 Motorcycle pair, see ``tests/se
   A second SGBM on the rank transform of the images (a cost that is robust to the radiometric
   differences between the views and that fattens differently) agrees with the intensity SGBM almost
   everywhere the match is right (about 2 % bad-2 on the agreed pixels) and rarely where it is wrong.
+  It only has to agree, so it runs on row-pair averages of the rank images (half the rows, every
+  column; SGBM's time goes with the pixel count far more than with the levels), and SGBM's own
+  left-right check is skipped in both (the agreement is the stricter test: same result without it).
 * The holes left by disagreement are filled only from a candidate (either matcher's value) that agrees
   with at least two of the four nearest confident pixels along the row and column: a fill must
-  continue a surface that is already known. The strip at the left border whose matches fall outside
-  the second image takes the nearest confident value to its right (the background there).
+  continue a surface that is already known. Where the row rises to the right across the hole (the
+  left view's occlusion geometry) the nearer surface's side does not vote and the farther side votes
+  twice, since that is where both matchers fatten the nearer surface. The strip at the left border
+  whose matches fall outside the second image takes the nearest confident value to its right (the
+  background there).
 * SGBM's sub-pixel step (a parabola through aggregated costs) locks to whole pixels; a robust 5x5
   mean over neighbours within ``smooth_tol_px`` removes most of that bias on smooth surfaces without
   crossing depth edges (median error 0.16 -> 0.12 px on Motorcycle).
@@ -70,7 +76,7 @@ class DenseMatcherSpec:
     rank_window_px: int = 5
     agree_tol_px: float = 1.0
     fill_tol_px: float = 0.6
-    fill_passes: int = 2
+    fill_passes: int = 3
     smooth_window_px: int = 5
     smooth_tol_px: float = 0.5
     profile: str = "two_costs"
@@ -120,12 +126,12 @@ def rank_transform(img: np.ndarray, window_px: int = 5) -> np.ndarray:
     return acc * np.uint8(255 // n)
 
 
-def _sgbm(spec: DenseMatcherSpec) -> cv2.StereoSGBM:
+def _sgbm(spec: DenseMatcherSpec, lr_check: bool = True, speckles: bool = True) -> cv2.StereoSGBM:
     area = spec.block_px * spec.block_px
     return cv2.StereoSGBM_create(
         minDisparity=spec.min_disparity_px, numDisparities=spec.levels, blockSize=spec.block_px,
-        P1=spec.p1 * area, P2=spec.p2 * area, disp12MaxDiff=1, preFilterCap=63,
-        uniquenessRatio=spec.uniqueness_pct, speckleWindowSize=spec.speckle_px,
+        P1=spec.p1 * area, P2=spec.p2 * area, disp12MaxDiff=1 if lr_check else -1, preFilterCap=63,
+        uniquenessRatio=spec.uniqueness_pct, speckleWindowSize=spec.speckle_px if speckles else 0,
         speckleRange=spec.speckle_range_px, mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
 
 
@@ -139,46 +145,17 @@ def _sgbm_padded(matcher: cv2.StereoSGBM, left: np.ndarray, right: np.ndarray, p
     return d
 
 
-def _nearest_along(d: np.ndarray, axis: int, reach_px: int) -> tuple[np.ndarray, np.ndarray]:
-    """Value of the nearest finite pixel before / after each pixel along ``axis``, NaN if none within reach.
-
-    Doubling shifts (1, 2, 4, ...) give the nearest finite value in ``log2(reach)`` vectorised steps;
-    holes wider than the reach stay unfilled on purpose (nothing reliable continues across them).
-    """
-    def sweep(a: np.ndarray, forward: bool) -> np.ndarray:
-        a = a.copy()
-        k = 1
-        while k < reach_px:
-            dst = [slice(None), slice(None)]
-            src = [slice(None), slice(None)]
-            dst[axis], src[axis] = (slice(k, None), slice(None, -k)) if forward else (slice(None, -k), slice(k, None))
-            tgt = a[tuple(dst)]
-            np.copyto(tgt, a[tuple(src)], where=np.isnan(tgt))
-            k *= 2
-        return a
-
-    # the nearest *strictly* before / after: shift by one first
-    before = np.full_like(d, np.nan)
-    after = np.full_like(d, np.nan)
-    if axis == 1:
-        before[:, 1:] = d[:, :-1]
-        after[:, :-1] = d[:, 1:]
-    else:
-        before[1:] = d[:-1]
-        after[:-1] = d[1:]
-    return sweep(before, True), sweep(after, False)
-
-
 def _robust_smooth(d: np.ndarray, window_px: int, tol_px: float) -> np.ndarray:
     """Replace a pixel by the mean of its valid window when that mean is within ``tol_px`` of it."""
-    valid = np.isfinite(d)
-    w = valid.astype(np.float32)
-    d0 = np.where(valid, d, 0).astype(np.float32)
     k = (window_px, window_px)
+    d0 = np.nan_to_num(d.astype(np.float32, copy=False), nan=0.0)
     s = cv2.boxFilter(d0, -1, k, normalize=False, borderType=cv2.BORDER_REPLICATE)
-    n = cv2.boxFilter(w, -1, k, normalize=False, borderType=cv2.BORDER_REPLICATE)
-    mu = s / np.maximum(n, 1e-6)
-    return np.where(valid & (np.abs(mu - d) < tol_px), mu, d).astype(np.float32)
+    n = cv2.boxFilter(np.isfinite(d).view(np.uint8), cv2.CV_32F, k, normalize=False,
+                      borderType=cv2.BORDER_REPLICATE)
+    mu = s / np.maximum(n, np.float32(1e-6))
+    with np.errstate(invalid="ignore"):
+        keep = np.abs(mu - d) < tol_px  # false at holes (NaN)
+    return np.where(keep, mu, d).astype(np.float32, copy=False)
 
 
 def to_uint8(img: np.ndarray, saturation_dn: int) -> np.ndarray:
@@ -200,18 +177,48 @@ def match(left: np.ndarray, right: np.ndarray, spec: DenseMatcherSpec = DenseMat
     if left.dtype != np.uint8 or right.dtype != np.uint8:
         raise SensorInputError(f"match needs uint8 images, got {left.dtype} and {right.dtype}")
     pad = spec.levels + max(spec.min_disparity_px, 0)
-    matcher = _sgbm(spec)
     if spec.profile == "fast":
-        return _match_row_pairs(matcher, left, right, pad, spec)
-    d_int = _sgbm_padded(matcher, left, right, pad)
+        return _match_row_pairs(_sgbm(spec), left, right, pad, spec)
     if spec.profile == "single":
-        out = d_int
+        out = _sgbm_padded(_sgbm(spec), left, right, pad)
     else:
-        d_rank = _sgbm_padded(matcher, rank_transform(left, spec.rank_window_px),
-                              rank_transform(right, spec.rank_window_px), pad)
+        # the agreement of the two costs is a stricter check than SGBM's own left-right check
+        # (identical result on Motorcycle), so both matchers skip it
+        # nor does the intensity matcher need SGBM's speckle filter: a speckle only counts where
+        # the rank matcher (which keeps its filter) agrees with it
+        d_int = _sgbm_padded(_sgbm(spec, lr_check=False, speckles=False), left, right, pad)
+        d_rank = _rank_row_pairs(_sgbm(spec, lr_check=False), left, right, pad, spec)
         out = _combine(d_int, d_rank, spec)
     if spec.smooth_window_px:
         out = _robust_smooth(out, spec.smooth_window_px, spec.smooth_tol_px)
+    return out
+
+
+def _half_rows(img: np.ndarray) -> np.ndarray:
+    """Row pairs averaged into one row (half the rows, all columns)."""
+    h, w = img.shape
+    return cv2.resize(img[:h - h % 2], (w, h // 2), interpolation=cv2.INTER_AREA)
+
+
+def _rows_back(d: np.ndarray, h: int, tol_px: float) -> np.ndarray:
+    """Half-height disparity ``d`` back to ``h`` rows.
+
+    A half-height row ``i`` sits at full-height row ``2 i + 0.5``: full row ``2 i`` is
+    ``3/4 d[i] + 1/4 d[i - 1]``, row ``2 i + 1`` is ``3/4 d[i] + 1/4 d[i + 1]``, except across a
+    depth edge (neighbours more than ``tol_px`` apart) or next to a hole, where the nearer half row
+    is taken alone: mixing a board's and the floor's disparities would invent a surface.
+    """
+    hh = d.shape[0]
+    out = np.empty((h, d.shape[1]), np.float32)
+    even, odd = out[0:2 * hh:2], out[1:2 * hh:2]
+    even[:] = d
+    odd[:] = d
+    with np.errstate(invalid="ignore"):
+        for rows, cur, nb in ((even[1:], d[1:], d[:-1]), (odd[:-1], d[:-1], d[1:])):
+            mix = np.abs(nb - cur) <= tol_px
+            np.copyto(rows, np.float32(0.75) * cur + np.float32(0.25) * nb, where=mix)
+    if h > 2 * hh:
+        out[-1] = out[-2]
     return out
 
 
@@ -221,58 +228,139 @@ def _match_row_pairs(matcher: cv2.StereoSGBM, left: np.ndarray, right: np.ndarra
 
     Rectified matches lie on one row, so averaging two rows keeps every column (and the
     disparity's sub-pixel precision) and halves the matcher's work; it also averages the two rows'
-    noise. A half-height row ``i`` sits at full-height row ``2 i + 0.5``: full row ``2 i`` is
-    ``3/4 d[i] + 1/4 d[i - 1]``, row ``2 i + 1`` is ``3/4 d[i] + 1/4 d[i + 1]``, except across a
-    depth edge (neighbours more than ``agree_tol_px`` apart) or next to a hole, where the nearer
-    half row is taken alone: mixing a board's and the floor's disparities would invent a surface.
+    noise (see :func:`_rows_back` for the way back to full height).
     """
     h, w = left.shape
     if h < 4:
         return _sgbm_padded(matcher, left, right, pad)
-    hh = h // 2
-    lh = cv2.resize(left[:2 * hh], (w, hh), interpolation=cv2.INTER_AREA)
-    rh = cv2.resize(right[:2 * hh], (w, hh), interpolation=cv2.INTER_AREA)
-    d = _sgbm_padded(matcher, lh, rh, pad)
+    d = _sgbm_padded(matcher, _half_rows(left), _half_rows(right), pad)
     if spec.smooth_window_px:
         d = _robust_smooth(d, spec.smooth_window_px, spec.smooth_tol_px)
-    out = np.full((h, w), np.nan, np.float32)
-    for parity, nb in ((0, np.vstack([d[:1], d[:-1]])), (1, np.vstack([d[1:], d[-1:]]))):
-        with np.errstate(invalid="ignore"):
-            mix = np.abs(nb - d) <= spec.agree_tol_px
-        out[parity:2 * hh:2] = np.where(mix, np.float32(0.75) * d + np.float32(0.25) * nb, d)
-    if h > 2 * hh:
-        out[-1] = out[-2]
-    return out
+    return _rows_back(d, h, spec.agree_tol_px)
+
+
+def _rank_row_pairs(matcher: cv2.StereoSGBM, left: np.ndarray, right: np.ndarray, pad: int,
+                    spec: DenseMatcherSpec) -> np.ndarray:
+    """The second opinion of "two_costs": SGBM on the rank transforms, averaged over row pairs.
+
+    The rank transform is taken at full resolution (its window sees the true neighbourhood), the
+    matcher runs on row-pair averages of it (half the rows: SGBM's time goes with the pixel count
+    far more than with the levels), and the result is interpolated back to full height. The
+    intensity matcher keeps full resolution; this one only has to agree with it.
+    """
+    h = left.shape[0]
+    rl, rr = rank_transform(left, spec.rank_window_px), rank_transform(right, spec.rank_window_px)
+    if h < 4:
+        return _sgbm_padded(matcher, rl, rr, pad)
+    return _rows_back(_sgbm_padded(matcher, _half_rows(rl), _half_rows(rr), pad), h, spec.agree_tol_px)
+
+
+def _run_ends(hole: np.ndarray, pos: np.ndarray, line_px: int, vals: np.ndarray, reach_px: int,
+              lines: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Nearest valid value before / after each invalid pixel along its line (NaN if none within reach).
+
+    ``hole`` are the sorted flat indices of the invalid pixels in a C-ordered layout whose lines are
+    ``line_px`` long, ``pos`` their positions along the line, ``vals`` the image's flat (row-major)
+    values; ``lines`` > 0 says the layout is the transposed image (columns as lines, ``lines`` of
+    them = the image's width). An invalid pixel's nearest valid neighbours along a line are the two
+    ends of the run of invalid pixels it lies in, so one pass over the holes finds them all (no
+    full-frame work); holes wider than the reach stay unfilled on purpose (nothing reliable
+    continues across them).
+    """
+    nan = np.float32(np.nan)
+    n = hole.size
+    new_run = np.empty(n, bool)
+    new_run[0] = True
+    np.not_equal(np.diff(hole), 1, out=new_run[1:])
+    new_run[1:] |= pos[1:] == 0
+    first = np.flatnonzero(new_run)  # index (into ``hole``) of each run's first pixel
+    length = np.diff(first, append=n)
+    start, start_pos = hole[first], pos[first]
+    end_pos = start_pos + length - 1
+    at_b = np.maximum(start - 1, 0)
+    at_a = np.minimum(start + length, vals.size - 1)
+    if lines:  # layout index -> row-major index
+        at_b = (at_b % line_px) * lines + at_b // line_px
+        at_a = (at_a % line_px) * lines + at_a // line_px
+    b_val = np.where(start_pos > 0, vals[at_b], nan)
+    a_val = np.where(end_pos < line_px - 1, vals[at_a], nan)
+    run = np.cumsum(new_run, dtype=np.int32) - 1
+    before, after = b_val[run], a_val[run]
+    if length.max() > reach_px:
+        offset = np.arange(n, dtype=np.int32) - first[run].astype(np.int32)
+        before[offset >= reach_px] = nan
+        after[(length[run] - offset) > reach_px] = nan
+    return before, after
+
+
+def _neighbours(out: np.ndarray, hole: np.ndarray, reach_px: int) -> tuple[np.ndarray, ...]:
+    """Nearest valid values before / after the holes of ``out`` (sorted flat indices ``hole``, all
+    its non-finite pixels) along the row and along the column: ``(before, after, above, below)``."""
+    h, w = out.shape
+    flat = out.ravel()
+    r, c = np.divmod(hole, w)
+    row_b, row_a = _run_ends(hole, c, w, flat, reach_px)
+    # columns: the same in the transposed layout, then back to the row-major order of ``hole``
+    at_t = c * h + r
+    in_t = np.zeros(h * w, bool)
+    in_t[at_t] = True
+    hole_t = np.flatnonzero(in_t)
+    col_b, col_a = _run_ends(hole_t, hole_t % h, h, flat, reach_px, lines=w)
+    buf = np.empty(h * w, np.float32)
+    buf[hole_t] = col_b
+    col_b = buf[at_t]
+    buf[hole_t] = col_a
+    col_a = buf[at_t]
+    return row_b, row_a, col_b, col_a
 
 
 def _combine(d_a: np.ndarray, d_b: np.ndarray, spec: DenseMatcherSpec) -> np.ndarray:
-    """Agreement core of two disparity maps, the left border strip, and surface-continuing fills."""
+    """Agreement core of two disparity maps, the left border strip, and surface-continuing fills.
+
+    Fill votes come from the nearest confident pixel before and after along the row and above and
+    below along the column. Where the row rises towards the right (``after`` more than
+    ``agree_tol_px`` above ``before``) the hole lies where the left view sees background that a
+    nearer surface hides from the right view: both matchers tend to fatten the nearer surface into
+    it, so there the nearer side does not vote and the farther side (``before``) votes twice.
+    """
     with np.errstate(invalid="ignore"):
         agree = np.abs(d_a - d_b) <= spec.agree_tol_px
-    core = np.where(agree, 0.5 * (d_a + d_b), np.nan).astype(np.float32)
+    out = np.where(agree, np.float32(0.5) * (d_a + d_b), np.float32(np.nan)).astype(np.float32, copy=False)
     # Left border: pixels whose match falls left of the second image (u - d < 0) have no confident
     # pixel before them in their row; the first confident value to their right is the background
-    # they belong to.
-    valid = np.isfinite(core)
+    # they belong to. Such pixels lie left of the largest disparity searched.
+    valid = agree
+    rows = np.arange(out.shape[0])
     first = np.argmax(valid, axis=1)
-    has = valid[np.arange(core.shape[0]), first]
-    first_val = np.where(has, core[np.arange(core.shape[0]), first], np.nan)[:, None]
-    u = np.arange(core.shape[1], dtype=np.float32)[None, :]
+    first_val = np.where(valid[rows, first], out[rows, first], np.float32(np.nan))
     with np.errstate(invalid="ignore"):
-        strip = (u < first[:, None]) & (u < first_val)
-    out = core.copy()
-    out[strip] = np.broadcast_to(first_val, out.shape)[strip]
+        reach = np.minimum(np.ceil(first_val), first)  # strip: u < first and u < first_val
+    span = int(np.nanmax(reach, initial=0))
+    if span > 0:
+        u = np.arange(span, dtype=np.float32)[None, :]
+        with np.errstate(invalid="ignore"):
+            strip = (u < first[:, None]) & (u < first_val[:, None])
+        np.copyto(out[:, :span], np.broadcast_to(first_val[:, None], strip.shape), where=strip)
+        valid[:, :span] |= strip
+    cands = (d_a.ravel(), d_b.ravel())
+    hole = np.flatnonzero(~valid)
+    flat = out.ravel()
     for _ in range(spec.fill_passes):
-        neighbours = _nearest_along(out, 1, FILL_REACH_PX) + _nearest_along(out, 0, FILL_REACH_PX)
-        hole = np.flatnonzero(~np.isfinite(out))
-        nb = [n.ravel()[hole] for n in neighbours]
+        if hole.size == 0:
+            break
+        before, after, above, below = _neighbours(out, hole, FILL_REACH_PX)
+        with np.errstate(invalid="ignore"):
+            rising = after > before + spec.agree_tol_px
+        after[rising] = np.nan
+        voters = (before, after, above, below)
         filled = np.full(hole.size, np.nan, np.float32)
-        for cand in (d_a, d_b):
-            c = cand.ravel()[hole]
+        for cand in cands:
+            c = cand[hole]
             with np.errstate(invalid="ignore"):
-                votes = sum((np.abs(c - n) <= spec.fill_tol_px).astype(np.uint8) for n in nb)
+                votes = sum((np.abs(c - n) <= spec.fill_tol_px).astype(np.uint8) for n in voters)
+                votes += rising & (np.abs(c - before) <= spec.fill_tol_px)
             ok = np.isnan(filled) & np.isfinite(c) & (votes >= 2)
             filled[ok] = c[ok]
-        out = out.copy()
-        out.ravel()[hole] = filled
+        flat[hole] = filled
+        hole = hole[np.isnan(filled)]
     return out
