@@ -141,16 +141,8 @@ def test_unchanged_modules_never_fail_over_10_fresh_seeds(power_runs):
         assert result.exit_code == 0, result.to_markdown(all_rows=False)
 
 
-#: Wall-clock latency on a shared machine: caught in 3 of 3 runs with the fastest-of-3-rounds timing,
-#: but not yet proven across loads (an earlier clean-clone CI run at load 3-5 missed it). Not strict:
-#: an XPASS means it was caught; an XFAIL must not stop a landing. Issue 7 stays open on this.
-_LATENCY_OPEN = pytest.mark.xfail(reason="gate power on +50 % sway latency not yet proven reliable on a "
-                                         "shared machine (issue 7 note)", strict=False)
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize("name", [pytest.param(n, marks=_LATENCY_OPEN) if n == "sway latency +50 %" else n
-                                  for n in INJECTED])
+@pytest.mark.parametrize("name", list(INJECTED))
 def test_each_injected_regression_fails_every_time(power_runs, name):
     exps, outs = power_runs
     baseline = _run(exps, outs, BASELINE_SEEDS, "unchanged")
