@@ -1,6 +1,8 @@
 """Sequence benchmark: a sway-camera sequence re-rendered by parameter updates against the same
 number of warm single-frame renders (issue 3: the sequence may cost at most 1.1x), with and
-without haze, at the preset's spp. ``repeats`` is the number of frames (the issue's figure: 100)."""
+without haze, at the preset's spp (issue 3 asks for the default). ``repeats`` is the number of
+clear-air frames (the issue's figure: 100); haze frames cost about 20x as much, so the haze series
+has a tenth as many (at least 2)."""
 from __future__ import annotations
 
 import time
@@ -9,18 +11,17 @@ from harness.render import HallRenderer
 from harness.sequence import render_sway_sequence
 from scenes.scenario import load_preset
 
-SPP = 16
-
 
 def _one(overrides: list[str], n: int, tag: str) -> dict[str, list[float]]:
-    scn = load_preset("paper-lab", overrides=[f"render.spp={SPP}", f"sway_sequence.timing.n_frames={n}",
+    scn = load_preset("paper-lab", overrides=[f"sway_sequence.timing.n_frames={n}",
                                               "sway_sequence.initial_sway_x_deg=10", *overrides])
+    spp = scn.render.spp
     r = HallRenderer(scn)
-    r.radiance("sway_camera", spp=SPP, seed=0)  # warm-up
+    r.radiance("sway_camera", spp=spp, seed=0)  # warm-up
     singles = []
     for i in range(n):
         t0 = time.perf_counter()
-        r.radiance("sway_camera", spp=SPP, seed=i + 1)
+        r.radiance("sway_camera", spp=spp, seed=i + 1)
         singles.append((time.perf_counter() - t0) * 1e3)
     frame_times: list[float] = []
     last = [time.perf_counter()]
@@ -38,5 +39,5 @@ def _one(overrides: list[str], n: int, tag: str) -> dict[str, list[float]]:
 def run(*, repeats: int) -> dict[str, list[float]]:
     n = max(2, repeats if repeats > 1 else 20)
     out = _one([], n, "clear")
-    out.update(_one(["haze.enabled=true", "haze.visibility_m=30"], n, "haze"))
+    out.update(_one(["haze.enabled=true", "haze.visibility_m=30"], max(2, n // 10), "haze"))
     return out
