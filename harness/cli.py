@@ -57,7 +57,8 @@ def cmd_render(args) -> int:
         sway = capture_sway_still(scn, r, progress=lambda n: None)
         bar.update(1)
         dn = camera_images(exp, stereo, sway)
-        write_dataset(out, scn, stereo, sway, r.object_names, overwrite=args.force, camera_images=dn)
+        write_dataset(out, scn, stereo, sway, r.object_names, overwrite=args.force, camera_images=dn,
+                      integrator=r.integrator_name)
     print(f"craneval render: wrote {out} in {time.perf_counter() - t0:.1f} s "
           f"({backend.info().variant}, {scn.render.spp} spp)")
     return 0

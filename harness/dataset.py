@@ -67,7 +67,8 @@ def camera_images(exp, stereo: StereoCapture, sway: SwayCapture) -> dict[str, tu
 
 def write_dataset(out_dir: str | Path, scn: Scenario, stereo: StereoCapture, sway: SwayCapture,
                   object_names: list[str], *, overwrite: bool = False,
-                  camera_images: dict[str, tuple[np.ndarray, int]] | None = None) -> Path:
+                  camera_images: dict[str, tuple[np.ndarray, int]] | None = None,
+                  integrator: str | None = None) -> Path:
     out_dir = Path(out_dir)
     files: dict[str, dict] = {}
     with atomic_directory(out_dir, overwrite=overwrite) as tmp:
@@ -142,6 +143,7 @@ def write_dataset(out_dir: str | Path, scn: Scenario, stereo: StereoCapture, swa
             "scenario": scn.name,
             "seed": scn.seed,
             "backend": backend.info_dict(),
+            "integrator": integrator,
             "conventions": {"world": "crane frame: x trolley travel, y bridge travel, z up, metres",
                             "camera": "OpenCV: x right, y down, z forward; pixel i spans [i, i+1)"},
             "files": files,

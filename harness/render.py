@@ -168,6 +168,13 @@ class HallRenderer:
             self._pose[which] = cp
         self._sensor_index = {"stereo_camera": 0, "sway_camera": 1}
 
+    @property
+    def integrator_name(self) -> str:
+        """What renders the radiance, for manifests: ``DiffusePath[...]`` or the scene's own plug-in."""
+        if self.integrator is not None:
+            return self.integrator.to_string()
+        return " ".join(str(self.scene.integrator()).split())
+
     def set_exposure_window(self, start_s: float, end_s: float) -> None:
         """Relight the lamps with their flicker averaged over one exposure window."""
         values = self._lighting.frame_parameters(self.scn.lighting, (start_s, end_s), lamp_scale=self.lamp_scale)

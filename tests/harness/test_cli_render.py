@@ -38,6 +38,7 @@ def test_render_writes_the_documented_layout(tmp_path):
     manifest = json.loads((out / "manifest.json").read_text())
     for name in manifest["files"]:
         assert (out / name).is_file(), name
+    assert manifest["integrator"].startswith("DiffusePath[max_depth=2")  # clear air, the default depth
     listed = set(manifest["files"]) | {"manifest.json"}
     on_disk = {str(p.relative_to(out)) for p in out.rglob("*") if p.is_file()}
     assert on_disk == listed
