@@ -1,0 +1,64 @@
+"""A/B timing of the dense matcher (Middlebury Motorcycle, 64 levels, one core): the working tree
+against a git revision, calls interleaved in one process.
+
+This VM's speed drifts by tens of percent between hours with unchanged code, so an absolute median
+from another day says little; the ratio of two medians taken in alternation does.
+
+    .venv/bin/python tools/ab_dense.py REV [--calls 25]
+"""
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+MODULE = "sensors/stereo/dense.py"
+
+
+def _load(path: Path, name: str):
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("rev", help="git revision to compare the working tree's dense.py with")
+    p.add_argument("--calls", type=int, default=25, help="calls of each version (alternating)")
+    args = p.parse_args()
+    old_src = subprocess.run(["git", "-C", str(REPO), "show", f"{args.rev}:{MODULE}"], check=True,
+                             capture_output=True, text=True).stdout
+    from skimage import data
+    cv2.setNumThreads(1)
+    left, right, _ = data.stereo_motorcycle()
+    lg, rg = (cv2.cvtColor(im, cv2.COLOR_RGB2GRAY) for im in (left, right))
+    with tempfile.TemporaryDirectory() as tmp:
+        old_path = Path(tmp) / "dense_old.py"
+        old_path.write_text(old_src)
+        versions = {"tree": _load(REPO / MODULE, "dense_tree"), args.rev: _load(old_path, "dense_old")}
+        times: dict[str, list[float]] = {k: [] for k in versions}
+        specs = {k: m.DenseMatcherSpec(num_disparities=64) for k, m in versions.items()}
+        for _ in range(args.calls):
+            for k, m in versions.items():
+                t0 = time.perf_counter()
+                m.match(lg, rg, specs[k])
+                times[k].append((time.perf_counter() - t0) * 1e3)
+    med = {k: float(np.median(v)) for k, v in times.items()}
+    for k, v in times.items():
+        print(f"{k:>12s}: median {med[k]:7.1f} ms  min {min(v):7.1f} ms  ({len(v)} calls, one core)")
+    print(f"ratio tree / {args.rev}: {med['tree'] / med[args.rev]:.3f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
