@@ -140,10 +140,12 @@ class PaperPlan:
 # Frame rates stay >= 10 Hz: the sway lag metric of evaluate_sway needs two frame periods within
 # its 0.25 s search window. The sensor measures each frame on its own, so the rate only sets how
 # densely the trace is sampled (the paper's loop ran at 16 Hz).
+# The default plan renders the stereo pairs at the preset's 64 spp, where render noise stays under a
+# third of the camera's (`craneval adequacy`: 0.30); --quick keeps 16 spp (about 0.6) for speed.
 # The stereo pairs stay at full resolution even in --quick: at half resolution the refined
 # module's marker ranges fall apart (errors of 1-100 %), which would say nothing about the paper.
 PLANS: dict[str, PaperPlan] = {
-    "default": PaperPlan(name="default", stereo_pairs=10, stereo_spp=16, sway_frames=30, sway_frame_rate_hz=10.0,
+    "default": PaperPlan(name="default", stereo_pairs=10, stereo_spp=64, sway_frames=30, sway_frame_rate_hz=10.0,
                          sway_spp=36),
     "quick": PaperPlan(name="quick", stereo_pairs=3, stereo_spp=16, sway_frames=16, sway_frame_rate_hz=10.0,
                        sway_spp=36, sway_resolution_scale=0.5),
