@@ -66,10 +66,14 @@ def assess(render_a: np.ndarray, render_b: np.ndarray, spec: CameraSensorSpec, *
     rec = int(math.ceil(spp * (ratio / MAX_RENDER_TO_SENSOR_NOISE) ** 2))
     out = Adequacy(int(spp), float(np.median(render_dn) / 0.6745), float(np.median(sensor_dn)), ratio, max(1, rec))
     if warn and not out.adequate:
-        warnings.warn(f"render noise is {ratio:.2f} x the camera's temporal noise at {spp} spp "
-                      f"(bound {MAX_RENDER_TO_SENSOR_NOISE:.2f}); about {out.recommended_spp} spp would meet it",
-                      RenderNoiseWarning, stacklevel=2)
+        _warn(out)
     return out
+
+
+def _warn(out: Adequacy, prefix: str = "") -> None:
+    warnings.warn(f"{prefix}render noise is {out.ratio:.2f} x the camera's temporal noise at {out.spp} spp "
+                  f"(bound {MAX_RENDER_TO_SENSOR_NOISE:.2f}); about {out.recommended_spp} spp would meet it",
+                  RenderNoiseWarning, stacklevel=3)
 
 
 #: The two renders an assessment compares (any two distinct seeds would do; these are recorded).
@@ -87,12 +91,7 @@ def assess_experiment(exp, renderer=None, *, spp: int | None = None, warn: bool 
     out = {}
     for which in ("stereo", "sway"):
         a, b = (renderer.radiance(f"{which}_camera", spp=spp, seed=s) for s in ASSESSMENT_SEEDS)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RenderNoiseWarning)
-            out[which] = assess(a, b, camera_sensor_spec(exp, which), spp=stratified_spp(spp), warn=False)
+        out[which] = assess(a, b, camera_sensor_spec(exp, which), spp=stratified_spp(spp), warn=False)
         if warn and not out[which].adequate:
-            r = out[which]
-            warnings.warn(f"{which} camera: render noise is {r.ratio:.2f} x the camera's temporal noise at "
-                          f"{r.spp} spp (bound {MAX_RENDER_TO_SENSOR_NOISE:.2f}); about {r.recommended_spp} "
-                          f"spp would meet it", RenderNoiseWarning, stacklevel=2)
+            _warn(out[which], f"{which} camera: ")
     return out
