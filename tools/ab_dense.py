@@ -47,16 +47,21 @@ def main() -> int:
         old_path.write_text(old_src)
         versions = {"tree": _load(REPO / MODULE, "dense_tree"), args.rev: _load(old_path, "dense_old")}
         times: dict[str, list[float]] = {k: [] for k in versions}
+        cpu: dict[str, list[float]] = {k: [] for k in versions}
         specs = {k: m.DenseMatcherSpec(num_disparities=64) for k, m in versions.items()}
         for _ in range(args.calls):
             for k, m in versions.items():
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 m.match(lg, rg, specs[k])
                 times[k].append((time.perf_counter() - t0) * 1e3)
+                cpu[k].append((time.process_time() - c0) * 1e3)
     med = {k: float(np.median(v)) for k, v in times.items()}
+    med_cpu = {k: float(np.median(v)) for k, v in cpu.items()}
     for k, v in times.items():
-        print(f"{k:>12s}: median {med[k]:7.1f} ms  min {min(v):7.1f} ms  ({len(v)} calls, one core)")
-    print(f"ratio tree / {args.rev}: {med['tree'] / med[args.rev]:.3f}")
+        print(f"{k:>12s}: median {med[k]:7.1f} ms  min {min(v):7.1f} ms  CPU time median {med_cpu[k]:7.1f} ms"
+              f"  ({len(v)} calls, one core)")
+    print(f"ratio tree / {args.rev}: {med['tree'] / med[args.rev]:.3f} wall, "
+          f"{med_cpu['tree'] / med_cpu[args.rev]:.3f} CPU time")
     return 0
 
 

@@ -11,6 +11,8 @@ Why this design (measured on the Middlebury 2014 Motorcycle pair, see ``tests/se
   It only has to agree, so it runs on row-pair averages of the rank images (half the rows, every
   column; SGBM's time goes with the pixel count far more than with the levels), and SGBM's own
   left-right check is skipped in both (the agreement is the stricter test: same result without it).
+  Where they agree, the intensity matcher's full-resolution value is kept (averaging in the half-row
+  value had cost 0.01 px of median error: A50 0.134 -> 0.124 px on Motorcycle without it).
 * The holes left by disagreement are filled only from a candidate (either matcher's value) that agrees
   with at least two of the four nearest confident pixels along the row and column: a fill must
   continue a surface that is already known. Where the row rises to the right across the hole (the
@@ -38,6 +40,9 @@ from sensors.common import SensorInputError
 #: 60 % of "single"'s time at the same median error on the paper-lab pairs (the real-time profile
 #: of :class:`sensors.stereo.MotionStereo`).
 PROFILES = ("two_costs", "single", "fast")
+
+#: Largest rank-transform window: its 224 neighbours still give each one a uint8 step (255 // 224).
+RANK_WINDOW_MAX_PX = 15
 
 #: Holes wider than this (along a row or column) are not filled: nothing reliable spans them.
 FILL_REACH_PX = 128
@@ -89,8 +94,8 @@ class DenseMatcherSpec:
             problems.append(f"block_px must be odd and >= 1, got {self.block_px}")
         if not 0 < self.p1 < self.p2:
             problems.append(f"need 0 < p1 < p2, got p1={self.p1}, p2={self.p2}")
-        if self.rank_window_px < 3 or self.rank_window_px % 2 == 0:
-            problems.append(f"rank_window_px must be odd and >= 3, got {self.rank_window_px}")
+        if not 3 <= self.rank_window_px <= RANK_WINDOW_MAX_PX or self.rank_window_px % 2 == 0:
+            problems.append(f"rank_window_px must be odd, 3..{RANK_WINDOW_MAX_PX}, got {self.rank_window_px}")
         if self.smooth_window_px and self.smooth_window_px % 2 == 0:
             problems.append(f"smooth_window_px must be odd or 0, got {self.smooth_window_px}")
         if self.profile not in PROFILES:
@@ -110,26 +115,35 @@ def rank_transform(img: np.ndarray, window_px: int = 5) -> np.ndarray:
     Only the order of intensities survives, so gain and offset differences between the two views
     (exposure, vignetting) do not change the cost built on it (Zabih & Woodfill 1994).
     """
+    if not 3 <= window_px <= RANK_WINDOW_MAX_PX or window_px % 2 == 0:
+        raise ValueError(f"rank_transform: window_px must be odd, 3..{RANK_WINDOW_MAX_PX}, got {window_px}")
+    if img.ndim != 2 or img.dtype.kind not in "ui":
+        raise SensorInputError(f"rank_transform needs a 2-D integer image, got {img.ndim}-D {img.dtype}")
     h = window_px // 2
-    if img.dtype == np.uint8:  # what match() passes: compared as uint8, a third faster than as int16
+    n = window_px * window_px - 1
+    step = 255 // n  # keeps the result integer and inside uint8 for any window
+    if img.dtype == np.uint8:  # what match() passes: OpenCV's compare and masked add, 2x numpy's time
         a = np.ascontiguousarray(img)
         pad = cv2.copyMakeBorder(a, h, h, h, h, cv2.BORDER_REFLECT_101)  # = np.pad's "reflect"
-    else:
-        a = img.astype(np.int16, copy=False)
-        pad = np.pad(a, h, mode="reflect")
+        H, W = a.shape
+        acc = np.zeros((H, W), np.uint8)
+        darker = np.empty((H, W), np.uint8)
+        for dy, dx in _window_offsets(h):
+            cv2.compare(pad[h + dy:h + dy + H, h + dx:h + dx + W], a, cv2.CMP_LT, dst=darker)
+            cv2.add(acc, float(step), dst=acc, mask=darker)
+        return acc
+    a = img.astype(np.int32, copy=False)
+    pad = np.pad(a, h, mode="reflect")
     H, W = a.shape
     acc = np.zeros((H, W), np.uint8)
-    darker = np.empty((H, W), bool)
-    n = 0
-    for dy in range(-h, h + 1):
-        for dx in range(-h, h + 1):
-            if dx == 0 and dy == 0:
-                continue
-            np.less(pad[h + dy:h + dy + H, h + dx:h + dx + W], a, out=darker)
-            acc += darker
-            n += 1
-    # 255 // n keeps the result integer and inside uint8 for any window
-    return acc * np.uint8(255 // n)
+    for dy, dx in _window_offsets(h):
+        acc += pad[h + dy:h + dy + H, h + dx:h + dx + W] < a
+    return acc * np.uint8(step)
+
+
+def _window_offsets(h: int) -> list[tuple[int, int]]:
+    """Offsets (dy, dx) of a (2h+1)^2 window, its centre left out."""
+    return [(dy, dx) for dy in range(-h, h + 1) for dx in range(-h, h + 1) if dy or dx]
 
 
 def _sgbm(spec: DenseMatcherSpec, lr_check: bool = True, speckles: bool = True) -> cv2.StereoSGBM:
@@ -146,22 +160,28 @@ def _sgbm_padded(matcher: cv2.StereoSGBM, left: np.ndarray, right: np.ndarray, p
     lp = cv2.copyMakeBorder(left, 0, 0, pad, 0, cv2.BORDER_REPLICATE)
     rp = cv2.copyMakeBorder(right, 0, 0, pad, 0, cv2.BORDER_REPLICATE)
     raw = matcher.compute(lp, rp)[:, pad:]
-    d = raw.astype(np.float32) * np.float32(1.0 / 16.0)
-    d[raw < (matcher.getMinDisparity() * 16)] = np.nan
+    d = np.multiply(raw, np.float32(1.0 / 16.0), dtype=np.float32)
+    np.copyto(d, np.float32(np.nan), where=raw < (matcher.getMinDisparity() * 16))
     return d
 
 
 def _robust_smooth(d: np.ndarray, window_px: int, tol_px: float) -> np.ndarray:
-    """Replace a pixel by the mean of its valid window when that mean is within ``tol_px`` of it."""
+    """Replace a pixel by the mean of its valid window when that mean is within ``tol_px`` of it.
+
+    Works in place on ``d`` (a C-contiguous float32 map that the caller owns) and returns it: each
+    full-frame buffer costs its page faults, a third of this step's time when it allocates freely.
+    """
     k = (window_px, window_px)
-    d0 = np.nan_to_num(d.astype(np.float32, copy=False), nan=0.0)
-    s = cv2.boxFilter(d0, -1, k, normalize=False, borderType=cv2.BORDER_REPLICATE)
-    n = cv2.boxFilter(np.isfinite(d).view(np.uint8), cv2.CV_32F, k, normalize=False,
-                      borderType=cv2.BORDER_REPLICATE)
-    mu = s / np.maximum(n, np.float32(1e-6))
-    with np.errstate(invalid="ignore"):
-        keep = np.abs(mu - d) < tol_px  # false at holes (NaN)
-    return np.where(keep, mu, d).astype(np.float32, copy=False)
+    finite = cv2.compare(d, d, cv2.CMP_EQ)  # 255 where finite: NaN != NaN
+    s = d.copy()
+    cv2.patchNaNs(s, 0.0)
+    s = cv2.boxFilter(s, -1, k, dst=s, normalize=False, borderType=cv2.BORDER_REPLICATE)
+    n255 = cv2.boxFilter(finite, cv2.CV_32F, k, normalize=False, borderType=cv2.BORDER_REPLICATE)
+    cv2.divide(s, n255, dst=s, scale=255.0)  # 0 where n = 0, which only happens at a hole
+    cv2.absdiff(s, d, dst=n255)
+    keep = cv2.compare(n255, float(tol_px), cv2.CMP_LT)  # never at a hole (NaN)
+    cv2.copyTo(s, keep, d)
+    return d
 
 
 def to_uint8(img: np.ndarray, saturation_dn: int) -> np.ndarray:
@@ -251,14 +271,17 @@ def _rank_row_pairs(matcher: cv2.StereoSGBM, left: np.ndarray, right: np.ndarray
 
     The rank transform is taken at full resolution (its window sees the true neighbourhood), the
     matcher runs on row-pair averages of it (half the rows: SGBM's time goes with the pixel count
-    far more than with the levels), and the result is interpolated back to full height. The
-    intensity matcher keeps full resolution; this one only has to agree with it.
+    far more than with the levels), and each full row takes the value of the half row it was
+    averaged into. The intensity matcher keeps full resolution and gives the value; this one only
+    has to agree with it (interpolating the rows, as :func:`_rows_back` does, changes the agreement
+    by less than 0.05 % of the pixels on Motorcycle and costs more than the repeat).
     """
     h = left.shape[0]
     rl, rr = rank_transform(left, spec.rank_window_px), rank_transform(right, spec.rank_window_px)
     if h < 4:
         return _sgbm_padded(matcher, rl, rr, pad)
-    return _rows_back(_sgbm_padded(matcher, _half_rows(rl), _half_rows(rr), pad), h, spec.agree_tol_px)
+    d = np.repeat(_sgbm_padded(matcher, _half_rows(rl), _half_rows(rr), pad), 2, axis=0)
+    return d if h % 2 == 0 else np.vstack([d, d[-1:]])
 
 
 def _run_ends(hole: np.ndarray, pos: np.ndarray, line_px: int, vals: np.ndarray, reach_px: int,
@@ -290,12 +313,11 @@ def _run_ends(hole: np.ndarray, pos: np.ndarray, line_px: int, vals: np.ndarray,
         at_a = (at_a % line_px) * lines + at_a // line_px
     b_val = np.where(start_pos > 0, vals[at_b], nan)
     a_val = np.where(end_pos < line_px - 1, vals[at_a], nan)
-    run = np.cumsum(new_run, dtype=np.int32) - 1
-    before, after = b_val[run], a_val[run]
-    if length.max() > reach_px:
-        offset = np.arange(n, dtype=np.int32) - first[run].astype(np.int32)
-        before[offset >= reach_px] = nan
-        after[(length[run] - offset) > reach_px] = nan
+    before, after = np.repeat(b_val, length), np.repeat(a_val, length)
+    for k in np.flatnonzero(length > reach_px):  # rare: at most (pixels / reach) runs
+        s, run_px = first[k], length[k]
+        before[s + reach_px:s + run_px] = nan
+        after[s:s + run_px - reach_px] = nan
     return before, after
 
 
@@ -329,9 +351,10 @@ def _combine(d_a: np.ndarray, d_b: np.ndarray, spec: DenseMatcherSpec) -> np.nda
     nearer surface hides from the right view: both matchers tend to fatten the nearer surface into
     it, so there the nearer side does not vote and the farther side (``before``) votes twice.
     """
-    with np.errstate(invalid="ignore"):
-        agree = np.abs(d_a - d_b) <= spec.agree_tol_px
-    out = np.where(agree, np.float32(0.5) * (d_a + d_b), np.float32(np.nan)).astype(np.float32, copy=False)
+    agree = cv2.compare(cv2.absdiff(d_a, d_b), float(spec.agree_tol_px), cv2.CMP_LE)  # 255/0; NaN: 0
+    out = np.full(d_a.shape, np.nan, np.float32)
+    cv2.copyTo(d_a, agree, out)  # the value of the first (full-resolution) matcher
+    agree = agree != 0
     # Left border: pixels whose match falls left of the second image (u - d < 0) have no confident
     # pixel before them in their row; the first confident value to their right is the background
     # they belong to. Such pixels lie left of the largest disparity searched.
@@ -349,6 +372,7 @@ def _combine(d_a: np.ndarray, d_b: np.ndarray, spec: DenseMatcherSpec) -> np.nda
         np.copyto(out[:, :span], np.broadcast_to(first_val[:, None], strip.shape), where=strip)
         valid[:, :span] |= strip
     cands = (d_a.ravel(), d_b.ravel())
+    tol = np.float32(spec.fill_tol_px)
     hole = np.flatnonzero(~valid)
     flat = out.ravel()
     for _ in range(spec.fill_passes):
@@ -358,14 +382,16 @@ def _combine(d_a: np.ndarray, d_b: np.ndarray, spec: DenseMatcherSpec) -> np.nda
         with np.errstate(invalid="ignore"):
             rising = after > before + spec.agree_tol_px
         after[rising] = np.nan
-        voters = (before, after, above, below)
         filled = np.full(hole.size, np.nan, np.float32)
         for cand in cands:
             c = cand[hole]
-            with np.errstate(invalid="ignore"):
-                votes = sum((np.abs(c - n) <= spec.fill_tol_px).astype(np.uint8) for n in voters)
-                votes += rising & (np.abs(c - before) <= spec.fill_tol_px)
-            ok = np.isnan(filled) & np.isfinite(c) & (votes >= 2)
+            with np.errstate(invalid="ignore"):  # a NaN candidate or neighbour gives no vote
+                near_before = np.abs(c - before) <= tol
+                votes = near_before.view(np.uint8) + (np.abs(c - after) <= tol).view(np.uint8)
+                votes += (np.abs(c - above) <= tol).view(np.uint8)
+                votes += (np.abs(c - below) <= tol).view(np.uint8)
+                votes += (rising & near_before).view(np.uint8)
+            ok = (votes >= 2) & np.isnan(filled)
             filled[ok] = c[ok]
         flat[hole] = filled
         hole = hole[np.isnan(filled)]

@@ -50,3 +50,64 @@ def test_match_rejects_bad_input():
         match(a, a[:, :30])
     with pytest.raises(SensorInputError):
         match(a.astype(np.float32), a.astype(np.float32))
+
+
+def _rank_by_definition(img: np.ndarray, window_px: int) -> np.ndarray:
+    """Per pixel, how many of its window's other pixels are darker (mirror border), times 255 // n."""
+    h = window_px // 2
+    pad = np.pad(img.astype(np.int64), h, mode="reflect")
+    out = np.zeros(img.shape, np.int64)
+    for y in range(img.shape[0]):
+        for x in range(img.shape[1]):
+            win = pad[y:y + window_px, x:x + window_px]
+            out[y, x] = np.count_nonzero(win < img[y, x])
+    return out * (255 // (window_px * window_px - 1))
+
+
+@pytest.mark.parametrize("dtype, high", [(np.uint8, 256), (np.uint16, 65536)])
+@pytest.mark.parametrize("window_px", [3, 5, 7])
+def test_rank_transform_is_the_count_of_darker_neighbours(dtype, high, window_px):
+    from sensors.stereo.dense import rank_transform
+    img = np.random.default_rng(window_px).integers(0, high, (13, 17)).astype(dtype)
+    img[4:9, 5:11] = img[4, 5]  # ties are not "darker"
+    got = rank_transform(img, window_px)
+    assert got.dtype == np.uint8
+    np.testing.assert_array_equal(got, _rank_by_definition(img, window_px))
+
+
+def test_rank_transform_ignores_gain_and_offset():
+    from sensors.stereo.dense import rank_transform
+    img = np.random.default_rng(3).integers(0, 120, (24, 31)).astype(np.uint8)
+    brighter = (img.astype(np.int32) * 2 + 7).astype(np.uint8)  # monotonic, no clipping
+    np.testing.assert_array_equal(rank_transform(img), rank_transform(brighter))
+
+
+def test_rank_transform_rejects_bad_windows_and_images():
+    from sensors.common import SensorInputError
+    from sensors.stereo.dense import rank_transform
+    img = np.zeros((8, 8), np.uint8)
+    for bad in (1, 4, 17):
+        with pytest.raises(ValueError, match=f"got {bad}"):
+            rank_transform(img, bad)
+    with pytest.raises(SensorInputError, match="float32"):
+        rank_transform(img.astype(np.float32))
+    with pytest.raises(ValueError, match="rank_window_px"):
+        DenseMatcherSpec(rank_window_px=17)
+
+
+def test_robust_smooth_averages_within_a_surface_and_not_across_edges():
+    from sensors.stereo.dense import _robust_smooth
+    rng = np.random.default_rng(5)
+    d = rng.normal(20.0, 0.1, (40, 60)).astype(np.float32)
+    d[:, 30:] += 10.0  # a depth edge
+    d[rng.random(d.shape) < 0.2] = np.nan
+    d[20, 27], d[20, 29] = 20.05, 19.95  # the two pixels checked below are not holes
+    out = _robust_smooth(d.copy(), 5, 0.5)
+    np.testing.assert_array_equal(np.isnan(out), np.isnan(d))  # holes stay holes
+    # every output is the mean of the finite window pixels on its own side of the edge
+    y, x = 20, 27  # window spans columns 25..29: all on the near side
+    win = d[18:23, 25:30]
+    assert out[y, x] == pytest.approx(np.nanmean(win), abs=1e-5)
+    # next to the edge, the mixed mean is more than 0.5 px away: the pixel keeps its value
+    assert out[20, 29] == d[20, 29]
+    assert np.nanstd(out[:, 2:28]) < 0.6 * np.nanstd(d[:, 2:28])  # noise averaged down
