@@ -221,9 +221,14 @@ def match(left: np.ndarray, right: np.ndarray, spec: DenseMatcherSpec = DenseMat
 
 
 def _half_rows(img: np.ndarray) -> np.ndarray:
-    """Row pairs averaged into one row (half the rows, all columns)."""
-    h, w = img.shape
-    return cv2.resize(img[:h - h % 2], (w, h // 2), interpolation=cv2.INTER_AREA)
+    """Row pairs averaged into one row (half the rows, all columns), rounded half to even.
+
+    ``cv2.addWeighted`` on the even and odd row views gives the same bytes as ``cv2.resize`` with
+    ``INTER_AREA`` at a tenth of its time (that resize takes its general area path for a factor of 2
+    in one axis).
+    """
+    h = img.shape[0] - img.shape[0] % 2
+    return cv2.addWeighted(img[0:h:2], 0.5, img[1:h:2], 0.5, 0.0)
 
 
 def _rows_back(d: np.ndarray, h: int, tol_px: float) -> np.ndarray:

@@ -111,3 +111,14 @@ def test_robust_smooth_averages_within_a_surface_and_not_across_edges():
     # next to the edge, the mixed mean is more than 0.5 px away: the pixel keeps its value
     assert out[20, 29] == d[20, 29]
     assert np.nanstd(out[:, 2:28]) < 0.6 * np.nanstd(d[:, 2:28])  # noise averaged down
+
+
+@pytest.mark.parametrize("h", [480, 481])
+def test_half_rows_is_the_rounded_mean_of_each_row_pair(h):
+    from sensors.stereo.dense import _half_rows
+    img = np.random.default_rng(h).integers(0, 256, (h, 64)).astype(np.uint8)
+    got = _half_rows(img)
+    pairs = img[:h - h % 2].reshape(-1, 2, 64).astype(np.int32)
+    assert got.shape == (h // 2, 64)
+    np.testing.assert_array_equal(got, np.rint(pairs.sum(axis=1) / 2))  # x.5 to even, as INTER_AREA
+    np.testing.assert_array_equal(got, cv2.resize(img[:h - h % 2], (64, h // 2), interpolation=cv2.INTER_AREA))
