@@ -126,35 +126,44 @@ def _clusters(pts: np.ndarray, min_size: int = 1) -> list[np.ndarray]:
     return [g for g in groups if g.size >= min_size]
 
 
-def _order_lattice(pts: np.ndarray, cols: int, rows: int) -> tuple[np.ndarray, float] | None:
-    """Order points as a ``cols`` x ``rows`` lattice (row by row); None if they are not one."""
+def _order_lattices(pts: np.ndarray, cols: int, rows: int) -> tuple[np.ndarray, np.ndarray]:
+    """Order each of B point sets (B, cols * rows, 2) as a ``cols`` x ``rows`` lattice, row by row.
+
+    Returns the ordered points (B, cols * rows, 2) and each set's median step [px], NaN where the
+    set is not such a lattice. All sets in one vectorised pass: per set, the dozens of small numpy
+    calls cost more than their arithmetic (6 boards per view: 0.8 ms one by one).
+    """
     p = np.asarray(pts, np.float64)
-    c = p.mean(axis=0)
-    q = p - c
-    # principal axis of the 2-D cloud from its 2x2 scatter matrix (closed form, no SVD)
-    sxx, syy, sxy = float(q[:, 0] @ q[:, 0]), float(q[:, 1] @ q[:, 1]), float(q[:, 0] @ q[:, 1])
+    nb = p.shape[0]
+    q = p - p.mean(axis=1, keepdims=True)
+    # principal axis of each 2-D cloud from its 2x2 scatter matrix (closed form, no SVD)
+    sxx, syy = (q[..., 0] * q[..., 0]).sum(axis=1), (q[..., 1] * q[..., 1]).sum(axis=1)
+    sxy = (q[..., 0] * q[..., 1]).sum(axis=1)
     theta = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
-    major = np.array([np.cos(theta), np.sin(theta)])
-    e1 = major if cols >= rows else np.array([-major[1], major[0]])
-    if e1[0] < 0 or (abs(e1[0]) < 1e-9 and e1[1] < 0):
-        e1 = -e1
-    e2 = np.array([-e1[1], e1[0]])
-    if e2[1] < 0:
-        e2 = -e2
-    a, b = q @ e1, q @ e2
-    grid = np.argsort(b).reshape(rows, cols)
-    grid = np.take_along_axis(grid, np.argsort(a[grid], axis=1), axis=1)
-    # the gap between rows must exceed the spread inside a row
-    rb = b[grid]
-    if rows > 1 and np.min(rb[1:].min(axis=1) - rb[:-1].max(axis=1)) <= 0:
-        return None
-    g = p[grid]
-    dc, dr = np.diff(g, axis=1), np.diff(g, axis=0)
-    steps = np.sqrt(np.concatenate([(dc * dc).sum(axis=2).ravel(), (dr * dr).sum(axis=2).ravel()]))
-    med = float(np.partition(steps, steps.size // 2)[steps.size // 2])   # (upper) median, without np.median's overhead
-    if med <= 0 or np.max(np.abs(steps - med)) > LATTICE_TOL * med:
-        return None
-    return g.reshape(-1, 2), med
+    e1 = np.stack([np.cos(theta), np.sin(theta)], axis=1)
+    if cols < rows:
+        e1 = np.stack([-e1[:, 1], e1[:, 0]], axis=1)
+    e1[(e1[:, 0] < 0) | ((np.abs(e1[:, 0]) < 1e-9) & (e1[:, 1] < 0))] *= -1.0
+    e2 = np.stack([-e1[:, 1], e1[:, 0]], axis=1)
+    e2[e2[:, 1] < 0] *= -1.0
+    a = (q * e1[:, None, :]).sum(axis=2)
+    b = (q * e2[:, None, :]).sum(axis=2)
+    grid = np.argsort(b, axis=1).reshape(nb, rows, cols)
+    a_g = np.take_along_axis(a, grid.reshape(nb, -1), axis=1).reshape(nb, rows, cols)
+    grid = np.take_along_axis(grid, np.argsort(a_g, axis=2), axis=2)
+    ok = np.ones(nb, bool)
+    if rows > 1:  # the gap between rows must exceed the spread inside a row
+        rb = np.take_along_axis(b, grid.reshape(nb, -1), axis=1).reshape(nb, rows, cols)
+        ok &= (rb[:, 1:].min(axis=2) - rb[:, :-1].max(axis=2)).min(axis=1) > 0
+    g = np.take_along_axis(p, grid.reshape(nb, -1, 1), axis=1).reshape(nb, rows, cols, 2)
+    dc, dr = np.diff(g, axis=2), np.diff(g, axis=1)
+    steps = np.sqrt(np.concatenate([(dc * dc).sum(axis=3).reshape(nb, -1),
+                                    (dr * dr).sum(axis=3).reshape(nb, -1)], axis=1))
+    k = steps.shape[1] // 2
+    med = np.partition(steps, k, axis=1)[:, k]   # (upper) median
+    with np.errstate(invalid="ignore"):
+        ok &= (med > 0) & (np.abs(steps - med[:, None]).max(axis=1) <= LATTICE_TOL * med)
+    return g.reshape(nb, -1, 2), np.where(ok, med, np.nan)
 
 
 def detect_boards(gray: np.ndarray, inner_corners: tuple[int, int], *, subpixel: bool = True,
@@ -176,19 +185,21 @@ def detect_boards(gray: np.ndarray, inner_corners: tuple[int, int], *, subpixel:
         return [], []
     ok = _ring_ok(gray, pts)
     pts, strength = pts[ok], strength[ok]
-    boards, partial = [], []
+    full, found = [], []   # clusters of exactly ``need`` candidates; per cluster (size, its index in full)
     for idx in _clusters(pts, min_size=min(4, need)):
         if len(idx) > need:
             idx = idx[np.argsort(strength[idx])[::-1][:need]]
-        if len(idx) < need:
-            if len(idx) >= max(4, need // 2):
+        found.append((idx, len(full) if len(idx) == need else -1))
+        if len(idx) == need:
+            full.append(idx)
+    grids, spacings = _order_lattices(pts[np.stack(full)], cols, rows) if full else (None, None)
+    boards, partial = [], []
+    for idx, k in found:
+        if k < 0 or not np.isfinite(spacings[k]):
+            if k >= 0 or len(idx) >= max(4, need // 2):
                 partial.append(PartialBoard(pts[idx].mean(axis=0), len(idx)))
             continue
-        lat = _order_lattice(pts[idx], cols, rows)
-        if lat is None:
-            partial.append(PartialBoard(pts[idx].mean(axis=0), len(idx)))
-            continue
-        corners, spacing = lat
+        corners, spacing = grids[k], float(spacings[k])
         if subpixel:
             corners = _subpixel(gray, corners, spacing)
         boards.append(Board(corners.astype(np.float64), spacing))

@@ -278,3 +278,30 @@ def test_height_map_refuses_a_grid_sized_by_wild_depths():
     depth[0, 0] = 5000.0
     with pytest.raises(ValueError, match="more than 4000000 cells"):
         height_map(fake, cal, cell_m=0.05)
+
+
+@pytest.mark.parametrize("cols, rows", [(4, 3), (3, 4), (6, 2)])
+def test_lattice_ordering_is_row_by_row_for_every_set_in_a_batch(cols, rows):
+    """Shuffled, rotated (up to +-20 deg), noisy lattices come back row by row, left to right, each
+    with its median step; a set with one point moved off the lattice is refused (NaN), without
+    disturbing the others in the batch."""
+    from sensors.stereo import markers
+    rng = np.random.default_rng(cols * 10 + rows)
+    gx, gy = np.meshgrid(np.arange(cols, dtype=float), np.arange(rows, dtype=float))
+    truth, sets, steps = [], [], []
+    for k in range(8):
+        step, ang = rng.uniform(8, 30), rng.uniform(-0.35, 0.35)
+        R = np.array([[np.cos(ang), -np.sin(ang)], [np.sin(ang), np.cos(ang)]])
+        P = np.column_stack([gx.ravel(), gy.ravel()]) * step @ R.T + rng.uniform(50, 500, 2)
+        truth.append(P)
+        steps.append(step)
+        sets.append((P + rng.normal(0, 0.05, P.shape))[rng.permutation(len(P))])
+    sets[3] = sets[3].copy()
+    sets[3][0] += 0.6 * steps[3]  # no longer a lattice
+    ordered, spacing = markers._order_lattices(np.stack(sets), cols, rows)
+    for k in range(8):
+        if k == 3:
+            assert np.isnan(spacing[k])
+            continue
+        np.testing.assert_allclose(ordered[k], truth[k], atol=0.3)
+        assert spacing[k] == pytest.approx(steps[k], rel=0.02)
