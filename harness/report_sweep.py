@@ -846,6 +846,16 @@ def _resense(exp, renders):
     return out
 
 
+def _say(ax, text: str) -> None:
+    """A panel that has no image: the reason, centred."""
+    ax.text(0.5, 0.5, text, ha="center", va="center", wrap=True, fontsize=8, transform=ax.transAxes)
+
+
+def _no_ticks(ax) -> None:
+    ax.set_xticks([])
+    ax.set_yticks([])
+
+
 def _worst_frame(details: dict) -> int:
     est = np.asarray([math.nan if v is None else v for v in details.get("sway_est_deg", [])], float)
     true = np.asarray(details.get("sway_true_deg", []), float)
@@ -910,10 +920,8 @@ def plot_case(data: SweepData, case: Case, path: Path, *, cache) -> str:
         if not res:
             ax.set_title(f"stereo view 1: no measurement ({getattr(res, 'reason', '?')})", fontsize=8)
     else:
-        ax.text(0.5, 0.5, sensed.get("stereo_error", note or "no image"), ha="center", va="center", wrap=True,
-                fontsize=8, transform=ax.transAxes)
-    ax.set_xticks([])
-    ax.set_yticks([])
+        _say(ax, sensed.get("stereo_error", note or "no image"))
+    _no_ticks(ax)
     # worst sway frame: true rope line (green) and the module's fitted line (red)
     ax = axs[1]
     k = _worst_frame(sway_d)
@@ -938,10 +946,8 @@ def plot_case(data: SweepData, case: Case, path: Path, *, cache) -> str:
         ax.set_ylim(h, 0)
         ax.legend(loc="lower right", fontsize=6.5)
     else:
-        ax.text(0.5, 0.5, sensed.get("sway_error", note or "no image"), ha="center", va="center", wrap=True,
-                fontsize=8, transform=ax.transAxes)
-    ax.set_xticks([])
-    ax.set_yticks([])
+        _say(ax, sensed.get("sway_error", note or "no image"))
+    _no_ticks(ax)
     # the sway series over time
     ax = axs[2]
     ts = np.asarray(sway_d.get("timestamp_s", []), float)

@@ -9,8 +9,7 @@ from another day says little; the ratio of two medians taken in alternation does
 from __future__ import annotations
 
 import argparse
-import importlib.util
-import subprocess
+import importlib
 import sys
 import tempfile
 import time
@@ -20,32 +19,24 @@ import cv2
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
-MODULE = "sensors/stereo/dense.py"
+sys.path.insert(0, str(REPO))
 
-
-def _load(path: Path, name: str):
-    spec = importlib.util.spec_from_file_location(name, path)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod
-    spec.loader.exec_module(mod)
-    return mod
+from harness.benchmarks.stereo import load_reference  # noqa: E402
+from sensors.stereo import dense as tree_dense  # noqa: E402
 
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("rev", help="git revision to compare the working tree's dense.py with")
+    p.add_argument("rev", help="git revision to compare the working tree's dense matcher with")
     p.add_argument("--calls", type=int, default=25, help="calls of each version (alternating)")
     args = p.parse_args()
-    old_src = subprocess.run(["git", "-C", str(REPO), "show", f"{args.rev}:{MODULE}"], check=True,
-                             capture_output=True, text=True).stdout
     from skimage import data
     cv2.setNumThreads(1)
     left, right, _ = data.stereo_motorcycle()
     lg, rg = (cv2.cvtColor(im, cv2.COLOR_RGB2GRAY) for im in (left, right))
     with tempfile.TemporaryDirectory() as tmp:
-        old_path = Path(tmp) / "dense_old.py"
-        old_path.write_text(old_src)
-        versions = {"tree": _load(REPO / MODULE, "dense_tree"), args.rev: _load(old_path, "dense_old")}
+        load_reference(args.rev, Path(tmp))
+        versions = {"tree": tree_dense, args.rev: importlib.import_module("stereo_ref.dense")}
         times: dict[str, list[float]] = {k: [] for k in versions}
         cpu: dict[str, list[float]] = {k: [] for k in versions}
         specs = {k: m.DenseMatcherSpec(num_disparities=64) for k, m in versions.items()}

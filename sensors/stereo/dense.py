@@ -94,7 +94,7 @@ class DenseMatcherSpec:
             problems.append(f"block_px must be odd and >= 1, got {self.block_px}")
         if not 0 < self.p1 < self.p2:
             problems.append(f"need 0 < p1 < p2, got p1={self.p1}, p2={self.p2}")
-        if not 3 <= self.rank_window_px <= RANK_WINDOW_MAX_PX or self.rank_window_px % 2 == 0:
+        if not _rank_window_ok(self.rank_window_px):
             problems.append(f"rank_window_px must be odd, 3..{RANK_WINDOW_MAX_PX}, got {self.rank_window_px}")
         if self.smooth_window_px and self.smooth_window_px % 2 == 0:
             problems.append(f"smooth_window_px must be odd or 0, got {self.smooth_window_px}")
@@ -109,13 +109,17 @@ class DenseMatcherSpec:
         return int(-(-self.num_disparities // 16) * 16)
 
 
+def _rank_window_ok(window_px: int) -> bool:
+    return 3 <= window_px <= RANK_WINDOW_MAX_PX and window_px % 2 == 1
+
+
 def rank_transform(img: np.ndarray, window_px: int = 5) -> np.ndarray:
     """Rank transform: per pixel, the share of its window that is darker, scaled to 0..255 (uint8).
 
     Only the order of intensities survives, so gain and offset differences between the two views
     (exposure, vignetting) do not change the cost built on it (Zabih & Woodfill 1994).
     """
-    if not 3 <= window_px <= RANK_WINDOW_MAX_PX or window_px % 2 == 0:
+    if not _rank_window_ok(window_px):
         raise ValueError(f"rank_transform: window_px must be odd, 3..{RANK_WINDOW_MAX_PX}, got {window_px}")
     if img.ndim != 2 or img.dtype.kind not in "ui":
         raise SensorInputError(f"rank_transform needs a 2-D integer image, got {img.ndim}-D {img.dtype}")

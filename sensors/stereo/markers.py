@@ -185,7 +185,7 @@ def detect_boards(gray: np.ndarray, inner_corners: tuple[int, int], *, subpixel:
         return [], []
     ok = _ring_ok(gray, pts)
     pts, strength = pts[ok], strength[ok]
-    full, found = [], []   # clusters of exactly ``need`` candidates; per cluster (size, its index in full)
+    full, found = [], []   # clusters of exactly ``need`` candidates; per cluster (idx, its index in full or -1)
     for idx in _clusters(pts, min_size=min(4, need)):
         if len(idx) > need:
             idx = idx[np.argsort(strength[idx])[::-1][:need]]
