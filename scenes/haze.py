@@ -140,7 +140,7 @@ def add_haze(scene: dict, spec: HazeSpec, *, max_depth: int = DEFAULT_MAX_DEPTH)
     ==========  ====  =====  ================================================================
     parameter   unit  range  meaning
     ==========  ====  =====  ================================================================
-    scene       -     -      a plain scene dict (``harness.render.load_scene`` format)
+    scene       -     -      a plain scene dict (``harness.render.hall.load_scene`` format)
     spec        -     -      the haze; ``enabled=False`` returns an unchanged copy
     max_depth   -     >= 1   volpath path length (1 = unscattered light only)
     ==========  ====  =====  ================================================================

@@ -24,7 +24,7 @@ through the plain XYZ -> sRGB matrix (Rec. 709 primaries, no chromatic adaptatio
 sky uses the CIE daylight locus instead, since the D illuminants are what sky light is.
 
 Nothing here imports Mitsuba: :func:`emitters` returns plain dicts that
-:func:`harness.render.load_scene` converts.
+:func:`harness.render.hall.load_scene` converts.
 """
 from __future__ import annotations
 
@@ -279,7 +279,7 @@ class LightingSpec:
     ==========================  ====  =========  ==================================================
 
     The target mode keeps every ratio between lamps (dimming, failures) and scales them together;
-    :func:`harness.luxmeter.apply_target_illuminance` does it, since it needs a render.
+    :func:`harness.render.luxmeter.apply_target_illuminance` does it, since it needs a render.
     """
 
     lamps: tuple[Luminaire, ...] = field(default=(Luminaire(),), metadata={"doc": "the hall's luminaires"})

@@ -141,7 +141,7 @@ def axis_motion(moves: tuple[TrapezoidalMoveSpec, ...], time_s, *, start_m: floa
 class FrameTimingSpec:
     """When the camera takes its frames: a fixed frame rate, sub-frame samples for motion blur.
 
-    The exposure time is the camera's (:class:`harness.camera_sensor.CameraSensorSpec`
+    The exposure time is the camera's (:class:`harness.camera.sensor.CameraSensorSpec`
     ``exposure_s``), passed to :func:`frame_schedule`, so that it is stated in one place only.
 
     ==================  ======  ==============================================================

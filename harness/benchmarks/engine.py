@@ -41,7 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from harness.seeds import rng
-from harness.pipeline import Outcome
+from harness.experiment.pipeline import Outcome
 
 #: Iterations of the busy loop per work unit (about 1 ms of one core of the reference machine).
 UNIT_ITERATIONS = 6_000
@@ -64,7 +64,7 @@ def busy(units: int) -> int:
 
 @dataclass
 class FakeRenders:
-    """What the fake renderer makes (same fields as ``harness.pipeline.Renders``)."""
+    """What the fake renderer makes (same fields as ``harness.experiment.pipeline.Renders``)."""
 
     arrays: dict
     truth: dict
@@ -139,15 +139,15 @@ class FakeTask:
     uses_renderer = False  # no Mitsuba in the workers
 
     def __call__(self, exp, *, cache):
-        from harness.experiment import render_key
-        from harness.modules import build_module
+        from harness.experiment.spec import render_key
+        from harness.experiment.modules import build_module
         spec = exp.to_dict()
         if self.fail_if is not None and _lookup(spec, self.fail_if[0]) == self.fail_if[1]:
             raise RuntimeError(f"fake failure for {self.fail_if[0]}={self.fail_if[1]!r}")
         if self.crash_if is not None and _lookup(spec, self.crash_if[0]) == self.crash_if[1]:
             os._exit(70)
         if self.flaky_dir is not None:
-            from harness.sweep import spec_hash
+            from harness.sweep.spec import spec_hash
             marker = Path(self.flaky_dir) / spec_hash(exp)
             if not marker.exists():
                 marker.write_text("first attempt failed\n")
@@ -184,7 +184,7 @@ slow_fake_task = FakeTask(render_units=150)
 
 
 def _sweep(n: int, *, stereo: str = "harness.benchmarks.engine:FakeStereo"):
-    from harness.sweep import sweep_from_mapping
+    from harness.sweep.spec import sweep_from_mapping
     return sweep_from_mapping({
         "name": "engine-bench", "base": "paper-lab",
         "set": {**FAKE_MODULES, "modules.stereo": stereo},
@@ -194,8 +194,8 @@ def _sweep(n: int, *, stereo: str = "harness.benchmarks.engine:FakeStereo"):
 
 
 def _timed_sweep(sweep, out: Path, cache, workers: int, task_fn) -> tuple[float, list]:
-    from harness.executor import LocalExecutor, run_sweep
-    from harness.results import ResultsStore
+    from harness.sweep.executor import LocalExecutor, run_sweep
+    from harness.sweep.results import ResultsStore
     t0 = time.perf_counter()
     run_sweep(sweep, out, executor=LocalExecutor(workers), cache=cache, task_fn=task_fn)
     wall = time.perf_counter() - t0
@@ -229,7 +229,7 @@ def _ceiling_ms(procs: int) -> float:
 
 
 def run(*, repeats: int) -> dict[str, list[float]]:
-    from harness.cache import RenderCache
+    from harness.io.cache import RenderCache
     task_fn = FakeTask(render_units=RENDER_UNITS, evaluate_units=EVALUATE_UNITS)
     first, changed = _sweep(TASKS), _sweep(TASKS, stereo="harness.benchmarks.engine:FakeStereoV2")
     out: dict[str, list[float]] = {k: [] for k in (

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 
-from harness.render import HallRenderer
+from harness.render.hall import HallRenderer
 from scenes.scenario import load_preset
 
 

@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import time
 
-from harness.render import HallRenderer
-from harness.sequence import render_sway_sequence
+from harness.render.hall import HallRenderer
+from harness.render.sequence import render_sway_sequence
 from scenes.scenario import load_preset
 
 

@@ -18,7 +18,7 @@ factory             role    regression
 ==================  ======  ==============================================================
 
 Latency: the harness times each ``measure`` call with a wall clock (exposure to output inside the
-module, :func:`harness.pipeline.evaluate_sway`), so only time actually spent inside ``measure``
+module, :func:`harness.experiment.pipeline.evaluate_sway`), so only time actually spent inside ``measure``
 shows in ``sway.latency_median_ms``; extra computation is what a slower module is, and it scales
 with the machine's load as the real work does, so the measured rise is 50 % at any load.
 
@@ -35,7 +35,7 @@ import time
 from sensors.common import NoMeasurement
 from sensors.stereo import MotionStereo
 from sensors.sway import RopeSwaySensor
-from harness.pipeline import Outcome
+from harness.experiment.pipeline import Outcome
 
 #: Added to every sway reading [deg].
 SWAY_BIAS_DEG = 0.1

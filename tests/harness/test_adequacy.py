@@ -6,8 +6,8 @@ import warnings
 import numpy as np
 import pytest
 
-from harness.adequacy import MAX_RENDER_TO_SENSOR_NOISE, RenderNoiseWarning, assess
-from harness.camera_sensor import CameraSensor, imx273_cmos, temporal_noise_dn
+from harness.render.adequacy import MAX_RENDER_TO_SENSOR_NOISE, RenderNoiseWarning, assess
+from harness.camera.sensor import CameraSensor, imx273_cmos, temporal_noise_dn
 
 RATIO_TOL = 0.05  # the median-based estimate over 4096 pixels is good to ~2 %
 
@@ -50,7 +50,7 @@ def test_default_preset_keeps_render_noise_under_the_bound(capsys):
     """Issue 3: the default spp is chosen so that render noise stays <= 1/3 of the camera's, on
     both cameras at full resolution; one bounce of interreflection at the same spp does not (the
     check can fail: it is why max_depth defaults to 2)."""
-    from harness.cli import main
+    from harness.cli.main import main
     assert main(["adequacy", "scenes/presets/paper-lab.toml"]) == 0
     out = capsys.readouterr()
     rows = {line.split()[0]: line.split() for line in out.out.splitlines() if line.split()[:1] in (["stereo"], ["sway"])}
@@ -61,8 +61,8 @@ def test_default_preset_keeps_render_noise_under_the_bound(capsys):
 
 
 def test_one_bounce_warns_and_recommends_more_samples():
-    from harness.adequacy import assess_experiment
-    from harness.experiment import load_experiment
+    from harness.render.adequacy import assess_experiment
+    from harness.experiment.spec import load_experiment
     exp = load_experiment("scenes/presets/paper-lab.toml",
                           overrides=["render.max_depth=3", "render.resolution_scale=0.25", "render.spp=16"])
     with pytest.warns(RenderNoiseWarning, match=r"camera: render noise is .* spp would meet it"):
@@ -71,6 +71,6 @@ def test_one_bounce_warns_and_recommends_more_samples():
 
 
 def test_bad_spp_is_a_usage_error(capsys):
-    from harness.cli import main
+    from harness.cli.main import main
     assert main(["adequacy", "scenes/presets/paper-lab.toml", "--spp", "0"]) == 2
     assert "--spp must be a positive sample count, got 0" in capsys.readouterr().err

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from harness.camera_sensor import (
+from harness.camera.sensor import (
     LUMINOUS_EFFICACY_FREQUENCY_HZ, PLANCK_J_S, SPEED_OF_LIGHT_M_S, AutoExposureSpec, CameraSensor,
     CameraSensorSpec, LensSpec, camera_preset, dark_current_e_per_s, dark_electrons, dark_mean_dn,
     imx273_cmos, temporal_noise_dn, xci_v3_ccd)

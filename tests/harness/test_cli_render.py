@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from harness.cli import main
+from harness.cli.main import main
 
 TINY = ["-s", "render.resolution_scale=0.1", "-s", "render.spp=4"]
 
@@ -54,7 +54,7 @@ def test_killed_render_never_leaves_a_half_written_dataset(tmp_path, delay_s):
     """SIGKILL at several moments: the output is either absent or complete, never partial."""
     import time
     out = tmp_path / "ds"
-    p = subprocess.Popen([sys.executable, "-m", "harness.cli", "render", "scenes/presets/paper-lab.toml",
+    p = subprocess.Popen([sys.executable, "-m", "harness.cli.main", "render", "scenes/presets/paper-lab.toml",
                           "--out", str(out), *TINY], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     time.sleep(delay_s)
     p.kill()

@@ -14,8 +14,8 @@ from pathlib import Path
 
 import pytest
 
-from harness.cli import main
-from harness.results import ResultsStore
+from harness.cli.main import main
+from harness.sweep.results import ResultsStore
 
 REPO = Path(__file__).resolve().parents[2]
 FAKE_SET = textwrap.dedent('''
@@ -114,7 +114,7 @@ def test_results_of_a_directory_that_is_not_a_sweep_exits_2(tmp_path, capsys):
 
 
 def _cli(tmp_path, sweep, *extra, **kw):
-    cmd = [sys.executable, "-m", "harness.cli", "sweep", str(sweep), "--out", str(tmp_path / "out"),
+    cmd = [sys.executable, "-m", "harness.cli.main", "sweep", str(sweep), "--out", str(tmp_path / "out"),
            "--cache", str(tmp_path / "cache"), "--task-fn", "harness.benchmarks.engine:slow_fake_task",
            "--workers", "2", *extra]
     return subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
@@ -133,9 +133,9 @@ def test_sigkill_then_resume_equals_an_uninterrupted_run(tmp_path):
     """kill -9 the sweep after a few records; its orphaned workers exit; --resume keeps every record
     written before the kill untouched, runs only the rest, and the rows equal an uninterrupted run's."""
     from harness.benchmarks.engine import FakeTask
-    from harness.cache import RenderCache
-    from harness.executor import InlineExecutor, run_sweep
-    from harness.sweep import load_sweep
+    from harness.io.cache import RenderCache
+    from harness.sweep.executor import InlineExecutor, run_sweep
+    from harness.sweep.spec import load_sweep
     text = 'base = "paper-lab"\n' + FAKE_SET + textwrap.dedent('''
         [sampler]
         seeds_per_point = 4

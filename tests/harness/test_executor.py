@@ -8,11 +8,11 @@ import math
 import pytest
 
 from harness.benchmarks.engine import FAKE_MODULES, FakeRenders, FakeTask
-from harness.cache import RenderCache
+from harness.io.cache import RenderCache
 from harness.errors import ContractError, RenderError, UsageError
-from harness.executor import (InlineExecutor, LocalExecutor, run_sweep, run_task, schedule_order)
-from harness.results import ResultsStore
-from harness.sweep import sweep_from_mapping
+from harness.sweep.executor import (InlineExecutor, LocalExecutor, run_sweep, run_task, schedule_order)
+from harness.sweep.results import ResultsStore
+from harness.sweep.spec import sweep_from_mapping
 
 #: Columns that describe what a task computed (not when, where or how fast).
 RESULT_PREFIXES = ("task_id", "spec_hash", "render_key", "point", "replicate", "seed", "param.", "status",
@@ -186,7 +186,7 @@ def test_schedule_order_renders_distinct_scenes_first():
 def test_dask_and_local_give_identical_results(tmp_path):
     """The same sweep through the local pool and a local Dask cluster (2 worker processes)."""
     distributed = pytest.importorskip("distributed")
-    from harness.executor import DaskExecutor
+    from harness.sweep.executor import DaskExecutor
     fn = FakeTask(fail_if=("stereo_sensor.read_noise_e", 30.0))
     run_sweep(_sweep(), tmp_path / "local", executor=LocalExecutor(2), cache=_cache(tmp_path, "c1"), task_fn=fn)
     with distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1, dashboard_address=None,
@@ -201,15 +201,15 @@ def test_dask_and_local_give_identical_results(tmp_path):
 
 def test_unreachable_scheduler_is_a_usage_error_before_anything_is_written(tmp_path):
     pytest.importorskip("distributed")
-    from harness.executor import DaskExecutor
+    from harness.sweep.executor import DaskExecutor
     with pytest.raises(UsageError, match="cannot reach the Dask scheduler"):
         run_sweep(_sweep(), tmp_path / "out", executor=DaskExecutor("tcp://127.0.0.1:9", connect_timeout_s=1),
                   cache=_cache(tmp_path), task_fn=FakeTask())
     assert not (tmp_path / "out").exists()
 
 
-@pytest.mark.skipif(importlib.util.find_spec("harness.pipeline") is None,
-                    reason="harness.pipeline (render_experiment, evaluate) is not in this checkout yet")
+@pytest.mark.skipif(importlib.util.find_spec("harness.experiment.pipeline") is None,
+                    reason="harness.experiment.pipeline (render_experiment, evaluate) is not in this checkout yet")
 def test_end_to_end_with_the_real_pipeline(tmp_path):
     """A tiny real sweep: Mitsuba renders once, the second task (new read noise) re-uses it.
     (3 sway frames: the sway lag metric needs at least 3.)"""

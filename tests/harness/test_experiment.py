@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import pytest
 
-from harness.experiment import experiment_from_mapping, render_key
+from harness.experiment.spec import experiment_from_mapping, render_key
 from scenes.errors import ScenarioError
 
 

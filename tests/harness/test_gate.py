@@ -1,4 +1,4 @@
-"""The regression gate (harness.gate): its statistics, its power and false alarms, its files.
+"""The regression gate (harness.gate.compare): its statistics, its power and false alarms, its files.
 
 Power and false alarms are shown on synthetic suites: each metric's per-seed values are normal
 around a level with seed noise σ = threshold / ``NOISE_RATIO`` (thresholds from the registry), and
@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from scipy.stats import mannwhitneyu
 
-from harness import gate as G
+from harness.gate import compare as G
 from harness.metrics import get_metric, metric_versions, split_metric_name
 
 #: Seed noise in units of the metric's threshold: threshold = NOISE_RATIO σ.

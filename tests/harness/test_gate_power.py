@@ -6,7 +6,7 @@ and by each wrapped module of :mod:`harness.testing.injected` (sway bias +0.1°,
 +1 %, +10 % sway dropouts, sway latency +50 %). The baseline is the unchanged modules on
 :data:`BASELINE_SEEDS`; the candidates run on fresh seeds (disjoint from the baseline's) in two
 windows of 5 (:data:`WINDOWS`) and, for the unchanged modules, on all 10 together. Every
-candidate is judged the way ``craneval gate`` judges (:func:`harness.cli_gate.judge`: the gate's
+candidate is judged the way ``craneval gate`` judges (:func:`harness.gate.suite.judge`: the gate's
 metrics, Holm over them, the registry thresholds, the latency's threshold relative to the
 baseline). Baseline and fresh seeds are evaluated in alternation, so that a change of the
 machine's load during the test reaches both sides of the wall-clock latency comparison.
@@ -30,10 +30,10 @@ import sys
 
 import pytest
 
-from harness import cli_gate
-from harness.cache import RenderCache
-from harness.experiment import experiment_from_mapping, render_key
-from harness.pipeline import Outcome, evaluate_stereo, evaluate_sway, render_experiment
+from harness.gate import suite as cli_gate
+from harness.io.cache import RenderCache
+from harness.experiment.spec import experiment_from_mapping, render_key
+from harness.experiment.pipeline import Outcome, evaluate_stereo, evaluate_sway, render_experiment
 from harness.testing.injected import INJECTED
 from scenes.scenario import _read_toml
 
@@ -65,7 +65,7 @@ def _nominal_mapping() -> tuple[dict, list[str]]:
 
 
 def _toml(v) -> str:
-    from harness.report_sweep import _toml_value
+    from harness.report.sweep_page import _toml_value
     return _toml_value(v)
 
 

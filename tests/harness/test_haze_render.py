@@ -9,7 +9,9 @@ import math
 import numpy as np
 import pytest
 
-from harness import luxmeter, render
+from harness.render import luxmeter
+
+from harness.render import hall as render
 from scenes import haze as H
 
 #: The issue's tolerances.

@@ -11,8 +11,8 @@ import math
 import numpy as np
 import pytest
 
-from harness import luxmeter as M
-from harness import render
+from harness.render import luxmeter as M
+from harness.render import hall as render
 from harness.errors import ScenarioError
 from scenes import lighting as L
 from scenes.haze import HazeSpec, add_haze

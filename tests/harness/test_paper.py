@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from harness import paper
-from harness.cli import main
+from harness.paper import run as paper
+from harness.cli.main import main
 
 #: Small enough for CI (seconds), big enough to exercise both rails, several pairs and frames.
 TINY_PLAN = replace(paper.PLANS["quick"], name="tiny", stereo_pairs=2, stereo_spp=1, stereo_resolution_scale=0.2,

@@ -8,9 +8,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from harness.camera_sensor import (QUANTISATION_VARIANCE_DN2, CameraSensor, dark_noise_e, imx273_cmos,
+from harness.camera.sensor import (QUANTISATION_VARIANCE_DN2, CameraSensor, dark_noise_e, imx273_cmos,
                                    xci_v3_ccd)
-from harness.photon_transfer import (PhotonTransferFailure, analyse_photon_transfer, simulate_flat_fields,
+from harness.camera.photon_transfer import (PhotonTransferFailure, analyse_photon_transfer, simulate_flat_fields,
                                      snr_emva)
 
 #: Issue 3: photon transfer recovers K within 2 %. Over 30 seeds the 128×128, 14-level series

@@ -15,12 +15,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from harness.cache import RenderCache
-from harness.cli import main
-from harness.executor import InlineExecutor, run_sweep
-from harness.report_sweep import (ASSET_DIR, SweepData, case_sweep_text, envelope, read_sweep, t_interval,
+from harness.io.cache import RenderCache
+from harness.cli.main import main
+from harness.sweep.executor import InlineExecutor, run_sweep
+from harness.report.sweep_page import (ASSET_DIR, SweepData, case_sweep_text, envelope, read_sweep, t_interval,
                                   write_report)
-from harness.sweep import sweep_from_mapping
+from harness.sweep.spec import sweep_from_mapping
 from harness.testing.injected import fake_scores_task
 
 FAKE_MODULES = {"modules.stereo": "harness.benchmarks.engine:FakeStereo",
@@ -110,7 +110,7 @@ def test_envelope_is_where_the_metric_crosses_its_tolerance(envelope_sweep):
 def test_envelope_of_a_metric_never_within_tolerance_says_so():
     rows = [{"status": "ok", "param.render.spp": spp, "metric.sway.rmse_deg": 0.5, "seed": s}
             for spp in (4, 16) for s in range(3)]
-    from harness.report_sweep import Axis
+    from harness.report.sweep_page import Axis
     data = SweepData(Path("."), {}, rows, [Axis("render.spp", False, True, "")], ["sway.rmse_deg"])
     env = envelope(data, "sway.rmse_deg")
     assert env.text.startswith("sway.rmse_deg ≤ 0.1 deg nowhere in the sweep (0 of 2 conditions meet it")
@@ -118,7 +118,7 @@ def test_envelope_of_a_metric_never_within_tolerance_says_so():
 
 def test_a_condition_with_a_missing_value_is_outside_the_envelope():
     """A mean over the seeds that did measure would hide the failures: no value = outside."""
-    from harness.report_sweep import Axis
+    from harness.report.sweep_page import Axis
     rows = [{"status": "ok", "param.render.spp": spp, "seed": s,
              "metric.sway.rmse_deg": (float("nan") if (spp == 4 and s == 0) else 0.01)}
             for spp in (4, 8, 16) for s in range(3)]

@@ -8,7 +8,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from harness.errors import DatasetError, UsageError
-from harness.results import RESULTS_FORMAT, ResultsStore, TaskResult, summary
+from harness.sweep.results import RESULTS_FORMAT, ResultsStore, TaskResult, summary
 
 
 def _plan(n=3):

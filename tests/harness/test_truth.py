@@ -7,8 +7,8 @@ import cv2
 import numpy as np
 import pytest
 
-from harness.capture import capture_stereo
-from harness.render import HallRenderer, load_scene, render
+from harness.render.capture import capture_stereo
+from harness.render.hall import HallRenderer, load_scene, render
 from scenes.hall import scene_dict
 from scenes.lighting import LightingSpec, Luminaire
 from scenes.camera import pixel_ray

@@ -20,10 +20,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from harness.capture import capture_stereo
-from harness.experiment import experiment_from_mapping
-from harness.pipeline import evaluate_stereo, stereo_renders
-from harness.render import HallRenderer
+from harness.render.capture import capture_stereo
+from harness.experiment.spec import experiment_from_mapping
+from harness.experiment.pipeline import evaluate_stereo, stereo_renders
+from harness.render.hall import HallRenderer
 
 pytestmark = pytest.mark.slow
 

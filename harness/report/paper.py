@@ -1,6 +1,6 @@
 """The page of ``craneval paper``: its figures (PNG, matplotlib Agg) and a self-contained index.html.
 
-Everything here reads the summary dict that :mod:`harness.paper` writes to ``summary.json`` (and
+Everything here reads the summary dict that :mod:`harness.paper.run` writes to ``summary.json`` (and
 the per-frame sway series), so the page can be rebuilt from those alone and says nothing that the
 summary does not hold.
 """

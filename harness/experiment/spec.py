@@ -12,13 +12,13 @@ import json
 from dataclasses import dataclass, fields
 from pathlib import Path
 
-from harness.camera_sensor import CameraSensorSpec
+from harness.camera.sensor import CameraSensorSpec
 from scenes.errors import ScenarioError
 from scenes.scenario import NON_SCENE_SECTIONS, Scenario, _read_toml, apply_overrides, resolve_mapping
 from scenes.spec import build, param, to_dict
 
 #: Bump when scene code changes what a given scenario renders (part of every cache key).
-SCENE_CODE_VERSION = 2  # 2: the hall renders with harness.integrators.DiffusePath
+SCENE_CODE_VERSION = 2  # 2: the hall renders with harness.render.integrators.DiffusePath
 
 
 @dataclass(frozen=True, kw_only=True)

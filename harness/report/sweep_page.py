@@ -172,7 +172,7 @@ def _metric_order(names: set[str]) -> list[str]:
 
 
 def read_sweep(root: str | Path) -> SweepData:
-    from harness.results import ResultsStore
+    from harness.sweep.results import ResultsStore
     store = ResultsStore.open(root)
     plan = store.plan
     rows = store.rows()
@@ -813,7 +813,7 @@ def _experiment_of(plan: dict, row: dict):
     """The task's Experiment, rebuilt from its one-task sweep (None if that no longer resolves)."""
     import tomllib
 
-    from harness.sweep import sweep_from_mapping
+    from harness.sweep.spec import sweep_from_mapping
     try:
         sweep = sweep_from_mapping(tomllib.loads(case_sweep_text(plan, row)))
     except Exception:  # a moved base file, a changed preset: the gallery then shows the series only
@@ -824,9 +824,9 @@ def _experiment_of(plan: dict, row: dict):
 
 def _resense(exp, renders):
     """Re-run the task's modules on its cached renders: the stereo result and the sway readings."""
-    from harness.calibration import stereo_calibration, sway_calibration
-    from harness.modules import build_module
-    from harness.pipeline import stereo_frames, sway_frames
+    from harness.experiment.calibration import stereo_calibration, sway_calibration
+    from harness.experiment.modules import build_module
+    from harness.experiment.pipeline import stereo_frames, sway_frames
     out = {}
     try:
         f1, f2 = stereo_frames(exp, renders)
@@ -868,7 +868,7 @@ def _worst_frame(details: dict) -> int:
 
 def plot_case(data: SweepData, case: Case, path: Path, *, cache) -> str:
     """The case's figure; returns a note on what it could show."""
-    from harness.results import ResultsStore
+    from harness.sweep.results import ResultsStore
     plt = _pyplot()
     row = case.row
     rec = ResultsStore(data.root).read(row["task_id"]) or {}
@@ -1102,7 +1102,7 @@ def _cmd_path(p: Path) -> str:
 
 def write_report(root: str | Path, *, cache=None) -> Path:
     """Write ``root/index.html`` and ``root/report/`` (atomically); returns the page's path."""
-    from harness.atomic import atomic_directory, atomic_path
+    from harness.io.atomic import atomic_directory, atomic_path
     data = read_sweep(root)
     root = data.root
     with atomic_directory(root / ASSET_DIR, overwrite=True) as assets:
@@ -1140,7 +1140,7 @@ def _build(data: SweepData, assets: Path, *, cache) -> str:
     head = data.headline
     if not head:
         parts.append("<p>None of the report's headline metrics is in these results (see "
-                     "<code>harness.report_sweep.TOLERANCES</code>).</p>")
+                     "<code>harness.report.sweep_page.TOLERANCES</code>).</p>")
     else:
         envs = [envelope(data, m) for m in head]
         parts.append(

@@ -1,4 +1,4 @@
-"""The ``craneval sweep`` and ``craneval results`` subcommands (registered by :mod:`harness.cli`).
+"""The ``craneval sweep`` and ``craneval results`` subcommands (registered by :mod:`harness.cli.main`).
 
 Everything a user can get wrong — the sweep file, its base, every expanded task, the modules under
 test, the scheduler address, the output directory — is checked before the output directory is
@@ -33,11 +33,11 @@ def _progress(total_hint: str):
 
 
 def cmd_sweep(args) -> int:
-    from harness.cache import DEFAULT_MAX_BYTES, RenderCache, default_cache_dir
-    from harness.executor import DaskExecutor, LocalExecutor, default_task, load_task_function, run_sweep
-    from harness.modules import parse_module_option
+    from harness.io.cache import DEFAULT_MAX_BYTES, RenderCache, default_cache_dir
+    from harness.sweep.executor import DaskExecutor, LocalExecutor, default_task, load_task_function, run_sweep
+    from harness.experiment.modules import parse_module_option
     from harness.errors import UsageError
-    from harness.sweep import load_sweep
+    from harness.sweep.spec import load_sweep
     overrides = list(args.set) + [parse_module_option(m) for m in args.module]
     sweep = load_sweep(args.sweep, overrides=overrides)  # every task validated; nothing written yet
     task_fn = load_task_function(args.task_fn) if args.task_fn else default_task
@@ -47,7 +47,7 @@ def cmd_sweep(args) -> int:
     cache = RenderCache(args.cache or default_cache_dir(), max_bytes=max_bytes)
     executor = DaskExecutor(args.scheduler) if args.scheduler else LocalExecutor(args.workers)
     if args.dry_run:
-        from harness.modules import check_modules
+        from harness.experiment.modules import check_modules
         check_modules(t.experiment.modules for t in sweep.tasks)
         keys = len({t.render_key for t in sweep.tasks})
         print(f"craneval sweep: {sweep.spec.name!r}: {sweep.n_points} points, {len(sweep.tasks)} tasks, "
@@ -62,13 +62,13 @@ def cmd_sweep(args) -> int:
     finally:
         close()
     print(f"craneval sweep: {report.line()}; results in {report.out_dir}")
-    from harness.report_sweep import report_after_sweep  # DIR/index.html (issue 7)
+    from harness.report.sweep_page import report_after_sweep  # DIR/index.html (issue 7)
     report_after_sweep(report.out_dir, cache=cache)
     return 0
 
 
 def cmd_results(args) -> int:
-    from harness.results import ResultsStore, summary
+    from harness.sweep.results import ResultsStore, summary
     print(summary(args.dir, by=args.by))
     if args.csv:
         n = ResultsStore.open(args.dir).to_csv(args.csv)

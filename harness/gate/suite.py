@@ -1,9 +1,9 @@
-"""The ``craneval gate`` and ``craneval report`` subcommands (registered by :mod:`harness.cli`).
+"""The ``craneval gate`` and ``craneval report`` subcommands (registered by :mod:`harness.cli.main`).
 
 ``craneval gate --baseline reports/baseline.json`` runs the fixed suite ``scenes/sweeps/gate.toml``
 (or reads a finished sweep with ``--from-results DIR``), groups the tasks per *condition* — a task's
 specification without its seed — and compares each of :data:`GATE_METRICS` per condition with the
-baseline through :func:`harness.gate.compare` (significance after Holm over the suite **and** a
+baseline through :func:`harness.gate.compare.compare` (significance after Holm over the suite **and** a
 change beyond the metric's threshold). Exit 1 on a worse or newly failing comparison, 2 on a usage
 error, 0 otherwise. ``--update-baseline`` runs the suite's conditions with
 :data:`BASELINE_SEED_OFFSET`-based seeds instead (at least :data:`BASELINE_MIN_SEEDS`, and as many as
@@ -84,7 +84,7 @@ def height_map_guard(max_cells: int | None = None):
 
 def guarded_task(exp, *, cache):
     """The default task (render through the cache, sense, score); the height map bounds itself."""
-    from harness.executor import default_task
+    from harness.sweep.executor import default_task
     return default_task(exp, cache=cache)
 
 
@@ -122,7 +122,7 @@ def condition_id(params: Iterable[tuple[str, object]]) -> str:
 def condition_hash(exp) -> str:
     """sha256 of what a condition is: the resolved specification without name, seed and modules,
     with the scene-code and renderer versions (as the render cache keys them)."""
-    from harness.experiment import SCENE_CODE_VERSION
+    from harness.experiment.spec import SCENE_CODE_VERSION
     d = exp.to_dict()
     for k in ("name", "seed", "modules"):
         d.pop(k, None)
@@ -165,7 +165,7 @@ def who() -> str:
 def samples_from_records(records: Iterable[GateRecord], *, modules: Mapping[str, str],
                          metrics: Iterable[str] = GATE_METRICS, commit: str = "", created_by: str | None = None):
     """The gate's view of a run: per condition, per metric, one value per seed (seed order)."""
-    from harness.gate import NoMeasurementCount, Provenance, RunSamples
+    from harness.gate.compare import NoMeasurementCount, Provenance, RunSamples
     from harness.errors import UsageError
     metrics = tuple(metrics)
     by_cond: dict[str, list[GateRecord]] = {}
@@ -219,7 +219,7 @@ def gate_config_and_runs(baseline, candidate, *, timing: bool = True, host: str 
     the baseline comes from ``host`` (default: this one); their threshold is the relative
     tolerance times the smallest baseline median over the conditions.
     """
-    from harness.gate import GateConfig
+    from harness.gate.compare import GateConfig
     host = host if host is not None else host_name()
     notes: list[str] = []
     timed = set(RELATIVE_TOLERANCES)
@@ -251,7 +251,7 @@ def gate_config_and_runs(baseline, candidate, *, timing: bool = True, host: str 
 
 def judge(baseline, candidate, *, timing: bool = True, host: str | None = None):
     """compare() with the gate's configuration; the notes on what was left out join the result's."""
-    from harness.gate import compare
+    from harness.gate.compare import compare
     config, b, c, notes = gate_config_and_runs(baseline, candidate, timing=timing, host=host)
     result = compare(b, c, config=config)
     return dataclasses.replace(result, notes=tuple(notes) + result.notes)
@@ -263,13 +263,13 @@ def judge(baseline, candidate, *, timing: bool = True, host: str | None = None):
 
 def baseline_seed_count(n_fresh: int, n_conditions: int, n_metrics: int = len(GATE_METRICS)) -> int:
     """Seeds per condition for a baseline: enough for exact Mann-Whitney at Holm's α/m, at least the minimum."""
-    from harness.gate import min_baseline_seeds
+    from harness.gate.compare import min_baseline_seeds
     return max(BASELINE_MIN_SEEDS, min_baseline_seeds(n_fresh, n_conditions * n_metrics))
 
 
 def load_suite(path: str | Path, *, baseline: bool = False):
     """The suite as a Sweep; with ``baseline`` its conditions with the baseline's seeds instead."""
-    from harness.sweep import load_sweep, sweep_from_mapping
+    from harness.sweep.spec import load_sweep, sweep_from_mapping
     from scenes.scenario import _read_toml
     path = Path(path)
     sweep = load_sweep(path)
@@ -288,8 +288,8 @@ def load_suite(path: str | Path, *, baseline: bool = False):
 def sweep_of_results(out_dir: str | Path):
     """A finished sweep's tasks, rebuilt from its plan and checked against the ids it recorded."""
     from harness.errors import UsageError
-    from harness.results import ResultsStore
-    from harness.sweep import sweep_from_mapping
+    from harness.sweep.results import ResultsStore
+    from harness.sweep.spec import sweep_from_mapping
     from scenes.errors import ScenarioError
     store = ResultsStore.open(out_dir)
     spec = dict(store.plan["sweep"])
@@ -310,9 +310,9 @@ def sweep_of_results(out_dir: str | Path):
 def run_suite(sweep, out_dir: Path, *, cache, workers: int | None = None, quiet: bool = False,
               task_fn=None) -> list[dict]:
     """Run every task of ``sweep`` into ``out_dir`` (resuming what is there) and return its rows."""
-    from harness.cli_sweep import _progress
-    from harness.executor import LocalExecutor, run_sweep
-    from harness.results import ResultsStore
+    from harness.cli.sweep import _progress
+    from harness.sweep.executor import LocalExecutor, run_sweep
+    from harness.sweep.results import ResultsStore
     update, close = _progress(f"gate {sweep.spec.name}") if not quiet else (None, lambda: None)
     try:
         run_sweep(sweep, out_dir, executor=LocalExecutor(workers), cache=cache, task_fn=task_fn or guarded_task,
@@ -323,13 +323,13 @@ def run_suite(sweep, out_dir: Path, *, cache, workers: int | None = None, quiet:
 
 
 def _commit() -> str:
-    from harness.results import git_commit
+    from harness.sweep.results import git_commit
     sha, dirty = git_commit()
     return f"{sha}{' (uncommitted changes)' if dirty else ''}"
 
 
 def _software() -> str:
-    from harness.results import software_versions
+    from harness.sweep.results import software_versions
     return ", ".join(f"{k} {v}" for k, v in software_versions().items() if v)
 
 
@@ -338,9 +338,9 @@ def _software() -> str:
 
 
 def cmd_gate(args) -> int:
-    from harness.cache import RenderCache, default_cache_dir
+    from harness.io.cache import RenderCache, default_cache_dir
     from harness.errors import UsageError
-    from harness.gate import read_baseline, render_markdown, write_baseline, write_junit, write_markdown
+    from harness.gate.compare import read_baseline, render_markdown, write_baseline, write_junit, write_markdown
     baseline_path = Path(args.baseline)
     if not args.update_baseline:
         baseline = read_baseline(baseline_path)  # a bad baseline fails before anything runs
@@ -353,7 +353,7 @@ def cmd_gate(args) -> int:
         where = f"the sweep in {args.from_results}"
     else:
         sweep = load_suite(args.suite, baseline=args.update_baseline)  # validated before anything runs
-        from harness.modules import check_modules
+        from harness.experiment.modules import check_modules
         check_modules(t.experiment.modules for t in sweep.tasks)
         if args.out:
             out = Path(args.out)
@@ -364,11 +364,11 @@ def cmd_gate(args) -> int:
         try:
             task_fn = None
             if args.task_fn:
-                from harness.executor import load_task_function
+                from harness.sweep.executor import load_task_function
                 task_fn = load_task_function(args.task_fn)
             rows = run_suite(sweep, out, cache=cache, workers=args.workers, task_fn=task_fn)
             if args.out:
-                from harness.report_sweep import report_after_sweep
+                from harness.report.sweep_page import report_after_sweep
                 report_after_sweep(out, cache=cache)
         finally:
             if tmp is not None:
@@ -401,8 +401,8 @@ def cmd_gate(args) -> int:
 
 
 def cmd_report(args) -> int:
-    from harness.cache import RenderCache, default_cache_dir
-    from harness.report_sweep import write_report
+    from harness.io.cache import RenderCache, default_cache_dir
+    from harness.report.sweep_page import write_report
     path = write_report(args.dir, cache=RenderCache(args.cache or default_cache_dir()))
     print(f"craneval report: wrote {path}")
     return 0

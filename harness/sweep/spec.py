@@ -24,7 +24,7 @@ A sweep file (TOML)::
     log = true                       # geometric spacing / log-uniform draws (lo > 0)
     integer = true                   # round to integers (for integer keys)
 
-Every expanded task is a complete :class:`~harness.experiment.Experiment`, validated before
+Every expanded task is a complete :class:`~harness.experiment.spec.Experiment`, validated before
 anything runs; its id is the hash of its resolved specification (the scenario name left out: it
 is a label), so the same condition gets the same id in any sweep, and a resumed sweep recognises
 what it has already done. Tasks whose resolved specifications are identical (a random sampler
@@ -49,7 +49,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from harness.experiment import Experiment, experiment_from_mapping, render_key
+from harness.experiment.spec import Experiment, experiment_from_mapping, render_key
 from harness.seeds import rng
 from scenes.errors import ScenarioError
 from scenes.scenario import _read_toml, parse_override, preset_names, resolve_mapping
@@ -124,7 +124,7 @@ class Task:
 
     task_id: str                          # spec_hash[:16]: names the result file
     spec_hash: str                        # sha256 of the resolved specification
-    render_key: str                       # content address of its renders (harness.experiment)
+    render_key: str                       # content address of its renders (harness.experiment.spec)
     point: int                            # index of the sampled point
     replicate: int                        # 0 .. seeds_per_point - 1
     seed: int                             # the scenario seed it runs with

@@ -12,7 +12,7 @@ What one run does (its size is a :class:`PaperPlan`, ``PLANS["default"]`` or ``P
   and the stereo module's time per rendered pair.
 
 Everything lands in one directory that appears only when complete: ``summary.json`` (keys and
-units: README, "summary.json"), ``index.html`` (:mod:`harness.report_paper`), the figures, and the
+units: README, "summary.json"), ``index.html`` (:mod:`harness.report.paper`), the figures, and the
 rendered inputs (the DN images the modules saw, radiance EXR of the first pair and sway frame).
 """
 from __future__ import annotations
@@ -279,7 +279,7 @@ def _exposure_overrides(which: str, scale: float) -> list[str]:
     half-resolution sway camera clips the wall white)."""
     if scale == 1.0:
         return []
-    from harness.experiment import experiment_from_mapping
+    from harness.experiment.spec import experiment_from_mapping
     exposure_s = getattr(experiment_from_mapping({"preset": "paper-lab"}), f"{which}_sensor").exposure_s
     return [f"{which}_sensor.exposure_s={exposure_s * scale ** 2!r}"]
 
@@ -289,7 +289,7 @@ def _experiments(plan: PaperPlan, overrides: list[str]):
 
     Returns the stereo experiments by ``(rail, pair)``, the sway experiment, and the overrides
     each got (plan, exposure compensation, then the user's)."""
-    from harness.experiment import experiment_from_mapping
+    from harness.experiment.spec import experiment_from_mapping
     from scenes.errors import ScenarioError
     stereo, used, problems = {}, {}, []
     for rail in RAILS:
@@ -341,9 +341,9 @@ class _OneCore:
 
 
 def _run_stereo(stereo_exps: dict, bar) -> tuple[list[PairResult], dict]:
-    from harness.capture import capture_stereo
-    from harness.pipeline import evaluate_stereo, stereo_frames, stereo_renders
-    from harness.render import HallRenderer
+    from harness.render.capture import capture_stereo
+    from harness.experiment.pipeline import evaluate_stereo, stereo_frames, stereo_renders
+    from harness.render.hall import HallRenderer
     base = stereo_exps["level", 0]
     part = _scene_part(base)
     odd = [k for k, e in stereo_exps.items() if _scene_part(e) != part]
@@ -376,9 +376,9 @@ def _run_stereo(stereo_exps: dict, bar) -> tuple[list[PairResult], dict]:
 
 
 def _run_sway(exp, bar) -> tuple[dict, dict]:
-    from harness.pipeline import Renders, evaluate_sway, sway_frames
-    from harness.render import HallRenderer
-    from harness.sequence import render_sway_sequence
+    from harness.experiment.pipeline import Renders, evaluate_sway, sway_frames
+    from harness.render.hall import HallRenderer
+    from harness.render.sequence import render_sway_sequence
     bar.set_description("sway frames")
     renderer = HallRenderer(exp.scenario)
     seq = render_sway_sequence(exp.scenario, renderer, exposure_s=exp.sway_sensor.exposure_s,
@@ -453,7 +453,7 @@ def _write_png(path: Path, dn: np.ndarray) -> None:
 
 def _write_inputs(tmp: Path, stereo_inputs: dict, sway: dict) -> dict:
     """The rendered inputs; returns relative path -> meaning (for the page and summary.json)."""
-    from harness.exr import write_exr
+    from harness.io.exr import write_exr
     files = {}
     for (rail, k), (dn, radiance, bits) in stereo_inputs.items():
         for v in range(2):
@@ -503,11 +503,11 @@ def run_paper(out_dir: str | Path, *, plan: PaperPlan, overrides=(), force: bool
     """
     from tqdm import tqdm
 
-    from harness import backend
-    from harness.atomic import atomic_directory, write_json
-    from harness.bench import machine_description
-    from harness.calibration import stereo_calibration
-    from harness import report_paper
+    from harness.render import backend
+    from harness.io.atomic import atomic_directory, write_json
+    from harness.benchmarks.runner import machine_description
+    from harness.experiment.calibration import stereo_calibration
+    from harness.report import paper as report_paper
 
     t0 = time.perf_counter()
     out_dir, overrides = Path(out_dir), list(overrides)
@@ -578,7 +578,7 @@ def run_paper(out_dir: str | Path, *, plan: PaperPlan, overrides=(), force: bool
     return summary
 
 
-# --- command line (registered by harness.cli) ---------------------------------------------------
+# --- command line (registered by harness.cli.main) ---------------------------------------------------
 
 def cmd_paper(args) -> int:
     plan = plan_named("quick" if args.quick else "default")

@@ -14,13 +14,13 @@ import numpy as np
 
 from harness import metrics as metrics_lib
 from harness import seeds
-from harness.calibration import stereo_calibration, sway_calibration
-from harness.camera_sensor import CameraSensor
-from harness.capture import capture_stereo
-from harness.experiment import Experiment, camera_sensor_spec
-from harness.modules import build_module
-from harness.render import HallRenderer
-from harness.sequence import render_sway_sequence
+from harness.experiment.calibration import stereo_calibration, sway_calibration
+from harness.camera.sensor import CameraSensor
+from harness.render.capture import capture_stereo
+from harness.experiment.spec import Experiment, camera_sensor_spec
+from harness.experiment.modules import build_module
+from harness.render.hall import HallRenderer
+from harness.render.sequence import render_sway_sequence
 from sensors.common import EncoderCounts, Frame
 
 # Rec. 709 luminance weights: the renderer's linear RGB has Y in cd/m^2.

@@ -27,7 +27,7 @@ BSDF ``diffuse``, no medium); otherwise the scene's own integrator renders it.
 """
 from __future__ import annotations
 
-from harness import backend
+from harness.render import backend
 
 #: Deepest path this integrator unrolls (3 = one bounce of indirect light); deeper uses ``path``.
 MAX_DEPTH = 4

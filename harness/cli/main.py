@@ -14,7 +14,7 @@ def _progress_bar(total: int, desc: str):
 
 
 def cmd_doctor(args) -> int:
-    from harness import backend
+    from harness.render import backend
     try:
         info = backend.info() if args.threads is None else (backend.mitsuba(threads=args.threads), backend.info())[1]
     except HarnessError as exc:
@@ -35,14 +35,14 @@ def cmd_doctor(args) -> int:
 
 
 def cmd_render(args) -> int:
-    from harness.experiment import load_experiment
+    from harness.experiment.spec import load_experiment
     exp = load_experiment(args.scenario, overrides=args.set)  # validated before anything runs
     scn = exp.scenario
-    from harness import backend
-    from harness.capture import capture_stereo, capture_sway_still
-    from harness.dataset import camera_images, write_dataset
-    from harness.render import HallRenderer
-    from harness.atomic import atomic_directory  # noqa: F401  (the writer below is atomic)
+    from harness.render import backend
+    from harness.render.capture import capture_stereo, capture_sway_still
+    from harness.io.dataset import camera_images, write_dataset
+    from harness.render.hall import HallRenderer
+    from harness.io.atomic import atomic_directory  # noqa: F401  (the writer below is atomic)
     from pathlib import Path
     out = Path(args.out)
     if out.exists() and not args.force:
@@ -67,9 +67,9 @@ def cmd_render(args) -> int:
 def cmd_adequacy(args) -> int:
     import warnings
 
-    from harness import backend
-    from harness.adequacy import ASSESSMENT_SEEDS, MAX_RENDER_TO_SENSOR_NOISE, assess_experiment
-    from harness.experiment import load_experiment
+    from harness.render import backend
+    from harness.render.adequacy import ASSESSMENT_SEEDS, MAX_RENDER_TO_SENSOR_NOISE, assess_experiment
+    from harness.experiment.spec import load_experiment
     if args.spp is not None and args.spp < 1:
         raise HarnessError(f"--spp must be a positive sample count, got {args.spp}")
     exp = load_experiment(args.scenario, overrides=args.set)
@@ -91,7 +91,7 @@ def cmd_adequacy(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    from harness.bench import format_table, run_benchmarks, to_json
+    from harness.benchmarks.runner import format_table, run_benchmarks, to_json
     stats = run_benchmarks(args.names or None, repeats=args.repeats,
                            progress=(lambda m: print(m, file=sys.stderr)))
     print(to_json(stats) if args.json else format_table(stats))
@@ -129,11 +129,11 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--json", action="store_true", help="machine-readable output")
     b.set_defaults(func=cmd_bench)
 
-    from harness.cli_sweep import add_parsers as add_sweep_parsers  # sweep, results (issue 6)
+    from harness.cli.sweep import add_parsers as add_sweep_parsers  # sweep, results (issue 6)
     add_sweep_parsers(sub)
-    from harness.paper import add_parser as add_paper_parser  # paper (issue 7)
+    from harness.paper.run import add_parser as add_paper_parser  # paper (issue 7)
     add_paper_parser(sub)
-    from harness.cli_gate import add_parsers as add_gate_parsers  # gate, report (issue 7)
+    from harness.gate.suite import add_parsers as add_gate_parsers  # gate, report (issue 7)
     add_gate_parsers(sub)
     return p
 

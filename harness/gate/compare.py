@@ -89,7 +89,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 from scipy.stats import binom, mannwhitneyu
 
-from harness.atomic import write_bytes, write_json
+from harness.io.atomic import write_bytes, write_json
 from harness.errors import HarnessError
 from harness.metrics import UnknownMetricError, get_metric, metric_versions
 

@@ -14,8 +14,8 @@ frames; the temporal variance comes from their difference, which cancels the fix
 * SNR: measured ``(μy - μy.dark) / σy``, and the model ``η μp / sqrt(σd² + σq²/K² + η μp)``.
 
 σq² is 1/12 DN² for an ideal ADC (the standard's value, the default here); the simulator in
-:mod:`harness.camera_sensor` adds a dither as well and carries 1/6 DN²
-(:data:`harness.camera_sensor.QUANTISATION_VARIANCE_DN2`): pass that when analysing it.
+:mod:`harness.camera.sensor` adds a dither as well and carries 1/6 DN²
+(:data:`harness.camera.sensor.QUANTISATION_VARIANCE_DN2`): pass that when analysing it.
 """
 from __future__ import annotations
 
@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from harness.camera_sensor import CameraSensor
+from harness.camera.sensor import CameraSensor
 
 __all__ = ["FlatFieldSeries", "PhotonTransferResult", "PhotonTransferFailure", "simulate_flat_fields",
            "analyse_photon_transfer", "snr_emva", "EMVA_QUANTISATION_VARIANCE_DN2",

@@ -14,7 +14,9 @@ import gc
 
 import numpy as np
 
-from harness import backend, integrators
+from harness.render import backend
+
+from harness.render import integrators
 from harness.errors import RenderError
 
 
@@ -43,7 +45,7 @@ def _quad_ply() -> str:
     import os
     from pathlib import Path
 
-    from harness.atomic import write_bytes
+    from harness.io.atomic import write_bytes
     root = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "craneval"
     path = root / "unit-quad-v1.ply"
     if not path.exists() or path.read_text() != _QUAD_PLY:
@@ -96,7 +98,7 @@ def stratified_spp(spp: int) -> int:
 def render(scene, *, spp: int, seed: int, sensor: int = 0, integrator=None) -> np.ndarray:
     """Render one view at ``stratified_spp(spp)`` samples; the film as float32 (H, W, C).
 
-    ``integrator`` None renders with the scene's own; pass :func:`harness.integrators.for_scene`'s
+    ``integrator`` None renders with the scene's own; pass :func:`harness.render.integrators.for_scene`'s
     choice to use the hall's faster, less noisy one where the scene qualifies.
     """
     mi = backend.mitsuba()
@@ -133,7 +135,7 @@ class HallRenderer:
         dr = backend.drjit()
         self.scn = scn
         pose = pose or reference_pose(scn)
-        from harness.luxmeter import apply_target_illuminance
+        from harness.render.luxmeter import apply_target_illuminance
         from scenes import lighting
 
         d = scene_dict(scn, pose)

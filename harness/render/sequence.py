@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from harness import seeds
-from harness.render import HallRenderer
+from harness.render.hall import HallRenderer
 from scenes.camera import project
 from scenes.hall import moving_transforms
 from scenes.motion import FrameSchedule, frame_schedule

@@ -5,12 +5,12 @@
   that fails twice is a failed result with its error, never an exception that stops the sweep.
 * :class:`LocalExecutor`: a process pool sized to the machine; each worker's renderer threads are
   set so that workers x threads = cores (the worker initialiser calls
-  ``harness.backend.mitsuba(threads=n)``).
+  ``harness.render.backend.mitsuba(threads=n)``).
 * :class:`DaskExecutor`: the same task function on a ``dask.distributed`` cluster
   (``--scheduler ADDRESS``); each worker process gives itself its share of its host's cores the
   same way before its first task.
 * :func:`run_sweep`: validates modules and connects the executor before anything is written, then
-  writes each result the moment it arrives (:class:`harness.results.ResultsStore`). A sweep killed
+  writes each result the moment it arrives (:class:`harness.sweep.results.ResultsStore`). A sweep killed
   with SIGKILL and run again with ``resume=True`` runs exactly the tasks without a record: nothing
   finished is lost, nothing is run twice.
 
@@ -34,11 +34,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterable, Iterator, Protocol
 
-from harness.cache import RenderCache
+from harness.io.cache import RenderCache
 from harness.errors import RenderError, UsageError
-from harness.experiment import Experiment, render_key
-from harness.results import ResultsStore, TaskResult, git_commit, now_iso, software_versions, worker_name
-from harness.sweep import Sweep, Task
+from harness.experiment.spec import Experiment, render_key
+from harness.sweep.results import ResultsStore, TaskResult, git_commit, now_iso, software_versions, worker_name
+from harness.sweep.spec import Sweep, Task
 
 #: Attempts per task: the first and one retry.
 MAX_ATTEMPTS = 2
@@ -64,7 +64,7 @@ class TaskFunction(Protocol):
 
 def default_task(exp: Experiment, *, cache: RenderCache):
     """Render through the cache (each render key once), then sense, run the modules, score."""
-    from harness.pipeline import evaluate, render_experiment
+    from harness.experiment.pipeline import evaluate, render_experiment
     t0 = time.perf_counter()
     renders = cache.get_or_render(render_key(exp), lambda: render_experiment(exp))
     t1 = time.perf_counter()
@@ -113,7 +113,7 @@ def _error_text(exc: BaseException) -> str:
 
 
 def _backend_variant() -> str:
-    from harness import backend
+    from harness.render import backend
     return backend._STATE.get("variant", "none")
 
 
@@ -191,7 +191,7 @@ def _init_worker(threads: int, uses_renderer: bool, ppid: int, ready) -> None:
         os.environ[var] = str(threads)
     threading.Thread(target=_watch_parent, args=(ppid,), daemon=True, name="craneval-parent-watch").start()
     if uses_renderer:
-        from harness import backend
+        from harness.render import backend
         backend.mitsuba(threads=threads)
         try:
             import cv2
@@ -329,7 +329,7 @@ def _dask_task(task: Task, *, cache: RenderCache, task_fn: Callable, processes_b
         threads = max(1, available_cores() // max(1, procs * worker.state.nthreads))
         os.environ["CRANEVAL_THREADS"] = str(threads)
         if start_renderer:
-            from harness import backend
+            from harness.render import backend
             backend.mitsuba(threads=threads)
         _CONFIGURED["threads"] = threads
     return run_task(task, cache=cache, task_fn=task_fn)
@@ -454,7 +454,7 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, *, executor, cache: RenderCache
     ``progress(result, done, total)`` is called once with ``result=None`` at the start, then
     after each task.
     """
-    from harness import modules
+    from harness.experiment import modules
     out_dir = Path(out_dir)
     if check_modules:
         modules.check_modules(t.experiment.modules for t in sweep.tasks)

@@ -33,7 +33,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from harness import integrators, render
+from harness.render import integrators
+
+from harness.render import hall as render
 from harness.errors import ScenarioError
 from scenes import lighting
 from scenes.haze import SENSOR_TYPES
@@ -180,7 +182,7 @@ def read_illuminance(scene: dict, *, point_m, normal=(0.0, 0.0, 1.0), spp: int =
     """
     d = meter_scene(scene, point_m=point_m, normal=normal, reflectance=reflectance)
     s = render.load_scene(d)
-    # The meter is the scene's only sensor; it renders like the hall does (harness.integrators).
+    # The meter is the scene's only sensor; it renders like the hall does (harness.render.integrators).
     img = render.render(s, spp=spp, seed=seed, sensor=0,
                         integrator=integrators.for_scene(s, d.get("integrator", {})))
     del s

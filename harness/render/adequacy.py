@@ -3,7 +3,7 @@
 Two renders of the same view at the same spp with different seeds differ only by Monte-Carlo
 noise, so ``(a - b) / sqrt(2)`` is one render's noise. Carried into DN through the camera's
 noise-free response and compared with the EMVA 1288 temporal noise the camera adds itself
-(``harness.camera_sensor.temporal_noise_dn``), it tells whether the render or the camera limits
+(``harness.camera.sensor.temporal_noise_dn``), it tells whether the render or the camera limits
 what the sensor sees. Render noise falls as 1/sqrt(spp), so the spp that meets the bound follows.
 """
 from __future__ import annotations
@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from harness.camera_sensor import CameraSensor, CameraSensorSpec, temporal_noise_dn
+from harness.camera.sensor import CameraSensor, CameraSensorSpec, temporal_noise_dn
 
 #: The issue's bound: render noise at most a third of the camera's temporal noise. Then the two
 #: add in quadrature to at most sqrt(1 + 1/9) = 1.054 of the camera's noise alone.
@@ -83,8 +83,8 @@ ASSESSMENT_SEEDS = (1, 2)
 def assess_experiment(exp, renderer=None, *, spp: int | None = None, warn: bool = True) -> dict[str, Adequacy]:
     """Render each camera's view twice (seeds :data:`ASSESSMENT_SEEDS`) at ``spp`` (default the
     scenario's) and assess each against its own camera: ``{"stereo": ..., "sway": ...}``."""
-    from harness.experiment import camera_sensor_spec
-    from harness.render import HallRenderer, stratified_spp
+    from harness.experiment.spec import camera_sensor_spec
+    from harness.render.hall import HallRenderer, stratified_spp
 
     spp = int(exp.scenario.render.spp if spp is None else spp)
     renderer = renderer or HallRenderer(exp.scenario)

@@ -19,7 +19,7 @@ import inspect
 from typing import Callable, Iterable
 
 from harness.errors import ContractError
-from harness.experiment import ModulesSpec
+from harness.experiment.spec import ModulesSpec
 
 #: role -> number of frames its ``measure`` takes.
 ROLES: dict[str, int] = {"stereo": 2, "sway": 1}

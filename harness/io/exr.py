@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import OpenEXR
 
-from harness.atomic import atomic_path
+from harness.io.atomic import atomic_path
 from harness.errors import DatasetError
 
 

@@ -6,8 +6,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from harness import seeds
-from harness.render import HallRenderer
-from harness.truth import ViewTruth, marker_truth, pair_truth, rope_line_truth, view_truth
+from harness.render.hall import HallRenderer
+from harness.render.truth import ViewTruth, marker_truth, pair_truth, rope_line_truth, view_truth
 from scenes import encoders
 from scenes.camera import CameraPose
 from scenes.rig import (CranePose, camera_pose, camera_spec, marker_geometry, reference_pose, rope_direction,
@@ -90,7 +90,7 @@ def capture_stereo(scn: Scenario, renderer: HallRenderer | None = None, *, expos
 
 
 def capture_sway_still(scn: Scenario, renderer: HallRenderer | None = None, *, progress=None) -> SwayCapture:
-    """One sway-camera frame of the rope in the scenario's still pose (sequences: harness.sequence)."""
+    """One sway-camera frame of the rope in the scenario's still pose (sequences: harness.render.sequence)."""
     renderer = renderer or HallRenderer(scn)
     pose = reference_pose(scn)
     spec = camera_spec(scn, "sway_camera")

@@ -1,7 +1,7 @@
 """The render cache: each experiment's renders (arrays + JSON truth) stored once under their content
 address, so that a sweep re-senses and re-scores them as often as it likes.
 
-Keys come from :func:`harness.experiment.render_key` (the render-relevant part of the
+Keys come from :func:`harness.experiment.spec.render_key` (the render-relevant part of the
 specification, the renderer and scene-code versions). One entry is one file, ``<key>.renders``::
 
     b"CRANEVAL-RENDERS 1\\n" + <64 hex: sha256 of the body> + b"\\n" + <body: an .npz archive>
@@ -39,7 +39,7 @@ from typing import Callable
 
 import numpy as np
 
-from harness.atomic import _json_default, atomic_path
+from harness.io.atomic import _json_default, atomic_path
 from harness.errors import UsageError
 
 MAGIC = b"CRANEVAL-RENDERS 1\n"
@@ -56,7 +56,7 @@ class CacheCorruptionWarning(RuntimeWarning):
 
 @dataclass
 class CachedRenders:
-    """Renders as read from the cache when :mod:`harness.pipeline`'s type is not available."""
+    """Renders as read from the cache when :mod:`harness.experiment.pipeline`'s type is not available."""
 
     arrays: dict[str, np.ndarray]
     truth: dict
@@ -87,9 +87,9 @@ class CacheStats:
 
 def _default_renders_type():
     try:
-        from harness.pipeline import Renders
+        from harness.experiment.pipeline import Renders
     except ModuleNotFoundError as exc:
-        if exc.name != "harness.pipeline":
+        if exc.name != "harness.experiment.pipeline":
             raise
         return CachedRenders
     return Renders
@@ -141,11 +141,11 @@ class RenderCache:
     ``root``                directory of the entries (created on first write)
     ``max_bytes``           size limit [bytes] over all entries; None: no limit
     ``renders_type``        what :meth:`get_or_render` returns: called as ``(arrays=, truth=)``;
-                            default :class:`harness.pipeline.Renders` (``CachedRenders`` without it)
+                            default :class:`harness.experiment.pipeline.Renders` (``CachedRenders`` without it)
     ======================  =====================================================================
 
     A cache object pickles as its settings (not its counters), so each worker process counts what
-    it does itself; :func:`harness.executor.run_task` reports the difference per task.
+    it does itself; :func:`harness.sweep.executor.run_task` reports the difference per task.
     """
 
     def __init__(self, root: str | Path, *, max_bytes: int | None = DEFAULT_MAX_BYTES, renders_type=None):

@@ -1,0 +1,1 @@
+"""Files: atomic writes, EXR, the dataset layout and the render cache."""

@@ -1,0 +1,1 @@
+"""The paper job (``craneval paper``): the plan, the statistics and the run."""

@@ -1,0 +1,1 @@
+"""HTML reports: shared helpers, the sweep page and the paper page."""

@@ -1,0 +1,1 @@
+"""Sweeps: the sweep spec, the executors and the results store."""
