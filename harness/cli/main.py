@@ -131,9 +131,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     from harness.cli.sweep import add_parsers as add_sweep_parsers  # sweep, results (issue 6)
     add_sweep_parsers(sub)
-    from harness.paper.run import add_parser as add_paper_parser  # paper (issue 7)
+    from harness.cli.paper import add_parser as add_paper_parser
     add_paper_parser(sub)
-    from harness.gate.suite import add_parsers as add_gate_parsers  # gate, report (issue 7)
+    from harness.cli.gate import add_parsers as add_gate_parsers  # gate, report (issue 7)
     add_gate_parsers(sub)
     return p
 

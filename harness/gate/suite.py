@@ -1,9 +1,9 @@
-"""The ``craneval gate`` and ``craneval report`` subcommands (registered by :mod:`harness.cli.main`).
+"""The gate suite: the real modules on ``scenes/sweeps/gate.toml``, grouped per condition for the gate.
 
 ``craneval gate --baseline reports/baseline.json`` runs the fixed suite ``scenes/sweeps/gate.toml``
 (or reads a finished sweep with ``--from-results DIR``), groups the tasks per *condition* — a task's
 specification without its seed — and compares each of :data:`GATE_METRICS` per condition with the
-baseline through :func:`harness.gate.compare.compare` (significance after Holm over the suite **and** a
+baseline through :func:`harness.gate.comparison.compare` (significance after Holm over the suite **and** a
 change beyond the metric's threshold). Exit 1 on a worse or newly failing comparison, 2 on a usage
 error, 0 otherwise. ``--update-baseline`` runs the suite's conditions with
 :data:`BASELINE_SEED_OFFSET`-based seeds instead (at least :data:`BASELINE_MIN_SEEDS`, and as many as
@@ -28,14 +28,9 @@ What the gate compares (one place):
   ``user@host``), and with a threshold relative to the baseline's median instead of the registry's
   absolute one (5 ms suits full-size frames; the suite's small frames take under 1 ms). Use it on a
   quiet machine, or compare timings within one run as ``tests/harness/test_gate_power.py`` does.
-
-:func:`guarded_task` is the task function the gate runs (the default one; the workspace height
-map now caps its own size).
 """
 from __future__ import annotations
 
-import argparse
-import contextlib
 import copy
 import dataclasses
 import getpass
@@ -43,10 +38,7 @@ import hashlib
 import importlib.metadata as md
 import json
 import math
-import shutil
 import socket
-import sys
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Mapping
@@ -69,26 +61,6 @@ GATE_METRICS: tuple[str, ...] = (
 #: Wall-clock metrics: name -> threshold as a share of the baseline's median (smallest over the
 #: conditions). Compared only against a baseline from the same host.
 RELATIVE_TOLERANCES: dict[str, float] = {"sway.latency_median_ms": 0.25}
-
-
-# ---------------------------------------------------------------------------------------------
-# The task function
-
-
-@contextlib.contextmanager
-def height_map_guard(max_cells: int | None = None):
-    """Kept for callers of the earlier guard: ``sensors.stereo.workspace.height_map`` refuses grids
-    above its ``MAX_CELLS`` itself (ValueError, which the pipeline scores as "no map")."""
-    yield
-
-
-def guarded_task(exp, *, cache):
-    """The default task (render through the cache, sense, score); the height map bounds itself."""
-    from harness.sweep.executor import default_task
-    return default_task(exp, cache=cache)
-
-
-guarded_task.uses_renderer = True
 
 
 # ---------------------------------------------------------------------------------------------
@@ -165,8 +137,8 @@ def who() -> str:
 def samples_from_records(records: Iterable[GateRecord], *, modules: Mapping[str, str],
                          metrics: Iterable[str] = GATE_METRICS, commit: str = "", created_by: str | None = None):
     """The gate's view of a run: per condition, per metric, one value per seed (seed order)."""
-    from harness.gate.compare import NoMeasurementCount, Provenance, RunSamples
     from harness.errors import UsageError
+    from harness.gate.comparison import NoMeasurementCount, Provenance, RunSamples
     metrics = tuple(metrics)
     by_cond: dict[str, list[GateRecord]] = {}
     hashes: dict[str, str] = {}
@@ -219,7 +191,7 @@ def gate_config_and_runs(baseline, candidate, *, timing: bool = True, host: str 
     the baseline comes from ``host`` (default: this one); their threshold is the relative
     tolerance times the smallest baseline median over the conditions.
     """
-    from harness.gate.compare import GateConfig
+    from harness.gate.comparison import GateConfig
     host = host if host is not None else host_name()
     notes: list[str] = []
     timed = set(RELATIVE_TOLERANCES)
@@ -251,7 +223,7 @@ def gate_config_and_runs(baseline, candidate, *, timing: bool = True, host: str 
 
 def judge(baseline, candidate, *, timing: bool = True, host: str | None = None):
     """compare() with the gate's configuration; the notes on what was left out join the result's."""
-    from harness.gate.compare import compare
+    from harness.gate.comparison import compare
     config, b, c, notes = gate_config_and_runs(baseline, candidate, timing=timing, host=host)
     result = compare(b, c, config=config)
     return dataclasses.replace(result, notes=tuple(notes) + result.notes)
@@ -263,7 +235,7 @@ def judge(baseline, candidate, *, timing: bool = True, host: str | None = None):
 
 def baseline_seed_count(n_fresh: int, n_conditions: int, n_metrics: int = len(GATE_METRICS)) -> int:
     """Seeds per condition for a baseline: enough for exact Mann-Whitney at Holm's α/m, at least the minimum."""
-    from harness.gate.compare import min_baseline_seeds
+    from harness.gate.comparison import min_baseline_seeds
     return max(BASELINE_MIN_SEEDS, min_baseline_seeds(n_fresh, n_conditions * n_metrics))
 
 
@@ -311,134 +283,18 @@ def run_suite(sweep, out_dir: Path, *, cache, workers: int | None = None, quiet:
               task_fn=None) -> list[dict]:
     """Run every task of ``sweep`` into ``out_dir`` (resuming what is there) and return its rows."""
     from harness.cli.sweep import _progress
-    from harness.sweep.executor import LocalExecutor, run_sweep
+    from harness.sweep.executor import LocalExecutor, default_task, run_sweep
     from harness.sweep.results import ResultsStore
     update, close = _progress(f"gate {sweep.spec.name}") if not quiet else (None, lambda: None)
     try:
-        run_sweep(sweep, out_dir, executor=LocalExecutor(workers), cache=cache, task_fn=task_fn or guarded_task,
+        run_sweep(sweep, out_dir, executor=LocalExecutor(workers), cache=cache, task_fn=task_fn or default_task,
                   resume=out_dir.exists(), progress=update)
     finally:
         close()
     return ResultsStore(out_dir).rows()
 
 
-def _commit() -> str:
-    from harness.sweep.results import git_commit
-    sha, dirty = git_commit()
-    return f"{sha}{' (uncommitted changes)' if dirty else ''}"
-
-
-def _software() -> str:
-    from harness.sweep.results import software_versions
-    return ", ".join(f"{k} {v}" for k, v in software_versions().items() if v)
-
-
-# ---------------------------------------------------------------------------------------------
-# Commands
-
-
-def cmd_gate(args) -> int:
-    from harness.io.cache import RenderCache, default_cache_dir
-    from harness.errors import UsageError
-    from harness.gate.compare import read_baseline, render_markdown, write_baseline, write_junit, write_markdown
-    baseline_path = Path(args.baseline)
-    if not args.update_baseline:
-        baseline = read_baseline(baseline_path)  # a bad baseline fails before anything runs
-    for opt, p in (("--junit", args.junit), ("--markdown", args.markdown)):
-        if p and Path(p).is_dir():
-            raise UsageError(f"{opt} {p} is a directory; give a file name")
-    tmp = None
-    if args.from_results:
-        sweep, rows = sweep_of_results(args.from_results)
-        where = f"the sweep in {args.from_results}"
-    else:
-        sweep = load_suite(args.suite, baseline=args.update_baseline)  # validated before anything runs
-        from harness.experiment.modules import check_modules
-        check_modules(t.experiment.modules for t in sweep.tasks)
-        if args.out:
-            out = Path(args.out)
-        else:
-            tmp = Path(tempfile.mkdtemp(prefix="craneval-gate-"))
-            out = tmp / "suite"
-        cache = RenderCache(args.cache or default_cache_dir())
-        try:
-            task_fn = None
-            if args.task_fn:
-                from harness.sweep.executor import load_task_function
-                task_fn = load_task_function(args.task_fn)
-            rows = run_suite(sweep, out, cache=cache, workers=args.workers, task_fn=task_fn)
-            if args.out:
-                from harness.report.sweep_page import report_after_sweep
-                report_after_sweep(out, cache=cache)
-        finally:
-            if tmp is not None:
-                shutil.rmtree(tmp, ignore_errors=True)
-        where = f"the suite {args.suite}" + (f" (results in {args.out})" if args.out else "")
-    records = records_from_results(sweep.tasks, rows)
-    if not records:
-        raise UsageError(f"{where}: no task has a result")
-    run = samples_from_records(records, modules=module_identities(sweep.tasks), commit=_commit())
-    failed = sum(not r.ok for r in records)
-    if args.update_baseline:
-        if failed:
-            print(f"craneval gate: warning: {failed} of {len(records)} tasks failed; their seeds are empty "
-                  f"in the baseline", file=sys.stderr)
-        prov = dataclasses.replace(run.provenance, modules={**run.provenance.modules, "software": _software()})
-        write_baseline(baseline_path, dataclasses.replace(run, provenance=prov))
-        print(f"craneval gate: wrote {baseline_path}: {len(run.samples)} conditions x {len(GATE_METRICS)} "
-              f"metrics, seeds {prov.seeds[0]}..{prov.seeds[-1]} ({len(prov.seeds)}), commit {prov.commit or '-'}")
-        return 0
-    result = judge(baseline, run, timing=args.timing)
-    if args.markdown:
-        write_markdown(args.markdown, result)
-    if args.junit:
-        write_junit(args.junit, result)
-    print(render_markdown(result, all_rows=False), end="")
-    counts = ", ".join(f"{n} {s}" for s, n in result.counts.items() if n)
-    verdict = "FAIL" if result.exit_code else "PASS"
-    print(f"craneval gate: {verdict} ({counts}; {len(records)} tasks of {where}, {failed} failed)")
-    return result.exit_code
-
-
-def cmd_report(args) -> int:
-    from harness.io.cache import RenderCache, default_cache_dir
-    from harness.report.sweep_page import write_report
-    path = write_report(args.dir, cache=RenderCache(args.cache or default_cache_dir()))
-    print(f"craneval report: wrote {path}")
-    return 0
-
-
-def add_parsers(sub) -> None:
-    """Register ``gate`` and ``report`` on the ``craneval`` subparsers."""
-    g = sub.add_parser("gate", help="regression gate: the fixed suite (or a finished sweep) against a baseline")
-    g.add_argument("--baseline", required=True, metavar="FILE", help="baseline JSON, e.g. reports/baseline.json")
-    g.add_argument("--junit", default=None, metavar="FILE", help="also write JUnit XML (one test case per comparison)")
-    g.add_argument("--markdown", default=None, metavar="FILE", help="also write the full Markdown summary")
-    g.add_argument("--from-results", default=None, metavar="DIR",
-                   help="judge a finished sweep's results instead of running the suite")
-    g.add_argument("--update-baseline", action="store_true",
-                   help=f"run the suite's conditions with baseline seeds (from {BASELINE_SEED_OFFSET}) and write "
-                        f"--baseline; with --from-results, write that sweep's results as the baseline")
-    g.add_argument("--suite", default=str(SUITE), metavar="SWEEP.toml", help="the gate suite (default: %(default)s)")
-    g.add_argument("--out", default=None, metavar="DIR",
-                   help="keep the suite's results (and its sweep report) in DIR; reruns resume it")
-    g.add_argument("--workers", type=int, default=None, help="local worker processes (default: one per core)")
-    g.add_argument("--cache", default=None, metavar="DIR",
-                   help="render cache directory (default: $CRANEVAL_CACHE or ~/.cache/craneval/renders)")
-    g.add_argument("--timing", action="store_true",
-                   help="also compare wall-clock metrics (" + ", ".join(RELATIVE_TOLERANCES) + ") with a baseline "
-                        "from this host; only meaningful on a quiet machine")
-    g.add_argument("--task-fn", default=None, metavar="MODULE:NAME", help=argparse.SUPPRESS)  # tests
-    g.set_defaults(func=cmd_gate)
-
-    r = sub.add_parser("report", help="(re)write a sweep's report: DIR/index.html with its plots")
-    r.add_argument("dir", help="a sweep's output directory")
-    r.add_argument("--cache", default=None, metavar="DIR",
-                   help="render cache to re-sense the failure gallery from (default: as craneval sweep)")
-    r.set_defaults(func=cmd_report)
-
-
 __all__ = ["SUITE", "GATE_METRICS", "RELATIVE_TOLERANCES", "BASELINE_SEED_OFFSET", "BASELINE_MIN_SEEDS",
            "GateRecord", "condition_id", "condition_hash", "module_identities", "no_output", "samples_from_records",
            "records_from_results", "gate_config_and_runs", "judge", "baseline_seed_count", "load_suite",
-           "sweep_of_results", "run_suite", "guarded_task", "height_map_guard", "add_parsers"]
+           "sweep_of_results", "run_suite"]

@@ -18,7 +18,7 @@ changing its definition: ``marker.range_error_m[3]`` (marker 3), ``disparity.bad
 (the mask). :func:`get_metric` accepts qualified names. ``better`` is ``"lower"``, ``"higher"`` or
 ``"zero"`` (a signed error such as a bias: closer to zero is better, so the gate compares ``|x|``).
 ``threshold`` is the smallest change in the metric's own unit that the regression gate counts as a
-regression (:mod:`harness.gate.compare`); ``version`` goes up whenever a definition changes, so that the
+regression (:mod:`harness.gate.comparison`); ``version`` goes up whenever a definition changes, so that the
 gate never compares numbers that mean different things.
 """
 from __future__ import annotations

@@ -17,300 +17,34 @@ rendered inputs (the DN images the modules saw, radiance EXR of the first pair a
 """
 from __future__ import annotations
 
-import argparse
 import csv
 import gc
 import math
 import subprocess
 import sys
 import time
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
 
 from harness.errors import UsageError
+from harness.paper.plan import (
+    MODES,
+    PAPER_K_PX_M,
+    PAPER_TAB2,
+    PAPER_TAB2_RMS_REL_PCT,
+    PAPER_TAB3,
+    PAPER_TAB3_TOTAL_MS,
+    RAIL_TEXT,
+    RAILS,
+    PaperPlan,
+    plan_experiments,
+)
+from harness.paper.stats import PairResult, fit_uncertainty_model, stereo_mode_summary, sway_statistics
 
 #: Bump when a key of summary.json changes meaning or goes away.
 SUMMARY_FORMAT_VERSION = 1
-MODES = ("paper", "refined")
-#: The two rails of Tab. 2: name -> camera rotation of the second shot [mrad] (camera frame x, y, z).
-#: The yaw (about the image's y axis) shifts every disparity by about fx * 1 mrad = 1.08 px.
-RAILS = {"level": (0.0, 0.0, 0.0), "yaw_1mrad": (0.0, 1.0, 0.0)}
-_RAIL_TEXT = {"level": "level rail", "yaw_1mrad": "1 mrad yaw"}
-
-
-@dataclass(frozen=True)
-class PaperMarker:
-    """One row of the paper's Tab. 2 [m]: real range, estimate and its stated ± (half a pixel)."""
-
-    id: int
-    range_real_m: float
-    range_est_m: float
-    uncertainty_m: float
-
-
-PAPER_TAB2 = (PaperMarker(1, 2.456, 2.489, 0.096), PaperMarker(2, 2.209, 2.157, 0.072),
-              PaperMarker(3, 1.953, 1.903, 0.056), PaperMarker(4, 1.713, 1.618, 0.041),
-              PaperMarker(5, 1.453, 1.348, 0.028), PaperMarker(6, 1.267, 1.198, 0.022))
-#: Tab. 2's RMS relative error over its six markers [%] (shared/notes/paper.md).
-PAPER_TAB2_RMS_REL_PCT = 4.6
-#: The paper's ``K = B f / phi`` [px m]: ``r_est^2 / (+-) = 64.5`` at half a pixel (shared/notes/paper.md §1).
-PAPER_K_PX_M = 32.35
-
-#: The paper's Tab. 3 [ms] over 500 loops: step -> (label, mean, sigma, min, max), and the series of
-#: ours that times the same step (``None``: not comparable, the simulated camera has no acquisition
-#: time). Step 6 is the hand-over to the controller: ours is half the datagram round trip.
-PAPER_TAB3 = {
-    "acquire": ("1 image acquiring", 5.38, 1.89, 4.00, 12.0),
-    "roi": ("2 ROI creating", 2.96, 0.2, 2.65, 3.45),
-    "threshold": ("3 threshold (binarisation)", 2.08, 0.52, 1.00, 3.00),
-    "edges": ("4 edge finding", 10.35, 0.99, 9.36, 13.6),
-    "geometry": ("5 geometry measure", 10.64, 0.92, 9.68, 13.0),
-    "handover": ("6 variable sharing", 31.33, 1.78, 27.34, 36.3),
-}
-PAPER_TAB3_TOTAL_MS = {"mean": 62.74, "min": 54.03, "max": 82.35}
-
-
-@dataclass(frozen=True, kw_only=True)
-class PaperPlan:
-    """How big one replication is: what it renders, how often, at what quality.
-
-    ========================  ======  ==========================================================
-    field                     unit    meaning
-    ========================  ======  ==========================================================
-    name                      -       plan name (recorded in summary.json)
-    seed                      1       base seed: stereo pair k uses seed + k, the sway run seed
-    stereo_pairs              1       pairs per rail (level, yaw 1 mrad), each its own seed
-    trolley_offset_span_m     m       trolley start offsets spread evenly over ±span (all six
-                                      markers stay in view up to ±0.08 m)
-    stereo_spp                1       samples per pixel of the stereo renders
-    stereo_resolution_scale   1       render.resolution_scale of the stereo renders
-    sway_frames               1       frames of the free-sway run
-    sway_frame_rate_hz        Hz      their frame rate
-    sway_initial_deg          deg     free-sway start angle (released at rest)
-    sway_spp                  1       samples per pixel of the sway frames
-    sway_resolution_scale     1       render.resolution_scale of the sway frames
-    timing_frames             1       frames per mode of the sway timing series (Tab. 3: 500)
-    ========================  ======  ==========================================================
-    """
-
-    name: str
-    seed: int = 0
-    stereo_pairs: int
-    trolley_offset_span_m: float = 0.08
-    stereo_spp: int
-    stereo_resolution_scale: float = 1.0
-    sway_frames: int
-    sway_frame_rate_hz: float
-    sway_initial_deg: float = 10.0
-    sway_spp: int
-    sway_resolution_scale: float = 1.0
-    timing_frames: int = 500
-
-    def __post_init__(self):
-        problems = [f"{k} = {getattr(self, k)} must be >= 1" for k in
-                    ("stereo_pairs", "sway_frames", "stereo_spp", "sway_spp", "timing_frames") if getattr(self, k) < 1]
-        if not 0.0 <= self.trolley_offset_span_m <= 0.5:
-            problems.append(f"trolley_offset_span_m = {self.trolley_offset_span_m} must lie in [0, 0.5] m")
-        if problems:
-            raise UsageError("PaperPlan: " + "; ".join(problems))
-
-    def trolley_offsets_m(self) -> list[float]:
-        n, s = self.stereo_pairs, self.trolley_offset_span_m
-        return [0.0] if n == 1 else [float(x) for x in np.linspace(-s, s, n)]
-
-    def stereo_overrides(self, rail: str, k: int) -> list[str]:
-        rx, ry, rz = RAILS[rail]
-        return [f"seed={self.seed + k}", f"stereo.trolley_start_offset_m={self.trolley_offsets_m()[k]!r}",
-                f"stereo.rotation_mrad=[{rx!r}, {ry!r}, {rz!r}]", f"render.spp={self.stereo_spp}",
-                f"render.resolution_scale={self.stereo_resolution_scale!r}"]
-
-    def sway_overrides(self) -> list[str]:
-        return [f"seed={self.seed}", f"sway_sequence.initial_sway_x_deg={self.sway_initial_deg!r}",
-                f"sway_sequence.timing.n_frames={self.sway_frames}",
-                f"sway_sequence.timing.frame_rate_hz={self.sway_frame_rate_hz!r}",
-                f"render.spp={self.sway_spp}", f"render.resolution_scale={self.sway_resolution_scale!r}"]
-
-
-# Sizes measured on the 2-core machine while other people's tests ran (one full-resolution pair at
-# 16 spp: 3-10 s; a sway frame at 32 spp: 3-10 s). The sway frames need >= 32 spp: at 16 spp the
-# renderer's own noise spikes cross the paper mode's fixed threshold and it reads 70 deg off
-# (spp are squares: the stratified sampler takes the next square anyway).
-# Frame rates stay >= 10 Hz: the sway lag metric of evaluate_sway needs two frame periods within
-# its 0.25 s search window. The sensor measures each frame on its own, so the rate only sets how
-# densely the trace is sampled (the paper's loop ran at 16 Hz).
-# The default plan renders the stereo pairs at the preset's 64 spp, where render noise stays under a
-# third of the camera's (`craneval adequacy`: 0.30); --quick keeps 16 spp (about 0.6) for speed.
-# The stereo pairs stay at full resolution even in --quick: at half resolution the refined
-# module's marker ranges fall apart (errors of 1-100 %), which would say nothing about the paper.
-PLANS: dict[str, PaperPlan] = {
-    "default": PaperPlan(name="default", stereo_pairs=10, stereo_spp=64, sway_frames=30, sway_frame_rate_hz=10.0,
-                         sway_spp=36),
-    "quick": PaperPlan(name="quick", stereo_pairs=3, stereo_spp=16, sway_frames=16, sway_frame_rate_hz=10.0,
-                       sway_spp=36, sway_resolution_scale=0.5),
-}
-
-
-def plan_named(name: str) -> PaperPlan:
-    try:
-        return PLANS[name]
-    except KeyError:
-        raise UsageError(f"unknown paper plan {name!r}; known: {', '.join(PLANS)}") from None
-
-
-# --- statistics ---------------------------------------------------------------------------------
-
-def sway_statistics(true_deg, est_deg) -> dict:
-    """Error statistics of one sway trace [deg], always finite (the metrics of shared/notes/metrics.md).
-
-    Over the frames with a measurement (``est_deg`` finite). When no frame has one, the errors are
-    those of a constant 0° reading (``-true_deg``): a sensor that never answers scores as badly as
-    having no sensor, never as a perfect 0. ``statistics_over`` says which applies.
-    """
-    t, e = np.asarray(true_deg, float), np.asarray(est_deg, float)
-    ok = np.isfinite(e)
-    if ok.any():
-        err, over = e[ok] - t[ok], "frames with a measurement"
-    else:
-        err, over = -t, "no frame measured: errors of a constant 0 deg reading"
-    a = np.abs(err)
-    return {"rmse_deg": float(np.sqrt(np.mean(err ** 2))), "bias_deg": float(np.mean(err)),
-            "max_abs_deg": float(a.max()), "p95_abs_deg": float(np.percentile(a, 95)),
-            "dropout_rate": float(1.0 - ok.mean()), "frames": int(t.size), "frames_measured": int(ok.sum()),
-            "statistics_over": over}
-
-
-@dataclass
-class PairResult:
-    """One rendered stereo pair and what each mode made of it."""
-
-    rail: str
-    index: int
-    seed: int
-    trolley_start_offset_m: float
-    rotation_rad: list
-    true_range_m: dict          # marker id -> range from the first view's camera centre [m]
-    est: dict                   # mode -> {marker id: (range_est_m, uncertainty_m)}
-    reason: dict                # mode -> NoMeasurement reason of the whole pair, or None
-    total_ms: dict              # mode -> wall time of measure() [ms]
-
-
-def marker_rows(pairs: list[PairResult], mode: str) -> list[dict]:
-    """Tab. 2 for one mode over several pairs: per marker mean and spread of the estimates.
-
-    ``range_true_m`` is the mean true range over the pairs (the trolley offset moves it by a few
-    mm); ``error_*`` are the per-pair errors' mean and standard deviation (ddof 1; 0 for one
-    pair). ``uncertainty_m`` is the mean of the module's stated uncertainty (paper mode: eq. (2) at
-    ±0.5 px; refined: one standard deviation). A marker found in no pair reads 0 m with an
-    uncertainty as large as its range (error -100 %), so that every value stays finite.
-    """
-    paper = {m.id: m for m in PAPER_TAB2}
-    rows = []
-    for mid in sorted(pairs[0].true_range_m):
-        true = np.array([p.true_range_m[mid] for p in pairs])
-        hits = [(p.est[mode][mid], p.true_range_m[mid]) for p in pairs if mid in p.est[mode]]
-        if hits:
-            est = np.array([h[0][0] for h in hits])
-            sig = np.array([h[0][1] for h in hits])
-            err = est - np.array([h[1] for h in hits])
-            rel = 100 * err / np.array([h[1] for h in hits])
-            inside = float(np.mean(np.abs(err) <= sig))
-        else:
-            est, sig = np.array([0.0]), np.array([true.mean()])
-            err, rel, inside = -true, np.full(true.shape, -100.0), 0.0
-        sd = (lambda a: float(np.std(a, ddof=1)) if a.size > 1 else 0.0)
-        pm = paper[mid]
-        rows.append({
-            "id": int(mid), "range_true_m": float(true.mean()),
-            "range_real_paper_m": pm.range_real_m, "range_paper_m": pm.range_est_m,
-            "range_paper_uncertainty_m": pm.uncertainty_m,
-            "error_paper_pct": 100 * (pm.range_est_m - pm.range_real_m) / pm.range_real_m,
-            "range_est_m": float(est.mean()), "range_est_sd_m": sd(est), "uncertainty_m": float(sig.mean()),
-            "error_m": float(err.mean()), "error_sd_m": sd(err), "error_pct": float(rel.mean()),
-            "error_sd_pct": sd(rel), "inside_uncertainty_share": inside,
-            "pairs": len(pairs), "pairs_found": len(hits),
-        })
-    return rows
-
-
-def stereo_mode_summary(pairs: list[PairResult], mode: str) -> dict:
-    """Tab. 2 of one mode on one rail: the marker rows and the errors pooled over markers and pairs."""
-    rows = marker_rows(pairs, mode)
-    per_pair, pooled = [], []
-    for p in pairs:
-        rel = [100 * (p.est[mode][m][0] - t) / t for m, t in p.true_range_m.items() if m in p.est[mode]]
-        if not rel:  # the same convention as marker_rows: nothing found reads 0 m (-100 %)
-            rel = [-100.0] * len(p.true_range_m)
-        pooled += rel
-        per_pair.append(float(np.sqrt(np.mean(np.square(rel)))))
-    failures: dict[str, int] = {}
-    for p in pairs:
-        if p.reason[mode]:
-            failures[p.reason[mode]] = failures.get(p.reason[mode], 0) + 1
-    pooled = np.asarray(pooled)
-    return {"markers": rows, "rms_rel_pct": float(np.sqrt(np.mean(pooled ** 2))),
-            "rms_rel_pct_sd_over_pairs": float(np.std(per_pair, ddof=1)) if len(per_pair) > 1 else 0.0,
-            "mean_rel_pct": float(pooled.mean()), "max_abs_rel_pct": float(np.abs(pooled).max()),
-            "inside_uncertainty_share": float(np.mean([r["inside_uncertainty_share"] for r in rows])),
-            "pairs": len(pairs), "pairs_failed": sum(failures.values()), "failures": failures,
-            "markers_missing": int(sum(r["pairs"] - r["pairs_found"] for r in rows))}
-
-
-def fit_uncertainty_model(range_m, sigma_m, k_px_m: float) -> dict:
-    """A smooth band through the refined mode's stated uncertainties: ``σ² = (a r)² + (σ_d r² / K)²``.
-
-    ``a`` is the relative baseline uncertainty (range scales with the baseline), ``σ_d`` the
-    disparity uncertainty [px] (eq. (2) scaled), ``K = B fx`` [px m]; non-negative least squares
-    on ``σ²``, which is linear in ``a²`` and ``σ_d²``.
-    """
-    from scipy.optimize import nnls
-    r, s = np.asarray(range_m, float), np.asarray(sigma_m, float)
-    coef, _ = nnls(np.column_stack([r ** 2, r ** 4 / k_px_m ** 2]), s ** 2)
-    return {"baseline_rel": float(math.sqrt(coef[0])), "disparity_sigma_px": float(math.sqrt(coef[1])),
-            "k_px_m": float(k_px_m)}
-
-
-# --- the run ------------------------------------------------------------------------------------
-
-def _exposure_overrides(which: str, scale: float) -> list[str]:
-    """Keep the full-resolution DN levels on a scaled render: the same lens on ``1/scale``-times
-    bigger pixels collects ``1/scale²`` the light, so the exposure shrinks by ``scale²`` (else a
-    half-resolution sway camera clips the wall white)."""
-    if scale == 1.0:
-        return []
-    from harness.experiment.spec import experiment_from_mapping
-    exposure_s = getattr(experiment_from_mapping({"preset": "paper-lab"}), f"{which}_sensor").exposure_s
-    return [f"{which}_sensor.exposure_s={exposure_s * scale ** 2!r}"]
-
-
-def _experiments(plan: PaperPlan, overrides: list[str]):
-    """Every experiment of the plan, validated before anything renders (one error lists all).
-
-    Returns the stereo experiments by ``(rail, pair)``, the sway experiment, and the overrides
-    each got (plan, exposure compensation, then the user's)."""
-    from harness.experiment.spec import experiment_from_mapping
-    from scenes.errors import ScenarioError
-    stereo, used, problems = {}, {}, []
-    for rail in RAILS:
-        for k in range(plan.stereo_pairs):
-            used[rail, k] = (plan.stereo_overrides(rail, k)
-                             + _exposure_overrides("stereo", plan.stereo_resolution_scale) + overrides)
-            try:
-                stereo[rail, k] = experiment_from_mapping({"preset": "paper-lab"}, overrides=used[rail, k])
-            except ScenarioError as exc:
-                problems += [p for p in exc.problems if p not in problems]
-    used["sway"] = plan.sway_overrides() + _exposure_overrides("sway", plan.sway_resolution_scale) + overrides
-    try:
-        sway = experiment_from_mapping({"preset": "paper-lab"}, overrides=used["sway"])
-    except ScenarioError as exc:
-        problems += [p for p in exc.problems if p not in problems]
-    if problems:
-        raise ScenarioError(problems, source="craneval paper")
-    n = len(stereo["level", 0].scenario.markers.markers)
-    if n != len(PAPER_TAB2):
-        raise UsageError(f"the paper comparison needs the paper's {len(PAPER_TAB2)} markers; the scenario has {n}")
-    return stereo, sway, used
 
 
 def _scene_part(exp) -> dict:
@@ -341,8 +75,8 @@ class _OneCore:
 
 
 def _run_stereo(stereo_exps: dict, bar) -> tuple[list[PairResult], dict]:
-    from harness.render.capture import capture_stereo
     from harness.experiment.pipeline import evaluate_stereo, stereo_frames, stereo_renders
+    from harness.render.capture import capture_stereo
     from harness.render.hall import HallRenderer
     base = stereo_exps["level", 0]
     part = _scene_part(base)
@@ -459,11 +193,11 @@ def _write_inputs(tmp: Path, stereo_inputs: dict, sway: dict) -> dict:
         for v in range(2):
             name = f"inputs/stereo/{rail}_{k:02d}_view{v}_dn.png"
             _write_png(tmp / name, dn[v])
-            files[name] = f"stereo pair {k} ({_RAIL_TEXT[rail]}), view {v}: the DN image the modules measured ({bits}-bit)"
+            files[name] = f"stereo pair {k} ({RAIL_TEXT[rail]}), view {v}: the DN image the modules measured ({bits}-bit)"
             if radiance is not None:
                 name = f"inputs/stereo/{rail}_{k:02d}_view{v}.exr"
                 write_exr(tmp / name, {"RGB": radiance[v]})
-                files[name] = f"stereo pair {k} ({_RAIL_TEXT[rail]}), view {v}: linear RGB radiance (Y = cd/m^2 scale)"
+                files[name] = f"stereo pair {k} ({RAIL_TEXT[rail]}), view {v}: linear RGB radiance (Y = cd/m^2 scale)"
     for i, dn in enumerate(sway["frames"]):
         name = f"inputs/sway/frame_{i:04d}_dn.png"
         _write_png(tmp / name, dn)
@@ -503,17 +237,17 @@ def run_paper(out_dir: str | Path, *, plan: PaperPlan, overrides=(), force: bool
     """
     from tqdm import tqdm
 
-    from harness.render import backend
-    from harness.io.atomic import atomic_directory, write_json
     from harness.benchmarks.runner import machine_description
     from harness.experiment.calibration import stereo_calibration
+    from harness.io.atomic import atomic_directory, write_json
+    from harness.render import backend
     from harness.report import paper as report_paper
 
     t0 = time.perf_counter()
     out_dir, overrides = Path(out_dir), list(overrides)
     if out_dir.exists() and not force:
         raise UsageError(f"{out_dir} already exists; pass --force to replace it")
-    stereo_exps, sway_exp, used = _experiments(plan, overrides)
+    stereo_exps, sway_exp, used = plan_experiments(plan, overrides)
     backend.mitsuba(threads=threads)
     total = 4 * len(stereo_exps) + plan.sway_frames + 2
     with tqdm(total=total, desc="paper", unit="pass", file=sys.stderr, disable=None, dynamic_ncols=True) as bar:
@@ -576,35 +310,3 @@ def run_paper(out_dir: str | Path, *, plan: PaperPlan, overrides=(), force: bool
             report_paper.write_page(tmp, summary)
         bar.update(1)
     return summary
-
-
-# --- command line (registered by harness.cli.main) ---------------------------------------------------
-
-def cmd_paper(args) -> int:
-    plan = plan_named("quick" if args.quick else "default")
-    command = " ".join(["craneval paper --out", str(args.out)] + (["--quick"] if args.quick else [])
-                       + (["--force"] if args.force else []) + [f"-s {o}" for o in args.set])
-    s = run_paper(args.out, plan=plan, overrides=args.set, force=args.force, threads=args.threads,
-                  command=command)
-    st, sw, tm = s["stereo"], s["sway"], s["timing"]
-    print(f"craneval paper: wrote {args.out} in {s['provenance']['wall_s']:.0f} s ({plan.name} plan)")
-    for mode in MODES:
-        print(f"  {mode:8s} stereo RMS {st[mode]['rms_rel_pct']:.2f} % level, "
-              f"{st[mode]['rotated']['rms_rel_pct']:.2f} % with 1 mrad yaw (paper {PAPER_TAB2_RMS_REL_PCT} %); "
-              f"sway RMSE {sw[mode]['rmse_deg']:.3f} deg, dropouts {sw[mode]['dropout_rate']:.0%}; "
-              f"{tm[mode]['sway_ms_per_frame_median']:.2f} ms/frame")
-    return 0
-
-
-def add_parser(sub) -> None:
-    """Register ``craneval paper`` on the command line's subparsers."""
-    p = sub.add_parser("paper", help="reproduce the paper's experiments beside its numbers (HTML + summary.json)",
-                       description="Reproduce Tab. 2, Fig. 4/5, Fig. 7 and Tab. 3 of the paper in the synthetic "
-                                   "hall; writes DIR/index.html, DIR/summary.json and the rendered inputs.")
-    p.add_argument("--out", required=True, help="output directory (appears only when complete)")
-    p.add_argument("--quick", action="store_true", help="the small plan (about 2 minutes instead of 10)")
-    p.add_argument("--force", action="store_true", help="replace an existing output directory")
-    p.add_argument("-s", "--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a scenario key in every experiment, after the plan's own (repeatable)")
-    p.add_argument("--threads", type=int, default=None, help="renderer threads (default: all cores)")
-    p.set_defaults(func=cmd_paper)

@@ -84,7 +84,8 @@ def assess_experiment(exp, renderer=None, *, spp: int | None = None, warn: bool 
     """Render each camera's view twice (seeds :data:`ASSESSMENT_SEEDS`) at ``spp`` (default the
     scenario's) and assess each against its own camera: ``{"stereo": ..., "sway": ...}``."""
     from harness.experiment.spec import camera_sensor_spec
-    from harness.render.hall import HallRenderer, stratified_spp
+    from harness.render.adapter import stratified_spp
+    from harness.render.hall import HallRenderer
 
     spp = int(exp.scenario.render.spp if spp is None else spp)
     renderer = renderer or HallRenderer(exp.scenario)

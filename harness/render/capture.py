@@ -7,11 +7,25 @@ import numpy as np
 
 from harness import seeds
 from harness.render.hall import HallRenderer
-from harness.render.truth import ViewTruth, marker_truth, pair_truth, rope_line_truth, view_truth
+from harness.render.truth import (
+    ViewTruth,
+    marker_truth,
+    pair_truth,
+    rope_line_truth,
+    view_truth,
+)
 from scenes import encoders
 from scenes.camera import CameraPose
-from scenes.rig import (CranePose, camera_pose, camera_spec, marker_geometry, reference_pose, rope_direction,
-                        rope_length, rope_pivot)
+from scenes.rig import (
+    CranePose,
+    camera_pose,
+    camera_spec,
+    marker_geometry,
+    reference_pose,
+    rope_direction,
+    rope_length,
+    rope_pivot,
+)
 from scenes.scenario import Scenario
 
 

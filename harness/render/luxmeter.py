@@ -33,10 +33,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from harness.render import integrators
-
-from harness.render import hall as render
 from harness.errors import ScenarioError
+from harness.render import adapter as render
+from harness.render import integrators
 from scenes import lighting
 from scenes.haze import SENSOR_TYPES
 

@@ -6,8 +6,12 @@ import warnings
 import numpy as np
 import pytest
 
-from harness.render.adequacy import MAX_RENDER_TO_SENSOR_NOISE, RenderNoiseWarning, assess
 from harness.camera.sensor import CameraSensor, imx273_cmos, temporal_noise_dn
+from harness.render.adequacy import (
+    MAX_RENDER_TO_SENSOR_NOISE,
+    RenderNoiseWarning,
+    assess,
+)
 
 RATIO_TOL = 0.05  # the median-based estimate over 4096 pixels is good to ~2 %
 
@@ -61,8 +65,8 @@ def test_default_preset_keeps_render_noise_under_the_bound(capsys):
 
 
 def test_one_bounce_warns_and_recommends_more_samples():
-    from harness.render.adequacy import assess_experiment
     from harness.experiment.spec import load_experiment
+    from harness.render.adequacy import assess_experiment
     exp = load_experiment("scenes/presets/paper-lab.toml",
                           overrides=["render.max_depth=3", "render.resolution_scale=0.25", "render.spp=16"])
     with pytest.warns(RenderNoiseWarning, match=r"camera: render noise is .* spp would meet it"):

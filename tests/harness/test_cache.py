@@ -10,8 +10,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from harness.io.cache import (MAGIC, CacheCorruptionWarning, CachedRenders, CorruptEntry, RenderCache, decode,
-                           encode)
+from harness.io.cache import (
+    MAGIC,
+    CacheCorruptionWarning,
+    CachedRenders,
+    CorruptEntry,
+    RenderCache,
+    decode,
+    encode,
+)
 
 KEY_A, KEY_B, KEY_C = "a" * 32, "b" * 32, "c" * 32
 

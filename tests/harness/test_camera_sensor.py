@@ -8,9 +8,21 @@ import numpy as np
 import pytest
 
 from harness.camera.sensor import (
-    LUMINOUS_EFFICACY_FREQUENCY_HZ, PLANCK_J_S, SPEED_OF_LIGHT_M_S, AutoExposureSpec, CameraSensor,
-    CameraSensorSpec, LensSpec, camera_preset, dark_current_e_per_s, dark_electrons, dark_mean_dn,
-    imx273_cmos, temporal_noise_dn, xci_v3_ccd)
+    LUMINOUS_EFFICACY_FREQUENCY_HZ,
+    PLANCK_J_S,
+    SPEED_OF_LIGHT_M_S,
+    AutoExposureSpec,
+    CameraSensor,
+    CameraSensorSpec,
+    LensSpec,
+    camera_preset,
+    dark_current_e_per_s,
+    dark_electrons,
+    dark_mean_dn,
+    imx273_cmos,
+    temporal_noise_dn,
+    xci_v3_ccd,
+)
 
 #: Closed-form optics and unit conversions are exact up to round-off.
 EXACT_REL_TOL = 1e-12

@@ -13,9 +13,9 @@ from pathlib import Path
 
 import pytest
 
-from harness.gate import suite as cli_gate
 from harness.cli.main import main
-from harness.gate.compare import FORMAT_VERSION, read_baseline
+from harness.gate import suite as cli_gate
+from harness.gate.baseline import FORMAT_VERSION, read_baseline
 
 FAKE = "harness.testing.injected:fake_scores_task"
 BIASED = "harness.testing.injected:biased_fake_scores_task"
@@ -145,7 +145,7 @@ def test_the_shipped_suite_is_valid_and_focused():
     base = cli_gate.load_suite(cli_gate.SUITE, baseline=True)
     assert {t.seed for t in base.tasks}.isdisjoint({t.seed for t in sweep.tasks})
     n_tests = sweep.n_points * len(cli_gate.GATE_METRICS)
-    from harness.gate.compare import min_baseline_seeds
+    from harness.gate.comparison import min_baseline_seeds
     assert base.spec.sampler.seeds_per_point >= min_baseline_seeds(5, n_tests)
     # the same conditions, by the gate's names and hashes
     ids = lambda s: {(cli_gate.condition_id(t.params), cli_gate.condition_hash(t.experiment)) for t in s.tasks}  # noqa: E731

@@ -8,9 +8,15 @@ import math
 import pytest
 
 from harness.benchmarks.engine import FAKE_MODULES, FakeRenders, FakeTask
-from harness.io.cache import RenderCache
 from harness.errors import ContractError, RenderError, UsageError
-from harness.sweep.executor import (InlineExecutor, LocalExecutor, run_sweep, run_task, schedule_order)
+from harness.io.cache import RenderCache
+from harness.sweep.executor import (
+    InlineExecutor,
+    LocalExecutor,
+    run_sweep,
+    run_task,
+    schedule_order,
+)
 from harness.sweep.results import ResultsStore
 from harness.sweep.spec import sweep_from_mapping
 

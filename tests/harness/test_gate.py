@@ -1,4 +1,4 @@
-"""The regression gate (harness.gate.compare): its statistics, its power and false alarms, its files.
+"""The regression gate (harness.gate.comparison): its statistics, its power and false alarms, its files.
 
 Power and false alarms are shown on synthetic suites: each metric's per-seed values are normal
 around a level with seed noise σ = threshold / ``NOISE_RATIO`` (thresholds from the registry), and
@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from scipy.stats import mannwhitneyu
 
-from harness.gate import compare as G
+from harness import gate as G
 from harness.metrics import get_metric, metric_versions, split_metric_name
 
 #: Seed noise in units of the metric's threshold: threshold = NOISE_RATIO σ.
@@ -336,14 +336,14 @@ def _mixed_result():
 
 def test_markdown_summary():
     res = _mixed_result()
-    md = res.to_markdown()
+    md = G.render_markdown(res)
     assert md.startswith("## craneval gate: FAIL")
     table = [line for line in md.splitlines() if line.startswith("| ")]
     header_cells = table[0].count(" | ")
     assert all(line.count(" | ") == header_cells for line in table)      # pipes in names are escaped
     assert table[1].startswith("| **worse**") or table[1].startswith("| **newly failing**")
     assert len(table) - 1 == len(res.comparisons)
-    assert len([line for line in res.to_markdown(all_rows=False).splitlines() if line.startswith("| ")]) < len(table)
+    assert len([line for line in G.render_markdown(res, all_rows=False).splitlines() if line.startswith("| ")]) < len(table)
 
 
 def test_junit_is_well_formed_with_one_case_per_comparison(tmp_path):

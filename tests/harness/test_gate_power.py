@@ -30,10 +30,16 @@ import sys
 
 import pytest
 
+from harness.experiment.pipeline import (
+    Outcome,
+    evaluate_stereo,
+    evaluate_sway,
+    render_experiment,
+)
+from harness.experiment.spec import experiment_from_mapping, render_key
+from harness.gate import render_markdown
 from harness.gate import suite as cli_gate
 from harness.io.cache import RenderCache
-from harness.experiment.spec import experiment_from_mapping, render_key
-from harness.experiment.pipeline import Outcome, evaluate_stereo, evaluate_sway, render_experiment
 from harness.testing.injected import INJECTED
 from scenes.scenario import _read_toml
 
@@ -138,7 +144,7 @@ def test_unchanged_modules_never_fail_over_10_fresh_seeds(power_runs):
               f"{_summary(result)}", file=sys.stderr)
         assert result.n_tests >= 10, result.notes
         assert "sway.latency_median_ms" in {c.metric for c in result.comparisons}
-        assert result.exit_code == 0, result.to_markdown(all_rows=False)
+        assert result.exit_code == 0, render_markdown(result, all_rows=False)
 
 
 @pytest.mark.slow
@@ -151,8 +157,8 @@ def test_each_injected_regression_fails_every_time(power_runs, name):
     for seeds in WINDOWS:
         result = cli_gate.judge(baseline, _run(exps, outs, seeds, name))
         print(f"{name}, fresh seeds {seeds[0]}..{seeds[-1]}: {_summary(result)}", file=sys.stderr)
-        assert result.exit_code == 1, result.to_markdown(all_rows=False)
+        assert result.exit_code == 1, render_markdown(result, all_rows=False)
         failing = {c.metric for c in result.failures}
-        assert EXPECTED[name] in failing, result.to_markdown(all_rows=False)
+        assert EXPECTED[name] in failing, render_markdown(result, all_rows=False)
         # the other module's metrics are the unchanged ones' values: they must not move
         assert not {m for m in failing if m.startswith(FAMILY[other])}, failing

@@ -9,9 +9,8 @@ import math
 import numpy as np
 import pytest
 
+from harness.render import adapter as render
 from harness.render import luxmeter
-
-from harness.render import hall as render
 from scenes import haze as H
 
 #: The issue's tolerances.

@@ -10,10 +10,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from harness.render import backend
-
-from harness.render import integrators
-from harness.render.hall import HallRenderer, load_scene, render
+from harness.render import backend, integrators
+from harness.render.adapter import load_scene, render
+from harness.render.hall import HallRenderer
 from scenes.scenario import load_preset
 
 #: Largest |z| allowed over all blocks and channels (about 100-150 tests: a 4.5-sigma bound fails

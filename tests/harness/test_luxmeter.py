@@ -11,9 +11,9 @@ import math
 import numpy as np
 import pytest
 
-from harness.render import luxmeter as M
-from harness.render import hall as render
 from harness.errors import ScenarioError
+from harness.render import adapter as render
+from harness.render import luxmeter as M
 from scenes import lighting as L
 from scenes.haze import HazeSpec, add_haze
 

@@ -9,7 +9,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from harness.metrics import MetricInputError, eth3d, kitti_d1, middlebury, score_disparity
+from harness.metrics import (
+    MetricInputError,
+    eth3d,
+    kitti_d1,
+    middlebury,
+    score_disparity,
+)
 
 #: Hand-computed values are exact up to float rounding.
 EXACT = 1e-9

@@ -4,8 +4,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from harness.metrics import (MetricInputError, lag_by_xcorr, latency_stats, pendulum_frequency_hz,
-                             phase_lag_deg, score_sway, sway_errors)
+from harness.metrics import (
+    MetricInputError,
+    lag_by_xcorr,
+    latency_stats,
+    pendulum_frequency_hz,
+    phase_lag_deg,
+    score_sway,
+    sway_errors,
+)
 
 #: Hand-computed values are exact up to float rounding.
 EXACT = 1e-12

@@ -6,8 +6,13 @@ import textwrap
 import pytest
 
 from harness.errors import ContractError
+from harness.experiment.modules import (
+    build_module,
+    check_modules,
+    load_factory,
+    parse_module_option,
+)
 from harness.experiment.spec import ModulesSpec
-from harness.experiment.modules import build_module, check_modules, load_factory, parse_module_option
 
 
 @pytest.fixture

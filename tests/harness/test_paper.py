@@ -14,11 +14,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from harness.paper import run as paper
 from harness.cli.main import main
+from harness.errors import UsageError
+from harness.paper import plan, stats
 
 #: Small enough for CI (seconds), big enough to exercise both rails, several pairs and frames.
-TINY_PLAN = replace(paper.PLANS["quick"], name="tiny", stereo_pairs=2, stereo_spp=1, stereo_resolution_scale=0.2,
+TINY_PLAN = replace(plan.PLANS["quick"], name="tiny", stereo_pairs=2, stereo_spp=1, stereo_resolution_scale=0.2,
                     sway_frames=3, sway_spp=1, sway_resolution_scale=0.2, timing_frames=20)
 #: Units the summary promises, as plausibility bounds: ranges in metres inside the hall, rates in [0, 1].
 HALL_DIAGONAL_M = 12.5
@@ -34,7 +35,7 @@ _VOID = {"area", "base", "br", "col", "embed", "hr", "img", "input", "link", "me
 def run_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("paper") / "out"
     with pytest.MonkeyPatch.context() as mp:
-        mp.setitem(paper.PLANS, "quick", TINY_PLAN)
+        mp.setitem(plan.PLANS, "quick", TINY_PLAN)
         rc = main(["paper", "--out", str(out), "--quick"])
     assert rc == 0
     return out
@@ -60,7 +61,7 @@ def test_summary_has_the_documented_keys_with_finite_values_in_their_units(run_d
                 for key in ("range_true_m", "range_paper_m", "range_est_m", "uncertainty_m"):
                     assert _finite(m[key]), (mode, m["id"], key, m[key])
                     assert 0.0 <= m[key] <= HALL_DIAGONAL_M, (mode, m["id"], key, m[key])
-                assert m["range_paper_m"] == next(p.range_est_m for p in paper.PAPER_TAB2 if p.id == m["id"])
+                assert m["range_paper_m"] == next(p.range_est_m for p in plan.PAPER_TAB2 if p.id == m["id"])
                 assert 0 <= m["pairs_found"] <= m["pairs"] == TINY_PLAN.stereo_pairs
             assert _finite(table["rms_rel_pct"]) and table["rms_rel_pct"] >= 0
         sw = s["sway"][mode]
@@ -135,7 +136,7 @@ def test_force_replaces_the_directory(tmp_path):
     out.mkdir()
     (out / "stale.txt").write_text("from an earlier run")
     with pytest.MonkeyPatch.context() as mp:
-        mp.setitem(paper.PLANS, "quick", replace(TINY_PLAN, stereo_pairs=1, sway_frames=1))
+        mp.setitem(plan.PLANS, "quick", replace(TINY_PLAN, stereo_pairs=1, sway_frames=1))
         assert main(["paper", "--out", str(out), "--quick", "--force"]) == 0
     assert not (out / "stale.txt").exists() and (out / "index.html").is_file()
 
@@ -144,7 +145,7 @@ def test_force_replaces_the_directory(tmp_path):
 
 def test_sway_statistics_over_measured_frames():
     """Hand-computed: errors +0.1 and -0.1 deg on the two measured frames, one of three dropped."""
-    s = paper.sway_statistics([1.0, 2.0, 3.0], [1.1, np.nan, 2.9])
+    s = stats.sway_statistics([1.0, 2.0, 3.0], [1.1, np.nan, 2.9])
     assert s["rmse_deg"] == pytest.approx(0.1, abs=TOL) and s["bias_deg"] == pytest.approx(0.0, abs=TOL)
     assert s["max_abs_deg"] == pytest.approx(0.1, abs=TOL)
     assert s["dropout_rate"] == pytest.approx(1 / 3) and s["frames_measured"] == 2
@@ -152,7 +153,7 @@ def test_sway_statistics_over_measured_frames():
 
 def test_sway_statistics_when_nothing_was_measured_are_those_of_a_zero_reading():
     """The documented convention: a silent sensor scores like reading 0 deg, never like a perfect one."""
-    s = paper.sway_statistics([3.0, -4.0], [np.nan, np.nan])
+    s = stats.sway_statistics([3.0, -4.0], [np.nan, np.nan])
     assert s["rmse_deg"] == pytest.approx(math.sqrt(12.5), abs=TOL)
     assert s["bias_deg"] == pytest.approx(0.5, abs=TOL) and s["max_abs_deg"] == pytest.approx(4.0, abs=TOL)
     assert s["dropout_rate"] == 1.0 and s["frames_measured"] == 0
@@ -160,37 +161,37 @@ def test_sway_statistics_when_nothing_was_measured_are_those_of_a_zero_reading()
 
 
 def _pair(i, est):
-    truth = {m.id: m.range_real_m for m in paper.PAPER_TAB2}
-    return paper.PairResult("level", i, i, 0.0, [0.0, 0.0, 0.0], truth, {"paper": est, "refined": est},
+    truth = {m.id: m.range_real_m for m in plan.PAPER_TAB2}
+    return stats.PairResult("level", i, i, 0.0, [0.0, 0.0, 0.0], truth, {"paper": est, "refined": est},
                             {"paper": None, "refined": None}, {"paper": 1.0, "refined": 1.0})
 
 
 def test_marker_rows_mean_spread_and_missing_markers():
     """Marker 1 at +1 % and +3 % over two pairs (mean +2 %, sd sqrt(2) %); marker 2 never found."""
-    r1 = paper.PAPER_TAB2[0].range_real_m
+    r1 = plan.PAPER_TAB2[0].range_real_m
     pairs = [_pair(0, {1: (r1 * 1.01, 0.03)}), _pair(1, {1: (r1 * 1.03, 0.05)})]
-    rows = {r["id"]: r for r in paper.marker_rows(pairs, "paper")}
+    rows = {r["id"]: r for r in stats.marker_rows(pairs, "paper")}
     assert rows[1]["error_pct"] == pytest.approx(2.0) and rows[1]["error_sd_pct"] == pytest.approx(math.sqrt(2))
     assert rows[1]["range_est_m"] == pytest.approx(r1 * 1.02) and rows[1]["uncertainty_m"] == pytest.approx(0.04)
     # +1 % of 2.456 m = 0.025 m lies inside its 0.03 m, +3 % = 0.074 m outside its 0.05 m
     assert rows[1]["inside_uncertainty_share"] == pytest.approx(0.5)
     missing = rows[2]
     assert missing["pairs_found"] == 0 and missing["range_est_m"] == 0.0 and missing["error_pct"] == -100.0
-    assert missing["uncertainty_m"] == pytest.approx(paper.PAPER_TAB2[1].range_real_m)
+    assert missing["uncertainty_m"] == pytest.approx(plan.PAPER_TAB2[1].range_real_m)
 
 
 def test_uncertainty_model_recovers_a_known_band():
     """sigma^2 = (a r)^2 + (sigma_d r^2 / K)^2 with a = 0.1 %, sigma_d = 0.05 px, K = 32.35 px m."""
-    r = np.array([m.range_real_m for m in paper.PAPER_TAB2])
-    k = paper.PAPER_K_PX_M
+    r = np.array([m.range_real_m for m in plan.PAPER_TAB2])
+    k = plan.PAPER_K_PX_M
     sigma = np.sqrt((1e-3 * r) ** 2 + (0.05 * r ** 2 / k) ** 2)
-    m = paper.fit_uncertainty_model(r, sigma, k)
+    m = stats.fit_uncertainty_model(r, sigma, k)
     assert m["baseline_rel"] == pytest.approx(1e-3, rel=1e-6)
     assert m["disparity_sigma_px"] == pytest.approx(0.05, rel=1e-6)
 
 
 def test_plan_validation_names_the_field():
-    with pytest.raises(paper.UsageError, match="stereo_pairs"):
+    with pytest.raises(UsageError, match="stereo_pairs"):
         replace(TINY_PLAN, stereo_pairs=0)
-    with pytest.raises(paper.UsageError, match="known: default, quick"):
-        paper.plan_named("nightly")
+    with pytest.raises(UsageError, match="known: default, quick"):
+        plan.plan_named("nightly")

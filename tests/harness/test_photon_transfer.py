@@ -8,10 +8,19 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from harness.camera.sensor import (QUANTISATION_VARIANCE_DN2, CameraSensor, dark_noise_e, imx273_cmos,
-                                   xci_v3_ccd)
-from harness.camera.photon_transfer import (PhotonTransferFailure, analyse_photon_transfer, simulate_flat_fields,
-                                     snr_emva)
+from harness.camera.photon_transfer import (
+    PhotonTransferFailure,
+    analyse_photon_transfer,
+    simulate_flat_fields,
+    snr_emva,
+)
+from harness.camera.sensor import (
+    QUANTISATION_VARIANCE_DN2,
+    CameraSensor,
+    dark_noise_e,
+    imx273_cmos,
+    xci_v3_ccd,
+)
 
 #: Issue 3: photon transfer recovers K within 2 %. Over 30 seeds the 128×128, 14-level series
 #: below gives a spread of 0.5 % (largest error 1.0 %), so 2 % is a 4σ bound.

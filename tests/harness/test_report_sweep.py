@@ -8,18 +8,25 @@ envelope against the report's 0.1° tolerance is known by construction.
 from __future__ import annotations
 
 import json
-import tomllib
 from html.parser import HTMLParser
 from pathlib import Path
 
 import numpy as np
 import pytest
+import tomllib
 
-from harness.io.cache import RenderCache
 from harness.cli.main import main
+from harness.io.cache import RenderCache
+from harness.report.sweep_page import (
+    ASSET_DIR,
+    SweepData,
+    case_sweep_text,
+    envelope,
+    read_sweep,
+    t_interval,
+    write_report,
+)
 from harness.sweep.executor import InlineExecutor, run_sweep
-from harness.report.sweep_page import (ASSET_DIR, SweepData, case_sweep_text, envelope, read_sweep, t_interval,
-                                  write_report)
 from harness.sweep.spec import sweep_from_mapping
 from harness.testing.injected import fake_scores_task
 

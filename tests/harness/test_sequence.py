@@ -7,7 +7,12 @@ import numpy as np
 import pytest
 
 from harness.render.hall import HallRenderer
-from harness.render.sequence import crane_pose_at, plan, render_sway_sequence, set_crane_pose
+from harness.render.sequence import (
+    crane_pose_at,
+    plan,
+    render_sway_sequence,
+    set_crane_pose,
+)
 from scenes.flicker import FlickerSpec
 from scenes.scenario import load_preset
 

@@ -7,11 +7,12 @@ import cv2
 import numpy as np
 import pytest
 
+from harness.render.adapter import load_scene, render
 from harness.render.capture import capture_stereo
-from harness.render.hall import HallRenderer, load_scene, render
+from harness.render.hall import HallRenderer
+from scenes.camera import pixel_ray
 from scenes.hall import scene_dict
 from scenes.lighting import LightingSpec, Luminaire
-from scenes.camera import pixel_ray
 from scenes.rig import camera_spec, marker_geometry
 
 #: Float32 positions from the renderer vs float64 analytics: ~1e-6 relative, far below these.

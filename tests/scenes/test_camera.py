@@ -5,8 +5,15 @@ import numpy as np
 import pytest
 
 from harness.render import backend
-from harness.render.hall import to_mitsuba_dict
-from scenes.camera import CameraPose, CameraSpec, mitsuba_sensor, pixel_ray, project, rotation_look
+from harness.render.adapter import to_mitsuba_dict
+from scenes.camera import (
+    CameraPose,
+    CameraSpec,
+    mitsuba_sensor,
+    pixel_ray,
+    project,
+    rotation_look,
+)
 
 #: The issue's bound for reprojected corners; float32 ray arithmetic is good to ~1e-4 px here.
 REPROJECTION_TOL_PX = 0.01

@@ -142,7 +142,7 @@ def white_patch_scene(emitters: dict) -> dict:
 def test_rendered_white_patch_has_the_planckian_chromaticity(cct_k):
     """A white Lambertian patch under one lamp, rendered in Mitsuba's RGB variant, converted back to xy
     (sRGB RGB -> XYZ), must sit within 0.003 of colour-science's Planckian xy (issue 3)."""
-    from harness.render import hall as render
+    from harness.render import adapter as render
 
     spec = L.LightingSpec(lamps=(L.Luminaire(flux_lm=5000.0, cct_k=cct_k, position_m=(0.3, 0.0, 2.0)),))
     img = render.render(render.load_scene(white_patch_scene(L.emitters(spec))), spp=4, seed=1)
@@ -202,8 +202,8 @@ def test_daylight_entries_and_sun_direction():
 
 def test_frame_parameters_name_real_mitsuba_parameters():
     """The keys that relight a frame must exist in mi.traverse of the loaded scene, with these values."""
+    from harness.render import adapter as render
     from harness.render import backend
-    from harness.render import hall as render
 
     mi = backend.mitsuba()
     spec = L.LightingSpec(lamps=(L.Luminaire(name="p"), L.Luminaire(name="s", kind="spot"),

@@ -6,8 +6,14 @@ import math
 import numpy as np
 import pytest
 
-from scenes.motion import (FrameTimingSpec, TrapezoidalMoveSpec, axis_motion, frame_schedule,
-                           move_breakpoints_s, move_times)
+from scenes.motion import (
+    FrameTimingSpec,
+    TrapezoidalMoveSpec,
+    axis_motion,
+    frame_schedule,
+    move_breakpoints_s,
+    move_times,
+)
 
 #: Closed-form profiles are exact up to float round-off.
 EXACT_TOL = 1e-12

@@ -4,7 +4,12 @@ from __future__ import annotations
 import pytest
 
 from scenes.errors import ScenarioError
-from scenes.scenario import load_preset, load_scenario, parse_override, scenario_from_mapping
+from scenes.scenario import (
+    load_preset,
+    load_scenario,
+    parse_override,
+    scenario_from_mapping,
+)
 
 
 def test_preset_loads_with_paper_values():

@@ -11,8 +11,16 @@ import struct
 import pytest
 
 from sensors.common import NoMeasurement
-from sensors.handover import (RECORD, DatagramPublisher, DatagramSubscriber, SeqlockPublisher, SeqlockSubscriber,
-                              decode, encode, measure_roundtrip)
+from sensors.handover import (
+    RECORD,
+    DatagramPublisher,
+    DatagramSubscriber,
+    SeqlockPublisher,
+    SeqlockSubscriber,
+    decode,
+    encode,
+    measure_roundtrip,
+)
 from sensors.sway.contract import REASONS, ImageLine, SwayReading
 
 READING = SwayReading(sway_deg=3.25, confidence=0.97, sigma_deg=0.004, timestamp_s=12.5, timings_ms={},
@@ -112,6 +120,7 @@ def test_datagram_in_process():
 def test_the_sensor_publishes_every_result_and_times_it():
     """With a publisher the sensor hands over readings and NoMeasurements alike; 'handover' is timed."""
     from rope_synth import PAPER_LAB_PIVOT_PX, RopeScene, at, render
+
     from sensors.sway import RopeSwaySensor, SwayCalibration
 
     cal = SwayCalibration(roi_rows=(200, 320), pivot_px=PAPER_LAB_PIVOT_PX)

@@ -10,12 +10,10 @@ from functools import lru_cache
 
 import numpy as np
 import pytest
+import stereo_synth as S
 
 from sensors.common import EncoderCounts, Frame, NoMeasurement, SensorInputError
-from sensors.stereo import MotionStereo, StereoResult, StereoSensor
-from sensors.stereo import workspace
-
-import stereo_synth as S
+from sensors.stereo import MotionStereo, StereoResult, StereoSensor, workspace
 
 #: Issue 4: each marker's range error without rotation [%].
 MAX_ERR_PCT = 0.5
@@ -220,8 +218,9 @@ def test_staff_edges_are_carried_not_resampled():
     """A saturated 3.7 px band pattern shifted by 0.16 px in rectification: resampling the image
     first biases the staff's disparity (what the rendered pairs showed: +0.4 % of B), carrying the
     edges does not."""
-    from sensors.stereo import staff
     import cv2
+
+    from sensors.stereo import staff
     p, d, shift = 3.7356, 11.15, 0.16
     u = np.arange(640, dtype=float)
 

@@ -20,9 +20,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from harness.render.capture import capture_stereo
-from harness.experiment.spec import experiment_from_mapping
 from harness.experiment.pipeline import evaluate_stereo, stereo_renders
+from harness.experiment.spec import experiment_from_mapping
+from harness.render.capture import capture_stereo
 from harness.render.hall import HallRenderer
 
 pytestmark = pytest.mark.slow

@@ -6,11 +6,17 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-
 from rope_synth import PAPER_LAB_PIVOT_PX, Rope, RopeScene, render
+
 from sensors.common import SensorInputError
-from sensors.sway import (RopeSwaySensor, SwayCalibration, calibrate_pivot, calibrate_plane, calibrate_rest,
-                          fit_plane_matrix)
+from sensors.sway import (
+    RopeSwaySensor,
+    SwayCalibration,
+    calibrate_pivot,
+    calibrate_plane,
+    calibrate_rest,
+    fit_plane_matrix,
+)
 
 P = PAPER_LAB_PIVOT_PX
 CAL = SwayCalibration(roi_rows=(200, 320), pivot_px=P)

@@ -3,11 +3,18 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from rope_synth import PAPER_LAB_PIVOT_PX, RopeScene, at, render
+
 from sensors.common import Frame, NoMeasurement, SensorInputError
-from sensors.sway import (METHODS, REASONS, STEPS, RopeSwaySensor, SwayCalibration, SwayReading,
-                          SwaySensor)
+from sensors.sway import (
+    METHODS,
+    REASONS,
+    STEPS,
+    RopeSwaySensor,
+    SwayCalibration,
+    SwayReading,
+    SwaySensor,
+)
 
 CAL = SwayCalibration(roi_rows=(200, 320), pivot_px=PAPER_LAB_PIVOT_PX)
 

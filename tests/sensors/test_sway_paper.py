@@ -12,8 +12,8 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-
 from rope_synth import PAPER_LAB_PIVOT_PX, Rope, RopeScene, at, render
+
 from sensors.sway import PaperParams, RopeSwaySensor, SwayCalibration
 
 CAL = SwayCalibration(roi_rows=(200, 320), pivot_px=PAPER_LAB_PIVOT_PX)

@@ -15,8 +15,8 @@ from functools import lru_cache
 
 import numpy as np
 import pytest
-
 from rope_synth import PAPER_LAB_PIVOT_PX, Rope, RopeScene, at, render
+
 from sensors.common import Frame
 from sensors.sway import REASONS, RopeSwaySensor, SwayCalibration
 

@@ -9,9 +9,16 @@ import math
 
 import numpy as np
 import pytest
+from rope_synth import (
+    PAPER_LAB_PIVOT_PX,
+    Rope,
+    RopeScene,
+    band_coverage,
+    band_response,
+    radiance,
+    render,
+)
 from scipy.special import ndtr
-
-from rope_synth import PAPER_LAB_PIVOT_PX, Rope, RopeScene, band_coverage, band_response, radiance, render
 
 SUPERSAMPLE = 128
 #: closed form vs a 128 x 128 midpoint rule, which itself is only good to ~1/128 on an edge pixel

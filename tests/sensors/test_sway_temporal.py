@@ -9,9 +9,14 @@ import math
 
 import numpy as np
 import pytest
-
 from rope_synth import PAPER_LAB_PIVOT_PX, Rope, RopeScene, render
-from sensors.sway import RopeSwaySensor, SwayCalibration, TemporalConfig, frequency_response
+
+from sensors.sway import (
+    RopeSwaySensor,
+    SwayCalibration,
+    TemporalConfig,
+    frequency_response,
+)
 from sensors.sway.temporal import PendulumKalman
 
 CFG = TemporalConfig(rope_length_m=1.0, damping_ratio=0.005)

@@ -77,52 +77,31 @@ from __future__ import annotations
 
 import datetime as _dt
 import getpass
-import json
 import math
-import re
-import xml.etree.ElementTree as ET
-from dataclasses import dataclass, field
-from functools import lru_cache
-from pathlib import Path
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.stats import binom, mannwhitneyu
 
-from harness.io.atomic import write_bytes, write_json
 from harness.errors import HarnessError
+from harness.gate.stats import holm, mannwhitney_floor, median, p_greater, robust_sigma
 from harness.metrics import UnknownMetricError, get_metric, metric_versions
 
-__all__ = ["FORMAT_VERSION", "BASELINE_KIND", "NO_MEASUREMENT", "STATUSES", "TESTS", "NOISE_FACTOR",
-           "BaselineError", "GateInputError", "Provenance", "NoMeasurementCount", "RunSamples", "GateConfig",
-           "Comparison", "GateResult", "compare", "read_baseline", "write_baseline", "baseline_to_dict",
-           "baseline_from_dict", "render_markdown", "render_junit", "write_markdown", "write_junit",
-           "mannwhitney_floor", "min_baseline_seeds", "holm", "bootstrap_p_worse"]
-
-#: Version of the baseline file layout this module reads and writes.
-FORMAT_VERSION = 1
-BASELINE_KIND = "craneval-gate-baseline"
 #: Metric name of the per-condition "no measurement" comparison.
 NO_MEASUREMENT = "no_measurement"
+
 STATUSES = ("worse", "newly failing", "better", "not significant", "not comparable")
+
 TESTS = ("auto", "mannwhitney", "bootstrap")
+
 #: A threshold below this many robust seed σ (1.4826 MAD of the baseline) is "within seed noise".
 NOISE_FACTOR = 2.0
-#: Above this many seeds in all, Mann-Whitney uses its normal approximation (exact gets slow).
-_EXACT_MW_MAX_SEEDS = 60
+
 _FAILING = ("worse", "newly failing")
-
-
-class BaselineError(HarnessError):
-    """A baseline file that cannot be read: missing, corrupt, an unknown format version, bad content."""
 
 
 class GateInputError(HarnessError, ValueError):
     """Samples, counts or options handed to the gate that it cannot judge; lists every problem."""
-
-
-# --------------------------------------------------------------------------------------------
-# inputs
 
 
 @dataclass(frozen=True)
@@ -244,15 +223,6 @@ class GateConfig:
         return get_metric(name).threshold
 
 
-# --------------------------------------------------------------------------------------------
-# statistics
-
-
-def mannwhitney_floor(n_candidate: int, n_baseline: int) -> float:
-    """Smallest p-value an exact one-sided Mann–Whitney U test can give: ``1 / C(n_c + n_b, n_c)``."""
-    return 1.0 / math.comb(n_candidate + n_baseline, n_candidate)
-
-
 def min_baseline_seeds(n_candidate: int, n_tests: int, *, alpha: float = 0.05, limit: int = 10_000) -> int:
     """Fewest baseline seeds that let exact Mann–Whitney pass Holm's first step over ``n_tests``."""
     level = alpha / max(n_tests, 1)
@@ -260,84 +230,6 @@ def min_baseline_seeds(n_candidate: int, n_tests: int, *, alpha: float = 0.05, l
         if mannwhitney_floor(n_candidate, n_b) <= level:
             return n_b
     raise GateInputError(f"no baseline up to {limit} seeds reaches α/m = {level:.3g} with {n_candidate} fresh seeds")
-
-
-def holm(p_values) -> np.ndarray:
-    """Holm's step-down adjusted p-values (reject where ``adjusted <= α``), in input order."""
-    p = np.asarray(p_values, dtype=float)
-    m = p.size
-    if m == 0:
-        return p
-    order = np.argsort(p, kind="stable")
-    adj = np.minimum(1.0, np.maximum.accumulate((m - np.arange(m)) * p[order]))
-    out = np.empty(m)
-    out[order] = adj
-    return out
-
-
-@lru_cache(maxsize=256)
-def _median_law_positions(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Law of a bootstrap resample's median over positions of the sorted sample: ``(i, j, prob)``.
-
-    The resample median is ``(x_(i) + x_(j)) / 2`` with probability ``prob`` (``i == j`` for odd
-    ``n``). With ``C_a`` the number of draws at positions ``<= a`` (binomial(n, a/n)),
-    ``X*_(k) <= x_(a)`` exactly when ``C_a >= k``. Odd ``n``: the median is ``X*_((n+1)/2)``. Even
-    ``n``: the mean of ``X*_(k)`` and ``X*_(k+1)``, ``k = n/2``, whose joint law follows from
-    ``P(X*_(k) <= x_(a), X*_(k+1) > x_(b)) = C(n, k) (a/n)^k ((n-b)/n)^(n-k)`` for ``a <= b``.
-    Only the positions matter, so the law is computed once per sample size.
-    """
-    frac = np.arange(n + 1) / n
-    if n % 2:
-        prob = np.diff(binom.sf((n + 1) // 2 - 1, n, frac))     # P(C_a >= k), a = 0..n, differenced
-        idx = np.arange(n)
-        return idx, idx, prob
-    k = n // 2
-    a = np.arange(n + 1)[:, None]
-    b = np.arange(n + 1)[None, :]
-    upper = math.comb(n, k) * frac[a] ** k * (1.0 - frac[b]) ** (n - k)
-    p_k = binom.sf(k - 1, n, frac)                              # P(X*_(k) <= x_(a))
-    p_k1 = binom.sf(k, n, frac)                                 # P(X*_(k+1) <= x_(b))
-    joint_cdf = np.where(a <= b, p_k[:, None] - upper, np.broadcast_to(p_k1[None, :], upper.shape))
-    pmf = joint_cdf[1:, 1:] - joint_cdf[:-1, 1:] - joint_cdf[1:, :-1] + joint_cdf[:-1, :-1]
-    i, j = np.nonzero(pmf > 1e-300)
-    return i, j, pmf[i, j]
-
-
-def _bootstrap_median_law(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Values and probabilities of the median of a bootstrap resample of ``x`` (exact)."""
-    xs = np.sort(x)
-    i, j, prob = _median_law_positions(xs.size)
-    return 0.5 * (xs[i] + xs[j]), prob
-
-
-def bootstrap_p_worse(candidate, baseline) -> float:
-    """Exact percentile-bootstrap p-value that ``candidate`` is larger: ``P*(med(c*) - med(b*) <= 0)``.
-
-    Larger means worse (orient the samples first). The limit of the Monte-Carlo bootstrap with
-    infinitely many resamples of each sample independently; 0 when every candidate value exceeds
-    every baseline value by enough that no resample median pair can cross.
-    """
-    vc, pc = _bootstrap_median_law(np.asarray(candidate, dtype=float))
-    vb, pb = _bootstrap_median_law(np.asarray(baseline, dtype=float))
-    order = np.argsort(vb)
-    vb, pb = vb[order], pb[order]
-    tail = np.concatenate([np.cumsum(pb[::-1])[::-1], [0.0]])   # P(b* median >= vb[i])
-    idx = np.searchsorted(vb, vc, side="left")                   # first baseline median >= vc
-    return float(min(1.0, np.sum(pc * tail[idx])))
-
-
-def _p_greater(candidate: np.ndarray, baseline: np.ndarray, test: str) -> np.ndarray:
-    """One-sided p-values that ``candidate`` rows are larger than ``baseline`` rows (2-D, one row each)."""
-    if test == "bootstrap":
-        return np.array([bootstrap_p_worse(c, b) for c, b in zip(candidate, baseline)])
-    n = candidate.shape[1] + baseline.shape[1]
-    method = "exact" if n <= _EXACT_MW_MAX_SEEDS else "asymptotic"
-    # one vectorised call per sample-size group: a suite of hundreds of comparisons stays fast
-    return np.atleast_1d(mannwhitneyu(candidate, baseline, axis=1, alternative="greater", method=method).pvalue)
-
-
-# --------------------------------------------------------------------------------------------
-# results
 
 
 @dataclass(frozen=True)
@@ -409,22 +301,12 @@ class GateResult:
     def failures(self) -> list[Comparison]:
         return [c for c in self.comparisons if c.failing]
 
-    def to_markdown(self, **kwargs) -> str:
-        return render_markdown(self, **kwargs)
 
-    def to_junit_xml(self) -> str:
-        return render_junit(self)
-
-
-# --------------------------------------------------------------------------------------------
-# comparison
-
-
-def _as_floats(values) -> np.ndarray:
+def as_floats(values) -> np.ndarray:
     return np.array([math.nan if v is None else float(v) for v in values], dtype=float)
 
 
-def _check_run(run: RunSamples, label: str) -> None:
+def check_run(run: RunSamples, label: str) -> None:
     problems = []
     if not isinstance(run.samples, Mapping):
         raise GateInputError(f"{label}.samples must map condition ids to {{metric: [values]}}")
@@ -437,7 +319,7 @@ def _check_run(run: RunSamples, label: str) -> None:
                 problems.append(f"{label}.samples[{cond!r}][{name!r}] must be a list of values per seed")
                 continue
             try:
-                _as_floats(values)
+                as_floats(values)
             except (TypeError, ValueError):
                 problems.append(f"{label}.samples[{cond!r}][{name!r}] holds a value that is not a number")
     for cond, nm in run.no_measurement.items():
@@ -453,19 +335,6 @@ def _orient(values: np.ndarray, better: str) -> np.ndarray:
     if better == "zero":
         return np.abs(values)
     return -values if better == "higher" else values
-
-
-def _median(x: np.ndarray) -> float:
-    """Median of a small 1-D sample (np.median's overhead dominates a suite of hundreds of these)."""
-    xs = np.sort(x)
-    n = xs.size
-    return float(0.5 * (xs[(n - 1) // 2] + xs[n // 2])) if n else math.nan
-
-
-def _robust_sigma(x: np.ndarray) -> float:
-    """Seed-to-seed σ from the median absolute deviation (1.4826 MAD), the SD where MAD is 0."""
-    mad = _median(np.abs(x - _median(x)))
-    return 1.4826 * mad if mad > 0 else float(np.std(x, ddof=1)) if x.size > 1 else math.nan
 
 
 def _provenance_problem(metric_name: str, bp: Provenance, cp: Provenance) -> str | None:
@@ -502,8 +371,8 @@ class _Pending:
 def compare(baseline: RunSamples, candidate: RunSamples, *, config: GateConfig | None = None) -> GateResult:
     """Judge ``candidate`` against ``baseline``, every metric of every condition (see the module docstring)."""
     config = config or GateConfig()
-    _check_run(baseline, "baseline")
-    _check_run(candidate, "candidate")
+    check_run(baseline, "baseline")
+    check_run(candidate, "candidate")
     bp, cp = baseline.provenance, candidate.provenance
     done: list[Comparison | _Pending] = []
     notes: list[str] = []
@@ -534,7 +403,7 @@ def compare(baseline: RunSamples, candidate: RunSamples, *, config: GateConfig |
     for (test, _, _), members in groups.items():
         c = np.stack([p.cand for p in members])
         b = np.stack([p.base_vals for p in members])
-        for p, pw, pb in zip(members, _p_greater(c, b, test), _p_greater(b, c, test)):
+        for p, pw, pb in zip(members, p_greater(c, b, test), p_greater(b, c, test)):
             p.p_worse, p.p_better = float(pw), float(pb)
     adj_worse = holm([p.p_worse for p in pending])
     adj_better = holm([p.p_better for p in pending])
@@ -594,11 +463,11 @@ def _metric_comparison(cond, name, b_metrics, c_metrics, bp, cp, config, scen):
         return Comparison(status="not comparable", reason=f"not in the {side}", **common)
     problem = scen or _provenance_problem(name, bp, cp)
     threshold = config.threshold_for(name)
-    b_all, c_all = _as_floats(b_metrics[name]), _as_floats(c_metrics[name])
+    b_all, c_all = as_floats(b_metrics[name]), as_floats(c_metrics[name])
     b, c = b_all[np.isfinite(b_all)], c_all[np.isfinite(c_all)]
     common.update(threshold=threshold, n_baseline=int(b.size), n_candidate=int(c.size),
                   missing_baseline=int(b_all.size - b.size), missing_candidate=int(c_all.size - c.size),
-                  baseline_median=_median(b), candidate_median=_median(c))
+                  baseline_median=median(b), candidate_median=median(c))
     if problem:
         return Comparison(status="not comparable", reason=problem, **common)
     share_b = (b_all.size - b.size) / b_all.size if b_all.size else 0.0
@@ -613,7 +482,7 @@ def _metric_comparison(cond, name, b_metrics, c_metrics, bp, cp, config, scen):
                                  f"need {config.min_samples} each)", **common)
     ob, oc = _orient(b, metric.better), _orient(c, metric.better)
     # the noise figure is the spread of the values themselves (for "zero" metrics |x| would fold it)
-    common.update(delta_worse=_median(oc) - _median(ob), seed_sigma=_robust_sigma(b))
+    common.update(delta_worse=median(oc) - median(ob), seed_sigma=robust_sigma(b))
     return _Pending(base=common, cand=oc, base_vals=ob)
 
 
@@ -632,231 +501,3 @@ def _judge(p: _Pending, p_worse_holm: float, p_better_holm: float, alpha: float)
         reason = ("significant, but within the threshold" if sig else
                   "beyond the threshold, but not significant" if abs(d) > thr else "no change beyond noise")
     return Comparison(status=status, reason=reason, **p.base, **stats)
-
-
-# --------------------------------------------------------------------------------------------
-# baseline file
-
-
-def baseline_to_dict(run: RunSamples) -> dict:
-    """The baseline file's JSON object for ``run`` (NaN written as ``null``)."""
-    pv = run.provenance
-    conditions = {}
-    for cond, metrics in run.samples.items():
-        entry: dict = {"metrics": {name: [None if not math.isfinite(v) else v for v in _as_floats(vals).tolist()]
-                                   for name, vals in metrics.items()}}
-        nm = run.no_measurement.get(cond)
-        if nm is not None:
-            entry["no_measurement"] = {"count": int(nm.count), "total": int(nm.total)}
-        conditions[cond] = entry
-    return {"format_version": FORMAT_VERSION, "kind": BASELINE_KIND,
-            "provenance": {"created_by": pv.created_by, "created_at": pv.created_at, "commit": pv.commit,
-                           "seeds": [int(s) for s in pv.seeds], "metric_versions": dict(pv.metric_versions),
-                           "modules": dict(pv.modules), "scenarios": dict(pv.scenarios)},
-            "conditions": conditions}
-
-
-def write_baseline(path: str | Path, run: RunSamples) -> None:
-    """Write ``run`` as a baseline file, atomically (a killed writer never leaves half a file)."""
-    _check_run(run, "baseline")
-    write_json(path, baseline_to_dict(run))
-
-
-def _is_int(v) -> bool:
-    return isinstance(v, int) and not isinstance(v, bool)
-
-
-def baseline_from_dict(data, *, source: str = "baseline") -> RunSamples:
-    """Check a parsed baseline object and turn it into :class:`RunSamples`; every problem listed at once."""
-    if not isinstance(data, dict):
-        raise BaselineError(f"{source}: not a craneval baseline (top level is {type(data).__name__}, not an object)")
-    version = data.get("format_version")
-    if data.get("kind") != BASELINE_KIND:
-        raise BaselineError(f"{source}: not a craneval baseline (kind {data.get('kind')!r}, "
-                            f"expected {BASELINE_KIND!r})")
-    if version != FORMAT_VERSION:
-        raise BaselineError(f"{source}: baseline format_version {version!r} is not supported; this craneval "
-                            f"reads version {FORMAT_VERSION} (regenerate it with --update-baseline)")
-    problems: list[str] = []
-    known = {"format_version", "kind", "provenance", "conditions"}
-    problems += [f"unknown key {k!r} (known: {', '.join(sorted(known))})" for k in data if k not in known]
-    pv = data.get("provenance")
-    provenance = Provenance()
-    if not isinstance(pv, dict):
-        problems.append("provenance: missing or not an object")
-    else:
-        pknown = {"created_by", "created_at", "commit", "seeds", "metric_versions", "modules", "scenarios"}
-        problems += [f"provenance.{k}: unknown key (known: {', '.join(sorted(pknown))})" for k in pv if k not in pknown]
-        for k in ("created_by", "created_at", "commit"):
-            if not isinstance(pv.get(k, ""), str):
-                problems.append(f"provenance.{k}: must be a string")
-        seeds = pv.get("seeds", [])
-        if not (isinstance(seeds, list) and all(_is_int(s) for s in seeds)):
-            problems.append("provenance.seeds: must be a list of integers")
-            seeds = []
-        mv = pv.get("metric_versions", {})
-        if not (isinstance(mv, dict) and all(_is_int(v) for v in mv.values())):
-            problems.append("provenance.metric_versions: must map metric names to integer versions")
-            mv = {}
-        maps = {}
-        for k in ("modules", "scenarios"):
-            v = pv.get(k, {})
-            if not (isinstance(v, dict) and all(isinstance(x, str) for x in v.values())):
-                problems.append(f"provenance.{k}: must map names to strings")
-                v = {}
-            maps[k] = v
-        provenance = Provenance(metric_versions=mv, modules=maps["modules"], scenarios=maps["scenarios"],
-                                seeds=tuple(seeds), created_by=str(pv.get("created_by", "")),
-                                created_at=str(pv.get("created_at", "")), commit=str(pv.get("commit", "")))
-    conds = data.get("conditions")
-    samples: dict = {}
-    no_meas: dict = {}
-    if not isinstance(conds, dict):
-        problems.append("conditions: missing or not an object")
-        conds = {}
-    for cond, entry in conds.items():
-        where = f"conditions.{cond}"
-        if not isinstance(entry, dict):
-            problems.append(f"{where}: not an object")
-            continue
-        problems += [f"{where}.{k}: unknown key (known: metrics, no_measurement)" for k in entry
-                     if k not in ("metrics", "no_measurement")]
-        metrics = entry.get("metrics", {})
-        if not isinstance(metrics, dict):
-            problems.append(f"{where}.metrics: not an object")
-            metrics = {}
-        samples[cond] = {}
-        for name, vals in metrics.items():
-            if not (isinstance(vals, list) and all(v is None or (isinstance(v, (int, float)) and not isinstance(v, bool))
-                                                   for v in vals)):
-                problems.append(f"{where}.metrics.{name}: must be a list of numbers (null = no value)")
-                continue
-            samples[cond][name] = [math.nan if v is None else float(v) for v in vals]
-        nm = entry.get("no_measurement")
-        if nm is not None:
-            if not (isinstance(nm, dict) and set(nm) == {"count", "total"} and _is_int(nm["count"])
-                    and _is_int(nm["total"]) and 0 <= nm["count"] <= nm["total"]):
-                problems.append(f"{where}.no_measurement: must be {{\"count\": c, \"total\": t}} with 0 <= c <= t")
-            else:
-                no_meas[cond] = NoMeasurementCount(nm["count"], nm["total"])
-    if problems:
-        head = f"{source}: " + (problems[0] if len(problems) == 1 else f"{len(problems)} problems:\n  ")
-        raise BaselineError(head if len(problems) == 1 else head + "\n  ".join(problems))
-    return RunSamples(samples=samples, no_measurement=no_meas, provenance=provenance)
-
-
-def read_baseline(path: str | Path) -> RunSamples:
-    """Read and check a baseline file; a missing, corrupt or unknown-version file is a :class:`BaselineError`."""
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise BaselineError(f"{path}: no baseline there; create one with --update-baseline") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise BaselineError(f"{path}: cannot read the baseline ({e})") from None
-    try:
-        data = json.loads(text, parse_constant=_reject_constant)
-    except json.JSONDecodeError as e:
-        raise BaselineError(f"{path}: corrupt baseline, not valid JSON (line {e.lineno}, column {e.colno}: "
-                            f"{e.msg})") from None
-    except ValueError as e:
-        raise BaselineError(f"{path}: corrupt baseline ({e})") from None
-    return baseline_from_dict(data, source=str(path))
-
-
-def _reject_constant(name: str):
-    raise ValueError(f"{name} is not valid JSON; a seed without a value is written null")
-
-
-# --------------------------------------------------------------------------------------------
-# reports
-
-_ORDER = {"worse": 0, "newly failing": 1, "better": 2, "not comparable": 3, "not significant": 4}
-
-
-def _fmt(x: float) -> str:
-    if x is None or (isinstance(x, float) and math.isnan(x)):
-        return "–"
-    return f"{x:.4g}"
-
-
-def _cell(s: str) -> str:
-    return str(s).replace("\\", "\\\\").replace("|", "\\|").replace("\n", " ")
-
-
-def render_markdown(result: GateResult, *, all_rows: bool = True) -> str:
-    """A Markdown summary: verdict, counts, the test design notes, and one table row per comparison.
-
-    Rows are ordered failing first; ``all_rows=False`` leaves out the ``not significant`` ones.
-    """
-    counts = result.counts
-    verdict = "FAIL" if result.exit_code else "PASS"
-    lines = [f"## craneval gate: {verdict}", "",
-             " · ".join(f"{n} {s}" for s, n in counts.items() if n) or "no comparisons", ""]
-    for label, pv in (("baseline", result.baseline_provenance), ("candidate", result.candidate_provenance)):
-        if pv is not None and (pv.commit or pv.seeds or pv.created_at):
-            seeds = ", ".join(map(str, pv.seeds)) or "–"
-            lines.append(f"- {label}: commit {pv.commit or '–'}, seeds {seeds}, made {pv.created_at or '–'}"
-                         f"{' by ' + pv.created_by if pv.created_by else ''}")
-    lines += [f"- {n}" for n in result.notes]
-    lines += ["", "| status | condition | metric | unit | baseline median (n) | candidate median (n) "
-                  "| Δ worse | threshold | p Holm | test | why |",
-              "|---|---|---|---|---|---|---|---|---|---|---|"]
-    rows = sorted(result.comparisons, key=lambda c: _ORDER[c.status])
-    for c in rows:
-        if not all_rows and c.status == "not significant":
-            continue
-        p = c.p_better_holm if c.status == "better" else c.p_worse_holm
-        lines.append("| " + " | ".join(_cell(x) for x in (
-            f"**{c.status}**" if c.failing else c.status, c.condition_id, c.metric, c.unit,
-            f"{_fmt(c.baseline_median)} ({c.n_baseline})", f"{_fmt(c.candidate_median)} ({c.n_candidate})",
-            _fmt(c.delta_worse), _fmt(c.threshold), _fmt(p), c.test or "–", c.reason)) + " |")
-    return "\n".join(lines) + "\n"
-
-
-# characters XML 1.0 cannot carry at all, even escaped
-_XML_INVALID = re.compile("[^\u0009\u000a\u000d\u0020-\ud7ff\ue000-\ufffd\U00010000-\U0010ffff]")
-
-
-def _x(s) -> str:
-    return _XML_INVALID.sub("?", str(s))
-
-
-def render_junit(result: GateResult, *, suite_name: str = "craneval gate") -> str:
-    """JUnit XML: one ``testcase`` per comparison; worse and newly failing are ``failure``, not
-    comparable is ``skipped``. Built with ElementTree, so every name and message is escaped."""
-    counts = result.counts
-    n_fail = counts["worse"] + counts["newly failing"]
-    attrs = dict(name=_x(suite_name), tests=str(len(result.comparisons)), failures=str(n_fail), errors="0",
-                 skipped=str(counts["not comparable"]))
-    root = ET.Element("testsuites", attrs)
-    suite = ET.SubElement(root, "testsuite", attrs)
-    props = ET.SubElement(suite, "properties")
-    for k, v in (("alpha", f"{result.alpha:g}"), ("holm_m", str(result.n_tests))):
-        ET.SubElement(props, "property", name=k, value=v)
-    for c in result.comparisons:
-        case = ET.SubElement(suite, "testcase", classname=_x(f"gate.{c.condition_id}"), name=_x(c.metric), time="0")
-        u = "" if c.unit in ("", "1") else f" {c.unit}"
-        detail = (f"status: {c.status}\nwhy: {c.reason}\nbaseline median {_fmt(c.baseline_median)}{u} "
-                  f"(n={c.n_baseline}), candidate median {_fmt(c.candidate_median)}{u} (n={c.n_candidate})\n"
-                  f"delta worse {_fmt(c.delta_worse)}{u}, threshold {_fmt(c.threshold)}{u}\n"
-                  f"test {c.test or '-'}: p {_fmt(c.p_worse)}, Holm {_fmt(c.p_worse_holm)}, floor {_fmt(c.p_floor)}")
-        if c.failing:
-            el = ET.SubElement(case, "failure", type=c.status, message=_x(f"{c.status}: {c.reason}"))
-            el.text = _x(detail)
-        elif c.status == "not comparable":
-            ET.SubElement(case, "skipped", message=_x(f"not comparable: {c.reason}"))
-        else:
-            ET.SubElement(case, "system-out").text = _x(detail)
-    ET.indent(root)
-    return '<?xml version="1.0" encoding="utf-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
-
-
-def write_markdown(path: str | Path, result: GateResult, **kwargs) -> None:
-    """Write :func:`render_markdown` atomically."""
-    write_bytes(path, render_markdown(result, **kwargs).encode("utf-8"))
-
-
-def write_junit(path: str | Path, result: GateResult) -> None:
-    """Write :func:`render_junit` atomically."""
-    write_bytes(path, render_junit(result).encode("utf-8"))

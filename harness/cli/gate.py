@@ -1,0 +1,141 @@
+"""``craneval gate`` and ``craneval report``: argparse and printing over :mod:`harness.gate`.
+
+Exit codes of ``craneval gate``: 0 no comparison worse, 1 worse or newly failing, 2 usage error.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+from harness.gate.suite import (
+    BASELINE_SEED_OFFSET,
+    GATE_METRICS,
+    RELATIVE_TOLERANCES,
+    SUITE,
+    judge,
+    load_suite,
+    module_identities,
+    records_from_results,
+    run_suite,
+    samples_from_records,
+    sweep_of_results,
+)
+
+
+def _commit() -> str:
+    from harness.sweep.results import git_commit
+    sha, dirty = git_commit()
+    return f"{sha}{' (uncommitted changes)' if dirty else ''}"
+
+
+def _software() -> str:
+    from harness.sweep.results import software_versions
+    return ", ".join(f"{k} {v}" for k, v in software_versions().items() if v)
+
+
+def cmd_gate(args) -> int:
+    from harness.errors import UsageError
+    from harness.gate.baseline import read_baseline, write_baseline
+    from harness.gate.outputs import render_markdown, write_junit, write_markdown
+    from harness.io.cache import RenderCache, default_cache_dir
+    baseline_path = Path(args.baseline)
+    if not args.update_baseline:
+        baseline = read_baseline(baseline_path)  # a bad baseline fails before anything runs
+    for opt, p in (("--junit", args.junit), ("--markdown", args.markdown)):
+        if p and Path(p).is_dir():
+            raise UsageError(f"{opt} {p} is a directory; give a file name")
+    tmp = None
+    if args.from_results:
+        sweep, rows = sweep_of_results(args.from_results)
+        where = f"the sweep in {args.from_results}"
+    else:
+        sweep = load_suite(args.suite, baseline=args.update_baseline)  # validated before anything runs
+        from harness.experiment.modules import check_modules
+        check_modules(t.experiment.modules for t in sweep.tasks)
+        if args.out:
+            out = Path(args.out)
+        else:
+            tmp = Path(tempfile.mkdtemp(prefix="craneval-gate-"))
+            out = tmp / "suite"
+        cache = RenderCache(args.cache or default_cache_dir())
+        try:
+            task_fn = None
+            if args.task_fn:
+                from harness.sweep.executor import load_task_function
+                task_fn = load_task_function(args.task_fn)
+            rows = run_suite(sweep, out, cache=cache, workers=args.workers, task_fn=task_fn)
+            if args.out:
+                from harness.report.sweep_page import report_after_sweep
+                report_after_sweep(out, cache=cache)
+        finally:
+            if tmp is not None:
+                shutil.rmtree(tmp, ignore_errors=True)
+        where = f"the suite {args.suite}" + (f" (results in {args.out})" if args.out else "")
+    records = records_from_results(sweep.tasks, rows)
+    if not records:
+        raise UsageError(f"{where}: no task has a result")
+    run = samples_from_records(records, modules=module_identities(sweep.tasks), commit=_commit())
+    failed = sum(not r.ok for r in records)
+    if args.update_baseline:
+        if failed:
+            print(f"craneval gate: warning: {failed} of {len(records)} tasks failed; their seeds are empty "
+                  f"in the baseline", file=sys.stderr)
+        prov = dataclasses.replace(run.provenance, modules={**run.provenance.modules, "software": _software()})
+        write_baseline(baseline_path, dataclasses.replace(run, provenance=prov))
+        print(f"craneval gate: wrote {baseline_path}: {len(run.samples)} conditions x {len(GATE_METRICS)} "
+              f"metrics, seeds {prov.seeds[0]}..{prov.seeds[-1]} ({len(prov.seeds)}), commit {prov.commit or '-'}")
+        return 0
+    result = judge(baseline, run, timing=args.timing)
+    if args.markdown:
+        write_markdown(args.markdown, result)
+    if args.junit:
+        write_junit(args.junit, result)
+    print(render_markdown(result, all_rows=False), end="")
+    counts = ", ".join(f"{n} {s}" for s, n in result.counts.items() if n)
+    verdict = "FAIL" if result.exit_code else "PASS"
+    print(f"craneval gate: {verdict} ({counts}; {len(records)} tasks of {where}, {failed} failed)")
+    return result.exit_code
+
+
+def cmd_report(args) -> int:
+    from harness.io.cache import RenderCache, default_cache_dir
+    from harness.report.sweep_page import write_report
+    path = write_report(args.dir, cache=RenderCache(args.cache or default_cache_dir()))
+    print(f"craneval report: wrote {path}")
+    return 0
+
+
+def add_parsers(sub) -> None:
+    """Register ``gate`` and ``report`` on the ``craneval`` subparsers."""
+    g = sub.add_parser("gate", help="regression gate: the fixed suite (or a finished sweep) against a baseline")
+    g.add_argument("--baseline", required=True, metavar="FILE", help="baseline JSON, e.g. reports/baseline.json")
+    g.add_argument("--junit", default=None, metavar="FILE", help="also write JUnit XML (one test case per comparison)")
+    g.add_argument("--markdown", default=None, metavar="FILE", help="also write the full Markdown summary")
+    g.add_argument("--from-results", default=None, metavar="DIR",
+                   help="judge a finished sweep's results instead of running the suite")
+    g.add_argument("--update-baseline", action="store_true",
+                   help=f"run the suite's conditions with baseline seeds (from {BASELINE_SEED_OFFSET}) and write "
+                        f"--baseline; with --from-results, write that sweep's results as the baseline")
+    g.add_argument("--suite", default=str(SUITE), metavar="SWEEP.toml", help="the gate suite (default: %(default)s)")
+    g.add_argument("--out", default=None, metavar="DIR",
+                   help="keep the suite's results (and its sweep report) in DIR; reruns resume it")
+    g.add_argument("--workers", type=int, default=None, help="local worker processes (default: one per core)")
+    g.add_argument("--cache", default=None, metavar="DIR",
+                   help="render cache directory (default: $CRANEVAL_CACHE or ~/.cache/craneval/renders)")
+    g.add_argument("--timing", action="store_true",
+                   help="also compare wall-clock metrics (" + ", ".join(RELATIVE_TOLERANCES) + ") with a baseline "
+                        "from this host; only meaningful on a quiet machine")
+    g.add_argument("--task-fn", default=None, metavar="MODULE:NAME", help=argparse.SUPPRESS)  # tests
+    g.set_defaults(func=cmd_gate)
+
+    r = sub.add_parser("report", help="(re)write a sweep's report: DIR/index.html with its plots")
+    r.add_argument("dir", help="a sweep's output directory")
+    r.add_argument("--cache", default=None, metavar="DIR",
+                   help="render cache to re-sense the failure gallery from (default: as craneval sweep)")
+    r.set_defaults(func=cmd_report)
+
+
