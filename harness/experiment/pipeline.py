@@ -129,13 +129,30 @@ def _match_markers(truth: list[dict], estimates) -> list[tuple[dict, object]]:
     return out
 
 
-def evaluate_stereo(exp: Experiment, renders: Renders) -> Outcome:
-    scn = exp.scenario
-    module = build_module(exp.modules.stereo, stereo_calibration(scn), mode=exp.modules.stereo_mode, role="stereo")
+def sense_stereo(exp: Experiment, renders: Renders):
+    """The experiment's stereo module on its pair of DN frames: ``(first frame, result, wall time [ms])``."""
+    module = build_module(exp.modules.stereo, stereo_calibration(exp.scenario), mode=exp.modules.stereo_mode,
+                          role="stereo")
     f1, f2 = stereo_frames(exp, renders)
     t0 = time.perf_counter()
     result = module.measure(f1, f2)
-    wall_ms = (time.perf_counter() - t0) * 1e3
+    return f1, result, (time.perf_counter() - t0) * 1e3
+
+
+def sense_sway(exp: Experiment, renders: Renders):
+    """The experiment's sway module on each DN frame: ``(frames, readings, latency per frame [ms])``."""
+    module = build_module(exp.modules.sway, sway_calibration(exp.scenario), mode=exp.modules.sway_mode, role="sway")
+    frames = sway_frames(exp, renders)
+    readings, latency_ms = [], []
+    for f in frames:
+        t0 = time.perf_counter()
+        readings.append(module.measure(f))
+        latency_ms.append((time.perf_counter() - t0) * 1e3)
+    return frames, readings, latency_ms
+
+
+def evaluate_stereo(exp: Experiment, renders: Renders) -> Outcome:
+    _, result, wall_ms = sense_stereo(exp, renders)
     markers = []
     if not result:
         return Outcome({"stereo.markers_found": 0.0}, {"stereo.no_measurement": 1},
@@ -200,14 +217,11 @@ def _dense_metrics(exp: Experiment, renders: Renders, result) -> dict[str, float
 
 
 def evaluate_sway(exp: Experiment, renders: Renders) -> Outcome:
-    module = build_module(exp.modules.sway, sway_calibration(exp.scenario), mode=exp.modules.sway_mode, role="sway")
     truth = np.asarray(renders.truth["sway"]["sway_x_deg"])
-    est, lat = [], []
+    _, readings, lat = sense_sway(exp, renders)
+    est = []
     reasons: dict[str, int] = {}
-    for f in sway_frames(exp, renders):
-        t0 = time.perf_counter()
-        r = module.measure(f)
-        lat.append((time.perf_counter() - t0) * 1e3)
+    for r in readings:
         if r:
             est.append(r.sway_deg)
         else:

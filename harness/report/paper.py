@@ -6,10 +6,11 @@ summary does not hold.
 """
 from __future__ import annotations
 
-import html
 from pathlib import Path
 
 import numpy as np
+
+from harness.report.html import escape, pyplot
 
 MODES = ("paper", "refined")
 _COLOUR = {"paper": "#c0392b", "refined": "#1f6fb2", "published": "#444444", "true": "#222222"}
@@ -17,13 +18,6 @@ _RAIL_LABEL = {"level": "level rail", "rotated": "1 mrad yaw between the shots"}
 #: Sideways shift of each point series in Fig. 4/5 [m], so that markers at one range stay apart.
 _SHIFT_M = {("paper", "level"): 0.015, ("paper", "rotated"): 0.03, ("refined", "level"): -0.03,
             ("refined", "rotated"): -0.015}
-
-
-def _pyplot():
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
 
 
 # --- figures ------------------------------------------------------------------------------------
@@ -34,7 +28,7 @@ def _ours_sigma_m(r: np.ndarray, model: dict) -> np.ndarray:
 
 def plot_uncertainty(summary: dict, path: Path) -> None:
     """Fig. 4/5: range error against distance, eq. (2)'s ±0.5 px band and ours, the markers on them."""
-    plt = _pyplot()
+    plt = pyplot()
     ref = summary["paper_reference"]
     k = ref["k_px_m"]
     st = summary["stereo"]
@@ -83,7 +77,7 @@ def plot_uncertainty(summary: dict, path: Path) -> None:
 
 def plot_sway(summary: dict, series: dict, path: Path) -> None:
     """Fig. 7: the free sway, true and measured angle over time, and each mode's error trace."""
-    plt = _pyplot()
+    plt = pyplot()
     t = np.asarray(series["timestamp_s"], float)
     true = np.asarray(series["true_deg"], float)
     fig, axes = plt.subplots(3, 1, figsize=(12, 7.5), sharex=True, constrained_layout=True,
@@ -157,10 +151,6 @@ pre { background: #f6f6f6; padding: 10px; overflow-x: auto; font-size: 12.5px; }
 """
 
 
-def _e(x) -> str:
-    return html.escape(str(x))
-
-
 def _f(x: float, nd: int = 3) -> str:
     return f"{x:.{nd}f}"
 
@@ -205,7 +195,7 @@ def _tab2(summary: dict, rail: str) -> str:
 
 
 def _failures(d: dict) -> str:
-    return ", ".join(f"{_e(k)} × {v}" for k, v in sorted(d.items())) or "none"
+    return ", ".join(f"{escape(k)} × {v}" for k, v in sorted(d.items())) or "none"
 
 
 def _sway_table(summary: dict) -> str:
@@ -225,7 +215,7 @@ def _tab3(summary: dict) -> str:
     ref, tm = summary["paper_reference"], summary["timing"]
     rows = []
     for step, p in ref["tab3_ms"].items():
-        row = [_e(p["label"]), f"{p['mean']:.2f} ± {p['sd']:.2f}<small>{p['min']:.2f} – {p['max']:.2f}</small>"]
+        row = [escape(p["label"]), f"{p['mean']:.2f} ± {p['sd']:.2f}<small>{p['min']:.2f} – {p['max']:.2f}</small>"]
         for m in MODES:
             s = tm[m]["sway_steps_ms"].get(step)
             row.append("not comparable<small>simulated camera</small>" if s is None else
@@ -279,9 +269,9 @@ def _inputs(summary: dict) -> str:
     sway = sorted(n for n in files if n.startswith("inputs/sway/") and n.endswith("_dn.png"))
     if sway:
         pick += [sway[i] for i in sorted({round(j * (len(sway) - 1) / 3) for j in range(4)})]
-    thumbs = "".join(f'<figure><a href="{_e(n)}"><img src="{_e(n)}" alt="{_e(n)}"></a>'
-                     f"<figcaption>{_e(files[n].split(':')[0])}</figcaption></figure>" for n in pick)
-    listing = "".join(f'<li><a href="{_e(n)}">{_e(n)}</a> — {_e(m)}</li>'
+    thumbs = "".join(f'<figure><a href="{escape(n)}"><img src="{escape(n)}" alt="{escape(n)}"></a>'
+                     f"<figcaption>{escape(files[n].split(':')[0])}</figcaption></figure>" for n in pick)
+    listing = "".join(f'<li><a href="{escape(n)}">{escape(n)}</a> — {escape(m)}</li>'
                       for n, m in files.items() if not n.endswith("_dn.png") or n in pick)
     n_dn = sum(n.endswith("_dn.png") for n in files)
     return (f'<div class="thumbs">{thumbs}</div><p class="note">All {n_dn} DN images the modules measured are in '
@@ -291,7 +281,7 @@ def _inputs(summary: dict) -> str:
 
 def _plan_note(summary: dict) -> str:
     p, prov = summary["plan"], summary["provenance"]
-    return (f"<p class=\"note\">Plan <b>{_e(p['name'])}</b>: {p['stereo_pairs']} stereo pairs per rail at "
+    return (f"<p class=\"note\">Plan <b>{escape(p['name'])}</b>: {p['stereo_pairs']} stereo pairs per rail at "
             f"{p['stereo_spp']} spp, resolution scale {p['stereo_resolution_scale']:g}, trolley start offsets evenly "
             f"over ±{p['trolley_offset_span_m']:g} m, seeds {p['seed']}–{p['seed'] + p['stereo_pairs'] - 1} (the "
             f"same on both rails, so the rails differ only in the yaw); sway: {p['sway_frames']} frames at "
@@ -299,7 +289,7 @@ def _plan_note(summary: dict) -> str:
             f"released from {p['sway_initial_deg']:g}° at rest, rope {prov['sway_condition']['rope_length_m']:g} m, "
             f"exposure {1e3 * prov['sway_condition']['exposure_s']:g} ms, no motion blur; timing over "
             f"{p['timing_frames']} frames per mode. Every pair and frame is rendered once and both modes measure the "
-            f"same DN images. Wall time {prov['wall_s']:.0f} s on {_e(prov['backend']['variant'])} with "
+            f"same DN images. Wall time {prov['wall_s']:.0f} s on {escape(prov['backend']['variant'])} with "
             f"{prov['backend']['thread_count']} threads ({prov['machine']['cpu_count']} cores, shared).</p>")
 
 
@@ -309,7 +299,7 @@ def write_page(out_dir: Path, summary: dict) -> None:
     git = prov["git"]
     commit = f"{git['commit'][:12]}{' (uncommitted changes)' if git['dirty'] else ''}"
     b = prov["backend"]
-    versions = _table(None, [[k, _e(v)] for k, v in (
+    versions = _table(None, [[k, escape(v)] for k, v in (
         ("command", prov["command"]), ("git commit", commit), ("backend", b["variant"]),
         ("mitsuba / drjit", f"{b['mitsuba_version']} / {b['drjit_version']}"),
         ("python", prov["machine"]["python"]), ("platform", prov["machine"]["platform"]),
@@ -318,7 +308,7 @@ def write_page(out_dir: Path, summary: dict) -> None:
     model = summary["stereo"]["refined"]["uncertainty_model"]
     body = f"""
 <h1>The paper's experiments in the synthetic hall</h1>
-<p class="sub">craneval paper · plan {_e(summary['plan']['name'])} · {_e(prov['started_at'])} · commit {_e(commit)}</p>
+<p class="sub">craneval paper · plan {escape(summary['plan']['name'])} · {escape(prov['started_at'])} · commit {escape(commit)}</p>
 {_glance(summary)}
 {_plan_note(summary)}
 
@@ -353,7 +343,7 @@ reading, so that a silent sensor never scores as a perfect one. The per-frame se
 
 <h2>Tab. 3 — time per step</h2>
 {_tab3(summary)}
-<p class="note">Ours: median over the series, mean ± sd and range beneath. {_e(summary['timing']['source'])}. The
+<p class="note">Ours: median over the series, mean ± sd and range beneath. {escape(summary['timing']['source'])}. The
 paper's smart camera ran its loop at about 16 Hz; the steps here run on one core of a shared 2-core machine.</p>
 
 <h2>Rendered inputs</h2>
@@ -366,7 +356,7 @@ paper's smart camera ran its loop at about 16 Hz; the steps here run on one core
 """
     page = (f'<!DOCTYPE html>\n<html lang="en">\n<head>\n<meta charset="utf-8">\n'
             f'<meta name="viewport" content="width=device-width, initial-scale=1">\n'
-            f"<title>craneval paper — {_e(summary['plan']['name'])}</title>\n<style>{_CSS}</style>\n</head>\n"
+            f"<title>craneval paper — {escape(summary['plan']['name'])}</title>\n<style>{_CSS}</style>\n</head>\n"
             f"<body>\n<main>{body}</main>\n</body>\n</html>\n")
     (Path(out_dir) / "index.html").write_text(page, encoding="utf-8")
 

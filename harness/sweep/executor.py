@@ -34,10 +34,17 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterable, Iterator, Protocol
 
-from harness.io.cache import RenderCache
 from harness.errors import RenderError, UsageError
 from harness.experiment.spec import Experiment, render_key
-from harness.sweep.results import ResultsStore, TaskResult, git_commit, now_iso, software_versions, worker_name
+from harness.io.cache import RenderCache
+from harness.sweep.results import (
+    ResultsStore,
+    TaskResult,
+    git_commit,
+    now_iso,
+    software_versions,
+    worker_name,
+)
 from harness.sweep.spec import Sweep, Task
 
 #: Attempts per task: the first and one retry.

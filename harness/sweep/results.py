@@ -34,8 +34,8 @@ from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 
-from harness.io.atomic import _json_default, atomic_directory, atomic_path
 from harness.errors import DatasetError, UsageError
+from harness.io.atomic import _json_default, atomic_directory, atomic_path
 
 #: Format of plan.json, the task records and the Parquet table (in its schema metadata).
 RESULTS_FORMAT = 1

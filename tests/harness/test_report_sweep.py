@@ -17,17 +17,12 @@ import tomllib
 
 from harness.cli.main import main
 from harness.io.cache import RenderCache
-from harness.report.sweep_page import (
-    ASSET_DIR,
-    SweepData,
-    case_sweep_text,
-    envelope,
-    read_sweep,
-    t_interval,
-    write_report,
-)
+from harness.report.envelope import envelope
+from harness.report.sweep_data import SweepData, read_sweep, t_interval
+from harness.report.sweep_page import ASSET_DIR, write_report
 from harness.sweep.executor import InlineExecutor, run_sweep
 from harness.sweep.spec import sweep_from_mapping
+from harness.sweep.toml_writer import case_sweep_text
 from harness.testing.injected import fake_scores_task
 
 FAKE_MODULES = {"modules.stereo": "harness.benchmarks.engine:FakeStereo",
@@ -117,7 +112,7 @@ def test_envelope_is_where_the_metric_crosses_its_tolerance(envelope_sweep):
 def test_envelope_of_a_metric_never_within_tolerance_says_so():
     rows = [{"status": "ok", "param.render.spp": spp, "metric.sway.rmse_deg": 0.5, "seed": s}
             for spp in (4, 16) for s in range(3)]
-    from harness.report.sweep_page import Axis
+    from harness.report.sweep_data import Axis
     data = SweepData(Path("."), {}, rows, [Axis("render.spp", False, True, "")], ["sway.rmse_deg"])
     env = envelope(data, "sway.rmse_deg")
     assert env.text.startswith("sway.rmse_deg ≤ 0.1 deg nowhere in the sweep (0 of 2 conditions meet it")
@@ -125,7 +120,7 @@ def test_envelope_of_a_metric_never_within_tolerance_says_so():
 
 def test_a_condition_with_a_missing_value_is_outside_the_envelope():
     """A mean over the seeds that did measure would hide the failures: no value = outside."""
-    from harness.report.sweep_page import Axis
+    from harness.report.sweep_data import Axis
     rows = [{"status": "ok", "param.render.spp": spp, "seed": s,
              "metric.sway.rmse_deg": (float("nan") if (spp == 4 and s == 0) else 0.01)}
             for spp in (4, 8, 16) for s in range(3)]
