@@ -33,10 +33,16 @@ def _progress(total_hint: str):
 
 
 def cmd_sweep(args) -> int:
-    from harness.io.cache import DEFAULT_MAX_BYTES, RenderCache, default_cache_dir
-    from harness.sweep.executor import DaskExecutor, LocalExecutor, default_task, load_task_function, run_sweep
-    from harness.experiment.modules import parse_module_option
     from harness.errors import UsageError
+    from harness.experiment.modules import parse_module_option
+    from harness.io.cache import DEFAULT_MAX_BYTES, RenderCache, default_cache_dir
+    from harness.sweep.executor import (
+        DaskExecutor,
+        LocalExecutor,
+        default_task,
+        load_task_function,
+        run_sweep,
+    )
     from harness.sweep.spec import load_sweep
     overrides = list(args.set) + [parse_module_option(m) for m in args.module]
     sweep = load_sweep(args.sweep, overrides=overrides)  # every task validated; nothing written yet

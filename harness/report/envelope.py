@@ -77,13 +77,40 @@ def envelope(data: SweepData, metric: str) -> Envelope:
     points = points_of(data)
     ok = np.array([point_inside(p, metric) for p in points], bool)
     per_axis = point_bins(data, points)
-    # the box: numeric axes as [first, last] bin index, categorical ones as a set of bin indices
+    box, current, best = _search_box(data, per_axis, ok)
+    if best <= 0:  # no box holds more that meet it than the misses cost: "nowhere"
+        current = np.zeros(len(points), bool)
+    tol = tolerance_text(metric)
+    n_box, n_ok_box = int(current.sum()), int(ok[current].sum())
+    if n_box == 0 or n_ok_box == 0:
+        best_i = best_point(points, metric)
+        where = ""
+        if best_i is not None and data.axes:
+            where = "; best condition: " + ", ".join(
+                f"{k.rsplit('.', 1)[-1]} {fmt_num(v)}" if isinstance(v, dict) else f"{k.rsplit('.', 1)[-1]}={fmt_num(v)}"
+                for k, v in points[best_i].params.items())
+        text = f"{tol} nowhere in the sweep ({int(ok.sum())} of {len(points)} conditions meet it{where})"
+        return Envelope(metric, text, 0, 0, len(points), {})
+    clauses, out_box = _box_clauses(data, box, per_axis)
+    misses = n_box - n_ok_box
+    if clauses:
+        text = f"{tol} for " + " and ".join(clauses)
+    else:
+        text = f"{tol} everywhere in the sweep"
+    if misses:
+        text += f" (except {misses} of the {n_box} conditions there)"
+    return Envelope(metric, text, n_ok_box, n_box, len(points), out_box)
+
+
+def _search_box(data: SweepData, per_axis, ok: np.ndarray):
+    """:func:`envelope`'s local search: ``(box, its members, its score)``; numeric axes as [first, last]
+    bin index, categorical ones as a set of bin indices."""
     box: list = [(0, len(bins) - 1) if a.numeric else set(range(len(bins)))
                  for a, (bins, _) in zip(data.axes, per_axis)]
     idx = [np.array(ix, int) for _, ix in per_axis]
 
     def members(bx) -> np.ndarray:
-        m = np.ones(len(points), bool)
+        m = np.ones(len(ok), bool)
         for a, lim, ix in zip(data.axes, bx, idx):
             m &= (ix >= lim[0]) & (ix <= lim[1]) if a.numeric else np.isin(ix, sorted(lim))
         return m
@@ -117,20 +144,11 @@ def envelope(data: SweepData, metric: str) -> Envelope:
             break
         best, box[top[1]] = top[0], top[2]
         current = members(box)
-    best = best[0]
-    if best <= 0:  # no box holds more that meet it than the misses cost: "nowhere"
-        current = np.zeros(len(points), bool)
-    tol = tolerance_text(metric)
-    n_box, n_ok_box = int(current.sum()), int(ok[current].sum())
-    if n_box == 0 or n_ok_box == 0:
-        best_i = best_point(points, metric)
-        where = ""
-        if best_i is not None and data.axes:
-            where = "; best condition: " + ", ".join(
-                f"{k.rsplit('.', 1)[-1]} {fmt_num(v)}" if isinstance(v, dict) else f"{k.rsplit('.', 1)[-1]}={fmt_num(v)}"
-                for k, v in points[best_i].params.items())
-        text = f"{tol} nowhere in the sweep ({int(ok.sum())} of {len(points)} conditions meet it{where})"
-        return Envelope(metric, text, 0, 0, len(points), {})
+    return box, current, best[0]
+
+
+def _box_clauses(data: SweepData, box, per_axis) -> tuple[list[str], dict]:
+    """The box in words, one clause per axis it cuts, and as ``{key: (lo, hi) or [labels]}``."""
     clauses, out_box = [], {}
     for a, lim, (bins, _) in zip(data.axes, box, per_axis):
         if a.numeric:
@@ -154,14 +172,7 @@ def envelope(data: SweepData, metric: str) -> Envelope:
                     clauses.append(f"{a.name} {labs[0]}" if "=" in labs[0] else f"{a.name} = {labs[0]}")
                 else:
                     clauses.append(f"{a.name} in {{{'; '.join(labs)}}}")
-    misses = n_box - n_ok_box
-    if clauses:
-        text = f"{tol} for " + " and ".join(clauses)
-    else:
-        text = f"{tol} everywhere in the sweep"
-    if misses:
-        text += f" (except {misses} of the {n_box} conditions there)"
-    return Envelope(metric, text, n_ok_box, n_box, len(points), out_box)
+    return clauses, out_box
 
 
 def best_point(points: list[Point], metric: str):

@@ -111,7 +111,7 @@ def _worst_frame(details: dict) -> int:
 
 
 def plot_case(data: SweepData, case: Case, path: Path, *, cache) -> str:
-    """The case's figure; returns a note on what it could show."""
+    """The case's figure (stereo view, worst sway frame, sway series); returns a note on what it could show."""
     from harness.sweep.results import ResultsStore
     plt = pyplot()
     row = case.row
@@ -136,8 +136,17 @@ def plot_case(data: SweepData, case: Case, path: Path, *, cache) -> str:
         sensed = _resense(exp, renders)
     fig, axs = plt.subplots(1, 3, figsize=(13, 3.6), layout="constrained",
                             gridspec_kw={"width_ratios": [1.25, 1.0, 1.35]})
-    # stereo view with true (green) and estimated (red) marker centres
-    ax = axs[0]
+    _stereo_panel(axs[0], sensed, renders, stereo_d, note)
+    k = _worst_frame(sway_d)
+    _sway_frame_panel(axs[1], sensed, renders, k, note)
+    _sway_series_panel(axs[2], sway_d, k)
+    fig.savefig(path, dpi=85)
+    plt.close(fig)
+    return note
+
+
+def _stereo_panel(ax, sensed: dict, renders, stereo_d: dict, note: str) -> None:
+    """The stereo view with true (green) and estimated (red) marker centres and each marker's error."""
     if "stereo_image" in sensed:
         ax.imshow(sensed["stereo_image"], cmap="gray", interpolation="nearest")
         truth = renders.truth["stereo"]["markers"]
@@ -166,9 +175,10 @@ def plot_case(data: SweepData, case: Case, path: Path, *, cache) -> str:
     else:
         _say(ax, sensed.get("stereo_error", note or "no image"))
     _no_ticks(ax)
-    # worst sway frame: true rope line (green) and the module's fitted line (red)
-    ax = axs[1]
-    k = _worst_frame(sway_d)
+
+
+def _sway_frame_panel(ax, sensed: dict, renders, k: int, note: str) -> None:
+    """Sway frame ``k``: the true rope line (green) and the module's fitted line (red)."""
     if "sway_frames" in sensed and k < len(sensed["sway_frames"]):
         img = sensed["sway_frames"][k]
         ax.imshow(img, cmap="gray", interpolation="nearest")
@@ -192,8 +202,10 @@ def plot_case(data: SweepData, case: Case, path: Path, *, cache) -> str:
     else:
         _say(ax, sensed.get("sway_error", note or "no image"))
     _no_ticks(ax)
-    # the sway series over time
-    ax = axs[2]
+
+
+def _sway_series_panel(ax, sway_d: dict, k: int) -> None:
+    """The sway series over time, measured over true, frame ``k`` marked."""
     ts = np.asarray(sway_d.get("timestamp_s", []), float)
     if ts.size:
         est = np.asarray([math.nan if v is None else v for v in sway_d.get("sway_est_deg", [])], float)
@@ -212,6 +224,3 @@ def plot_case(data: SweepData, case: Case, path: Path, *, cache) -> str:
     else:
         ax.axis("off")
     ax.tick_params(labelsize=7)
-    fig.savefig(path, dpi=85)
-    plt.close(fig)
-    return note
