@@ -40,8 +40,8 @@ from pathlib import Path
 
 import numpy as np
 
-from harness.seeds import rng
 from harness.experiment.pipeline import Outcome
+from harness.seeds import rng
 
 #: Iterations of the busy loop per work unit (about 1 ms of one core of the reference machine).
 UNIT_ITERATIONS = 6_000
@@ -139,8 +139,8 @@ class FakeTask:
     uses_renderer = False  # no Mitsuba in the workers
 
     def __call__(self, exp, *, cache):
-        from harness.experiment.spec import render_key
         from harness.experiment.modules import build_module
+        from harness.experiment.spec import render_key
         spec = exp.to_dict()
         if self.fail_if is not None and _lookup(spec, self.fail_if[0]) == self.fail_if[1]:
             raise RuntimeError(f"fake failure for {self.fail_if[0]}={self.fail_if[1]!r}")

@@ -24,16 +24,10 @@ from harness.gate.suite import (
     samples_from_records,
     sweep_of_results,
 )
-
-
-def _commit() -> str:
-    from harness.sweep.results import git_commit
-    sha, dirty = git_commit()
-    return f"{sha}{' (uncommitted changes)' if dirty else ''}"
+from harness.provenance import commit_text, software_versions
 
 
 def _software() -> str:
-    from harness.sweep.results import software_versions
     return ", ".join(f"{k} {v}" for k, v in software_versions().items() if v)
 
 
@@ -49,8 +43,11 @@ def cmd_gate(args) -> int:
         if p and Path(p).is_dir():
             raise UsageError(f"{opt} {p} is a directory; give a file name")
     tmp = None
+    render_code = None  # this code's
     if args.from_results:
         sweep, rows = sweep_of_results(args.from_results)
+        from harness.sweep.results import ResultsStore
+        render_code = ResultsStore(args.from_results).plan.get("code", {}).get("render_code") or "unrecorded"
         where = f"the sweep in {args.from_results}"
     else:
         sweep = load_suite(args.suite, baseline=args.update_baseline)  # validated before anything runs
@@ -75,10 +72,11 @@ def cmd_gate(args) -> int:
             if tmp is not None:
                 shutil.rmtree(tmp, ignore_errors=True)
         where = f"the suite {args.suite}" + (f" (results in {args.out})" if args.out else "")
-    records = records_from_results(sweep.tasks, rows)
+    records = records_from_results(sweep.tasks, rows, render_code=render_code)
     if not records:
         raise UsageError(f"{where}: no task has a result")
-    run = samples_from_records(records, modules=module_identities(sweep.tasks), commit=_commit())
+    run = samples_from_records(records, modules=module_identities(sweep.tasks), commit=commit_text(),
+                               render_code=render_code)
     failed = sum(not r.ok for r in records)
     if args.update_baseline:
         if failed:

@@ -14,25 +14,15 @@ import numpy as np
 
 from harness import metrics as metrics_lib
 from harness import seeds
-from harness.experiment.calibration import stereo_calibration, sway_calibration
 from harness.camera.sensor import CameraSensor
-from harness.render.capture import capture_stereo
-from harness.experiment.spec import Experiment, camera_sensor_spec
+from harness.experiment.calibration import stereo_calibration, sway_calibration
 from harness.experiment.modules import build_module
-from harness.render.hall import HallRenderer
-from harness.render.sequence import render_sway_sequence
+from harness.experiment.spec import Experiment, camera_sensor_spec
+from harness.render.renders import Renders
 from sensors.common import EncoderCounts, Frame
 
 # Rec. 709 luminance weights: the renderer's linear RGB has Y in cd/m^2.
 _Y = np.array([0.2126, 0.7152, 0.0722], np.float32)
-
-
-@dataclass
-class Renders:
-    """What the render cache stores for one experiment: arrays and JSON-able truth."""
-
-    arrays: dict[str, np.ndarray]
-    truth: dict
 
 
 @dataclass
@@ -43,40 +33,6 @@ class Outcome:
     counts: dict[str, int] = field(default_factory=dict)
     timings_ms: dict[str, float] = field(default_factory=dict)
     details: dict = field(default_factory=dict)
-
-
-def stereo_renders(exp: Experiment, renderer: HallRenderer, st) -> Renders:
-    """The stereo half of the renders (everything ``evaluate_stereo`` reads) from a capture."""
-    view = st.views[0]
-    arrays = {
-        "stereo/radiance": np.stack(st.radiance).astype(np.float32),
-        "stereo/disparity_px": st.disparity_px.astype(np.float32),
-        "stereo/visible_both": st.visible_both,
-        "stereo/depth_z_m": view.depth_z_m.astype(np.float32),
-        "stereo/position_m": view.position_m.astype(np.float32),
-        "stereo/object_id": view.object_id,
-    }
-    truth = {
-        "objects": renderer.object_names,
-        "stereo": {"counts": st.counts, "timestamps_s": st.timestamps_s, "rotation_rad": st.rotation_rad.tolist(),
-                   "true_baseline_m": float(np.linalg.norm(st.poses[1].centre_m - st.poses[0].centre_m)),
-                   "markers": st.markers[0], "render_seeds": st.render_seeds,
-                   "camera_centre_m": np.asarray(st.poses[0].centre_m).tolist()},
-        "lighting": {"lamp_scale": renderer.lamp_scale,
-                     "target_illuminance_lux": exp.scenario.lighting.target_illuminance_lux},
-    }
-    return Renders(arrays, truth)
-
-
-def render_experiment(exp: Experiment, *, progress=None) -> Renders:
-    scn = exp.scenario
-    r = HallRenderer(scn)
-    st = capture_stereo(scn, r, exposure_s=exp.stereo_sensor.exposure_s, progress=progress)
-    out = stereo_renders(exp, r, st)
-    seq = render_sway_sequence(scn, r, exposure_s=exp.sway_sensor.exposure_s, progress=progress)
-    out.arrays["sway/radiance"] = seq.radiance
-    out.truth["sway"] = seq.truth
-    return out
 
 
 def _luminance(rgb: np.ndarray) -> np.ndarray:
@@ -179,7 +135,6 @@ def evaluate_stereo(exp: Experiment, renders: Renders) -> Outcome:
                "true_rotation_rad": (-np.asarray(renders.truth["stereo"]["rotation_rad"])).tolist()}
     return Outcome(metrics, {"stereo.missing_markers": len(markers) - len(found)},
                    {"stereo.total": wall_ms, **{f"stereo.{k}": v for k, v in result.timings_ms.items()}}, details)
-
 
 #: Cell size of the workspace height map that is scored [m].
 HEIGHTMAP_CELL_M = 0.05

@@ -14,11 +14,14 @@ from pathlib import Path
 
 from harness.camera.sensor import CameraSensorSpec
 from scenes.errors import ScenarioError
-from scenes.scenario import NON_SCENE_SECTIONS, Scenario, _read_toml, apply_overrides, resolve_mapping
+from scenes.scenario import (
+    NON_SCENE_SECTIONS,
+    Scenario,
+    _read_toml,
+    apply_overrides,
+    resolve_mapping,
+)
 from scenes.spec import build, param, to_dict
-
-#: Bump when scene code changes what a given scenario renders (part of every cache key).
-SCENE_CODE_VERSION = 2  # 2: the hall renders with harness.render.integrators.DiffusePath
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -145,9 +148,12 @@ def render_relevant(exp: Experiment) -> dict:
 
 
 def render_key(exp: Experiment) -> str:
-    """Content address of an experiment's renders: render-relevant spec + renderer and scene versions."""
+    """Content address of an experiment's renders: the render-relevant spec, the digest of the code that
+    renders it (:func:`harness.provenance.render_code_digest`) and the renderer's versions."""
     import importlib.metadata as md
-    payload = {"spec": render_relevant(exp), "scene_code": SCENE_CODE_VERSION,
+
+    from harness.provenance import render_code_digest
+    payload = {"spec": render_relevant(exp), "render_code": render_code_digest(),
                "mitsuba": md.version("mitsuba"), "drjit": md.version("drjit")}
     blob = json.dumps(payload, sort_keys=True, separators=(",", ":")).encode()
     return hashlib.sha256(blob).hexdigest()[:32]

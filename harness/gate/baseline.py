@@ -6,7 +6,13 @@ import math
 from pathlib import Path
 
 from harness.errors import HarnessError
-from harness.gate.comparison import NoMeasurementCount, Provenance, RunSamples, as_floats, check_run
+from harness.gate.comparison import (
+    NoMeasurementCount,
+    Provenance,
+    RunSamples,
+    as_floats,
+    check_run,
+)
 from harness.io.atomic import write_json
 
 #: Version of the baseline file layout this module reads and writes.
@@ -32,6 +38,7 @@ def baseline_to_dict(run: RunSamples) -> dict:
         conditions[cond] = entry
     return {"format_version": FORMAT_VERSION, "kind": BASELINE_KIND,
             "provenance": {"created_by": pv.created_by, "created_at": pv.created_at, "commit": pv.commit,
+                           "render_code": pv.render_code,
                            "seeds": [int(s) for s in pv.seeds], "metric_versions": dict(pv.metric_versions),
                            "modules": dict(pv.modules), "scenarios": dict(pv.scenarios)},
             "conditions": conditions}
@@ -66,9 +73,9 @@ def baseline_from_dict(data, *, source: str = "baseline") -> RunSamples:
     if not isinstance(pv, dict):
         problems.append("provenance: missing or not an object")
     else:
-        pknown = {"created_by", "created_at", "commit", "seeds", "metric_versions", "modules", "scenarios"}
+        pknown = {"created_by", "created_at", "commit", "render_code", "seeds", "metric_versions", "modules", "scenarios"}
         problems += [f"provenance.{k}: unknown key (known: {', '.join(sorted(pknown))})" for k in pv if k not in pknown]
-        for k in ("created_by", "created_at", "commit"):
+        for k in ("created_by", "created_at", "commit", "render_code"):
             if not isinstance(pv.get(k, ""), str):
                 problems.append(f"provenance.{k}: must be a string")
         seeds = pv.get("seeds", [])
@@ -88,7 +95,8 @@ def baseline_from_dict(data, *, source: str = "baseline") -> RunSamples:
             maps[k] = v
         provenance = Provenance(metric_versions=mv, modules=maps["modules"], scenarios=maps["scenarios"],
                                 seeds=tuple(seeds), created_by=str(pv.get("created_by", "")),
-                                created_at=str(pv.get("created_at", "")), commit=str(pv.get("commit", "")))
+                                created_at=str(pv.get("created_at", "")), commit=str(pv.get("commit", "")),
+                                render_code=str(pv.get("render_code", "")))
     conds = data.get("conditions")
     samples: dict = {}
     no_meas: dict = {}

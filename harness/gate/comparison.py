@@ -76,7 +76,6 @@ writing is atomic (temporary file + ``os.replace``).
 from __future__ import annotations
 
 import datetime as _dt
-import getpass
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -120,6 +119,8 @@ class Provenance:
     created_by       user name
     created_at       ISO 8601 time, UTC
     commit           git commit of the code that made the run
+    render_code      digest of the code that rendered the run's images
+                     (:func:`harness.provenance.render_code_digest`; part of each scenario hash)
     ===============  ==============================================================================
     """
 
@@ -130,15 +131,13 @@ class Provenance:
     created_by: str = ""
     created_at: str = ""
     commit: str = ""
+    render_code: str = ""
 
     @classmethod
     def now(cls, **kwargs) -> "Provenance":
         """Provenance stamped with the current user and UTC time (other fields as given)."""
-        try:
-            user = getpass.getuser()
-        except Exception:  # no user database in some containers: provenance must not fail a run
-            user = ""
-        kwargs.setdefault("created_by", user)
+        from harness.provenance import user_name
+        kwargs.setdefault("created_by", user_name())
         kwargs.setdefault("created_at", _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"))
         return cls(**kwargs)
 
@@ -351,6 +350,9 @@ def _provenance_problem(metric_name: str, bp: Provenance, cp: Provenance) -> str
 def _scenario_problem(cond: str, bp: Provenance, cp: Provenance) -> str | None:
     hb, hc = bp.scenarios.get(cond), cp.scenarios.get(cond)
     if hb != hc:
+        if bp.render_code != cp.render_code:
+            return (f"the render code changed ({bp.render_code[:12] or 'unrecorded'} -> {cp.render_code[:12]}): "
+                    f"renders differ; update the baseline with --update-baseline")
         return f"scenario of the condition changed ({hb} -> {hc})"
     return None
 

@@ -33,17 +33,16 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import getpass
 import hashlib
 import importlib.metadata as md
 import json
 import math
-import socket
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Mapping
 
 import scenes
+from harness import provenance
 
 #: The fixed gate suite.
 SUITE = Path(scenes.__file__).resolve().parent / "sweeps" / "gate.toml"
@@ -91,14 +90,15 @@ def condition_id(params: Iterable[tuple[str, object]]) -> str:
     return ", ".join(parts) or "nominal"
 
 
-def condition_hash(exp) -> str:
+def condition_hash(exp, render_code: str | None = None) -> str:
     """sha256 of what a condition is: the resolved specification without name, seed and modules,
-    with the scene-code and renderer versions (as the render cache keys them)."""
-    from harness.experiment.spec import SCENE_CODE_VERSION
+    with the render-code digest (``render_code``: the one that rendered the run, default this code's)
+    and the renderer's versions (as the render cache keys them)."""
+    from harness.provenance import render_code_digest
     d = exp.to_dict()
     for k in ("name", "seed", "modules"):
         d.pop(k, None)
-    payload = {"spec": d, "scene_code": SCENE_CODE_VERSION, "mitsuba": md.version("mitsuba"),
+    payload = {"spec": d, "render_code": render_code or render_code_digest(), "mitsuba": md.version("mitsuba"),
                "drjit": md.version("drjit")}
     blob = json.dumps(payload, sort_keys=True, separators=(",", ":"), allow_nan=False).encode()
     return hashlib.sha256(blob).hexdigest()
@@ -121,21 +121,9 @@ def no_output(rec: GateRecord) -> bool:
             or rec.metrics.get("sway.dropout_rate", 0.0) >= 1.0)
 
 
-def host_name() -> str:
-    return socket.gethostname()
-
-
-def who() -> str:
-    """``user@host``: the gate compares wall-clock metrics only between runs of one host."""
-    try:
-        user = getpass.getuser()
-    except Exception:  # no user database in some containers
-        user = "?"
-    return f"{user}@{host_name()}"
-
-
 def samples_from_records(records: Iterable[GateRecord], *, modules: Mapping[str, str],
-                         metrics: Iterable[str] = GATE_METRICS, commit: str = "", created_by: str | None = None):
+                         metrics: Iterable[str] = GATE_METRICS, commit: str = "", created_by: str | None = None,
+                         render_code: str | None = None):
     """The gate's view of a run: per condition, per metric, one value per seed (seed order)."""
     from harness.errors import UsageError
     from harness.gate.comparison import NoMeasurementCount, Provenance, RunSamples
@@ -153,13 +141,16 @@ def samples_from_records(records: Iterable[GateRecord], *, modules: Mapping[str,
                          for m in metrics}
         no_meas[cond] = NoMeasurementCount(sum(no_output(r) for r in recs), len(recs))
     seeds = tuple(sorted({r.seed for recs in by_cond.values() for r in recs}))
+    from harness.provenance import render_code_digest, user_at_host
     prov = Provenance.now(modules=dict(modules), scenarios=hashes, seeds=seeds, commit=commit,
-                          created_by=created_by if created_by is not None else who())
+                          created_by=created_by if created_by is not None else user_at_host(),
+                          render_code=render_code or render_code_digest())
     return RunSamples(samples=samples, no_measurement=no_meas, provenance=prov)
 
 
-def records_from_results(tasks, rows: list[dict]) -> list[GateRecord]:
-    """Gate records of a sweep's tasks from its result rows (tasks without a row are left out)."""
+def records_from_results(tasks, rows: list[dict], *, render_code: str | None = None) -> list[GateRecord]:
+    """Gate records of a sweep's tasks from its result rows (tasks without a row are left out);
+    ``render_code``: the digest of the code that rendered them (default: this code's)."""
     by_id = {r["task_id"]: r for r in rows}
     out = []
     for t in tasks:
@@ -169,7 +160,7 @@ def records_from_results(tasks, rows: list[dict]) -> list[GateRecord]:
         metrics = {k[len("metric."):]: (math.nan if v is None else float(v)) for k, v in row.items()
                    if k.startswith("metric.")}
         counts = {k[len("count."):]: int(v) for k, v in row.items() if k.startswith("count.") and v is not None}
-        out.append(GateRecord(condition_id(t.params), condition_hash(t.experiment), t.seed,
+        out.append(GateRecord(condition_id(t.params), condition_hash(t.experiment, render_code), t.seed,
                               row.get("status") == "ok", metrics, counts))
     return out
 
@@ -192,7 +183,7 @@ def gate_config_and_runs(baseline, candidate, *, timing: bool = True, host: str 
     tolerance times the smallest baseline median over the conditions.
     """
     from harness.gate.comparison import GateConfig
-    host = host if host is not None else host_name()
+    host = host if host is not None else provenance.host_name()
     notes: list[str] = []
     timed = set(RELATIVE_TOLERANCES)
     b_host = _baseline_host(baseline)

@@ -39,8 +39,8 @@ from typing import Callable
 
 import numpy as np
 
-from harness.io.atomic import _json_default, atomic_path
 from harness.errors import UsageError
+from harness.io.atomic import _json_default, atomic_path
 
 MAGIC = b"CRANEVAL-RENDERS 1\n"
 SUFFIX = ".renders"
@@ -87,7 +87,7 @@ class CacheStats:
 
 def _default_renders_type():
     try:
-        from harness.experiment.pipeline import Renders
+        from harness.render.renders import Renders
     except ModuleNotFoundError as exc:
         if exc.name != "harness.experiment.pipeline":
             raise

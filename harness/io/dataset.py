@@ -22,15 +22,15 @@ from pathlib import Path
 
 import numpy as np
 
-from harness.render import backend
-from harness.io.atomic import atomic_directory, write_json
-from harness.render.capture import StereoCapture, SwayCapture
 from harness.errors import DatasetError
+from harness.io.atomic import atomic_directory, write_json
 from harness.io.exr import read_exr, write_exr
+from harness.render import backend
+from harness.render.capture import StereoCapture, SwayCapture
+from harness.render.truth import OCCLUSION_ABS_M, OCCLUSION_REL
 from scenes.rig import camera_spec
 from scenes.scenario import Scenario
 from scenes.spec import to_dict
-from harness.render.truth import OCCLUSION_ABS_M, OCCLUSION_REL
 
 FORMAT_VERSION = 1
 
@@ -55,8 +55,8 @@ def camera_images(exp, stereo: StereoCapture, sway: SwayCapture) -> dict[str, tu
     """What the cameras deliver (integer DN, with bit depth) for the rendered views, by file name."""
     from harness import seeds
     from harness.camera.sensor import CameraSensor
-    from harness.experiment.spec import camera_sensor_spec
     from harness.experiment.pipeline import sense
+    from harness.experiment.spec import camera_sensor_spec
     s_cam, w_cam = CameraSensor(camera_sensor_spec(exp, "stereo")), CameraSensor(camera_sensor_spec(exp, "sway"))
     out = {f"stereo/view{k}_dn.png": (sense(s_cam, rad, seed=seeds.render_seed(exp.scenario.seed, "stereo.noise", k)),
                                       exp.stereo_sensor.bit_depth) for k, rad in enumerate(stereo.radiance)}

@@ -6,8 +6,8 @@ from pathlib import Path
 import numpy as np
 import OpenEXR
 
-from harness.io.atomic import atomic_path
 from harness.errors import DatasetError
+from harness.io.atomic import atomic_path
 
 
 def write_exr(path: str | Path, channels: dict[str, np.ndarray]) -> None:

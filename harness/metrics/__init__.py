@@ -28,13 +28,32 @@ from dataclasses import dataclass
 from harness.errors import HarnessError
 from harness.metrics._validate import MetricInputError
 from harness.metrics.depth import DepthErrors, depth_errors
-from harness.metrics.disparity import (BAD_THRESHOLDS_PX, DisparityScores, Eth3dScores, MaskScores,
-                                       MiddleburyScores, eth3d, kitti_d1, middlebury, score_disparity)
+from harness.metrics.disparity import (
+    BAD_THRESHOLDS_PX,
+    DisparityScores,
+    Eth3dScores,
+    MaskScores,
+    MiddleburyScores,
+    eth3d,
+    kitti_d1,
+    middlebury,
+    score_disparity,
+)
 from harness.metrics.heightmap import HeightMapErrors, heightmap_errors
 from harness.metrics.stereo import MarkerErrors, marker_range_errors
-from harness.metrics.sway import (Lag, LatencyStats, NoLag, SwayErrors, SwayScores, lag_by_xcorr,
-                                  latency_stats, pendulum_frequency_hz, phase_lag_deg, score_sway,
-                                  sway_errors)
+from harness.metrics.sway import (
+    Lag,
+    LatencyStats,
+    NoLag,
+    SwayErrors,
+    SwayScores,
+    lag_by_xcorr,
+    latency_stats,
+    pendulum_frequency_hz,
+    phase_lag_deg,
+    score_sway,
+    sway_errors,
+)
 
 __all__ = ["Metric", "METRICS", "FAMILY_MODULE", "BETTER_DIRECTIONS", "UnknownMetricError", "MetricInputError",
            "get_metric", "metric_names", "metric_versions", "split_metric_name",

@@ -40,7 +40,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from harness.metrics._validate import MetricInputError, bool_mask, float_array, same_shape, share
+from harness.metrics._validate import (
+    MetricInputError,
+    bool_mask,
+    float_array,
+    same_shape,
+    share,
+)
 
 __all__ = ["BAD_THRESHOLDS_PX", "ERROR_QUANTILES_PCT", "KITTI_OUTLIER_PX", "KITTI_OUTLIER_REL",
            "MiddleburyScores", "Eth3dScores", "MaskScores", "DisparityScores",

@@ -20,7 +20,6 @@ from __future__ import annotations
 import csv
 import gc
 import math
-import subprocess
 import sys
 import time
 from dataclasses import asdict, replace
@@ -41,7 +40,13 @@ from harness.paper.plan import (
     PaperPlan,
     plan_experiments,
 )
-from harness.paper.stats import PairResult, fit_uncertainty_model, stereo_mode_summary, sway_statistics
+from harness.paper.stats import (
+    PairResult,
+    fit_uncertainty_model,
+    stereo_mode_summary,
+    sway_statistics,
+)
+from harness.provenance import git_commit
 
 #: Bump when a key of summary.json changes meaning or goes away.
 SUMMARY_FORMAT_VERSION = 1
@@ -75,9 +80,10 @@ class _OneCore:
 
 
 def _run_stereo(stereo_exps: dict, bar) -> tuple[list[PairResult], dict]:
-    from harness.experiment.pipeline import evaluate_stereo, stereo_frames, stereo_renders
+    from harness.experiment.pipeline import evaluate_stereo, stereo_frames
     from harness.render.capture import capture_stereo
     from harness.render.hall import HallRenderer
+    from harness.render.renders import stereo_renders
     base = stereo_exps["level", 0]
     part = _scene_part(base)
     odd = [k for k, e in stereo_exps.items() if _scene_part(e) != part]
@@ -110,8 +116,9 @@ def _run_stereo(stereo_exps: dict, bar) -> tuple[list[PairResult], dict]:
 
 
 def _run_sway(exp, bar) -> tuple[dict, dict]:
-    from harness.experiment.pipeline import Renders, evaluate_sway, sway_frames
+    from harness.experiment.pipeline import evaluate_sway, sway_frames
     from harness.render.hall import HallRenderer
+    from harness.render.renders import Renders
     from harness.render.sequence import render_sway_sequence
     bar.set_description("sway frames")
     renderer = HallRenderer(exp.scenario)
@@ -166,16 +173,8 @@ def _timing(plan: PaperPlan, pairs: list[PairResult], bar) -> dict:
 
 
 def _git_commit() -> dict:
-    root = Path(__file__).resolve().parents[1]
-    try:
-        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=10)
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
-                               capture_output=True, text=True, timeout=10)
-    except (OSError, subprocess.TimeoutExpired):
-        return {"commit": "unknown", "dirty": False}
-    if head.returncode != 0:
-        return {"commit": "unknown", "dirty": False}
-    return {"commit": head.stdout.strip(), "dirty": bool(dirty.stdout.strip())}
+    sha, dirty = git_commit()
+    return {"commit": sha, "dirty": dirty}
 
 
 def _write_png(path: Path, dn: np.ndarray) -> None:

@@ -1,6 +1,7 @@
 """The sweep page's figures: every metric against every axis, pair heat maps and the trend over runs."""
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -261,8 +262,25 @@ def plot_heatmaps(data: SweepData, metric: str, path: Path) -> None:
     plt.close(fig)
 
 
+def code_series(runs: list[SweepData]) -> list[int]:
+    """Series number per run: a new series starts where the code that made the results differs
+    (render-code digest or metric versions; an unrecorded code is a series of its own)."""
+    out, prev = [], None
+    for d in runs:
+        code = d.plan.get("code", {})
+        key = (code.get("render_code") or f"unrecorded:{d.root}", json.dumps(code.get("metric_versions", {}),
+                                                                               sort_keys=True))
+        out.append(out[-1] + (key != prev) if out else 0)
+        prev = key
+    return out
+
+
 def plot_trend(runs: list[SweepData], metrics: list[str], path: Path) -> None:
+    """Median and quartiles per run; runs of other code are separate series (no line joins them,
+    a dotted line marks each break)."""
     plt = pyplot()
+    series = np.array(code_series(runs))
+    breaks = np.flatnonzero(np.diff(series)) + 0.5
     ncols = 3
     nrows = max(1, math.ceil(len(metrics) / ncols))
     fig, axes = plt.subplots(nrows, ncols, figsize=(4.2 * ncols, 2.5 * nrows), squeeze=False, layout="constrained")
@@ -280,8 +298,14 @@ def plot_trend(runs: list[SweepData], metrics: list[str], path: Path) -> None:
             med.append(np.median(v) if v.size else np.nan)
             q1.append(np.percentile(v, 25) if v.size else np.nan)
             q3.append(np.percentile(v, 75) if v.size else np.nan)
-        ax.fill_between(x, q1, q3, color="#1f6fb2", alpha=0.2, lw=0, label="quartiles over tasks")
-        ax.plot(x, med, "o-", color="#1f6fb2", ms=4, label="median")
+        med, q1, q3 = np.array(med), np.array(q1), np.array(q3)
+        for k in np.unique(series):
+            s = series == k
+            ax.fill_between(x[s], q1[s], q3[s], color="#1f6fb2", alpha=0.2, lw=0,
+                            label="quartiles over tasks" if k == 0 else None)
+            ax.plot(x[s], med[s], "o-", color="#1f6fb2", ms=4, label="median" if k == 0 else None)
+        for b in breaks:
+            ax.axvline(b, color="#7f8c8d", ls=":", lw=1, label="code changed" if b == breaks[0] else None)
         if m in TOLERANCES:
             ax.axhline(TOLERANCES[m].value, color="#c0392b", ls="--", lw=1, label="tolerance")
         ax.set_xticks(x, labels, fontsize=6)

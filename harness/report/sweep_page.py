@@ -36,6 +36,7 @@ import numpy as np
 
 from harness.report.envelope import MISS_COST, envelope
 from harness.report.figures import (
+    code_series,
     plot_axis,
     plot_heatmaps,
     plot_pair_heatmaps,
@@ -269,9 +270,17 @@ def _trend_section(data: SweepData, assets: Path) -> list[str]:
         plot_trend(series, metrics, assets / "trend.png")
         parts.append(f"<p>{len(runs)} earlier run(s) of {escape(data.name)} in {escape(str(data.root.resolve().parent))}, "
                      "this one last: median and quartiles over each run's tasks.</p>" + img_tag(a + "trend.png", "trend"))
-        parts.append("<table><tr><th>run</th><th>created</th><th>git</th><th>tasks ok / planned</th></tr>" + "".join(
+        nums = code_series(series)
+        if nums[-1]:
+            parts.append(f"<p>The code that made the results changed {nums[-1]} time(s) over these runs (render-code "
+                         "digest or metric definitions): the series breaks there and is not joined.</p>")
+        parts.append("<table><tr><th>run</th><th>created</th><th>git</th><th>render code</th><th>series</th>"
+                     "<th>tasks ok / planned</th></tr>" + "".join(
             f"<tr><td>{escape(d.root.name)}</td><td>{escape(d.plan.get('created_at', ''))}</td><td>{escape(commit_of(d))}</td>"
-            f"<td class=num>{len(d.ok_rows)} / {len(d.plan.get('tasks', []))}</td></tr>" for d in series) + "</table>")
+            f"<td><code>{escape((d.plan.get('code', {}).get('render_code') or 'unrecorded')[:12])}</code></td>"
+            f"<td class=num>{n + 1}</td>"
+            f"<td class=num>{len(d.ok_rows)} / {len(d.plan.get('tasks', []))}</td></tr>" for d, n in zip(series, nums))
+            + "</table>")
     return parts
 
 

@@ -37,14 +37,14 @@ from typing import Callable, Iterable, Iterator, Protocol
 from harness.errors import RenderError, UsageError
 from harness.experiment.spec import Experiment, render_key
 from harness.io.cache import RenderCache
-from harness.sweep.results import (
-    ResultsStore,
-    TaskResult,
+from harness.provenance import (
+    code_identity,
     git_commit,
     now_iso,
     software_versions,
     worker_name,
 )
+from harness.sweep.results import ResultsStore, TaskResult
 from harness.sweep.spec import Sweep, Task
 
 #: Attempts per task: the first and one retry.
@@ -71,7 +71,8 @@ class TaskFunction(Protocol):
 
 def default_task(exp: Experiment, *, cache: RenderCache):
     """Render through the cache (each render key once), then sense, run the modules, score."""
-    from harness.experiment.pipeline import evaluate, render_experiment
+    from harness.experiment.pipeline import evaluate
+    from harness.render.renders import render_experiment
     t0 = time.perf_counter()
     renders = cache.get_or_render(render_key(exp), lambda: render_experiment(exp))
     t1 = time.perf_counter()
@@ -434,6 +435,11 @@ def _check_resume(store: ResultsStore, plan: dict) -> None:
         differ = len(set(old_ids) ^ set(new_ids))
         raise UsageError(f"{store.root} holds a different sweep ({differ} task ids differ: the sweep file, "
                          f"its base or -s/--module changed); resume it with the same inputs or use a new --out")
+    if old.get("code", {}).get("render_code") != plan["code"]["render_code"]:
+        raise UsageError(f"{store.root} was rendered by other render code "
+                         f"({old.get('code', {}).get('render_code') or 'unrecorded'}, this code: "
+                         f"{plan['code']['render_code']}); its results and new ones would not be one series: "
+                         f"use a new --out")
     if old.get("task_fn") != plan.get("task_fn"):
         raise UsageError(f"{store.root} was run with task function {old.get('task_fn')!r}, not "
                          f"{plan.get('task_fn')!r}; use a new --out")
@@ -470,7 +476,7 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, *, executor, cache: RenderCache
     except Exception as exc:
         raise UsageError(f"the task function {task_fn!r} cannot be sent to workers ({exc}); "
                          f"define it at module level") from None
-    plan = {**sweep.plan(), "task_fn": callable_path(task_fn), "created_at": now_iso()}
+    plan = {**sweep.plan(), "task_fn": callable_path(task_fn), "created_at": now_iso(), "code": code_identity()}
     if out_dir.exists() and not resume:
         raise UsageError(f"{out_dir} already exists; pass --resume to continue that sweep, or choose a new --out")
     executor.start()

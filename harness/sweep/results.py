@@ -22,23 +22,18 @@ git_dirty, started_at, finished_at``.
 from __future__ import annotations
 
 import dataclasses
-import functools
-import importlib.metadata as md
 import json
 import math
-import os
-import platform
-import socket
-import subprocess
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
 from pathlib import Path
 
 from harness.errors import DatasetError, UsageError
 from harness.io.atomic import _json_default, atomic_directory, atomic_path
 
 #: Format of plan.json, the task records and the Parquet table (in its schema metadata).
-RESULTS_FORMAT = 1
+#: 2: plan.json records the code that made the results (``code``: render-code digest, metric
+#: versions); format 1 directories are read through :func:`upgrade_plan`.
+RESULTS_FORMAT = 2
 PLAN_FILE = "plan.json"
 TASKS_DIR = "tasks"
 PARQUET_FILE = "results.parquet"
@@ -77,46 +72,13 @@ class TaskResult:
 # ---------------------------------------------------------------------------------------------
 # Provenance
 
-def _dist_version(*names: str) -> str:
-    for n in names:
-        try:
-            return md.version(n)
-        except md.PackageNotFoundError:
-            continue
-    return ""
-
-
-@functools.lru_cache(maxsize=1)
-def software_versions() -> dict[str, str]:
-    """Versions of what a task runs with, from package metadata (no heavy imports)."""
-    return {"craneval": _dist_version("craneval"), "mitsuba": _dist_version("mitsuba"),
-            "drjit": _dist_version("drjit"),
-            "opencv": _dist_version("opencv-python-headless", "opencv-python", "opencv-contrib-python",
-                                    "opencv-contrib-python-headless"),
-            "numpy": _dist_version("numpy"), "python": platform.python_version()}
-
-
-def worker_name() -> str:
-    return f"{socket.gethostname()}:{os.getpid()}"
-
-
-def now_iso() -> str:
-    return datetime.now(timezone.utc).isoformat(timespec="milliseconds")
-
-
-def git_commit(path: str | Path | None = None) -> tuple[str, bool | None]:
-    """(commit, dirty) of the checkout that holds craneval; ("", None) when not in git."""
-    where = Path(path) if path else Path(__file__).resolve().parent
-    try:
-        head = subprocess.run(["git", "-C", str(where), "rev-parse", "HEAD"], capture_output=True,
-                              text=True, timeout=10)
-        if head.returncode != 0:
-            return "", None
-        status = subprocess.run(["git", "-C", str(where), "status", "--porcelain", "--untracked-files=no"],
-                                capture_output=True, text=True, timeout=30)
-        return head.stdout.strip(), bool(status.stdout.strip()) if status.returncode == 0 else None
-    except (OSError, subprocess.TimeoutExpired):
-        return "", None
+def upgrade_plan(plan: dict) -> dict:
+    """A plan of an older format read as this one. Format 1 (before code identities) gets
+    ``code = {"render_code": "", "metric_versions": {}}``: the code that made it is unrecorded, so
+    the trend starts a new series after it and a resume refuses to add to it."""
+    if isinstance(plan, dict) and plan.get("format") == 1:
+        plan = {**plan, "format": 2, "code": {"render_code": "", "metric_versions": {}}, "upgraded_from": 1}
+    return plan
 
 
 # ---------------------------------------------------------------------------------------------
@@ -154,7 +116,7 @@ class ResultsStore:
             raise DatasetError(f"{store.root} is not a sweep's output directory (no {PLAN_FILE})")
         fmt = store.plan.get("format")
         if fmt != RESULTS_FORMAT:
-            raise DatasetError(f"{store.plan_path}: format {fmt!r}; this craneval reads format {RESULTS_FORMAT}")
+            raise DatasetError(f"{store.plan_path}: format {fmt!r}; this craneval reads formats 1 to {RESULTS_FORMAT}")
         store.tasks_dir.mkdir(exist_ok=True)
         return store
 
@@ -162,7 +124,7 @@ class ResultsStore:
     def plan(self) -> dict:
         if self._plan is None:
             try:
-                self._plan = json.loads(self.plan_path.read_text())
+                self._plan = upgrade_plan(json.loads(self.plan_path.read_text()))
             except (OSError, ValueError) as exc:
                 raise DatasetError(f"{self.plan_path}: cannot read the plan ({exc})") from None
         return self._plan
@@ -407,5 +369,5 @@ def summary(root: str | Path, *, by: str | None = None, max_failures: int = 10) 
     return "\n".join(lines)
 
 
-__all__ = ["TaskResult", "ResultsStore", "RESULTS_FORMAT", "software_versions", "git_commit", "worker_name",
-           "now_iso", "flat_row", "rows_to_table", "read_table", "summary"]
+__all__ = ["TaskResult", "ResultsStore", "RESULTS_FORMAT", "upgrade_plan",
+           "flat_row", "rows_to_table", "read_table", "summary"]

@@ -58,8 +58,6 @@ from scenes.scenario import _read_toml, parse_override, preset_names, resolve_ma
 MAX_TASKS = 100_000
 #: A combination problem list longer than this is cut, with the number left out.
 MAX_REPORTED_TASK_PROBLEMS = 20
-#: The format of the plan written into a sweep's output directory.
-PLAN_FORMAT = 1
 
 _TOP_KEYS = ("name", "base", "set", "sampler", "axes")
 _SAMPLER_KEYS = ("kind", "n", "seed", "seeds_per_point")
@@ -156,7 +154,8 @@ class Sweep:
 
     def plan(self) -> dict:
         """What the output directory records: the sweep, its seeds, and every task's id and values."""
-        return {"format": PLAN_FORMAT, "sweep": self.spec.to_dict(), "n_points": self.n_points,
+        from harness.sweep.results import RESULTS_FORMAT
+        return {"format": RESULTS_FORMAT, "sweep": self.spec.to_dict(), "n_points": self.n_points,
                 "n_duplicates": self.n_duplicates, "tasks": [t.plan_entry() for t in self.tasks]}
 
 

@@ -32,10 +32,10 @@ import dataclasses
 import math
 import time
 
+from harness.experiment.pipeline import Outcome
 from sensors.common import NoMeasurement
 from sensors.stereo import MotionStereo
 from sensors.sway import RopeSwaySensor
-from harness.experiment.pipeline import Outcome
 
 #: Added to every sway reading [deg].
 SWAY_BIAS_DEG = 0.1

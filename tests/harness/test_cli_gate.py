@@ -158,6 +158,6 @@ def test_committed_baseline_matches_the_shipped_suite():
     run = read_baseline(path)
     sweep = cli_gate.load_suite(cli_gate.SUITE)
     want = {cli_gate.condition_id(t.params): cli_gate.condition_hash(t.experiment) for t in sweep.tasks}
-    assert run.provenance.scenarios == want, "gate.toml or the scene changed: run craneval gate --update-baseline"
+    assert run.provenance.scenarios == want, "gate.toml, the scene or the render code changed: run craneval gate --update-baseline"
     assert len(run.provenance.seeds) >= cli_gate.BASELINE_MIN_SEEDS
     assert set(run.provenance.seeds).isdisjoint(range(sweep.spec.sampler.seeds_per_point))

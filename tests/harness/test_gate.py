@@ -395,3 +395,16 @@ def measure() -> None:
 
 if __name__ == "__main__":
     measure()
+
+
+def test_a_run_of_other_render_code_is_not_comparable_and_says_why():
+    import dataclasses
+    rng = np.random.default_rng(11)
+    base = _run(rng, 2, 10)
+    base = dataclasses.replace(base, provenance=dataclasses.replace(base.provenance, render_code="a" * 32))
+    cand = _run(rng, 2, 5)
+    cand = dataclasses.replace(cand, provenance=dataclasses.replace(
+        cand.provenance, render_code="b" * 32, scenarios={c: f"other-{c}" for c in cand.samples}))
+    res = G.compare(base, cand)
+    assert {c.status for c in res.comparisons} == {"not comparable"}
+    assert all("render code changed" in c.reason for c in res.comparisons)

@@ -30,16 +30,12 @@ import sys
 
 import pytest
 
-from harness.experiment.pipeline import (
-    Outcome,
-    evaluate_stereo,
-    evaluate_sway,
-    render_experiment,
-)
+from harness.experiment.pipeline import Outcome, evaluate_stereo, evaluate_sway
 from harness.experiment.spec import experiment_from_mapping, render_key
 from harness.gate import render_markdown
 from harness.gate import suite as cli_gate
 from harness.io.cache import RenderCache
+from harness.render.renders import render_experiment
 from harness.testing.injected import INJECTED
 from scenes.scenario import _read_toml
 

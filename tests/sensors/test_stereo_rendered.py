@@ -20,10 +20,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-from harness.experiment.pipeline import evaluate_stereo, stereo_renders
+from harness.experiment.pipeline import evaluate_stereo
 from harness.experiment.spec import experiment_from_mapping
 from harness.render.capture import capture_stereo
 from harness.render.hall import HallRenderer
+from harness.render.renders import stereo_renders
 
 pytestmark = pytest.mark.slow
 

@@ -12,8 +12,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from harness.experiment.pipeline import Renders, evaluate_sway, render_experiment
+from harness.experiment.pipeline import evaluate_sway
 from harness.experiment.spec import experiment_from_mapping
+from harness.render.renders import Renders, render_experiment
 
 # The bounds for refined mode.
 RMS_DEG = 0.02
