@@ -37,12 +37,13 @@ from typing import Literal
 
 import numpy as np
 
+from scenes.constants import REC709_LUMINANCE_WEIGHTS
 from scenes.flicker import FlickerSpec, _check_numbers, exposure_mean
 
 #: Flux of a lamp that states neither flux nor intensity: a 150 W LED high-bay (about 20 klm).
 DEFAULT_FLUX_LM = 20000.0
-#: Rec. 709 luminance weights: the Y row of the linear-sRGB -> XYZ matrix.
-LUMINANCE_WEIGHTS = (0.2126, 0.7152, 0.0722)
+#: Rec. 709 luminance weights (:data:`scenes.constants.REC709_LUMINANCE_WEIGHTS`).
+LUMINANCE_WEIGHTS = REC709_LUMINANCE_WEIGHTS
 #: Key prefix of lamp emitters in a scene dict; the sun and sky use the keys below.
 LAMP_KEY_PREFIX = "lamp_"
 SUN_KEY = "sun"

@@ -38,13 +38,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from scenes.constants import STANDARD_GRAVITY_M_S2
 from scenes.motion import TrapezoidalMoveSpec, axis_motion, move_breakpoints_s
 
 __all__ = ["PendulumSpec", "RopeTrajectory", "simulate_pendulum", "natural_period_s",
            "STANDARD_GRAVITY_M_S2"]
 
 #: Standard gravity [m/s²] (CGPM 1901); local g in a hall differs by up to 0.3 %.
-STANDARD_GRAVITY_M_S2 = 9.80665
 
 #: Shortest rope the simulation accepts [m]: below it the pendulum frequency makes the fixed step
 #: meaningless and the payload would hit the trolley.

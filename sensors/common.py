@@ -5,6 +5,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+#: ITU-R BT.709 luminance weights of linear RGB (``Y = 0.2126 R + 0.7152 G + 0.0722 B``); the same
+#: values as ``scenes.constants`` (sensors import nothing of ours; a test checks they agree).
+REC709_LUMINANCE_WEIGHTS: tuple[float, float, float] = (0.2126, 0.7152, 0.0722)
+#: Standard acceleration of gravity [m/s²].
+STANDARD_GRAVITY_M_S2: float = 9.80665
+
 
 class SensorInputError(ValueError):
     """A caller handed the sensor something no camera or crane delivers (wrong type, shape, dtype).
@@ -84,6 +90,6 @@ class Frame:
         """The image as float32 DN, colour averaged to luminance-like gray (Rec. 709 weights)."""
         img = self.image
         if img.ndim == 3:
-            return (img[..., 0] * np.float32(0.2126) + img[..., 1] * np.float32(0.7152)
-                    + img[..., 2] * np.float32(0.0722)).astype(np.float32)
+            wr, wg, wb = (np.float32(w) for w in REC709_LUMINANCE_WEIGHTS)
+            return (img[..., 0] * wr + img[..., 1] * wg + img[..., 2] * wb).astype(np.float32)
         return img.astype(np.float32)

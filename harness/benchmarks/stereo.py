@@ -30,6 +30,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from harness.benchmarks import one_opencv_thread
+
 REPO = Path(__file__).resolve().parents[2]
 #: Laps of the refined mode reported as series (``markers`` is detection + ranging).
 LAPS = ("check", "rectify", "dense", "markers", "baseline", "depth", "total")
@@ -53,9 +55,7 @@ def _laps(timings_ms: dict) -> dict[str, float]:
 def run(*, repeats: int) -> dict[str, list[float]]:
     from sensors.stereo import DenseMatcherSpec, MotionStereo
     from sensors.stereo.dense import match
-    threads = cv2.getNumThreads()
-    cv2.setNumThreads(1)
-    try:
+    with one_opencv_thread():
         cal, f1, f2 = _synthetic_pair()
         out: dict[str, list[float]] = {f"stereo.refined.{k}": [] for k in LAPS}
         out.update({"stereo.paper.total": [], "stereo.dense.fast": [], "stereo.dense.accurate": []})
@@ -84,8 +84,6 @@ def run(*, repeats: int) -> dict[str, list[float]]:
             match(lg, rg, spec)
             series.append((time.perf_counter() - t0) * 1e3)
         return out
-    finally:
-        cv2.setNumThreads(threads)
 
 
 def load_reference(ref: str, into: Path):
@@ -115,33 +113,31 @@ def ab(ref: str, *, repeats: int = 21, cpu: bool = False) -> dict[str, tuple[flo
     """
     import sensors.stereo.sensor as work_sensor
     from sensors.stereo import MotionStereo
-    threads = cv2.getNumThreads()
-    cv2.setNumThreads(1)
     clocks = []
-    try:
-        cal, f1, f2 = _synthetic_pair()
-        with tempfile.TemporaryDirectory() as tmp:
-            old = load_reference(ref, Path(tmp))
-            if cpu:
-                cpu_clock = type("CpuClock", (), {"perf_counter": staticmethod(time.process_time)})
-                for mod in (work_sensor, importlib.import_module("stereo_ref.sensor")):
-                    clocks.append((mod, mod.time))
-                    mod.time = cpu_clock
-            fields = old.StereoCalibration.__dataclass_fields__
-            old_cal = old.StereoCalibration(**{k: getattr(cal, k) for k in fields if hasattr(cal, k)})
-            sensors = {"ref": old.MotionStereo(old_cal), "work": MotionStereo(cal)}
-            series = {name: {k: [] for k in LAPS} for name in sensors}
-            for s in sensors.values():
-                s.measure(f1, f2)
-            for _ in range(repeats):
-                for name, s in sensors.items():
-                    for k, v in _laps(s.measure(f1, f2).timings_ms).items():
-                        series[name][k].append(v)
-        return {k: (float(np.median(series["ref"][k])), float(np.median(series["work"][k]))) for k in LAPS}
-    finally:
-        for mod, clock in clocks:
-            mod.time = clock
-        cv2.setNumThreads(threads)
+    with one_opencv_thread():
+        try:
+            cal, f1, f2 = _synthetic_pair()
+            with tempfile.TemporaryDirectory() as tmp:
+                old = load_reference(ref, Path(tmp))
+                if cpu:
+                    cpu_clock = type("CpuClock", (), {"perf_counter": staticmethod(time.process_time)})
+                    for mod in (work_sensor, importlib.import_module("stereo_ref.sensor")):
+                        clocks.append((mod, mod.time))
+                        mod.time = cpu_clock
+                fields = old.StereoCalibration.__dataclass_fields__
+                old_cal = old.StereoCalibration(**{k: getattr(cal, k) for k in fields if hasattr(cal, k)})
+                sensors = {"ref": old.MotionStereo(old_cal), "work": MotionStereo(cal)}
+                series = {name: {k: [] for k in LAPS} for name in sensors}
+                for s in sensors.values():
+                    s.measure(f1, f2)
+                for _ in range(repeats):
+                    for name, s in sensors.items():
+                        for k, v in _laps(s.measure(f1, f2).timings_ms).items():
+                            series[name][k].append(v)
+            return {k: (float(np.median(series["ref"][k])), float(np.median(series["work"][k]))) for k in LAPS}
+        finally:
+            for mod, clock in clocks:
+                mod.time = clock
 
 
 def main(argv=None) -> int:

@@ -20,6 +20,7 @@ import time
 import cv2
 import numpy as np
 
+from harness.benchmarks import one_opencv_thread
 from sensors.common import Frame
 from sensors.handover import SeqlockPublisher, measure_roundtrip
 from sensors.sway import RopeSwaySensor, SwayCalibration
@@ -71,9 +72,7 @@ def _time_mode(mode: str, frames: list[Frame], repeats: int) -> dict[str, list[f
 
 
 def run(*, repeats: int) -> dict[str, list[float]]:
-    threads = cv2.getNumThreads()
-    cv2.setNumThreads(1)
-    try:
+    with one_opencv_thread():
         frames = synthetic_frames()
         out: dict[str, list[float]] = {}
         for mode in ("refined", "paper"):
@@ -90,5 +89,3 @@ def run(*, repeats: int) -> dict[str, list[float]]:
         out["sway.handover.roundtrip"] = measure_roundtrip(repeats, transport="datagram", payload=reading)
         out["sway.handover.seqlock.roundtrip"] = measure_roundtrip(repeats, transport="seqlock", payload=reading)
         return out
-    finally:
-        cv2.setNumThreads(threads)

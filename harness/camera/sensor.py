@@ -43,6 +43,8 @@ from typing import Literal
 
 import numpy as np
 
+from scenes.constants import REC709_LUMINANCE_WEIGHTS
+
 __all__ = [
     "LensSpec", "AutoExposureSpec", "CameraSensorSpec", "CameraSensor", "CameraCapture",
     "xci_v3_ccd", "imx273_cmos", "CAMERA_PRESETS", "camera_preset",
@@ -57,7 +59,7 @@ SPEED_OF_LIGHT_M_S = 299_792_458.0
 LUMINOUS_EFFICACY_LM_PER_W = 683.0
 LUMINOUS_EFFICACY_FREQUENCY_HZ = 540e12
 #: Rec. 709 / linear-sRGB luminance weights (Mitsuba's ``luminance()``).
-LUMINANCE_WEIGHTS_RGB = (0.212671, 0.715160, 0.072169)
+LUMINANCE_WEIGHTS_RGB = REC709_LUMINANCE_WEIGHTS
 #: Temporal quantisation variance of the simulated ADC [DN²]: the U(-½, ½) dither (1/12) plus the
 #: rounding (1/12), for a signal whose noise spans at least about a DN (see the module docstring).
 QUANTISATION_VARIANCE_DN2 = 1.0 / 6.0

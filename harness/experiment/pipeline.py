@@ -19,10 +19,11 @@ from harness.experiment.calibration import stereo_calibration, sway_calibration
 from harness.experiment.modules import build_module
 from harness.experiment.spec import Experiment, camera_sensor_spec
 from harness.render.renders import Renders
+from scenes.constants import REC709_LUMINANCE_WEIGHTS
 from sensors.common import EncoderCounts, Frame
 
 # Rec. 709 luminance weights: the renderer's linear RGB has Y in cd/m^2.
-_Y = np.array([0.2126, 0.7152, 0.0722], np.float32)
+_Y = np.array(REC709_LUMINANCE_WEIGHTS, np.float32)
 
 
 @dataclass

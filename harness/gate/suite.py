@@ -43,6 +43,7 @@ from typing import Iterable, Mapping
 
 import scenes
 from harness import provenance
+from harness.metrics import HEADLINE_METRICS
 
 #: The fixed gate suite.
 SUITE = Path(scenes.__file__).resolve().parent / "sweeps" / "gate.toml"
@@ -50,13 +51,8 @@ SUITE = Path(scenes.__file__).resolve().parent / "sweeps" / "gate.toml"
 BASELINE_SEED_OFFSET = 1000
 #: Fewest seeds per condition in a baseline (more when exact Mann-Whitney needs them).
 BASELINE_MIN_SEEDS = 10
-#: What the gate compares per condition: headline metrics of both modules.
-GATE_METRICS: tuple[str, ...] = (
-    "sway.rmse_deg", "sway.bias_deg", "sway.p95_abs_deg", "sway.max_abs_deg", "sway.dropout_rate",
-    "sway.latency_median_ms",
-    "marker.range_error_mean_pct", "marker.range_abs_error_mean_pct", "marker.rms_rel_error_pct",
-    "marker.max_abs_rel_error_pct", "marker.coverage_2sigma", "marker.missing_count",
-)
+#: What the gate compares per condition: the headline metrics of both modules (the registry's list).
+GATE_METRICS: tuple[str, ...] = HEADLINE_METRICS
 #: Wall-clock metrics: name -> threshold as a share of the baseline's median (smallest over the
 #: conditions). Compared only against a baseline from the same host.
 RELATIVE_TOLERANCES: dict[str, float] = {"sway.latency_median_ms": 0.25}

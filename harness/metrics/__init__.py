@@ -55,7 +55,7 @@ from harness.metrics.sway import (
     sway_errors,
 )
 
-__all__ = ["Metric", "METRICS", "FAMILY_MODULE", "BETTER_DIRECTIONS", "UnknownMetricError", "MetricInputError",
+__all__ = ["Metric", "METRICS", "HEADLINE_METRICS", "FAMILY_MODULE", "BETTER_DIRECTIONS", "UnknownMetricError", "MetricInputError",
            "get_metric", "metric_names", "metric_versions", "split_metric_name",
            "marker_range_errors", "MarkerErrors", "score_disparity", "middlebury", "eth3d", "kitti_d1",
            "DisparityScores", "MaskScores", "MiddleburyScores", "Eth3dScores", "depth_errors", "DepthErrors",
@@ -196,6 +196,16 @@ _ENTRIES: list[Metric] = [
 
 #: Every metric by name, in report order.
 METRICS: dict[str, Metric] = {m.name: m for m in _ENTRIES}
+
+#: The headline metrics: what the regression gate compares per condition and what the sweep report
+#: judges against its operating tolerances (one list for both; every name is in the registry).
+HEADLINE_METRICS: tuple[str, ...] = (
+    "sway.rmse_deg", "sway.bias_deg", "sway.p95_abs_deg", "sway.max_abs_deg", "sway.dropout_rate",
+    "sway.latency_median_ms",
+    "marker.range_error_mean_pct", "marker.range_abs_error_mean_pct", "marker.rms_rel_error_pct",
+    "marker.max_abs_rel_error_pct", "marker.coverage_2sigma", "marker.missing_count",
+    "depth.abs_rel", "disparity.bad_2px_pct[nonocc]", "heightmap.rmse_m",
+)
 assert len(METRICS) == len(_ENTRIES), "duplicate metric name in the registry"
 
 

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from harness.metrics._validate import MetricInputError, float_array, same_shape
+from scenes.constants import STANDARD_GRAVITY_M_S2
 
 __all__ = ["DEFAULT_MAX_LAG_S", "UNIFORM_SAMPLING_RTOL", "MIN_OVERLAP_FRAMES", "MIN_PEAK_CORRELATION",
            "STANDARD_GRAVITY_M_S2", "SwayErrors", "LatencyStats", "Lag", "NoLag", "SwayScores",
@@ -41,7 +42,6 @@ MIN_OVERLAP_FRAMES = 8
 #: A correlation peak below this is no evidence of a lag (the series do not look alike).
 MIN_PEAK_CORRELATION = 0.5
 #: g [m/s²] for the pendulum frequency (standard gravity).
-STANDARD_GRAVITY_M_S2 = 9.80665
 
 
 @dataclass(frozen=True)

@@ -12,9 +12,9 @@ MODES = ("paper", "refined")
 
 #: The two rails of Tab. 2: name -> camera rotation of the second shot [mrad] (camera frame x, y, z).
 #: The yaw (about the image's y axis) shifts every disparity by about fx * 1 mrad = 1.08 px.
-RAILS = {"level": (0.0, 0.0, 0.0), "yaw_1mrad": (0.0, 1.0, 0.0)}
+RAILS = {"level": (0.0, 0.0, 0.0), "rotated": (0.0, 1.0, 0.0)}
 
-RAIL_TEXT = {"level": "level rail", "yaw_1mrad": "1 mrad yaw"}
+RAIL_TEXT = {"level": "level rail", "rotated": "1 mrad yaw between the shots"}
 
 
 @dataclass(frozen=True)

@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from harness.benchmarks import one_opencv_thread
 from harness.errors import UsageError
 from harness.paper.plan import (
     MODES,
@@ -66,19 +67,6 @@ def _with_mode(exp, mode: str):
     return replace(exp, modules=replace(exp.modules, stereo_mode=mode, sway_mode=mode))
 
 
-class _OneCore:
-    """OpenCV on one thread while the modules are timed, as ``craneval bench`` does: one core's figures."""
-
-    def __enter__(self):
-        import cv2
-        self._n = cv2.getNumThreads()
-        cv2.setNumThreads(1)
-
-    def __exit__(self, *exc):
-        import cv2
-        cv2.setNumThreads(self._n)
-
-
 def _run_stereo(stereo_exps: dict, bar) -> tuple[list[PairResult], dict]:
     from harness.experiment.pipeline import evaluate_stereo, stereo_frames
     from harness.render.capture import capture_stereo
@@ -97,7 +85,7 @@ def _run_stereo(stereo_exps: dict, bar) -> tuple[list[PairResult], dict]:
                              progress=lambda n: bar.update(n))
         renders = stereo_renders(exp, renderer, cap)
         est, reason, ms = {}, {}, {}
-        with _OneCore():
+        with one_opencv_thread():
             for mode in MODES:
                 out = evaluate_stereo(_with_mode(exp, mode), renders)
                 est[mode] = {r["id"]: (r["range_est_m"], r["uncertainty_m"])
@@ -128,7 +116,7 @@ def _run_sway(exp, bar) -> tuple[dict, dict]:
     gc.collect()
     renders = Renders({"sway/radiance": seq.radiance}, {"sway": seq.truth})
     results, series = {}, {"timestamp_s": list(seq.truth["timestamp_s"]), "true_deg": list(seq.truth["sway_x_deg"])}
-    with _OneCore():
+    with one_opencv_thread():
         for mode in MODES:
             out = evaluate_sway(_with_mode(exp, mode), renders)
             stats = sway_statistics(out.details["sway_true_deg"], out.details["sway_est_deg"])
@@ -260,8 +248,8 @@ def run_paper(out_dir: str | Path, *, plan: PaperPlan, overrides=(), force: bool
         stereo = {}
         for mode in MODES:
             by_rail = {rail: stereo_mode_summary([p for p in pairs if p.rail == rail], mode) for rail in RAILS}
-            stereo[mode] = {**by_rail["level"], "rotated": {**by_rail["yaw_1mrad"],
-                                                            "rotation_mrad": list(RAILS["yaw_1mrad"])}}
+            stereo[mode] = {**by_rail["level"], "rotated": {**by_rail["rotated"],
+                                                            "rotation_mrad": list(RAILS["rotated"])}}
         found = [r for r in stereo["refined"]["markers"] if r["pairs_found"]]
         stereo["refined"]["uncertainty_model"] = {
             **(fit_uncertainty_model([r["range_true_m"] for r in found], [r["uncertainty_m"] for r in found], k_px_m)

@@ -11,10 +11,10 @@ from pathlib import Path
 import numpy as np
 
 from harness.report.html import escape, pyplot
+from harness.paper.plan import RAIL_TEXT
 
 MODES = ("paper", "refined")
 _COLOUR = {"paper": "#c0392b", "refined": "#1f6fb2", "published": "#444444", "true": "#222222"}
-_RAIL_LABEL = {"level": "level rail", "rotated": "1 mrad yaw between the shots"}
 #: Sideways shift of each point series in Fig. 4/5 [m], so that markers at one range stay apart.
 _SHIFT_M = {("paper", "level"): 0.015, ("paper", "rotated"): 0.03, ("refined", "level"): -0.03,
             ("refined", "rotated"): -0.015}
@@ -53,7 +53,7 @@ def plot_uncertainty(summary: dict, path: Path) -> None:
                 dx = _SHIFT_M[mode, rail] if not zoom else _SHIFT_M[mode, rail] - _SHIFT_M["refined", "level"]
                 ax.errorbar([m["range_true_m"] + dx for m in rows], [m["error_m"] for m in rows],
                             yerr=[m["error_sd_m"] for m in rows], fmt=marker, fillstyle=fill, color=_COLOUR[mode],
-                            capsize=3, label=f"ours, {mode} mode, {_RAIL_LABEL[rail]}")
+                            capsize=3, label=f"ours, {mode} mode, {RAIL_TEXT[rail]}")
         ax.set_xlabel("range to the marker [m]")
         ax.set_ylabel("range error, estimate − truth [m]")
         ax.grid(alpha=0.3)

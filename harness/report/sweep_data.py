@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from harness.metrics import HEADLINE_METRICS
 
 #: An axis with more distinct values than this is cut into quantile bins.
 MAX_DISCRETE_VALUES = 8
@@ -33,8 +34,11 @@ TOLERANCES: dict[str, Tolerance] = {
     "sway.rmse_deg": Tolerance(0.1, "issue 7's example limit for the anti-sway loop"),
     "sway.bias_deg": Tolerance(0.05, "half the RMSE limit: a bias the controller cannot average away"),
     "sway.p95_abs_deg": Tolerance(0.2, "twice the RMSE limit for the 5 % worst frames"),
+    "sway.max_abs_deg": Tolerance(0.3, "three times the RMSE limit for the worst frame"),
     "sway.dropout_rate": Tolerance(0.05, "one frame in twenty may go unmeasured"),
     "sway.latency_median_ms": Tolerance(62.5, "one frame period of the paper's 16 Hz sway loop"),
+    "marker.range_error_mean_pct": Tolerance(0.5, "half the RMS limit: a bias every range carries"),
+    "marker.range_abs_error_mean_pct": Tolerance(1.0, "the RMS limit, for the mean absolute error"),
     "marker.rms_rel_error_pct": Tolerance(1.0, "well inside the paper's 4.6 % RMS"),
     "marker.max_abs_rel_error_pct": Tolerance(2.0, "twice the RMS limit for the worst marker"),
     "marker.missing_count": Tolerance(0.0, "every marker found"),
@@ -118,7 +122,7 @@ class SweepData:
     @property
     def headline(self) -> list[str]:
         have = set(self.metrics)
-        return [m for m in TOLERANCES if m in have]
+        return [m for m in HEADLINE_METRICS if m in have]
 
 
 def metric_order(names: set[str]) -> list[str]:

@@ -16,7 +16,7 @@ from typing import Callable
 
 import numpy as np
 
-from sensors.common import Frame, NoMeasurement, SensorInputError
+from sensors.common import REC709_LUMINANCE_WEIGHTS, Frame, NoMeasurement, SensorInputError
 from sensors.sway.calibration import SwayCalibration
 from sensors.sway.contract import ImageLine, Publisher, SwayReading, SwayResult
 from sensors.sway.paper import PaperParams, binarise, find_edges, measure_line
@@ -24,7 +24,7 @@ from sensors.sway.refined import (RefinedDetector, RefinedParams, RoiGeometry, f
                                   robust_line, with_pivot)
 from sensors.sway.temporal import PendulumKalman, TemporalConfig
 
-_REC709 = np.array([0.2126, 0.7152, 0.0722], np.float32)
+_REC709 = np.array(REC709_LUMINANCE_WEIGHTS, np.float32)
 #: The smallest per-pixel noise [DN] the refined thresholds assume: quantisation alone gives 0.29 DN.
 _NOISE_FLOOR_DN = 0.3
 

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-G_M_S2 = 9.80665
+from sensors.common import STANDARD_GRAVITY_M_S2 as G_M_S2
 
 
 @dataclass(frozen=True)

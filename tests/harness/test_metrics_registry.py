@@ -69,3 +69,12 @@ def test_every_result_name_is_registered():
 
 def test_metric_versions_cover_the_registry():
     assert M.metric_versions() == {n: 1 for n in M.METRICS}
+
+
+def test_one_headline_list_for_the_gate_and_the_report():
+    from harness.gate.suite import GATE_METRICS
+    from harness.metrics import HEADLINE_METRICS, METRICS
+    from harness.report.sweep_data import TOLERANCES
+    assert GATE_METRICS == HEADLINE_METRICS
+    assert list(TOLERANCES) and set(TOLERANCES) == set(HEADLINE_METRICS)
+    assert all(m.split("[")[0] in METRICS for m in HEADLINE_METRICS)
