@@ -126,8 +126,10 @@ class BaselineEstimate:
     ``source`` is ``"encoders"`` (counts x resolution only), ``"fused"`` (encoders and image
     references of known size, weighted by their variances) or ``"images"`` (the image references,
     with the encoders carrying under 10 % of the weight; they still resolve the staff's period
-    ambiguity). ``references`` names the image references used: ``"staff"`` (the levelling staff's
-    graduation) and ``"marker <index>"`` (a checkerboard's known square). ``staff_baseline_m`` is the
+    ambiguity; or, with ``encoders_rejected`` set, no weight at all: the counts contradicted the
+    images, see :func:`sensors.stereo.baseline.fuse`). ``references`` names the image references
+    used: ``"staff"`` (the levelling staff's graduation) and ``"marker <index>"`` (a checkerboard's
+    known square). ``staff_baseline_m`` is the
     staff's own reading at zero rotation offset (None when the staff was not usable;
     ``staff_rejected`` then says why). ``translation_cam_m`` is the translation in first-camera axes.
     """
@@ -142,6 +144,7 @@ class BaselineEstimate:
     translation_cam_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     staff_rejected: NoMeasurement | None = None
     references: tuple[str, ...] = ()
+    encoders_rejected: NoMeasurement | None = None
 
 
 @dataclass(frozen=True)

@@ -44,6 +44,8 @@ REASONS = {
     "frame_saturated": "most of a frame is at the saturation level",
     "frame_constant": "a frame has no contrast",
     "baseline_zero": "trolley and bridge counts did not change between the shots",
+    "baseline_inconsistent": "the encoder counts contradict the images (both axes moved, or the counts disagree "
+                             "with the image references and too few references agree to overrule them)",
     "too_few_features": "too few features tracked across the pair to estimate the rotation",
     "marker_not_in_second_view": "a marker found in the first image has no partner in the second",
     "marker_not_in_first_view": "a marker found in the second image has no partner in the first (refined mode "
@@ -194,7 +196,10 @@ class MotionStereo:
             if std * 255.0 / sat < CONSTANT_STD_DN:
                 return NoMeasurement("frame_constant", f"{name} frame: standard deviation {std:.3f} DN")
             grays.append((g, sat))
-        t_crane, sigma = encoder_translation(cal, first.counts, second.counts)
+        moved = encoder_translation(cal, first.counts, second.counts)
+        if isinstance(moved, NoMeasurement):
+            return moved
+        t_crane, sigma = moved
         b = float(np.linalg.norm(t_crane))
         if b == 0.0:
             return NoMeasurement("baseline_zero",
@@ -263,7 +268,9 @@ class MotionStereo:
         refs += [r for r in (self._board_reference(b) for b in paired) if r is not None]
         fit = fuse(encoder_baseline_m=prep.encoder_b, encoder_sigma_m=prep.encoder_sigma, sigma_eps_px=sigma_eps,
                    references=refs, staff=staff, translation_cam_m=prep.t_cam)
-        if self.compute_dense and isinstance(staff, StaffReading) and rect.first_identity:
+        if isinstance(fit, NoMeasurement):
+            return fit
+        if self.compute_dense and "staff" in fit.estimate.references and rect.first_identity:
             # A periodic pattern along the baseline is ambiguous for any matcher (SGBM can lock a
             # few band periods off, 15 px on the drawn staff); the staff's own lattice reading is not.
             lo, hi = staff.rows
