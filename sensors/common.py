@@ -14,6 +14,24 @@ class SensorInputError(ValueError):
     """
 
 
+def check_dn_range(image: np.ndarray, bit_depth: int, what: str = "frame") -> None:
+    """Raise :class:`SensorInputError` unless every DN of ``image`` lies in ``[0, 2**bit_depth - 1]``.
+
+    A value outside is no camera's (a wrong bit depth, a signed or corrupted buffer); code that
+    indexes or histograms by DN would otherwise fail far from the cause or allocate by the value.
+    Free for a dtype whose whole range fits (uint8 at 8 bits, uint16 at 16): no pass over the pixels.
+    """
+    sat = (1 << bit_depth) - 1
+    info = np.iinfo(image.dtype)
+    if info.min >= 0 and info.max <= sat:
+        return
+    lo, hi = int(image.min()), int(image.max())
+    if lo < 0 or hi > sat:
+        bad = lo if lo < 0 else hi
+        raise SensorInputError(f"{what} holds DN {bad}, outside the {bit_depth}-bit range 0..{sat} "
+                               f"(its values span {lo}..{hi}); check the frame's bit_depth and dtype")
+
+
 @dataclass(frozen=True)
 class NoMeasurement:
     """A falsy result that says why there is no measurement.
@@ -49,8 +67,9 @@ class Frame:
     """One image as the camera delivers it.
 
     ``image`` is an integer DN array, (H, W) monochrome or (H, W, 3) colour in RGB order;
-    ``bit_depth`` is the ADC depth (8, 10, 12, 16), so that ``2**bit_depth - 1`` is the saturation
-    level; ``timestamp_s`` is the middle of the exposure on the crane's clock; ``counts`` are the
+    ``bit_depth`` is the ADC depth (8, 10, 12, 14, 16), so that ``2**bit_depth - 1`` is the saturation
+    level (the values are not checked here, which would cost a pass over every frame: a sensor
+    checks the pixels it reads with :func:`check_dn_range`); ``timestamp_s`` is the middle of the exposure on the crane's clock; ``counts`` are the
     encoder counts latched with the exposure (None for cameras that have none, e.g. the sway camera).
     """
 

@@ -208,7 +208,7 @@ class StereoSensor(Protocol):
     ``counts`` and returns a :class:`StereoResult`, or a falsy :class:`~sensors.common.NoMeasurement`
     with a reason code when the pair cannot give one (see :data:`sensors.stereo.REASONS`). It raises
     :class:`~sensors.common.SensorInputError` only for input that no camera delivers (wrong type,
-    missing counts). It must not look at anything but the frames and its own calibration.
+    missing counts, a DN outside the frame's bit depth). It must not look at anything but the frames and its own calibration.
     """
 
     def measure(self, first: Frame, second: Frame) -> StereoResult | NoMeasurement:

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sensors.common import Frame, NoMeasurement, SensorInputError
+from sensors.common import Frame, NoMeasurement, SensorInputError, check_dn_range
 from sensors.stereo import dense as dense_mod
 from sensors.stereo import markers as markers_mod
 from sensors.stereo import paper as paper_mod
@@ -102,7 +102,8 @@ def _frame_stats(img: np.ndarray, saturation_dn: int) -> tuple[float, float, flo
     """99th percentile, share at saturation and standard deviation of a frame, in one pass.
 
     Integer frames go through a histogram (``bincount``): far cheaper than sorting for a
-    percentile; float (colour-averaged) frames fall back to NumPy.
+    percentile; float (colour-averaged) frames fall back to NumPy. The histogram is as long as the
+    largest DN: the caller has checked the values against the bit depth (:func:`check_dn_range`).
     """
     if np.issubdtype(img.dtype, np.integer) and img.size:
         h = np.bincount(img.ravel(), minlength=int(saturation_dn) + 1).astype(np.float64)
@@ -186,6 +187,7 @@ class MotionStereo:
                                  f"frames are {s1[1]}x{s1[0]}, the calibration is {cal.width_px}x{cal.height_px}")
         grays = []
         for name, f in (("first", first), ("second", second)):
+            check_dn_range(f.image, f.bit_depth, f"{name} frame")
             g = f.gray()
             sat = f.saturation_dn
             p99, share, std = _frame_stats(f.image if f.image.ndim == 2 else g, sat)

@@ -118,7 +118,8 @@ class SwaySensor(Protocol):
     and returns a :class:`SwayReading`, or a falsy :class:`~sensors.common.NoMeasurement` whose
     ``reason`` is a key of :data:`REASONS` when the scene gives no trustworthy angle. It raises
     :class:`~sensors.common.SensorInputError` only for input no camera delivers (wrong type,
-    shape, dtype, a frame smaller than the configured region of interest). It never sees ground
+    shape, dtype, a DN outside the frame's bit depth, a frame smaller than the configured region of
+    interest). It never sees ground
     truth. ``mode`` names the method for reports.
     """
 

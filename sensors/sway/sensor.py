@@ -16,7 +16,7 @@ from typing import Callable
 
 import numpy as np
 
-from sensors.common import Frame, NoMeasurement, SensorInputError
+from sensors.common import Frame, NoMeasurement, SensorInputError, check_dn_range
 from sensors.sway.calibration import SwayCalibration
 from sensors.sway.contract import ImageLine, Publisher, SwayReading, SwayResult
 from sensors.sway.paper import PaperParams, binarise, find_edges, measure_line
@@ -91,6 +91,7 @@ class RopeSwaySensor:
         img = frame.image
         geo = self._geometry(img.shape[0], img.shape[1])
         raw = img[geo.top:geo.bottom, geo.left:geo.right]
+        check_dn_range(raw, frame.bit_depth, "the frame's region of interest")
         roi = raw.astype(np.float32) if raw.ndim == 2 else (raw @ _REC709).astype(np.float32)
         sat = float(frame.saturation_dn)
         if self.calibration.polarity == "bright":

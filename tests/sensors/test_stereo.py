@@ -305,3 +305,31 @@ def test_lattice_ordering_is_row_by_row_for_every_set_in_a_batch(cols, rows):
             continue
         np.testing.assert_allclose(ordered[k], truth[k], atol=0.3)
         assert spacing[k] == pytest.approx(steps[k], rel=0.02)
+
+
+@pytest.mark.parametrize("dtype, bad_dn, bit_depth", [
+    (np.int16, -1, 8),             # a negative DN: np.bincount raised ValueError before the fix
+    (np.int64, 2 ** 40, 8),        # one huge DN: bincount tried to allocate 8 TiB
+    (np.uint16, 4096, 12),         # a 12-bit camera's frame with a 13-bit value
+])
+def test_dn_outside_the_bit_depth_is_an_input_error(dtype, bad_dn, bit_depth):
+    """``Frame`` accepts any integer array; a value outside [0, 2**bit_depth - 1] is no camera's DN.
+
+    The sensor must say so (SensorInputError naming the value and the range), without allocating
+    by the value: the check must not build a histogram as long as the largest DN."""
+    p = pair()
+    img = p.second.image.astype(dtype) * (1 << (bit_depth - 8))
+    img[17, 23] = bad_dn
+    sensor = MotionStereo(S.calibration(), compute_dense=False)
+    first = Frame(p.first.image.astype(dtype) * (1 << (bit_depth - 8)), 0.0, bit_depth, p.first.counts)
+    with pytest.raises(SensorInputError, match=rf"second frame.*{bad_dn}.*0\.\.{(1 << bit_depth) - 1}"):
+        sensor.measure(first, Frame(img, 0.5, bit_depth, p.second.counts))
+
+
+def test_frame_stats_histogram_is_bounded_by_the_bit_depth():
+    """The 8-bit and 12-bit frames in range still give the same checks as before (no new NoMeasurement)."""
+    p = pair()
+    sensor = MotionStereo(S.calibration(), compute_dense=False)
+    f1 = Frame(p.first.image.astype(np.uint16) * 16, 0.0, 12, p.first.counts)
+    f2 = Frame(p.second.image.astype(np.uint16) * 16, 0.5, 12, p.second.counts)
+    assert isinstance(sensor.measure(f1, f2), StereoResult)

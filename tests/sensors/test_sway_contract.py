@@ -97,3 +97,15 @@ def test_every_no_measurement_reason_is_a_documented_code():
     for scene in (RopeScene(illuminance=0.0), RopeScene(illuminance=80.0), RopeScene(rope=None)):
         r = RopeSwaySensor(CAL).measure(render(scene))
         assert not r and r.reason in REASONS and r.detail
+
+
+@pytest.mark.parametrize("mode", list(METHODS))
+@pytest.mark.parametrize("dtype, bad_dn, bit_depth", [(np.int16, -5, 8), (np.int64, 2 ** 40, 8),
+                                                      (np.uint16, 1024, 10)])
+def test_dn_outside_the_bit_depth_is_an_input_error(mode, dtype, bad_dn, bit_depth):
+    """A DN outside [0, 2**bit_depth - 1] inside the ROI is no camera's: SensorInputError naming it
+    (before the fix the sway sensor turned it into an angle or a frame check silently)."""
+    img = render(at(RopeScene(), 3.0)).image.astype(dtype) * (1 << (bit_depth - 8))
+    img[250, 300] = bad_dn
+    with pytest.raises(SensorInputError, match=rf"{bad_dn}.*0\.\.{(1 << bit_depth) - 1}"):
+        RopeSwaySensor(CAL, mode=mode).measure(Frame(img, 0.0, bit_depth))
