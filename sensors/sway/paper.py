@@ -6,8 +6,15 @@ the left, to the whole pixel), and the geometry measure (the angle of the line t
 points against the image vertical). Nothing adapts: a fixed threshold that suits the default light
 sees no transition at all in a dim frame ("does not work in darkness") and the first transition
 from the left may be a dust speck or a column edge instead of the rope. Its failures are what the
-refined mode is measured against, so none are papered over here; the only guard is that rows
-without a transition give no edge, and too few edge rows give ``rope_not_found``.
+refined mode is measured against, so none are papered over here: nothing in the steps adapts.
+
+What the steps find is checked, though, so that a frame in which they find no rope gives no
+number (issue 17: noise, a second rope, a wall below the threshold all gave angles before):
+too few edge rows, a dark run after the edge that is not rope-wide (the calibration's
+``rope_width_px``), edge points that do not lie on a line (:attr:`PaperParams.max_residual_px`)
+give ``rope_not_found``; a line beside the pivot (the calibration's ``pivot_tolerance_px``)
+``rope_off_pivot``; a second rope-wide dark run in most edge rows ``two_candidate_lines``. None
+of these moves the angle of a frame it accepts.
 
 The sensor (:mod:`sensors.sway.sensor`) puts the fitted edge line through the same calibration
 chain as refined mode (roll, plane mapping, zero), so that a comparison of the two modes is a
@@ -28,11 +35,17 @@ class PaperParams:
 
     ``threshold`` is the fixed binarisation level as a share of full scale (0.4 = 102 DN at 8 bit,
     between the default rope and wall levels); ``min_row_share`` the share of ROI rows that must
-    hold an edge.
+    hold an edge. ``max_residual_px``: the whole-pixel edges of a straight rope scatter 0.3 px rms
+    about their line (quantisation, 1/sqrt(12); at most 0.5 px on clean synthetic frames at any
+    sway, blur and pixel filter), a row whose first transition is a speck or texture adds tens of
+    px: beyond this rms there is no line. ``max_two_run_share``: the share of edge rows that may
+    hold a second rope-wide dark run before the frame counts as showing two ropes.
     """
 
     threshold: float = 0.4
     min_row_share: float = 0.5
+    max_residual_px: float = 1.5
+    max_two_run_share: float = 0.5
 
 
 def binarise(roi: np.ndarray, threshold_dn: float) -> np.ndarray:
@@ -60,3 +73,32 @@ def measure_line(v: np.ndarray, u: np.ndarray) -> tuple[float, float, float, flo
     a = float(u.mean())
     r = u - (a + b * x)
     return a, b, vm, float(np.sqrt((r * r).mean()))
+
+
+def dark_runs(binary: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every dark run of every ROI row: ``(row, start, stop)``, row by row, left to right.
+
+    ``start`` is the run's first dark column, ``stop`` one past its last (ROI-relative); a run that
+    starts at column 0 has no bright-to-dark transition (``start == 0``).
+    """
+    n, w = binary.shape
+    padded = np.ones((n, w + 2), np.int8)
+    padded[:, 1:-1] = binary
+    d = np.diff(padded, axis=1)
+    rows, start = np.nonzero(d < 0)
+    _, stop = np.nonzero(d > 0)
+    return rows, start, stop
+
+
+def run_widths(binary: np.ndarray, width_px: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
+    """Per ROI row: the width of the dark run that starts at the row's edge (:func:`find_edges`; NaN
+    without an edge) [px], and the number of rope-wide runs (``width_px = (min, max)``) with an edge."""
+    rows, start, stop = dark_runs(binary)
+    edged = start >= 1
+    rows, start, stop = rows[edged], start[edged], stop[edged]
+    width = (stop - start).astype(np.float64)
+    first_w = np.full(binary.shape[0], np.nan)
+    r, i = np.unique(rows, return_index=True)
+    first_w[r] = width[i]
+    wide = (width >= width_px[0]) & (width <= width_px[1])
+    return first_w, np.bincount(rows[wide], minlength=binary.shape[0])

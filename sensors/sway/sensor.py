@@ -19,7 +19,7 @@ import numpy as np
 from sensors.common import Frame, NoMeasurement, SensorInputError, check_dn_range
 from sensors.sway.calibration import SwayCalibration
 from sensors.sway.contract import ImageLine, Publisher, SwayReading, SwayResult
-from sensors.sway.paper import PaperParams, binarise, find_edges, measure_line
+from sensors.sway.paper import PaperParams, binarise, find_edges, measure_line, run_widths
 from sensors.sway.refined import (RefinedDetector, RefinedParams, RoiGeometry, frame_checks,
                                   robust_line, with_pivot)
 from sensors.sway.temporal import PendulumKalman, TemporalConfig
@@ -247,17 +247,43 @@ class RopeSwaySensor:
         n = int(found.sum())
         if n < max(3, p.min_row_share * geo.n_rows):
             return NoMeasurement("rope_not_found", f"a bright-to-dark transition in only {n} of {geo.n_rows} rows")
+        width = self._paper_rope_width(binary, found)
+        if isinstance(width, NoMeasurement):
+            return width
         v = geo.v[found]
         a, b, vm, rms = measure_line(v, geo.left + col[found])
         x = v - vm
         sxx = float((x * x).sum())
         if sxx <= 0:
             return NoMeasurement("rope_not_found", "edge rows do not span the ROI")
+        if rms > p.max_residual_px:
+            return NoMeasurement("rope_not_found", f"the edge points scatter {rms:.1f} px rms about their line "
+                                 f"(a rope's whole-pixel edges: at most {p.max_residual_px} px)")
+        # the line is the rope's left edge: its centre lies half a width to the right
+        miss = geo.u_p - (a + 0.5 * width + b * (geo.v_p - vm))
+        if cal.pivot_tolerance_px is not None and abs(miss) > cal.pivot_tolerance_px:
+            return NoMeasurement("rope_off_pivot", f"the edge line's rope passes {miss:+.1f} px beside the pivot "
+                                 f"(tolerance {cal.pivot_tolerance_px} px)")
         # whole-pixel edges carry at least the quantisation error of 1/sqrt(12) px
         sigma_b = max(rms, 1 / math.sqrt(12)) / math.sqrt(sxx)
-        reading = self._reading(frame, geo, a, b, vm, sigma_b, n, clock, extra={"residual_px": rms})
+        reading = self._reading(frame, geo, a, b, vm, sigma_b, n, clock, pivot_miss_px=float(miss),
+                                extra={"residual_px": rms})
         clock.mark("geometry")
         return reading
+
+    def _paper_rope_width(self, binary: np.ndarray, found: np.ndarray) -> float | NoMeasurement:
+        """Median width [px] of the dark runs the paper's edges start, or why they are not one rope."""
+        p, (w_lo, w_hi) = self.paper_params, self.calibration.rope_width_px
+        widths, n_wide = run_widths(binary, (w_lo, w_hi))
+        w = float(np.median(widths[found]))
+        if not w_lo <= w <= w_hi:
+            return NoMeasurement("rope_not_found", f"the dark run after the edge is {w:.1f} px wide (median over "
+                                 f"{int(found.sum())} rows); the rope is {w_lo:g} to {w_hi:g} px")
+        two = float(np.mean(n_wide[found] >= 2))
+        if two > p.max_two_run_share:
+            return NoMeasurement("two_candidate_lines", f"{two:.0%} of the edge rows hold two or more rope-wide dark "
+                                 f"runs (at most {p.max_two_run_share:.0%})")
+        return w
 
 
 #: mode -> pipeline; the sensor's ``mode`` must be one of these keys.

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from rope_synth import PAPER_LAB_PIVOT_PX, Rope, RopeScene, at, render
+from sensors.common import Frame
 from sensors.sway import PaperParams, RopeSwaySensor, SwayCalibration
 
 CAL = SwayCalibration(roi_rows=(200, 320), pivot_px=PAPER_LAB_PIVOT_PX)
@@ -62,3 +63,36 @@ def test_paper_threshold_is_its_one_knob():
 def test_paper_steps_are_timed_like_tab_3():
     r = RopeSwaySensor(CAL, mode="paper").measure(render(at(RopeScene(), 3.0)))
     assert {"roi", "threshold", "edges", "geometry", "total"} <= set(r.timings_ms)
+
+
+def _noise_frame() -> Frame:
+    return Frame(np.random.default_rng(11).integers(0, 256, (480, 640)).astype(np.uint8), 0.0)
+
+
+@pytest.mark.parametrize("frame, reason", [
+    # uniform noise: the first transition of every row sits in the first few columns, a "line" at
+    # u ~ 2 px (before the fix: -0.18 deg with confidence)
+    (lambda: _noise_frame(), "rope_not_found"),
+    # a nearly horizontal dark band (what a transposed frame shows): 31 px wide along a row
+    (lambda: render(RopeScene(rope=Rope(70.0, pivot_px=(0.0, 150.0)))), "rope_not_found"),
+    # a second rope through the pivot: its left edge line was reported as the sway (-3.0 deg)
+    (lambda: render(replace(at(RopeScene(), 3.0), second_rope=Rope(-3.0))), "two_candidate_lines"),
+    # the wall dimmer than the fixed threshold (40 % of full scale) in part of the ROI: the first
+    # transition is wherever texture crosses it (before the fix 9.8 deg for a 3 deg rope, residual 72 px)
+    (lambda: render(replace(at(RopeScene(), 3.0), wall_level=0.38)), "rope_not_found"),
+    (lambda: render(replace(at(RopeScene(), 3.0), wall_level=0.45)), "rope_not_found"),
+], ids=["noise", "horizontal band", "second rope via pivot", "wall 38 %", "wall 45 %"])
+def test_paper_mode_says_no_measurement_where_its_steps_find_no_rope(frame, reason):
+    """The published steps unchanged (fixed threshold, first transition, LS line); what they find is
+    checked: the dark run after the edge must be rope-wide (calibration ``rope_width_px``), the edge
+    points must lie on a line, the line must pass the pivot, and one rope-wide run per row."""
+    r = RopeSwaySensor(CAL, mode="paper").measure(frame())
+    assert not r, r
+    assert r.reason == reason and r.detail
+
+
+def test_paper_mode_dust_on_the_wall_is_no_measurement_not_a_wild_angle():
+    """Dust specks left of the rope take the first transition in their rows (residuals of 60-110 px
+    before the fix, angles tens of degrees off): no line, no angle."""
+    r = RopeSwaySensor(CAL, mode="paper").measure(render(replace(at(RopeScene(), 2.0), dust_specks=40)))
+    assert not r or abs(r.sway_deg - 2.0) < PAPER_MAX_DEG
