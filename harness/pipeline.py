@@ -8,7 +8,7 @@ electronics or a module under test changed.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -200,7 +200,8 @@ def _dense_metrics(exp: Experiment, renders: Renders, result) -> dict[str, float
 
 
 def evaluate_sway(exp: Experiment, renders: Renders) -> Outcome:
-    module = build_module(exp.modules.sway, sway_calibration(exp.scenario), mode=exp.modules.sway_mode, role="sway")
+    cal = replace(sway_calibration(exp.scenario), black_level_dn=exp.sway_sensor.black_level_dn)  # not 0: frame_black
+    module = build_module(exp.modules.sway, cal, mode=exp.modules.sway_mode, role="sway")
     truth = np.asarray(renders.truth["sway"]["sway_x_deg"])
     est, lat = [], []
     reasons: dict[str, int] = {}

@@ -142,3 +142,20 @@ def test_slow_cameras_get_a_lag_window_of_two_frames():
     m = score_sway(t, truth, truth, latency_ms=np.ones(20), frequency_hz=0.5).as_metrics()
     assert m["sway.rmse_deg"] == 0.0
     assert abs(m["sway.lag_ms"]) < 1.0
+
+
+def test_black_sway_frames_are_scored_as_frame_black():
+    """No light on the sway camera: every frame holds only the camera's black level (paper-lab's
+    sway camera: 4 DN at 8 bit) plus read noise. The harness must hand the sensor that black level
+    (issue 12 item 7): before, it handed 0 and all frames were counted as ``rope_not_found``."""
+    from harness.experiment import experiment_from_mapping
+    from harness.pipeline import Renders, evaluate_sway
+    exp = experiment_from_mapping({"preset": "paper-lab"})
+    assert exp.sway_sensor.black_level_dn > 0
+    cam = exp.scenario.sway_camera.camera
+    n = 3
+    renders = Renders({"sway/radiance": np.zeros((n, cam.height_px, cam.width_px, 3), np.float32)},
+                      {"sway": {"sway_x_deg": [0.0] * n, "timestamp_s": [0.1 * i for i in range(n)],
+                                "rope_length_m": [1.0] * n}})
+    out = evaluate_sway(exp, renders)
+    assert out.counts == {"sway.dropouts": n, "sway.no_measurement.frame_black": n}

@@ -109,3 +109,18 @@ def test_dn_outside_the_bit_depth_is_an_input_error(mode, dtype, bad_dn, bit_dep
     img[250, 300] = bad_dn
     with pytest.raises(SensorInputError, match=rf"{bad_dn}.*0\.\.{(1 << bit_depth) - 1}"):
         RopeSwaySensor(CAL, mode=mode).measure(Frame(img, 0.0, bit_depth))
+
+
+@pytest.mark.parametrize("bit_depth, black_level_dn", [(8, 4.0), (12, 64.0)])
+def test_a_black_frame_at_the_cameras_black_level_is_frame_black(bit_depth, black_level_dn):
+    """No light: every pixel sits at the black level plus read noise (rope_synth's EMVA model).
+
+    With the camera's black level in the calibration the frame is ``frame_black``; with 0 (what the
+    harness handed the sensor before issue 12 item 7) the pedestal reads as light and the same frame
+    was ``rope_not_found``."""
+    frame = render(RopeScene(illuminance=0.0, bit_depth=bit_depth, black_level_dn=black_level_dn))
+    cal = SwayCalibration(roi_rows=(200, 320), pivot_px=PAPER_LAB_PIVOT_PX, black_level_dn=black_level_dn)
+    r = RopeSwaySensor(cal).measure(frame)
+    assert not r and r.reason == "frame_black", r
+    unaware = RopeSwaySensor(SwayCalibration(roi_rows=(200, 320), pivot_px=PAPER_LAB_PIVOT_PX)).measure(frame)
+    assert not unaware and unaware.reason == "rope_not_found"
