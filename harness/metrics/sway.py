@@ -4,7 +4,9 @@ Definitions (``shared/notes/metrics.md``, the paper's section on loop speed):
 
 * over frames with a measurement: RMSE, mean (bias), max ``|err|`` and the 95th percentile of
   ``|err|`` (numpy's linear percentile), ``err = measured - true`` [deg];
-* dropout rate: share of frames with no measurement (NaN) [1];
+* dropout rate: share of frames with no measurement (NaN) [1]; a reading whose ``confidence`` is 0
+  (the sensor's own "do not use this") is no measurement either: it counts as a dropout, enters no
+  error statistic and no lag, and ``SwayErrors.n_zero_confidence`` says how many there were;
 * latency from exposure to output [ms]: median and 99th percentile of the given per-frame
   latencies (NaN = no output for that frame, skipped);
 * lag of the measured series behind the truth [ms] by normalised cross-correlation, with
@@ -46,7 +48,10 @@ STANDARD_GRAVITY_M_S2 = 9.80665
 
 @dataclass(frozen=True)
 class SwayErrors:
-    """Angle error statistics [deg] over measured frames, and the dropout rate [1]."""
+    """Angle error statistics [deg] over measured frames, and the dropout rate [1].
+
+    ``n_zero_confidence`` of the ``n_frames - n_measured`` dropouts were readings with confidence 0.
+    """
 
     rmse_deg: float
     bias_deg: float
@@ -55,6 +60,7 @@ class SwayErrors:
     dropout_rate: float
     n_frames: int
     n_measured: int
+    n_zero_confidence: int = 0
 
 
 @dataclass(frozen=True)
@@ -125,22 +131,43 @@ def _series(sway_true_deg, sway_est_deg):
     return true, est
 
 
-def sway_errors(sway_true_deg, sway_est_deg) -> SwayErrors:
+def _without_zero_confidence(est: np.ndarray, confidence) -> tuple[np.ndarray, int]:
+    """``est`` with NaN where the reading's confidence is 0, and how many such readings there were.
+
+    ``confidence``: shape (N,) in [0, 1], one per frame, NaN where there is no reading; None = all
+    readings count.
+    """
+    if confidence is None:
+        return est, 0
+    conf = float_array("confidence", confidence, ndim=1)
+    same_shape("sway_est_deg", est, "confidence", conf)
+    read = np.isfinite(est)
+    if not np.all(np.isfinite(conf[read])):
+        raise MetricInputError("confidence is NaN for a frame with a reading; give every reading its confidence")
+    if np.any((conf[read] < 0) | (conf[read] > 1)):
+        raise MetricInputError(f"confidence must lie in [0, 1], got values from {np.nanmin(conf):g} to {np.nanmax(conf):g}")
+    zero = read & (conf == 0)
+    return np.where(zero, np.nan, est), int(zero.sum())
+
+
+def sway_errors(sway_true_deg, sway_est_deg, *, confidence=None) -> SwayErrors:
     """Error statistics of a measured sway series against the truth, frame by frame [deg].
 
-    Both arrays have shape (N,), one value per frame; ``sway_est_deg`` NaN = no measurement.
+    Both arrays have shape (N,), one value per frame; ``sway_est_deg`` NaN = no measurement;
+    ``confidence`` (optional, (N,) in [0, 1], NaN without a reading): confidence 0 = no measurement.
     """
     true, est = _series(sway_true_deg, sway_est_deg)
+    est, n_zero = _without_zero_confidence(est, confidence)
     measured = np.isfinite(est)
     n, k = true.size, int(measured.sum())
     if not k:
         nan = float("nan")
-        return SwayErrors(nan, nan, nan, nan, 1.0, n, 0)
+        return SwayErrors(nan, nan, nan, nan, 1.0, n, 0, n_zero)
     err = est[measured] - true[measured]
     a = np.abs(err)
     return SwayErrors(rmse_deg=float(np.sqrt(np.mean(err * err))), bias_deg=float(err.mean()),
                       max_abs_deg=float(a.max()), p95_abs_deg=float(np.percentile(a, 95)),
-                      dropout_rate=(n - k) / n, n_frames=n, n_measured=k)
+                      dropout_rate=(n - k) / n, n_frames=n, n_measured=k, n_zero_confidence=n_zero)
 
 
 def latency_stats(latency_ms) -> LatencyStats:
@@ -248,15 +275,19 @@ def phase_lag_deg(delay_s: float, *, frequency_hz: float) -> float:
 
 
 def score_sway(time_s, sway_true_deg, sway_est_deg, *, latency_ms=None, frequency_hz: float | None = None,
-               max_lag_s: float = DEFAULT_MAX_LAG_S) -> SwayScores:
+               max_lag_s: float = DEFAULT_MAX_LAG_S, confidence=None) -> SwayScores:
     """Every sway figure for one run; the phase lag needs ``frequency_hz`` (else NaN).
 
     ``latency_ms``: optional per-frame latencies, shape (N,) or any length (one per output).
     The phase lag is that of the cross-correlation lag (the delay the controller sees).
+    ``confidence``: optional per-frame reading confidences (:func:`sway_errors`); a reading with
+    confidence 0 is a dropout for every figure here, the lag included.
     """
     if frequency_hz is not None and not (np.isfinite(frequency_hz) and frequency_hz > 0):
         raise MetricInputError(f"frequency_hz must be a positive frequency in Hz, got {frequency_hz!r}")
-    errors = sway_errors(sway_true_deg, sway_est_deg)
+    errors = sway_errors(sway_true_deg, sway_est_deg, confidence=confidence)
+    if confidence is not None:
+        sway_est_deg = _without_zero_confidence(_series(sway_true_deg, sway_est_deg)[1], confidence)[0]
     n_frames = np.asarray(time_s).size
     if n_frames < 3:
         # A run of one or two frames still has errors and latency; it just has no lag to find.

@@ -159,3 +159,37 @@ def test_black_sway_frames_are_scored_as_frame_black():
                                 "rope_length_m": [1.0] * n}})
     out = evaluate_sway(exp, renders)
     assert out.counts == {"sway.dropouts": n, "sway.no_measurement.frame_black": n}
+
+
+def test_a_reading_with_confidence_zero_is_not_a_measurement():
+    """true 0, 1, 2, 3; readings 0.5 (conf 1), 9.0 (conf 0), 1.5 (conf 0.5), 3.0 (conf 1): the
+    confidence-0 reading is the sensor's own "do not use", so the figures are those of
+    test_errors_hand_computed (errors +0.5, -0.5, 0 over 3 of 4 frames), and the count says why."""
+    e = sway_errors([0.0, 1.0, 2.0, 3.0], [0.5, 9.0, 1.5, 3.0], confidence=[1.0, 0.0, 0.5, 1.0])
+    assert e.rmse_deg == pytest.approx(np.sqrt(0.5 / 3), abs=EXACT)
+    assert e.max_abs_deg == pytest.approx(0.5, abs=EXACT)
+    assert e.dropout_rate == 0.25 and (e.n_frames, e.n_measured, e.n_zero_confidence) == (4, 3, 1)
+    assert sway_errors([0.0, 1.0], [0.5, np.nan]).n_zero_confidence == 0
+
+
+def test_score_sway_drops_confidence_zero_readings_everywhere():
+    """The lag and every error figure see a confidence-0 reading exactly as a dropout (NaN)."""
+    t = np.arange(60) / 16.0
+    true = 10.0 * np.sin(2 * np.pi * 0.5 * t)
+    est = np.roll(true, 1)
+    conf = np.ones_like(t)
+    conf[::7] = 0.0
+    est_wild = np.where(conf == 0, -50.0, est)
+    a = score_sway(t, true, est_wild, confidence=conf, frequency_hz=0.5).as_metrics()
+    b = score_sway(t, true, np.where(conf == 0, np.nan, est), frequency_hz=0.5).as_metrics()
+    assert a == pytest.approx(b, nan_ok=True)
+
+
+@pytest.mark.parametrize("confidence, message", [
+    ([1.0, 0.5], "confidence"),                     # wrong length
+    ([1.0, 1.5, 0.0], r"\[0, 1\]"),                 # above 1
+    ([1.0, np.nan, 0.0], "confidence"),             # a reading without a confidence
+])
+def test_confidence_is_validated(confidence, message):
+    with pytest.raises(MetricInputError, match=message):
+        sway_errors([0.0, 1.0, 2.0], [0.0, 1.0, np.nan], confidence=confidence)
