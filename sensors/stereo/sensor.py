@@ -2,7 +2,9 @@
 
 Refined pipeline, one pair:
 
-1. check the frames; baseline direction and length from the encoder counts;
+1. check the frames (sizes, DN inside the bit depth, black / saturated / constant); baseline
+   direction and length from the encoder counts, along one crane axis (a stationary axis's count
+   flicker is not motion: :func:`.baseline.encoder_translation`);
 2. track corners across the pair and fit the relative rotation (:mod:`.rectify`);
 3. rectify the second image (and the first only if the baseline is not along its rows or the lens
    distorts), so that matches lie on the same row;
@@ -14,7 +16,8 @@ Refined pipeline, one pair:
 6. read the levelling staff's band edges in both original images and carry them into the
    rectified frame; fuse encoders, rotation fit, staff and the boards' known squares
    (:mod:`.baseline`): references at different depths separate the baseline from the offset
-   that the rotation fit leaves;
+   that the rotation fit leaves; counts that the references contradict are rejected
+   (``baseline_inconsistent``, :func:`.baseline.fuse`);
 7. range the markers from their disparities, each with the baseline fitted without its own size
    reading, with propagated uncertainty; turn the dense disparity into depth on the first image's
    grid.
