@@ -79,15 +79,15 @@ def dark_runs(binary: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Every dark run of every ROI row: ``(row, start, stop)``, row by row, left to right.
 
     ``start`` is the run's first dark column, ``stop`` one past its last (ROI-relative); a run that
-    starts at column 0 has no bright-to-dark transition (``start == 0``).
+    starts at column 0 has no bright-to-dark transition (``start == 0``). Each row is padded bright
+    at both ends, so its changes alternate start, stop: one flat search finds them all.
     """
     n, w = binary.shape
     padded = np.ones((n, w + 2), np.int8)
     padded[:, 1:-1] = binary
-    d = np.diff(padded, axis=1)
-    rows, start = np.nonzero(d < 0)
-    _, stop = np.nonzero(d > 0)
-    return rows, start, stop
+    change = np.flatnonzero(padded[:, 1:] != padded[:, :-1])
+    starts, stops = change[0::2], change[1::2]
+    return starts // (w + 1), starts % (w + 1), stops % (w + 1)
 
 
 def run_widths(binary: np.ndarray, width_px: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
@@ -95,10 +95,9 @@ def run_widths(binary: np.ndarray, width_px: tuple[float, float]) -> tuple[np.nd
     without an edge) [px], and the number of rope-wide runs (``width_px = (min, max)``) with an edge."""
     rows, start, stop = dark_runs(binary)
     edged = start >= 1
-    rows, start, stop = rows[edged], start[edged], stop[edged]
-    width = (stop - start).astype(np.float64)
+    rows, width = rows[edged], (stop - start)[edged].astype(np.float64)
+    first = np.r_[True, rows[1:] != rows[:-1]] if rows.size else np.zeros(0, bool)
     first_w = np.full(binary.shape[0], np.nan)
-    r, i = np.unique(rows, return_index=True)
-    first_w[r] = width[i]
+    first_w[rows[first]] = width[first]
     wide = (width >= width_px[0]) & (width <= width_px[1])
     return first_w, np.bincount(rows[wide], minlength=binary.shape[0])

@@ -96,3 +96,36 @@ def test_paper_mode_dust_on_the_wall_is_no_measurement_not_a_wild_angle():
     before the fix, angles tens of degrees off): no line, no angle."""
     r = RopeSwaySensor(CAL, mode="paper").measure(render(replace(at(RopeScene(), 2.0), dust_specks=40)))
     assert not r or abs(r.sway_deg - 2.0) < PAPER_MAX_DEG
+
+
+def _runs_by_loop(row: np.ndarray) -> list[tuple[int, int]]:
+    """Dark runs of one binary row as (start, stop), the slow obvious way."""
+    runs, c = [], 0
+    while c < row.size:
+        if row[c]:
+            c += 1
+            continue
+        s = c
+        while c < row.size and not row[c]:
+            c += 1
+        runs.append((s, c))
+    return runs
+
+
+def test_run_widths_agree_with_a_plain_loop():
+    """The vectorised run analysis against a loop, on 300 seeded random binary images of 2-30 columns:
+    the edge run starts where find_edges puts the edge, widths and rope-wide counts match."""
+    from sensors.sway.paper import find_edges, run_widths
+    rng = np.random.default_rng(17)
+    for _ in range(300):
+        b = rng.random((7, int(rng.integers(2, 31)))) < rng.random()
+        first_w, n_wide = run_widths(b, (2, 4))
+        col, found = find_edges(b)
+        for r in range(b.shape[0]):
+            edged = [(s, e) for s, e in _runs_by_loop(b[r]) if s >= 1]
+            assert found[r] == bool(edged)
+            if edged:
+                assert col[r] == edged[0][0] and first_w[r] == edged[0][1] - edged[0][0]
+            else:
+                assert np.isnan(first_w[r])
+            assert n_wide[r] == sum(2 <= e - s <= 4 for s, e in edged)
