@@ -8,7 +8,7 @@ electronics or a module under test changed.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -98,7 +98,9 @@ def sense_stereo(exp: Experiment, renders: Renders):
 
 def sense_sway(exp: Experiment, renders: Renders):
     """The experiment's sway module on each DN frame: ``(frames, readings, latency per frame [ms])``."""
-    module = build_module(exp.modules.sway, sway_calibration(exp.scenario), mode=exp.modules.sway_mode, role="sway")
+    # The camera's black level, not 0: a black frame is then "frame_black", not "rope_not_found".
+    cal = replace(sway_calibration(exp.scenario), black_level_dn=exp.sway_sensor.black_level_dn)
+    module = build_module(exp.modules.sway, cal, mode=exp.modules.sway_mode, role="sway")
     frames = sway_frames(exp, renders)
     readings, latency_ms = [], []
     for f in frames:
@@ -175,19 +177,23 @@ def _dense_metrics(exp: Experiment, renders: Renders, result) -> dict[str, float
 def evaluate_sway(exp: Experiment, renders: Renders) -> Outcome:
     truth = np.asarray(renders.truth["sway"]["sway_x_deg"])
     _, readings, lat = sense_sway(exp, renders)
-    est = []
+    est, conf = [], []
     reasons: dict[str, int] = {}
     for r in readings:
         if r:
             est.append(r.sway_deg)
+            conf.append(float(r.confidence))
+            if r.confidence == 0:  # a number the module itself does not stand behind: a dropout
+                reasons["zero_confidence"] = reasons.get("zero_confidence", 0) + 1
         else:
             est.append(np.nan)
+            conf.append(np.nan)
             reasons[r.reason] = reasons.get(r.reason, 0) + 1
     est = np.asarray(est)
-    ok = np.isfinite(est)
+    ok = np.isfinite(est) & (np.nan_to_num(np.asarray(conf), nan=0.0) > 0)
     times = np.asarray(renders.truth["sway"]["timestamp_s"])
     rope_m = float(np.median(renders.truth["sway"]["rope_length_m"]))
-    scores = metrics_lib.score_sway(times, truth, est, latency_ms=np.asarray(lat),
+    scores = metrics_lib.score_sway(times, truth, est, latency_ms=np.asarray(lat), confidence=np.asarray(conf),
                                     frequency_hz=metrics_lib.pendulum_frequency_hz(rope_m))
     metrics = scores.as_metrics()
     return Outcome(metrics, {"sway.dropouts": int((~ok).sum()), **{f"sway.no_measurement.{k}": v for k, v in reasons.items()}},

@@ -2,7 +2,9 @@
 
 Refined pipeline, one pair:
 
-1. check the frames; baseline direction and length from the encoder counts;
+1. check the frames (sizes, DN inside the bit depth, black / saturated / constant); baseline
+   direction and length from the encoder counts, along one crane axis (a stationary axis's count
+   flicker is not motion: :func:`.baseline.encoder_translation`);
 2. track corners across the pair and fit the relative rotation (:mod:`.rectify`);
 3. rectify the second image (and the first only if the baseline is not along its rows or the lens
    distorts), so that matches lie on the same row;
@@ -14,7 +16,8 @@ Refined pipeline, one pair:
 6. read the levelling staff's band edges in both original images and carry them into the
    rectified frame; fuse encoders, rotation fit, staff and the boards' known squares
    (:mod:`.baseline`): references at different depths separate the baseline from the offset
-   that the rotation fit leaves;
+   that the rotation fit leaves; counts that the references contradict are rejected
+   (``baseline_inconsistent``, :func:`.baseline.fuse`);
 7. range the markers from their disparities, each with the baseline fitted without its own size
    reading, with propagated uncertainty; turn the dense disparity into depth on the first image's
    grid.
@@ -26,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sensors.common import Frame, NoMeasurement, SensorInputError
+from sensors.common import Frame, NoMeasurement, SensorInputError, check_dn_range
 from sensors.stereo import dense as dense_mod
 from sensors.stereo import markers as markers_mod
 from sensors.stereo import paper as paper_mod
@@ -44,6 +47,8 @@ REASONS = {
     "frame_saturated": "most of a frame is at the saturation level",
     "frame_constant": "a frame has no contrast",
     "baseline_zero": "trolley and bridge counts did not change between the shots",
+    "baseline_inconsistent": "the encoder counts contradict the images (both axes moved, or the counts disagree "
+                             "with the image references and too few references agree to overrule them)",
     "too_few_features": "too few features tracked across the pair to estimate the rotation",
     "marker_not_in_second_view": "a marker found in the first image has no partner in the second",
     "marker_not_in_first_view": "a marker found in the second image has no partner in the first (refined mode "
@@ -100,7 +105,8 @@ def _frame_stats(img: np.ndarray, saturation_dn: int) -> tuple[float, float, flo
     """99th percentile, share at saturation and standard deviation of a frame, in one pass.
 
     Integer frames go through a histogram (``bincount``): far cheaper than sorting for a
-    percentile; float (colour-averaged) frames fall back to NumPy.
+    percentile; float (colour-averaged) frames fall back to NumPy. The histogram is as long as the
+    largest DN: the caller has checked the values against the bit depth (:func:`check_dn_range`).
     """
     if np.issubdtype(img.dtype, np.integer) and img.size:
         h = np.bincount(img.ravel(), minlength=int(saturation_dn) + 1).astype(np.float64)
@@ -184,6 +190,7 @@ class MotionStereo:
                                  f"frames are {s1[1]}x{s1[0]}, the calibration is {cal.width_px}x{cal.height_px}")
         grays = []
         for name, f in (("first", first), ("second", second)):
+            check_dn_range(f.image, f.bit_depth, f"{name} frame")
             g = f.gray()
             sat = f.saturation_dn
             p99, share, std = _frame_stats(f.image if f.image.ndim == 2 else g, sat)
@@ -194,7 +201,10 @@ class MotionStereo:
             if std * 255.0 / sat < CONSTANT_STD_DN:
                 return NoMeasurement("frame_constant", f"{name} frame: standard deviation {std:.3f} DN")
             grays.append((g, sat))
-        t_crane, sigma = encoder_translation(cal, first.counts, second.counts)
+        moved = encoder_translation(cal, first.counts, second.counts)
+        if isinstance(moved, NoMeasurement):
+            return moved
+        t_crane, sigma = moved
         b = float(np.linalg.norm(t_crane))
         if b == 0.0:
             return NoMeasurement("baseline_zero",
@@ -263,7 +273,9 @@ class MotionStereo:
         refs += [r for r in (self._board_reference(b) for b in paired) if r is not None]
         fit = fuse(encoder_baseline_m=prep.encoder_b, encoder_sigma_m=prep.encoder_sigma, sigma_eps_px=sigma_eps,
                    references=refs, staff=staff, translation_cam_m=prep.t_cam)
-        if self.compute_dense and isinstance(staff, StaffReading) and rect.first_identity:
+        if isinstance(fit, NoMeasurement):
+            return fit
+        if self.compute_dense and "staff" in fit.estimate.references and rect.first_identity:
             # A periodic pattern along the baseline is ambiguous for any matcher (SGBM can lock a
             # few band periods off, 15 px on the drawn staff); the staff's own lattice reading is not.
             lo, hi = staff.rows

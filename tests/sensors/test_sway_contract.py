@@ -104,3 +104,30 @@ def test_every_no_measurement_reason_is_a_documented_code():
     for scene in (RopeScene(illuminance=0.0), RopeScene(illuminance=80.0), RopeScene(rope=None)):
         r = RopeSwaySensor(CAL).measure(render(scene))
         assert not r and r.reason in REASONS and r.detail
+
+
+@pytest.mark.parametrize("mode", list(METHODS))
+@pytest.mark.parametrize("dtype, bad_dn, bit_depth", [(np.int16, -5, 8), (np.int64, 2 ** 40, 8),
+                                                      (np.uint16, 1024, 10)])
+def test_dn_outside_the_bit_depth_is_an_input_error(mode, dtype, bad_dn, bit_depth):
+    """A DN outside [0, 2**bit_depth - 1] inside the ROI is no camera's: SensorInputError naming it
+    (before the fix the sway sensor turned it into an angle or a frame check silently)."""
+    img = render(at(RopeScene(), 3.0)).image.astype(dtype) * (1 << (bit_depth - 8))
+    img[250, 300] = bad_dn
+    with pytest.raises(SensorInputError, match=rf"{bad_dn}.*0\.\.{(1 << bit_depth) - 1}"):
+        RopeSwaySensor(CAL, mode=mode).measure(Frame(img, 0.0, bit_depth))
+
+
+@pytest.mark.parametrize("bit_depth, black_level_dn", [(8, 4.0), (12, 64.0)])
+def test_a_black_frame_at_the_cameras_black_level_is_frame_black(bit_depth, black_level_dn):
+    """No light: every pixel sits at the black level plus read noise (rope_synth's EMVA model).
+
+    With the camera's black level in the calibration the frame is ``frame_black``; with 0 (what the
+    harness handed the sensor before issue 12 item 7) the pedestal reads as light and the same frame
+    was ``rope_not_found``."""
+    frame = render(RopeScene(illuminance=0.0, bit_depth=bit_depth, black_level_dn=black_level_dn))
+    cal = SwayCalibration(roi_rows=(200, 320), pivot_px=PAPER_LAB_PIVOT_PX, black_level_dn=black_level_dn)
+    r = RopeSwaySensor(cal).measure(frame)
+    assert not r and r.reason == "frame_black", r
+    unaware = RopeSwaySensor(SwayCalibration(roi_rows=(200, 320), pivot_px=PAPER_LAB_PIVOT_PX)).measure(frame)
+    assert not unaware and unaware.reason == "rope_not_found"
