@@ -26,7 +26,8 @@ i.e. ``r·r̈ = l'² + l l'' - |v|²``; the rope tension is ``-m λ l``. In the 
 Cartesian coordinates have no singular pose; the constraint is restored after every step by
 projection (r scaled to length l, radial velocity set to l').
 
-Integration: classic RK4 with a fixed step no longer than ``max_step_s``, on a grid that contains
+Integration: classic RK4 (the one step of :func:`scenes.spherical.rope_rk4_step`, which derives
+these equations) with a fixed step no longer than ``max_step_s``, on a grid that contains
 every requested time and every breakpoint of the motion profiles exactly (the drive acceleration
 is piecewise constant, so each sub-interval is smooth and RK4 keeps its 4th order). Pure Python
 floats in the inner loop: for a 3-vector that is several times faster than numpy.
@@ -39,6 +40,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from scenes.motion import TrapezoidalMoveSpec, axis_motion, move_breakpoints_s
+from scenes.spherical import damping_per_mass, rope_rk4_step, rope_state_from_angles
 
 __all__ = ["PendulumSpec", "RopeTrajectory", "simulate_pendulum", "natural_period_s",
            "STANDARD_GRAVITY_M_S2"]
@@ -166,18 +168,9 @@ class RopeTrajectory:
 
 def _initial_state(spec: PendulumSpec) -> tuple[list[float], list[float]]:
     """Rope vector and velocity at t = 0 from the projected angles and their rates."""
-    l0 = spec.length_m
-    tx = math.tan(math.radians(spec.initial_sway_x_deg))
-    ty = math.tan(math.radians(spec.initial_sway_y_deg))
-    # r ∝ (tan φx, tan φy, -1): both projections then have exactly the requested angles.
-    q = math.sqrt(1.0 + tx * tx + ty * ty)
-    r = [l0 * tx / q, l0 * ty / q, -l0 / q]
-    # Differentiate r = l (tx, ty, -1)/q with dt_i = sec²φ_i dφ_i at constant length.
-    dtx = math.radians(spec.initial_rate_x_deg_s) * (1.0 + tx * tx)
-    dty = math.radians(spec.initial_rate_y_deg_s) * (1.0 + ty * ty)
-    dq = (tx * dtx + ty * dty) / q
-    v = [l0 * (dtx * q - tx * dq) / (q * q), l0 * (dty * q - ty * dq) / (q * q), l0 * dq / (q * q)]
-    return r, v
+    rope = rope_state_from_angles(spec.length_m, spec.initial_sway_x_deg, spec.initial_sway_y_deg,
+                                  spec.initial_rate_x_deg_s, spec.initial_rate_y_deg_s)
+    return list(rope[:3]), list(rope[3:])
 
 
 def simulate_pendulum(spec: PendulumSpec, time_s) -> RopeTrajectory:
@@ -198,7 +191,7 @@ def simulate_pendulum(spec: PendulumSpec, time_s) -> RopeTrajectory:
     g = spec.gravity_m_s2
     l0 = spec.length_m
     # c/m of the paper's torque damper, fixed by ζ at the initial length.
-    c_per_m = 2.0 * spec.damping_ratio * math.sqrt(g / l0) * l0 * l0
+    c_per_m = damping_per_mass(spec.damping_ratio, l0, g)
 
     breaks = {0.0}
     for m in (*spec.trolley_moves, *spec.bridge_moves, *spec.hoist_moves):
@@ -230,50 +223,12 @@ def simulate_pendulum(spec: PendulumSpec, time_s) -> RopeTrajectory:
         ax, ay, lacc = float(ax_mid[k]), float(ay_mid[k]), float(hl_mid[k])
         la, lva = float(hoist_nodes.position_m[k]), float(hoist_nodes.velocity_m_s[k])
 
-        def accel(tau, rx, ry, rz, vx, vy, vz):
-            # Rope length within the interval is an exact quadratic (constant hoist acceleration).
-            ld = lva + lacc * tau
-            l = la + lva * tau + 0.5 * lacc * tau * tau
-            rr = rx * rx + ry * ry + rz * rz
-            vr = (vx * rx + vy * ry + vz * rz) / rr
-            k_d = c_per_m / (l * l)
-            # Free acceleration: gravity, the suspension's inertial force, damping across the rope.
-            fx = -ax - k_d * (vx - vr * rx)
-            fy = -ay - k_d * (vy - vr * ry)
-            fz = -g - k_d * (vz - vr * rz)
-            lam = (ld * ld + l * lacc - (vx * vx + vy * vy + vz * vz)
-                   - (rx * fx + ry * fy + rz * fz)) / rr
-            return fx + lam * rx, fy + lam * ry, fz + lam * rz
-
+        state = (rx, ry, rz, vx, vy, vz)
         tau = 0.0
         for _ in range(n_steps):
-            a1x, a1y, a1z = accel(tau, rx, ry, rz, vx, vy, vz)
-            hh = 0.5 * h
-            r2x, r2y, r2z = rx + hh * vx, ry + hh * vy, rz + hh * vz
-            v2x, v2y, v2z = vx + hh * a1x, vy + hh * a1y, vz + hh * a1z
-            a2x, a2y, a2z = accel(tau + hh, r2x, r2y, r2z, v2x, v2y, v2z)
-            r3x, r3y, r3z = rx + hh * v2x, ry + hh * v2y, rz + hh * v2z
-            v3x, v3y, v3z = vx + hh * a2x, vy + hh * a2y, vz + hh * a2z
-            a3x, a3y, a3z = accel(tau + hh, r3x, r3y, r3z, v3x, v3y, v3z)
-            r4x, r4y, r4z = rx + h * v3x, ry + h * v3y, rz + h * v3z
-            v4x, v4y, v4z = vx + h * a3x, vy + h * a3y, vz + h * a3z
-            a4x, a4y, a4z = accel(tau + h, r4x, r4y, r4z, v4x, v4y, v4z)
-            h6 = h / 6.0
-            rx += h6 * (vx + 2.0 * v2x + 2.0 * v3x + v4x)
-            ry += h6 * (vy + 2.0 * v2y + 2.0 * v3y + v4y)
-            rz += h6 * (vz + 2.0 * v2z + 2.0 * v3z + v4z)
-            vx += h6 * (a1x + 2.0 * a2x + 2.0 * a3x + a4x)
-            vy += h6 * (a1y + 2.0 * a2y + 2.0 * a3y + a4y)
-            vz += h6 * (a1z + 2.0 * a2z + 2.0 * a3z + a4z)
+            state = rope_rk4_step(state, h, ax, ay, la, lva, lacc, tau, c_per_m, g)
             tau += h
-            # Project back onto the constraint manifold: |r| = l, radial speed = l'.
-            l = la + lva * tau + 0.5 * lacc * tau * tau
-            ld = lva + lacc * tau
-            norm = math.sqrt(rx * rx + ry * ry + rz * rz)
-            nx, ny, nz = rx / norm, ry / norm, rz / norm
-            rx, ry, rz = l * nx, l * ny, l * nz
-            vrad = vx * nx + vy * ny + vz * nz - ld
-            vx, vy, vz = vx - vrad * nx, vy - vrad * ny, vz - vrad * nz
+        rx, ry, rz, vx, vy, vz = state
         i = out_index.get(t_b)
         if i is not None:
             states[i] = (rx, ry, rz, vx, vy, vz)
