@@ -112,10 +112,11 @@ class CraneDynamicsSpec:
         if not self.hook_yaw_period_s > 0.0:
             raise ValueError(f"hook_yaw_period_s = {self.hook_yaw_period_s!r}; expected > 0 s")
 
-    def froude_scaled(self, rope_length_m: float) -> CraneDynamicsSpec:
+    def froude_scaled(self, rope_length_m: float, *, step_s: float | None = None) -> CraneDynamicsSpec:
         """The similar crane at ``rope_length_m``: lengths × k, times and speeds × sqrt(k), accelerations kept.
 
-        k = rope_length_m / self.rope_length_m. Equal Froude number v²/(g l) keeps the pendulum's
+        k = rope_length_m / self.rope_length_m. The simulator step is scaled too (so that steps
+        correspond one to one) unless ``step_s`` is given. Equal Froude number v²/(g l) keeps the pendulum's
         response in units of its own period the same (the sway angle history maps 1:1, hook
         excursions scale by k), so specifications scale the same way (:mod:`harness.loop.scores`).
         """
@@ -127,7 +128,7 @@ class CraneDynamicsSpec:
 
         return replace(self, trolley=drive(self.trolley), bridge=drive(self.bridge), hoist=drive(self.hoist),
                        rope_length_m=rope_length_m, hook_yaw_period_s=self.hook_yaw_period_s * s,
-                       step_s=min(self.step_s, self.step_s * s))
+                       step_s=self.step_s * s if step_s is None else step_s)
 
 
 @dataclass(frozen=True)
