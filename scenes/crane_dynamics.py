@@ -225,7 +225,8 @@ def step_crane(spec: CraneDynamicsSpec, state: CraneState, trolley_cmd_m_s: floa
 
 @dataclass(frozen=True, eq=False)
 class CraneTrajectory:
-    """States at successive steps as arrays (N,): the fields of :class:`CraneState`, ``rope`` (N, 6)."""
+    """States at successive steps as arrays (N,): the fields of :class:`CraneState`, ``rope`` (N, 6),
+    ``hook_position_m`` (N, 3) in the world (suspension point at height 0)."""
 
     time_s: np.ndarray
     trolley_x_m: np.ndarray
@@ -238,6 +239,7 @@ class CraneTrajectory:
     sway_x_deg: np.ndarray
     sway_y_deg: np.ndarray
     sway_m: np.ndarray
+    hook_position_m: np.ndarray
 
     @classmethod
     def from_states(cls, states) -> CraneTrajectory:
@@ -247,12 +249,13 @@ class CraneTrajectory:
         def col(name):
             return np.array([getattr(s, name) for s in states])
 
-        return cls(time_s=col("time_s"), trolley_x_m=col("trolley_x_m"),
-                   trolley_velocity_m_s=col("trolley_velocity_m_s"), bridge_y_m=col("bridge_y_m"),
+        x, y = col("trolley_x_m"), col("bridge_y_m")
+        return cls(time_s=col("time_s"), trolley_x_m=x,
+                   trolley_velocity_m_s=col("trolley_velocity_m_s"), bridge_y_m=y,
                    bridge_velocity_m_s=col("bridge_velocity_m_s"), rope_length_m=col("rope_length_m"),
                    rope=rope, hook_yaw_rad=col("hook_yaw_rad"),
                    sway_x_deg=np.degrees(np.arctan2(rx, -rz)), sway_y_deg=np.degrees(np.arctan2(ry, -rz)),
-                   sway_m=np.hypot(rx, ry))
+                   sway_m=np.hypot(rx, ry), hook_position_m=np.stack([x + rx, y + ry, rz], axis=-1))
 
 
 def simulate_commands(spec: CraneDynamicsSpec, state: CraneState, commands_m_s) -> CraneTrajectory:

@@ -5,7 +5,8 @@ under one of the reference controllers (:data:`CONTROLLERS`) and returns the tra
 sensor is a plain callable ``sensor(state, t_s) -> SwayReading | None``, called at every sensor
 frame with the true :class:`scenes.crane_dynamics.CraneState`, so a rendered sensor (render the
 sway camera's view of ``state``, run the module under test) plugs in where :func:`truth_sensor`
-stands now. ``None`` is "no measurement".
+stands now. ``None`` is "no measurement". The sensor wrappers here (:func:`with_noise`, :func:`with_dropouts`)
+hold a seeded generator: build a fresh one per run to repeat a run bit for bit.
 
 Timing, per control tick t_k = k · control_period_s (the drives are stepped at
 ``crane.step_s`` in between, the command held):

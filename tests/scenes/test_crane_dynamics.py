@@ -54,6 +54,10 @@ def test_same_commands_give_bit_identical_trajectories():
     for name in ("time_s", "trolley_x_m", "bridge_y_m", "rope_length_m", "rope", "hook_yaw_rad", "sway_x_deg"):
         assert np.array_equal(getattr(a, name), getattr(b, name)), name
     assert np.ptp(a.sway_x_deg) > 1.0 and np.ptp(a.rope_length_m) > 0.1  # the run did something
+    # Truth per step: hook = suspension point + rope vector, at the rope's length.
+    np.testing.assert_allclose(a.hook_position_m[:, 0] - a.trolley_x_m, a.rope[:, 0], atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(a.hook_position_m - np.stack(
+        [a.trolley_x_m, a.bridge_y_m, 0 * a.time_s], axis=-1), axis=1), a.rope_length_m, rtol=1e-12)
 
 
 def test_froude_scaled_crane_sways_alike_in_scaled_time():

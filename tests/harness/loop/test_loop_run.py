@@ -6,6 +6,7 @@ paper-lab preset's rope length (3 m move at 1 m). Spec: ±50 mm within 5 s at 10
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -61,6 +62,14 @@ def test_unmodelled_latency_of_200_ms_visibly_fails_on_the_lab_crane():
     for s in (unknown, held):
         assert not s.passed
         assert s.residual_sway_mm > VISIBLE_FAILURE_BANDS * band_mm
+
+
+def test_a_controller_told_to_ignore_stamps_equals_a_sensor_that_stamps_on_arrival():
+    spec = _lab_spec(duration_s=8.0)
+    ignoring = run_loop(replace(spec, compensate_latency=False), with_latency(truth_sensor(), 0.2))
+    arrival = run_loop(spec, with_latency(truth_sensor(), 0.2, stamped_at="arrival"))
+    assert np.array_equal(ignoring.command_m_s, arrival.command_m_s)
+    assert np.ptp(ignoring.command_m_s) > 0.5
 
 
 def test_dropping_30_percent_of_a_noisy_sensor_s_frames_degrades_the_stop():
