@@ -28,6 +28,7 @@ first-order lag τ from command u to speed v)::
 from __future__ import annotations
 
 import bisect
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -47,6 +48,13 @@ class InputShaper:
 
     amplitudes: tuple[float, ...]
     delays_s: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        d = self.delays_s
+        if (len(self.amplitudes) != len(d) or not d or d[0] != 0.0
+                or any(b < a for a, b in itertools.pairwise(d)) or abs(sum(self.amplitudes) - 1.0) > 1e-12):
+            raise ValueError(f"InputShaper(amplitudes={self.amplitudes!r}, delays_s={d!r}): expected as many "
+                             "amplitudes as delays, amplitudes summing to 1, delays rising from 0")
 
     @property
     def duration_s(self) -> float:
@@ -105,7 +113,7 @@ class ShapedCommand:
             raise ValueError(f"t_s = {t_s!r} s is not later than the last call ({self._times[-1]!r} s)")
         self._times.append(t_s)
         self._values.append(command)
-        return sum(a * self._at(t_s - d) for a, d in zip(self._shaper.amplitudes, self._shaper.delays_s))
+        return sum(a * self._at(t_s - d) for a, d in zip(self._shaper.amplitudes, self._shaper.delays_s, strict=True))
 
 
 def sway_model(rope_length_m: float, drive: DriveSpec, *, damping_ratio: float = 0.0,

@@ -26,8 +26,8 @@ from __future__ import annotations
 
 import heapq
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable, Optional
 
 import numpy as np
 
@@ -47,7 +47,7 @@ class SwayReading:
     latency_s: float = 0.0
 
 
-Sensor = Callable[[CraneState, float], Optional[SwayReading]]
+Sensor = Callable[[CraneState, float], SwayReading | None]
 
 
 def truth_sensor(latency_s: float = 0.0) -> Sensor:

@@ -123,7 +123,7 @@ def test_hoisting_conserves_angular_momentum_about_the_vertical():
         t = k * spec.step_s
         cmd = -1.0 if t < 2.2 else (1.0 if 4.0 <= t < 7.0 else 0.0)
         state = step_crane(spec, state, 0.0, 0.0, cmd)
-        rx, ry, rz, vx, vy, vz = state.rope
+        rx, ry, _, vx, vy, _ = state.rope
         lz.append(rx * vy - ry * vx)
         rate.append(lz[-1] / (rx * rx + ry * ry))
         length.append(state.rope_length_m)

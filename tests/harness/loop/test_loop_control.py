@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from harness.loop.control import (HoldLastReading, LqrWeights, ShapedCommand, SwayEstimator, _zoh, lqr_gains,
+from harness.loop.control import (HoldLastReading, InputShaper, LqrWeights, ShapedCommand, SwayEstimator, _zoh, lqr_gains,
                                   sway_model, zv_shaper, zvd_shaper)
 from scenes.crane_dynamics import DriveSpec
 
@@ -71,6 +71,8 @@ def test_shaper_impulses_follow_the_damped_formulas():
         zv_shaper(1.0, 1.0)
     with pytest.raises(ValueError, match="natural_frequency_rad_s"):
         zvd_shaper(0.0)
+    with pytest.raises(ValueError, match="summing to 1"):
+        InputShaper((0.5, 0.6), (0.0, 1.0))
     sc = ShapedCommand(zv)
     sc(1.0, 0.5)
     with pytest.raises(ValueError, match="not later"):
