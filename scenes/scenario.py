@@ -213,11 +213,14 @@ class Scenario:
 
 def _read_toml(path: Path) -> dict:
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise ScenarioError(f"file not found: {path}") from None
     except OSError as exc:
         raise ScenarioError(f"cannot read {path}: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:  # a binary file given by mistake
+        raise ScenarioError(f"{path} is not a UTF-8 text file (byte {exc.start} is {exc.object[exc.start]:#04x}); "
+                            f"give a TOML file") from None
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

@@ -36,12 +36,19 @@ def cmd_gate(args) -> int:
     from harness.gate.baseline import read_baseline, write_baseline
     from harness.gate.outputs import render_markdown, write_junit, write_markdown
     from harness.io.cache import RenderCache, default_cache_dir
+    from harness.cli.checks import writable_output_dir, writable_output_file
     baseline_path = Path(args.baseline)
+    for opt, p in (("--junit", args.junit), ("--markdown", args.markdown)):
+        if p:
+            writable_output_file(p, opt)
+    if args.update_baseline:
+        writable_output_file(baseline_path, "--baseline")
+    if args.out:
+        writable_output_dir(args.out)
+    if not args.from_results:
+        cache_dir = writable_output_dir(args.cache or default_cache_dir(), "--cache")
     if not args.update_baseline:
         baseline = read_baseline(baseline_path)  # a bad baseline fails before anything runs
-    for opt, p in (("--junit", args.junit), ("--markdown", args.markdown)):
-        if p and Path(p).is_dir():
-            raise UsageError(f"{opt} {p} is a directory; give a file name")
     tmp = None
     render_code = None  # this code's
     if args.from_results:
@@ -53,12 +60,14 @@ def cmd_gate(args) -> int:
         sweep = load_suite(args.suite, baseline=args.update_baseline)  # validated before anything runs
         from harness.experiment.modules import check_modules
         check_modules(t.experiment.modules for t in sweep.tasks)
+        from harness.render.memory import check_renderable
+        check_renderable(t.experiment.scenario for t in sweep.tasks)
         if args.out:
             out = Path(args.out)
         else:
             tmp = Path(tempfile.mkdtemp(prefix="craneval-gate-"))
             out = tmp / "suite"
-        cache = RenderCache(args.cache or default_cache_dir())
+        cache = RenderCache(cache_dir)
         try:
             task_fn = None
             if args.task_fn:

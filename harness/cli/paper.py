@@ -6,6 +6,8 @@ from harness.paper.run import run_paper
 
 
 def cmd_paper(args) -> int:
+    from harness.cli.checks import writable_output_dir
+    writable_output_dir(args.out, replaced=True)
     plan = plan_named("quick" if args.quick else "default")
     command = " ".join(["craneval paper --out", str(args.out)] + (["--quick"] if args.quick else [])
                        + (["--force"] if args.force else []) + [f"-s {o}" for o in args.set])

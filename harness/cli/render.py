@@ -35,22 +35,23 @@ def cmd_doctor(args) -> int:
 
 def cmd_render(args) -> int:
     from harness.experiment.spec import load_experiment
+    from harness.cli.checks import writable_output_dir
     exp = load_experiment(args.scenario, overrides=args.set)  # validated before anything runs
     scn = exp.scenario
-    from pathlib import Path
+    out = writable_output_dir(args.out, replaced=True)  # the writer below is atomic: built beside it
+    from harness.render.memory import check_renderable
+    check_renderable([scn])
 
-    from harness.io.atomic import atomic_directory  # noqa: F401  (the writer below is atomic)
     from harness.io.dataset import camera_images, write_dataset
     from harness.render import backend
+    from harness.render import hall
     from harness.render.capture import capture_stereo, capture_sway_still
-    from harness.render.hall import HallRenderer
-    out = Path(args.out)
     if out.exists() and not args.force:
         raise HarnessError(f"{out} already exists; pass --force to replace it")
     backend.mitsuba(threads=args.threads)
     t0 = time.perf_counter()
     with _progress_bar(6, f"render {scn.name}") as bar:
-        r = HallRenderer(scn)
+        r = hall.HallRenderer(scn)
         bar.update(1)
         stereo = capture_stereo(scn, r, exposure_s=exp.stereo_sensor.exposure_s,
                                 progress=lambda n: bar.update(n) if n else None)
@@ -77,6 +78,8 @@ def cmd_adequacy(args) -> int:
     if args.spp is not None and args.spp < 1:
         raise HarnessError(f"--spp must be a positive sample count, got {args.spp}")
     exp = load_experiment(args.scenario, overrides=args.set)
+    from harness.render.memory import check_renderable
+    check_renderable([exp.scenario])
     backend.mitsuba(threads=args.threads)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")

@@ -10,6 +10,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from harness.cli.checks import positive_finite_float
+
 
 def _progress(total_hint: str):
     from tqdm import tqdm
@@ -33,7 +35,7 @@ def _progress(total_hint: str):
 
 
 def cmd_sweep(args) -> int:
-    from harness.errors import UsageError
+    from harness.cli.checks import writable_output_dir
     from harness.experiment.modules import parse_module_option
     from harness.io.cache import DEFAULT_MAX_BYTES, RenderCache, default_cache_dir
     from harness.sweep.executor import (
@@ -46,11 +48,13 @@ def cmd_sweep(args) -> int:
     from harness.sweep.spec import load_sweep
     overrides = list(args.set) + [parse_module_option(m) for m in args.module]
     sweep = load_sweep(args.sweep, overrides=overrides)  # every task validated; nothing written yet
+    from harness.render.memory import check_renderable
+    check_renderable((t.experiment.scenario for t in sweep.tasks), memory=not args.scheduler)  # Dask: theirs
     task_fn = load_task_function(args.task_fn) if args.task_fn else default_task
-    if args.cache_size_gib is not None and args.cache_size_gib <= 0:
-        raise UsageError(f"--cache-size-gib must be positive, got {args.cache_size_gib}")
     max_bytes = int(args.cache_size_gib * 2**30) if args.cache_size_gib is not None else DEFAULT_MAX_BYTES
-    cache = RenderCache(args.cache or default_cache_dir(), max_bytes=max_bytes)
+    cache = RenderCache(writable_output_dir(args.cache or default_cache_dir(), "--cache"), max_bytes=max_bytes)
+    if not args.dry_run:
+        writable_output_dir(args.out)
     executor = DaskExecutor(args.scheduler) if args.scheduler else LocalExecutor(args.workers)
     if args.dry_run:
         from harness.experiment.modules import check_modules
@@ -74,7 +78,10 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_results(args) -> int:
+    from harness.cli.checks import writable_output_file
     from harness.sweep.results import ResultsStore, summary
+    if args.csv:
+        writable_output_file(args.csv, "--csv")
     print(summary(args.dir, by=args.by))
     if args.csv:
         n = ResultsStore.open(args.dir).to_csv(args.csv)
@@ -101,7 +108,8 @@ def add_parsers(sub) -> None:
                    help="module under test, e.g. --module sway=mycompany.sway:Sensor (repeatable)")
     s.add_argument("--cache", default=None, metavar="DIR",
                    help="render cache directory (default: $CRANEVAL_CACHE or ~/.cache/craneval/renders)")
-    s.add_argument("--cache-size-gib", type=float, default=None, help="render cache size limit (default 20)")
+    s.add_argument("--cache-size-gib", type=positive_finite_float, default=None,
+                   help="render cache size limit (default 20)")
     s.add_argument("--task-fn", default=None, metavar="MODULE:NAME",
                    help="task function fn(experiment, *, cache) (default: render, sense, score; "
                         "harness.benchmarks.engine:fake_task exercises the engine without Mitsuba)")

@@ -52,21 +52,26 @@ def atomic_directory(path: str | Path, *, overwrite: bool = False):
     An existing ``path`` is replaced only with ``overwrite`` (moved aside first, removed after the
     new one is in place, so there is never a moment with neither).
     """
-    path = Path(path)
+    from harness.errors import UsageError
+    shown = path
+    path = Path(os.path.abspath(path))  # "." and ".." have no name to build beside
+    cwd = Path.cwd().resolve()
+    if path.resolve() == cwd or path.resolve() in cwd.parents:
+        raise UsageError(f"{shown} is the current directory or one of its parents; a replacement would "
+                         f"delete it: give a new directory")
     if path.exists() and not overwrite:
-        from harness.errors import UsageError
-        raise UsageError(f"{path} already exists; pass --force to replace it")
+        raise UsageError(f"{shown} already exists; pass --force to replace it")
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.partial-"))
     try:
         yield tmp
+        old = None
+        if path.exists():
+            old = path.with_name(f".{path.name}.old-{os.getpid()}")
+            os.replace(path, old)
+        os.replace(tmp, path)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    old = None
-    if path.exists():
-        old = path.with_name(f".{path.name}.old-{os.getpid()}")
-        os.replace(path, old)
-    os.replace(tmp, path)
     if old is not None:
         shutil.rmtree(old, ignore_errors=True)

@@ -368,6 +368,10 @@ class DaskExecutor:
         except (OSError, TimeoutError, ValueError) as exc:
             raise UsageError(f"--scheduler {self.address}: cannot reach the Dask scheduler "
                              f"({type(exc).__name__}: {exc})") from None
+        except MemoryError:  # another TCP service: its first bytes read as a frame length of exabytes
+            raise UsageError(f"--scheduler {self.address}: not a Dask scheduler (the service there does not "
+                             f"speak Dask's protocol); give the scheduler's address, e.g. "
+                             f"tcp://scheduler:8786") from None
 
     def close(self) -> None:
         if self._client is not None and self._own_client:
