@@ -235,6 +235,8 @@ def run_paper(out_dir: str | Path, *, plan: PaperPlan, overrides=(), force: bool
     if out_dir.exists() and not force:
         raise UsageError(f"{out_dir} already exists; pass --force to replace it")
     stereo_exps, sway_exp, used = plan_experiments(plan, overrides)
+    from harness.render.memory import check_renderable
+    check_renderable([e.scenario for e in stereo_exps.values()] + [sway_exp.scenario])
     backend.mitsuba(threads=threads)
     total = 4 * len(stereo_exps) + plan.sway_frames + 2
     with tqdm(total=total, desc="paper", unit="pass", file=sys.stderr, disable=None, dynamic_ncols=True) as bar:
