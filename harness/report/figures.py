@@ -158,7 +158,12 @@ def _heat_grid(data: SweepData, bins_i: list[Bin], bins_j: list[Bin], metric: st
 
 
 def _heat_norm(metric: str, values):
-    """Colour map and norm: green within, red beyond the tolerance (diverging at it when inside the range)."""
+    """Colour map and norm: green within, red beyond the tolerance, which is always the scale's middle.
+
+    With the tolerance inside the data's range each side spans its data; outside it, the scale
+    extends symmetrically about the tolerance, so that cells all on one side keep that side's colour
+    (a plain min-max scale would paint the best of all-failing cells green).
+    """
     from matplotlib.colors import Normalize, TwoSlopeNorm
     plt = pyplot()
     _, better = metric_info(metric)
@@ -167,10 +172,12 @@ def _heat_norm(metric: str, values):
     vmin, vmax = (min(vals), max(vals)) if vals else (0.0, 1.0)
     cmap = plt.get_cmap("RdYlGn" if better == "higher" else "RdYlGn_r" if tol is not None else "viridis")
     cmap = cmap.with_extremes(bad="#d0d0d0")
-    if tol is not None and vmin < tol < vmax:
+    if tol is None:
+        return cmap, Normalize(vmin, vmax if vmax > vmin else vmin + 1e-12)
+    if vmin < tol < vmax:
         return cmap, TwoSlopeNorm(vcenter=tol, vmin=vmin, vmax=vmax)
-    lo, hi = (min(vmin, tol), max(vmax, tol)) if tol is not None else (vmin, vmax)
-    return cmap, Normalize(lo, hi if hi > lo else lo + 1e-12)
+    half = max(abs(vmin - tol), abs(vmax - tol)) or max(abs(tol), 1.0) * 1e-6
+    return cmap, TwoSlopeNorm(vcenter=tol, vmin=tol - half, vmax=tol + half)
 
 
 def _tick(label: str) -> str:
