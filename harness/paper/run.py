@@ -47,7 +47,7 @@ from harness.paper.stats import (
     stereo_mode_summary,
     sway_statistics,
 )
-from harness.provenance import git_commit
+from harness.provenance import git_commit, software_versions
 
 #: Bump when a key of summary.json changes meaning or goes away.
 SUMMARY_FORMAT_VERSION = 1
@@ -231,6 +231,7 @@ def run_paper(out_dir: str | Path, *, plan: PaperPlan, overrides=(), force: bool
     from harness.report import paper as report_paper
 
     t0 = time.perf_counter()
+    started_at = time.strftime("%Y-%m-%dT%H:%M:%S%z")
     out_dir, overrides = Path(out_dir), list(overrides)
     if out_dir.exists() and not force:
         raise UsageError(f"{out_dir} already exists; pass --force to replace it")
@@ -272,7 +273,8 @@ def run_paper(out_dir: str | Path, *, plan: PaperPlan, overrides=(), force: bool
             },
             "provenance": {
                 "command": command or "craneval paper",
-                "started_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                "started_at": started_at,
+                "software": software_versions(),
                 "git": _git_commit(), "backend": backend.info_dict(), "machine": machine_description(),
                 "overrides_user": overrides,
                 "stereo_conditions": [{"rail": p.rail, "pair": p.index, "seed": p.seed,

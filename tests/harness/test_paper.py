@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 from dataclasses import replace
 from html.parser import HTMLParser
 from pathlib import Path
@@ -28,6 +29,11 @@ MAX_SWAY_ERROR_DEG = 120.0
 #: Agreement with values computed by hand in the unit tests below.
 TOL = 1e-12
 
+#: Wall-clock time [s since the epoch] just before and after the module's run (``run_dir``).
+RUN_TIMES: dict[str, float] = {}
+#: ``started_at`` has whole seconds; the command's own start is a few ms after the fixture's [s].
+STARTED_AT_SLACK_S = 1.5
+
 _VOID = {"area", "base", "br", "col", "embed", "hr", "img", "input", "link", "meta", "source", "track", "wbr"}
 
 
@@ -36,9 +42,23 @@ def run_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("paper") / "out"
     with pytest.MonkeyPatch.context() as mp:
         mp.setitem(plan.PLANS, "quick", TINY_PLAN)
+        RUN_TIMES["before"] = time.time()
         rc = main(["paper", "--out", str(out), "--quick"])
+        RUN_TIMES["after"] = time.time()
     assert rc == 0
     return out
+
+
+def test_provenance_says_when_the_run_started_and_with_which_software(run_dir):
+    """Issue 17: ``started_at`` was the end time, and the versions of OpenCV, NumPy and craneval were missing."""
+    from datetime import datetime
+    pv = _strict_json(run_dir / "summary.json")["provenance"]
+    started = datetime.strptime(pv["started_at"], "%Y-%m-%dT%H:%M:%S%z").timestamp()
+    assert RUN_TIMES["before"] - STARTED_AT_SLACK_S <= started <= RUN_TIMES["before"] + STARTED_AT_SLACK_S
+    assert started + pv["wall_s"] <= RUN_TIMES["after"] + STARTED_AT_SLACK_S
+    from harness.provenance import software_versions
+    assert pv["software"] == software_versions()
+    assert all(pv["software"][k] for k in ("craneval", "opencv", "numpy", "mitsuba", "drjit", "python"))
 
 
 def _strict_json(path: Path) -> dict:
