@@ -28,12 +28,14 @@ _Y = np.array(REC709_LUMINANCE_WEIGHTS, np.float32)
 
 @dataclass
 class Outcome:
-    """Scores of one experiment: metrics (NaN = no measurement), counts, timings, details."""
+    """Scores of one experiment: metrics (NaN = no measurement), counts, timings, details, and the
+    renderer backend that made its renders (None: not known to the scorer)."""
 
     metrics: dict[str, float]
     counts: dict[str, int] = field(default_factory=dict)
     timings_ms: dict[str, float] = field(default_factory=dict)
     details: dict = field(default_factory=dict)
+    backend: str | None = None
 
 
 def _luminance(rgb: np.ndarray) -> np.ndarray:

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from harness.render import backend
 from harness.render.capture import capture_stereo
 from harness.render.hall import HallRenderer
 from harness.render.sequence import render_sway_sequence
@@ -51,4 +52,10 @@ def render_experiment(exp, *, progress=None) -> Renders:
     seq = render_sway_sequence(scn, r, exposure_s=exp.sway_sensor.exposure_s, progress=progress)
     out.arrays["sway/radiance"] = seq.radiance
     out.truth["sway"] = seq.truth
+    out.truth["render"] = {"backend": backend.info().variant}  # a cache hit elsewhere still says what rendered it
     return out
+
+
+def rendered_by(renders: Renders) -> str | None:
+    """The backend variant that rendered ``renders`` (None: an entry cached before it was recorded)."""
+    return (renders.truth.get("render") or {}).get("backend")

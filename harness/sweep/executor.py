@@ -72,11 +72,12 @@ class TaskFunction(Protocol):
 def default_task(exp: Experiment, *, cache: RenderCache):
     """Render through the cache (each render key once), then sense, run the modules, score."""
     from harness.experiment.pipeline import evaluate
-    from harness.render.renders import render_experiment
+    from harness.render.renders import render_experiment, rendered_by
     t0 = time.perf_counter()
     renders = cache.get_or_render(render_key(exp), lambda: render_experiment(exp))
     t1 = time.perf_counter()
     outcome = evaluate(exp, renders)
+    outcome.backend = rendered_by(renders) or "unrecorded"
     t2 = time.perf_counter()
     outcome.timings_ms = {**outcome.timings_ms, "engine.renders": (t1 - t0) * 1e3,
                           "engine.evaluate": (t2 - t1) * 1e3}
@@ -131,6 +132,7 @@ def run_task(task: Task, *, cache: RenderCache, task_fn: Callable = default_task
     t0 = time.perf_counter()
     before = cache.stats.copy()
     error, outcome, attempts, tb = None, None, 0, None
+    rendered_with = None
     for attempts in range(1, MAX_ATTEMPTS + 1):
         try:
             outcome = task_fn(task.experiment, cache=cache)
@@ -138,6 +140,7 @@ def run_task(task: Task, *, cache: RenderCache, task_fn: Callable = default_task
             counts = {str(k): int(v) for k, v in getattr(outcome, "counts", {}).items()}
             timings = {str(k): float(v) for k, v in getattr(outcome, "timings_ms", {}).items()}
             details = getattr(outcome, "details", {}) or {}
+            rendered_with = getattr(outcome, "backend", None)
             error = None
             break
         except Exception as exc:  # the task's failure is data; KeyboardInterrupt still stops
@@ -146,7 +149,7 @@ def run_task(task: Task, *, cache: RenderCache, task_fn: Callable = default_task
     delta = cache.stats - before
     common = dict(task_id=task.task_id, attempts=attempts, wall_ms=(time.perf_counter() - t0) * 1e3,
                   cache_hits=delta.hits, cache_misses=delta.misses, renders=delta.renders,
-                  cache_corrupt=delta.corrupt, worker=worker_name(), backend=_backend_variant(),
+                  cache_corrupt=delta.corrupt, worker=worker_name(), backend=rendered_with or _backend_variant(),
                   versions=software_versions(), started_at=started, finished_at=now_iso())
     if error is not None:
         return TaskResult(status="failed", error=error, details={"traceback": tb}, **common)
