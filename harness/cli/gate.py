@@ -111,7 +111,7 @@ def cmd_gate(args) -> int:
 def cmd_report(args) -> int:
     from harness.io.cache import RenderCache, default_cache_dir
     from harness.report.sweep_page import write_report
-    path = write_report(args.dir, cache=RenderCache(args.cache or default_cache_dir()))
+    path = write_report(args.dir, cache=RenderCache(args.cache or default_cache_dir()), progress="craneval report")
     print(f"craneval report: wrote {path}")
     return 0
 

@@ -8,8 +8,8 @@ from scenes.errors import HarnessError
 
 
 def _progress_bar(total: int, desc: str):
-    from tqdm import tqdm
-    return tqdm(total=total, desc=desc, unit="pass", file=sys.stderr, disable=None)
+    from harness.progress import Progress
+    return Progress(total, f"craneval {desc}", unit="pass")
 
 
 def cmd_doctor(args) -> int:

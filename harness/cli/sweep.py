@@ -7,26 +7,24 @@ created, so a failed start leaves nothing behind (exit 2, one message listing ev
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 from harness.cli.checks import positive_finite_float
 
 
 def _progress(total_hint: str):
-    from tqdm import tqdm
+    """``run_sweep``'s progress callback and its closer: a bar on a terminal, plain lines elsewhere."""
+    from harness.progress import Progress
     state: dict = {}
 
     def update(result, done: int, total: int):
         if result is None:
-            state["bar"] = tqdm(total=total, initial=done, desc=total_hint, unit="task", file=sys.stderr,
-                                disable=None, smoothing=0.1, dynamic_ncols=True)
-            state["failed"] = 0
+            state["bar"] = Progress(total, f"craneval {total_hint}", initial=done)
+            state["failed"] = state["renders"] = 0
             return
-        bar = state["bar"]
         state["failed"] += not result.ok
-        bar.set_postfix(failed=state["failed"], renders=result.renders, refresh=False)
-        bar.update(1)
+        state["renders"] += result.renders
+        state["bar"].update(1, failed=state["failed"], renders=state["renders"])
 
     def close():
         if "bar" in state:

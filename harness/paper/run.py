@@ -20,7 +20,6 @@ from __future__ import annotations
 import csv
 import gc
 import math
-import sys
 import time
 from dataclasses import asdict, replace
 from pathlib import Path
@@ -47,6 +46,7 @@ from harness.paper.stats import (
     stereo_mode_summary,
     sway_statistics,
 )
+from harness.progress import Progress
 from harness.provenance import git_commit, software_versions
 
 #: Bump when a key of summary.json changes meaning or goes away.
@@ -222,8 +222,6 @@ def run_paper(out_dir: str | Path, *, plan: PaperPlan, overrides=(), force: bool
     An existing ``out_dir`` is a UsageError unless ``force``; it is checked, and every experiment
     validated, before anything renders.
     """
-    from tqdm import tqdm
-
     from harness.benchmarks.runner import machine_description
     from harness.experiment.calibration import stereo_calibration
     from harness.io.atomic import atomic_directory, write_json
@@ -240,7 +238,7 @@ def run_paper(out_dir: str | Path, *, plan: PaperPlan, overrides=(), force: bool
     check_renderable([e.scenario for e in stereo_exps.values()] + [sway_exp.scenario])
     backend.mitsuba(threads=threads)
     total = 4 * len(stereo_exps) + plan.sway_frames + 2
-    with tqdm(total=total, desc="paper", unit="pass", file=sys.stderr, disable=None, dynamic_ncols=True) as bar:
+    with Progress(total, "craneval paper", unit="pass") as bar:
         pairs, stereo_inputs = _run_stereo(stereo_exps, bar)
         sway, sway_data = _run_sway(sway_exp, bar)
         timing = _timing(plan, pairs, bar)

@@ -89,28 +89,55 @@ def _cmd_path(p: Path) -> str:
         return str(p.resolve())
 
 
-def write_report(root: str | Path, *, cache=None) -> Path:
-    """Write ``root/index.html`` and ``root/report/`` (atomically); returns the page's path."""
+def write_report(root: str | Path, *, cache=None, progress: str | None = None) -> Path:
+    """Write ``root/index.html`` and ``root/report/`` (atomically); returns the page's path.
+
+    ``progress``: show the sections' progress on stderr under this name (:class:`harness.progress.Progress`).
+    """
     from harness.io.atomic import atomic_directory, atomic_path
-    data = read_sweep(root)
-    root = data.root
-    with atomic_directory(root / ASSET_DIR, overwrite=True) as assets:
-        body = _build(data, assets, cache=cache)
-    with atomic_path(root / PAGE) as tmp:
-        tmp.write_text(body, encoding="utf-8")
+    from harness.progress import Progress
+    with Progress(1 + len(_SECTIONS), progress or "", unit="step", file=None if progress else _Silent()) as bar:
+        bar.set_description("reading results")
+        data = read_sweep(root)
+        bar.update(1)
+        root = data.root
+        with atomic_directory(root / ASSET_DIR, overwrite=True) as assets:
+            body = _build(data, assets, cache=cache, bar=bar)
+        with atomic_path(root / PAGE) as tmp:
+            tmp.write_text(body, encoding="utf-8")
     return root / PAGE
 
 
-def _build(data: SweepData, assets: Path, *, cache) -> str:
+class _Silent:
+    """A stream that drops what is written (progress nobody asked for)."""
+
+    def write(self, text: str) -> int:
+        return len(text)
+
+    def flush(self) -> None:
+        pass
+
+
+#: The page's sections in order: (name in the progress, function(data, assets, cache) -> HTML parts).
+_SECTIONS = (
+    ("header", lambda d, a, c: _header(d)),
+    ("envelope", lambda d, a, c: _envelope_section(d)),
+    ("axes", lambda d, a, c: _axes_section(d, a)),
+    ("heat maps", lambda d, a, c: _heatmap_section(d, a)),
+    ("gallery", lambda d, a, c: _gallery_section(d, a, cache=c)),
+    ("trend", lambda d, a, c: _trend_section(d, a)),
+    ("failed", lambda d, a, c: _failed_section(d)),
+    ("setup", lambda d, a, c: _setup_section(d)),
+)
+
+
+def _build(data: SweepData, assets: Path, *, cache, bar) -> str:
     """The page: a header, then one section per concern (each a function below)."""
-    parts = _header(data)
-    parts += _envelope_section(data)
-    parts += _axes_section(data, assets)
-    parts += _heatmap_section(data, assets)
-    parts += _gallery_section(data, assets, cache=cache)
-    parts += _trend_section(data, assets)
-    parts += _failed_section(data)
-    parts += _setup_section(data)
+    parts: list[str] = []
+    for name, section in _SECTIONS:
+        bar.set_description(name)
+        parts += section(data, assets, cache)
+        bar.update(1)
     return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
             f"<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\"><title>{escape(data.name)} — "
             f"craneval sweep report</title><style>{CSS}</style></head><body><main>\n" + "\n".join(parts)
@@ -319,7 +346,7 @@ def _setup_section(data: SweepData) -> list[str]:
 def report_after_sweep(out_dir: str | Path, *, cache=None) -> None:
     """The sweep command's hook: write the report; a failure is a warning, never the sweep's exit code."""
     try:
-        path = write_report(out_dir, cache=cache)
+        path = write_report(out_dir, cache=cache, progress="craneval report")
     except Exception as exc:  # the sweep's results are complete and safe; the page is a convenience
         print(f"craneval sweep: warning: report not written ({type(exc).__name__}: {exc}); "
               f"run craneval report {out_dir}", file=sys.stderr)
