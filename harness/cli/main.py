@@ -6,6 +6,7 @@ import sys
 
 from harness.cli.bench import add_parser as add_bench_parser
 from harness.cli.gate import add_parsers as add_gate_parsers
+from harness.cli.help import document
 from harness.cli.paper import add_parser as add_paper_parser
 from harness.cli.render import add_parsers as add_render_parsers
 from harness.cli.sweep import add_parsers as add_sweep_parsers
@@ -13,12 +14,20 @@ from scenes.errors import HarnessError
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="craneval", description="Validation harness for crane vision.")
+    p = argparse.ArgumentParser(prog="craneval", description="Validation harness for crane vision.",
+                                epilog="craneval COMMAND --help describes each command and its exit codes.")
+    p.add_argument("--version", action="version", version=f"craneval {_version()}")
     sub = p.add_subparsers(dest="command", required=True)
 
     for add in (add_render_parsers, add_bench_parser, add_sweep_parsers, add_paper_parser, add_gate_parsers):
         add(sub)
+    document(sub)
     return p
+
+
+def _version() -> str:
+    from harness.provenance import software_versions
+    return software_versions()["craneval"] or "(not installed: no package metadata)"
 
 
 def main(argv: list[str] | None = None) -> int:
