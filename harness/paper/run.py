@@ -20,7 +20,6 @@ from __future__ import annotations
 import csv
 import gc
 import math
-import sys
 import time
 from dataclasses import asdict, replace
 from pathlib import Path
@@ -47,7 +46,8 @@ from harness.paper.stats import (
     stereo_mode_summary,
     sway_statistics,
 )
-from harness.provenance import git_commit
+from harness.progress import Progress
+from harness.provenance import git_commit, software_versions
 
 #: Bump when a key of summary.json changes meaning or goes away.
 SUMMARY_FORMAT_VERSION = 1
@@ -222,8 +222,6 @@ def run_paper(out_dir: str | Path, *, plan: PaperPlan, overrides=(), force: bool
     An existing ``out_dir`` is a UsageError unless ``force``; it is checked, and every experiment
     validated, before anything renders.
     """
-    from tqdm import tqdm
-
     from harness.benchmarks.runner import machine_description
     from harness.experiment.calibration import stereo_calibration
     from harness.io.atomic import atomic_directory, write_json
@@ -231,13 +229,16 @@ def run_paper(out_dir: str | Path, *, plan: PaperPlan, overrides=(), force: bool
     from harness.report import paper as report_paper
 
     t0 = time.perf_counter()
+    started_at = time.strftime("%Y-%m-%dT%H:%M:%S%z")
     out_dir, overrides = Path(out_dir), list(overrides)
     if out_dir.exists() and not force:
         raise UsageError(f"{out_dir} already exists; pass --force to replace it")
     stereo_exps, sway_exp, used = plan_experiments(plan, overrides)
+    from harness.render.memory import check_renderable
+    check_renderable([e.scenario for e in stereo_exps.values()] + [sway_exp.scenario])
     backend.mitsuba(threads=threads)
     total = 4 * len(stereo_exps) + plan.sway_frames + 2
-    with tqdm(total=total, desc="paper", unit="pass", file=sys.stderr, disable=None, dynamic_ncols=True) as bar:
+    with Progress(total, "craneval paper", unit="pass") as bar:
         pairs, stereo_inputs = _run_stereo(stereo_exps, bar)
         sway, sway_data = _run_sway(sway_exp, bar)
         timing = _timing(plan, pairs, bar)
@@ -270,7 +271,8 @@ def run_paper(out_dir: str | Path, *, plan: PaperPlan, overrides=(), force: bool
             },
             "provenance": {
                 "command": command or "craneval paper",
-                "started_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                "started_at": started_at,
+                "software": software_versions(),
                 "git": _git_commit(), "backend": backend.info_dict(), "machine": machine_description(),
                 "overrides_user": overrides,
                 "stereo_conditions": [{"rail": p.rail, "pair": p.index, "seed": p.seed,
