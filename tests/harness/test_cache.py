@@ -144,24 +144,69 @@ def test_rejects_keys_that_are_not_content_addresses(tmp_path):
         RenderCache(tmp_path).path("../../etc/passwd")
 
 
-def _slow_render_in_process(root: str, marker_dir: str) -> None:
+#: How long the lock test waits for each step (a process start, the lock queue) before failing.
+LOCK_TEST_DEADLINE_S = 60.0
+
+
+def _wait_for(condition, what: str, deadline_s: float = LOCK_TEST_DEADLINE_S) -> None:
+    """Poll ``condition()`` until it holds; fail naming ``what`` when the deadline passes."""
+    end = time.monotonic() + deadline_s
+    while not condition():
+        if time.monotonic() > end:
+            pytest.fail(f"timed out after {deadline_s} s waiting for {what}")
+        time.sleep(0.01)
+
+
+def _render_until_released(root: str, marker_dir: str) -> None:
     def render():
-        # Leave a mark per render and hold the lock long enough for the other process to queue.
+        # Leave a mark per render, then hold the key's lock until the test releases it.
         Path(marker_dir, f"render-{os.getpid()}").write_text("x")
-        time.sleep(0.5)
+        release = Path(marker_dir, "release")
+        end = time.monotonic() + LOCK_TEST_DEADLINE_S
+        while not release.exists():
+            if time.monotonic() > end:
+                raise TimeoutError("the test never released the render")
+            time.sleep(0.01)
         return _renders()
     RenderCache(root, renders_type=CachedRenders).get_or_render(KEY_A, render)
 
 
+def _blocked_on_flock(pid: int, path: Path) -> bool:
+    """Whether process ``pid`` waits for an flock on ``path`` (a ``->`` line of /proc/locks)."""
+    try:
+        inode = f":{path.stat().st_ino} "
+    except FileNotFoundError:  # no process has taken the lock yet
+        return False
+    for line in Path("/proc/locks").read_text().splitlines():
+        fields = line.split()
+        if "->" in fields and "FLOCK" in fields and str(pid) in fields and inode in line:
+            return True
+    return False
+
+
+@pytest.mark.skipif(not Path("/proc/locks").exists(), reason="needs Linux's /proc/locks to see a waiting flock")
 def test_two_processes_render_a_key_once(tmp_path):
-    """The per-key lock: the second process waits for the first one's entry instead of rendering."""
+    """The per-key lock: the second process waits for the first one's entry instead of rendering.
+
+    The first process renders and holds the lock until the test has seen, in /proc/locks, the
+    second one blocked on that lock, so the test fails if the second one does not queue."""
     marks = tmp_path / "marks"
     marks.mkdir()
+    root = tmp_path / "c"
     ctx = multiprocessing.get_context("spawn")
-    procs = [ctx.Process(target=_slow_render_in_process, args=(str(tmp_path / "c"), str(marks))) for _ in range(2)]
-    for p in procs:
-        p.start()
-    for p in procs:
-        p.join(60)
-        assert p.exitcode == 0
-    assert len(list(marks.iterdir())) == 1
+    first, second = (ctx.Process(target=_render_until_released, args=(str(root), str(marks))) for _ in range(2))
+    first.start()
+    try:
+        _wait_for(lambda: (marks / f"render-{first.pid}").exists(), "the first process to start rendering")
+        second.start()
+        lock_file = root / ".locks" / f"{KEY_A}.lock"
+        _wait_for(lambda: _blocked_on_flock(second.pid, lock_file), "the second process to queue on the lock")
+        (marks / "release").write_text("go")
+        for p in (first, second):
+            p.join(LOCK_TEST_DEADLINE_S)
+            assert p.exitcode == 0
+    finally:
+        for p in (first, second):
+            if p.is_alive():
+                p.kill()
+    assert sorted(m.name for m in marks.iterdir()) == ["release", f"render-{first.pid}"]
