@@ -14,7 +14,6 @@ import copy
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
 
 from scenes.camera import CameraSpec
 from scenes.errors import ScenarioError

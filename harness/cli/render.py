@@ -39,7 +39,6 @@ def cmd_render(args) -> int:
     scn = exp.scenario
     from pathlib import Path
 
-    from harness.io.atomic import atomic_directory  # noqa: F401  (the writer below is atomic)
     from harness.io.dataset import camera_images, write_dataset
     from harness.render import backend
     from harness.render.capture import capture_stereo, capture_sway_still

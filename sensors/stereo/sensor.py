@@ -34,7 +34,7 @@ from sensors.stereo import dense as dense_mod
 from sensors.stereo import markers as markers_mod
 from sensors.stereo import paper as paper_mod
 from sensors.stereo import rectify as rect_mod
-from sensors.stereo.baseline import ScaleReading, StaffReading, camera_centre_crane_m, encoder_translation, fuse
+from sensors.stereo.baseline import ScaleReading, camera_centre_crane_m, encoder_translation, fuse
 from sensors.stereo.markers import lattice_anisotropy, lattice_steps
 from sensors.stereo.contract import MarkerRange, StereoCalibration, StereoResult
 from sensors.stereo.dense import DenseMatcherSpec

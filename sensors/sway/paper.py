@@ -26,8 +26,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sensors.common import NoMeasurement
-
 
 @dataclass(frozen=True)
 class PaperParams:
