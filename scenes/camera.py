@@ -112,9 +112,6 @@ class CameraPose:
         P = np.asarray(points_world, float)
         return (P - self.centre_m) @ self.R_world_from_cv
 
-    def translated(self, delta_m) -> "CameraPose":
-        return CameraPose(np.asarray(self.centre_m, float) + np.asarray(delta_m, float), self.R_world_from_cv)
-
     def rotated(self, rotvec_cv_rad) -> "CameraPose":
         """This pose turned by a small rotation given in its own (OpenCV) camera frame."""
         return CameraPose(np.asarray(self.centre_m, float), self.R_world_from_cv @ rotvec_matrix(rotvec_cv_rad))

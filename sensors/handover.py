@@ -24,7 +24,6 @@ CPython offers no fences; on a weakly ordered CPU (ARM) use the datagram transpo
 """
 from __future__ import annotations
 
-import math
 import mmap
 import multiprocessing as mp
 import os
@@ -339,11 +338,3 @@ def measure_roundtrip(n: int, *, transport: str = "seqlock", payload: SwayResult
                 proc.terminate()
             back.close()
     return out
-
-
-def latency_summary_ms(samples_ms: list[float]) -> tuple[float, float]:
-    """Median and 99th percentile [ms] of a latency series."""
-    s = sorted(samples_ms)
-    if not s:
-        return math.nan, math.nan
-    return s[len(s) // 2], s[min(len(s) - 1, int(math.ceil(0.99 * len(s))) - 1)]

@@ -390,11 +390,6 @@ class CameraCapture:
     def saturation_dn(self) -> int:
         return 2 ** int(self.bit_depth) - 1
 
-    @property
-    def saturated_fraction(self) -> float:
-        """Share of pixel values at the ADC maximum."""
-        return float(np.mean(self.image_dn == self.saturation_dn))
-
 
 class CameraSensor:
     """One simulated camera: a :class:`CameraSensorSpec` with its fixed patterns drawn once.

@@ -17,14 +17,13 @@ The directory appears only when complete (built under a temporary name and renam
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
 from harness.errors import DatasetError
 from harness.io.atomic import atomic_directory, write_json
-from harness.io.exr import read_exr, write_exr
+from harness.io.exr import write_exr
 from harness.render import backend
 from harness.render.capture import StereoCapture, SwayCapture
 from harness.render.truth import OCCLUSION_ABS_M, OCCLUSION_REL
@@ -149,20 +148,3 @@ def write_dataset(out_dir: str | Path, scn: Scenario, stereo: StereoCapture, swa
             "files": files,
         })
     return out_dir
-
-
-def read_manifest(path: str | Path) -> dict:
-    p = Path(path) / "manifest.json"
-    try:
-        m = json.loads(p.read_text())
-    except FileNotFoundError:
-        raise DatasetError(f"{path} is not a craneval dataset (no manifest.json)") from None
-    except ValueError as exc:
-        raise DatasetError(f"{p} is corrupt: {exc}") from None
-    if m.get("format_version") != FORMAT_VERSION:
-        raise DatasetError(f"{p}: format_version {m.get('format_version')!r}, this craneval reads {FORMAT_VERSION}")
-    return m
-
-
-def read_view(path: str | Path, name: str) -> dict[str, np.ndarray]:
-    return read_exr(Path(path) / name)

@@ -206,19 +206,6 @@ def warp(img: np.ndarray, cal: StereoCalibration, R_param: np.ndarray) -> np.nda
     return cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
 
 
-def warp_rows_exact(img: np.ndarray, cal: StereoCalibration, R_param: np.ndarray, row0: int, row1: int) -> np.ndarray:
-    """Rows ``row0:row1`` of the rectified image, bilinear in float64 (no 1/32-px map rounding)."""
-    mx, my = cv2.initUndistortRectifyMap(cal.K, np.asarray(cal.dist_coeffs, float), R_param, cal.K,
-                                         (cal.width_px, cal.height_px), cv2.CV_32FC1)
-    x = np.clip(mx[row0:row1].astype(np.float64), 0, img.shape[1] - 1.000001)
-    y = np.clip(my[row0:row1].astype(np.float64), 0, img.shape[0] - 1.000001)
-    x0, y0 = np.floor(x).astype(int), np.floor(y).astype(int)
-    ax, ay = x - x0, y - y0
-    a = img.astype(np.float64)
-    return ((1 - ay) * ((1 - ax) * a[y0, x0] + ax * a[y0, x0 + 1])
-            + ay * ((1 - ax) * a[y0 + 1, x0] + ax * a[y0 + 1, x0 + 1]))
-
-
 def to_rectified(points_px: np.ndarray, cal: StereoCalibration, R_param: np.ndarray) -> np.ndarray:
     """Array-coordinate pixels of an original image -> pixels of the rectified image."""
     out = cv2.undistortPoints(points_px.reshape(-1, 1, 2).astype(np.float64), cal.K,

@@ -130,10 +130,6 @@ class SwayCalibration:
         n = math.hypot(du, dv)
         return du / n, dv / n
 
-    def image_angle_from_sway_deg(self, sway_deg: float) -> float:
-        """Image angle ``atan2(du, dv)`` [deg] at which a rope at ``sway_deg`` appears."""
-        return math.degrees(math.atan2(*self.direction_from_sway(sway_deg)))
-
     def roi(self, height_px: int, width_px: int) -> tuple[int, int, int, int]:
         """``(top, bottom, left, right)`` for a frame of this size, or SensorInputError if it does not fit."""
         top, bottom = self.roi_rows

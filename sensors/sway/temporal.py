@@ -111,9 +111,6 @@ class PendulumKalman:
         self.t_s: float | None = None
         self._cache: tuple[float, np.ndarray, np.ndarray] | None = None
 
-    def reset(self) -> None:
-        self.x, self.t_s = None, None
-
     def _start(self, t_s: float, z: float, r: float) -> TemporalEstimate:
         # the rate is unknown: up to a 15 deg amplitude swing at the pendulum frequency
         s_rate = self.cfg.omega_rad_s * 15.0
