@@ -1,10 +1,10 @@
-"""Overhead of the closed loop without rendering: a 20 s move, sensor at 20 Hz (issue 16's benchmark).
+"""Overhead of the closed loop without rendering: a 20 s move, sensor at 20 Hz.
 
 Times, as medians of repeated runs in one process: the whole loop (dynamics, controller, hand-over
 with the truth sensor), the dynamics alone (the same number of ``step_crane`` calls), the LQR
 controller alone (readings 200 ms late, so every one is replayed over 20 ticks), and, as an
 in-process reference, ``simulate_pendulum`` over the same 20 s at the same step. The overhead is
-also given as a share of issue 16's budget for the rendered run (400 frames in 180 s).
+also given as a share of the budget for the rendered run (400 frames in 180 s).
 
     .venv/bin/python tools/bench_loop.py [--repeats 7] [--controller lqr]
 """
@@ -24,7 +24,7 @@ from scenes.crane_dynamics import CraneDynamicsSpec, initial_crane_state, step_c
 from scenes.motion import TrapezoidalMoveSpec
 from scenes.pendulum import PendulumSpec, simulate_pendulum
 
-#: Issue 16: a 20 s move with the sensor at 20 Hz (400 rendered frames) in at most 3 minutes.
+#: Budget: a 20 s move with the sensor at 20 Hz (400 rendered frames) in at most 3 minutes.
 RENDERED_BUDGET_S = 180.0
 DURATION_S = 20.0
 

@@ -1,5 +1,6 @@
 """Render benchmark: one warm 640x480 view of the paper-lab hall (64 spp, no haze), and the exact
-truth pass. Issue 2's budget: <= 2 s and <= 0.5 s on this 2-core machine with the CPU backend."""
+truth pass. The render budget: <= 2 s for the view and <= 0.5 s for the truth pass on this 2-core
+machine with the CPU backend."""
 from __future__ import annotations
 
 import time

@@ -1,7 +1,7 @@
 """Sequence benchmark: a sway-camera sequence re-rendered by parameter updates against the same
-number of warm single-frame renders (issue 3: the sequence may cost at most 1.1x), with and
-without haze, at the preset's spp (issue 3 asks for the default). ``repeats`` is the number of
-clear-air frames (the issue's figure: 100); haze frames cost about 20x as much, so the haze series
+number of warm single-frame renders (the sequence budget: at most 1.1x their cost), with and
+without haze, at the preset's spp (the budget holds at the default). ``repeats`` is the number of
+clear-air frames (the budget's figure: 100); haze frames cost about 20x as much, so the haze series
 has a tenth as many (at least 2)."""
 from __future__ import annotations
 

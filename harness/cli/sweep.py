@@ -68,7 +68,7 @@ def cmd_sweep(args) -> int:
     finally:
         close()
     print(f"craneval sweep: {report.line()}; results in {report.out_dir}")
-    from harness.report.sweep_page import report_after_sweep  # DIR/index.html (issue 7)
+    from harness.report.sweep_page import report_after_sweep  # DIR/index.html, the sweep report
     report_after_sweep(report.out_dir, cache=cache)
     return 0
 

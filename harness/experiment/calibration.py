@@ -17,7 +17,7 @@ from sensors.sway import SwayCalibration
 #: (the paper's "full width, part of the height").
 SWAY_ROI_HEIGHT_FRACTION = 0.25
 #: The closest surface the workspace map must see; sets the matcher's disparity levels (paper-lab:
-#: 32 levels, as the issue's "32-level disparity range").
+#: 32 levels: the required "32-level disparity range").
 MIN_MAPPING_DEPTH_M = 1.1
 
 

@@ -17,7 +17,7 @@ import numpy as np
 from harness.camera.sensor import CameraSensor, CameraSensorSpec, temporal_noise_dn
 from scenes.constants import REC709_LUMINANCE_WEIGHTS
 
-#: The issue's bound: render noise at most a third of the camera's temporal noise. Then the two
+#: The render-adequacy bound: render noise at most a third of the camera's temporal noise. Then the two
 #: add in quadrature to at most sqrt(1 + 1/9) = 1.054 of the camera's noise alone.
 MAX_RENDER_TO_SENSOR_NOISE = 1.0 / 3.0
 

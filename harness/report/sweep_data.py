@@ -31,7 +31,7 @@ class Tolerance:
 #: Operating tolerances of the headline metrics (the direction comes from the metric registry:
 #: lower -> value <= tol, higher -> value >= tol, zero -> |value| <= tol). Change them here.
 TOLERANCES: dict[str, Tolerance] = {
-    "sway.rmse_deg": Tolerance(0.1, "issue 7's example limit for the anti-sway loop"),
+    "sway.rmse_deg": Tolerance(0.1, "the example accuracy limit of an anti-sway loop"),
     "sway.bias_deg": Tolerance(0.05, "half the RMSE limit: a bias the controller cannot average away"),
     "sway.p95_abs_deg": Tolerance(0.2, "twice the RMSE limit for the 5 % worst frames"),
     "sway.max_abs_deg": Tolerance(0.3, "three times the RMSE limit for the worst frame"),

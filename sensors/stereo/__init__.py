@@ -12,7 +12,8 @@ fused with references of known size seen at different depths (the levelling staf
 the boards' squares), which also fixes the offset the rotation fit leaves; the boards' disparities
 come from a model fit of their columns that copes with saturated white squares. Dense profiles
 (:data:`sensors.stereo.dense.PROFILES`): the sensor runs "fast" (real time, paper-lab pairs);
-"two_costs" is the accurate one that the Middlebury test holds to the issue's numbers.
+"two_costs" is the accurate one that the Middlebury test holds to its bounds (Motorcycle:
+bad-2 <= 4 %, totbad-2 <= 12 %, A50 <= 0.15 px, density >= 90 %).
 """
 from sensors.stereo.contract import (BaselineEstimate, MarkerRange, StereoCalibration, StereoResult,
                                      StereoSensor)

@@ -9,7 +9,7 @@ from the left may be a dust speck or a column edge instead of the rope. Its fail
 refined mode is measured against, so none are papered over here: nothing in the steps adapts.
 
 What the steps find is checked, though, so that a frame in which they find no rope gives no
-number (issue 17: noise, a second rope, a wall below the threshold all gave angles before):
+number (without these checks, noise, a second rope and a wall below the threshold all gave angles):
 too few edge rows, a dark run after the edge that is not rope-wide (the calibration's
 ``rope_width_px``), edge points that do not lie on a line (:attr:`PaperParams.max_residual_px`)
 give ``rope_not_found``; a line beside the pivot (the calibration's ``pivot_tolerance_px``)

@@ -51,8 +51,8 @@ def test_all_saturated_is_a_clear_error():
 
 @pytest.mark.slow
 def test_default_preset_keeps_render_noise_under_the_bound(capsys):
-    """Issue 3: the default spp is chosen so that render noise stays <= 1/3 of the camera's, on
-    both cameras at full resolution; one bounce of interreflection at the same spp does not (the
+    """The render-adequacy bound: the default spp is chosen so that render noise stays <= 1/3 of the
+    camera's, on both cameras at full resolution; one bounce of interreflection at the same spp does not (the
     check can fail: it is why max_depth defaults to 2)."""
     from harness.cli.main import main
     assert main(["adequacy", "scenes/presets/paper-lab.toml"]) == 0

@@ -2,10 +2,10 @@
 
 Power and false alarms are shown on synthetic suites: each metric's per-seed values are normal
 around a level with seed noise σ = threshold / ``NOISE_RATIO`` (thresholds from the registry), and
-regressions are shifts in the metric's worse direction. The injected shifts mirror issue 7's list
-at twice the registry's default thresholds: sway bias +0.1°, marker range +1 %, 10 % more dropouts,
-latency +50 % of 20 ms. Every draw is seeded. Run this file as a script to print the measured
-false-alarm rates and power (``.venv/bin/python tests/harness/test_gate.py``).
+regressions are shifts in the metric's worse direction. The injected shifts are the regressions the
+gate must catch, at twice the registry's default thresholds: sway bias +0.1°, marker range +1 %,
+10 % more dropouts, latency +50 % of 20 ms. Every draw is seeded. Run this file as a script to print
+the measured false-alarm rates and power (``.venv/bin/python tests/harness/test_gate.py``).
 """
 from __future__ import annotations
 
@@ -154,7 +154,8 @@ def test_design_picks_mann_whitney_when_it_can_reach_the_level():
 
 @pytest.mark.parametrize("n_conditions", [MW_CONDITIONS, BOOT_CONDITIONS])
 def test_injected_regressions_are_caught_every_time(n_conditions):
-    """Issue 7's regressions at 2 thresholds over 5 fresh seeds: every one marked worse, every draw."""
+    """The regressions the gate must catch, at 2 thresholds over 5 fresh seeds: every one marked
+    worse, every draw."""
     caught, verdict = _power(n_conditions, 2.0)
     assert caught == 1.0 and verdict == 1.0
 

@@ -13,7 +13,7 @@ from harness.render import adapter as render
 from harness.render import luxmeter
 from scenes import haze as H
 
-#: The issue's tolerances.
+#: Required (relative): transmittance within 1 %, haze contrast within 3 %.
 TRANSMITTANCE_TOL = 0.01
 CONTRAST_TOL = 0.03
 

@@ -17,7 +17,7 @@ from harness.render import luxmeter as M
 from scenes import lighting as L
 from scenes.haze import HazeSpec, add_haze
 
-#: The issue's tolerance for a lux meter reading against the target or the law.
+#: Required: a lux meter reading within 2 % of the target or the law.
 LUX_TOL = 0.02
 #: The patch lies 1 mm above P (luxmeter.LIFT_M), which moves a reading at 2 m by 0.1 %; delta
 #: lights are otherwise noise-free, so ratios of such readings hold far better than LUX_TOL.

@@ -153,8 +153,8 @@ def test_slow_cameras_get_a_lag_window_of_two_frames():
 
 def test_black_sway_frames_are_scored_as_frame_black():
     """No light on the sway camera: every frame holds only the camera's black level (paper-lab's
-    sway camera: 4 DN at 8 bit) plus read noise. The harness must hand the sensor that black level
-    (issue 12 item 7): before, it handed 0 and all frames were counted as ``rope_not_found``."""
+    sway camera: 4 DN at 8 bit) plus read noise. The harness must hand the sensor that black level:
+    before, it handed 0 and all frames were counted as ``rope_not_found``."""
     from harness.experiment import experiment_from_mapping
     from harness.pipeline import Renders, evaluate_sway
     exp = experiment_from_mapping({"preset": "paper-lab"})

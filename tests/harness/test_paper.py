@@ -52,7 +52,7 @@ def _finite(x) -> bool:
 
 
 def test_summary_has_the_documented_keys_with_finite_values_in_their_units(run_dir):
-    """The keys of issue 7 / README "summary.json", for both modes, finite and physically plausible."""
+    """The keys of README "summary.json", for both modes, finite and physically plausible."""
     s = _strict_json(run_dir / "summary.json")
     for mode in ("paper", "refined"):
         for table in (s["stereo"][mode], s["stereo"][mode]["rotated"]):

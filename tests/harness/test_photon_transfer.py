@@ -22,12 +22,12 @@ from harness.camera.sensor import (
     xci_v3_ccd,
 )
 
-#: Issue 3: photon transfer recovers K within 2 %. Over 30 seeds the 128×128, 14-level series
+#: Required: photon transfer recovers K within 2 %. Over 30 seeds the 128×128, 14-level series
 #: below gives a spread of 0.5 % (largest error 1.0 %), so 2 % is a 4σ bound.
 GAIN_REL_TOL = 0.02
-#: Issue 3: the dark noise within 5 % (spread over 30 seeds: 0.5 %).
+#: Required: the dark noise within 5 % (spread over 30 seeds: 0.5 %).
 DARK_NOISE_REL_TOL = 0.05
-#: Issue 3: SNR at three signal levels within 3 % of the EMVA formula.
+#: Required: SNR at three signal levels within 3 % of the EMVA formula.
 SNR_REL_TOL = 0.03
 #: QE from R / K inherits the error of K.
 QE_REL_TOL = 0.02

@@ -16,7 +16,7 @@ from harness.render.sequence import (
 from scenes.flicker import FlickerSpec
 from scenes.scenario import load_preset
 
-#: The issue's bound for the rope angle in the rendered frame against the simulated angle.
+#: Required: the rope angle in the rendered frame within 0.01 deg of the simulated angle.
 ROPE_ANGLE_TOL_DEG = 0.01
 
 

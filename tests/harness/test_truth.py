@@ -17,8 +17,8 @@ from scenes.rig import camera_spec, marker_geometry
 
 #: Float32 positions from the renderer vs float64 analytics: ~1e-6 relative, far below these.
 DISPARITY_DEPTH_TOL_PX = 1e-4
-RANGE_TOL_M = 1e-4            # the 0.1 mm
-OPENCV_CORNER_TOL_PX = 0.15   # the bound for cv2 corners in the rendered image
+RANGE_TOL_M = 1e-4            # required: 0.1 mm
+OPENCV_CORNER_TOL_PX = 0.15   # required for cv2 corners in the rendered image
 
 
 @pytest.fixture(scope="module")

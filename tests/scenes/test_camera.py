@@ -15,7 +15,7 @@ from scenes.camera import (
     rotation_look,
 )
 
-#: The issue's bound for reprojected corners; float32 ray arithmetic is good to ~1e-4 px here.
+#: Required for reprojected corners (0.01 px); float32 ray arithmetic is good to ~1e-4 px here.
 REPROJECTION_TOL_PX = 0.01
 
 

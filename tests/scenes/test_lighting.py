@@ -19,7 +19,7 @@ D65_XY = (0.31271, 0.32902)
 D65_TOL = 2e-4
 #: Kang et al. (2002) fit the Planckian locus to about 1e-3 in xy over 1667-25000 K.
 KANG_TOL = 1e-3
-#: The issue's tolerance for the chromaticity of a rendered white patch.
+#: Required: the chromaticity of a rendered white patch within 0.003 in xy.
 RENDERED_XY_TOL = 0.003
 #: colour-science's sRGB matrices are the 4-decimal IEC 61966-2-1 values, so RGB -> XYZ is not the
 #: exact inverse of XYZ -> RGB: the round trip moves xy by up to about 4e-6.
@@ -141,7 +141,7 @@ def white_patch_scene(emitters: dict) -> dict:
 @pytest.mark.parametrize("cct_k", [2700.0, 4000.0, 6500.0])
 def test_rendered_white_patch_has_the_planckian_chromaticity(cct_k):
     """A white Lambertian patch under one lamp, rendered in Mitsuba's RGB variant, converted back to xy
-    (sRGB RGB -> XYZ), must sit within 0.003 of colour-science's Planckian xy (issue 3)."""
+    (sRGB RGB -> XYZ), must sit within 0.003 of colour-science's Planckian xy."""
     from harness.render import adapter as render
 
     spec = L.LightingSpec(lamps=(L.Luminaire(flux_lm=5000.0, cct_k=cct_k, position_m=(0.3, 0.0, 2.0)),))

@@ -11,11 +11,11 @@ from scipy.special import ellipk
 from scenes.motion import TrapezoidalMoveSpec, axis_motion
 from scenes.pendulum import PendulumSpec, natural_period_s, simulate_pendulum
 
-#: Issue 3: the small-amplitude period equals 2π sqrt(l/g) within 0.1 %.
+#: Required: the small-amplitude period equals 2π sqrt(l/g) within 0.1 %.
 PERIOD_REL_TOL = 1e-3
 #: The exact large-amplitude period (complete elliptic integral) is matched far more tightly.
 ELLIPTIC_PERIOD_REL_TOL = 1e-5
-#: Issue 3: energy within 1e-6 (relative to the swing energy, potential zero at the lowest point).
+#: Required: energy within 1e-6 (relative to the swing energy, potential zero at the lowest point).
 ENERGY_REL_TOL = 1e-6
 #: Amplitude decay against exp(-ζωt) (linear theory; 1° amplitude keeps nonlinearity ~1e-5).
 DECAY_REL_TOL = 2e-3

@@ -12,9 +12,9 @@ from scenes.pendulum import PendulumSpec, natural_period_s, simulate_pendulum
 from scenes.spherical import hook_yaw_rk4_step, rope_rk4_step, rope_state_from_angles, sway_angles_deg
 
 G = 9.80665
-#: Issue 15 item 3 / issue 16: small-amplitude period within 0.1 % of 2π sqrt(l/g).
+#: Required: small-amplitude period within 0.1 % of 2π sqrt(l/g).
 PERIOD_REL_TOL = 1e-3
-#: Issue 15: energy drift without damping ≤ 1e-6 (relative to the swing energy) over 10 periods.
+#: Required: energy drift without damping ≤ 1e-6 (relative to the swing energy) over 10 periods.
 ENERGY_REL_TOL = 1e-6
 #: The stepper driven like simulate_pendulum's trapezoids must agree with it to rounding [deg].
 SAME_AS_PENDULUM_TOL_DEG = 1e-9

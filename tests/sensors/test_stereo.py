@@ -1,6 +1,6 @@
 """Motion stereo on pairs drawn in code (``stereo_synth``): exact truth for ranges, rotation, baseline.
 
-Targets come from issue 4 (the ones the rendered paper-lab scene will be held to): every marker
+Targets are the refined-mode requirements (the ones the rendered paper-lab scene is held to): every marker
 within 0.5 % without rotation, within 1 % with up to 2 mrad rotation; paper mode several percent.
 """
 from __future__ import annotations
@@ -15,11 +15,11 @@ import stereo_synth as S
 from sensors.common import EncoderCounts, Frame, NoMeasurement, SensorInputError
 from sensors.stereo import MotionStereo, StereoResult, StereoSensor, workspace
 
-#: Issue 4: each marker's range error without rotation [%].
+#: Required: each marker's range error without rotation [%].
 MAX_ERR_PCT = 0.5
-#: Issue 4: RMS range error without rotation [%].
+#: Required: RMS range error without rotation [%].
 MAX_RMS_PCT = 0.3
-#: Issue 4: with up to 2 mrad rotation [%].
+#: Required: with up to 2 mrad rotation [%].
 MAX_ERR_ROTATED_PCT = 1.0
 #: A z-score beyond this on a drawn pair means the stated sigma is dishonest.
 MAX_Z = 3.5

@@ -1,4 +1,4 @@
-"""Refined motion stereo when the encoder counts contradict the images (issue 17, issue 12 item 7).
+"""Refined motion stereo when the encoder counts contradict the images.
 
 The drawn paper-lab pair (``stereo_synth``) has exact truth: six boards of known square and the
 levelling staff give the baseline independently of the counts. Wrong counts are the scenario's own
@@ -21,7 +21,8 @@ import stereo_synth as S
 
 #: A z-score beyond this on a drawn pair means the stated sigma is dishonest (as in test_stereo.py).
 MAX_Z = 3.5
-#: Each marker's range error on the drawn pair without rotation [%] (issue 4, as in test_stereo.py).
+#: Each marker's range error on the drawn pair without rotation [%] (the refined-mode bound, as in
+#: test_stereo.py).
 MAX_ERR_PCT = 0.5
 #: Rotation about the baseline and the optical axis on a pair drawn without rotation [rad]
 #: (test_stereo.py's ROT_TOL_XZ_RAD: 0.05 mrad).

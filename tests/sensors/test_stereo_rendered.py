@@ -1,4 +1,5 @@
-"""Issue 4 on rendered pairs: the paper-lab markers ranged from two snapshots sensed by the camera model.
+"""Refined motion stereo on rendered pairs: the paper-lab markers ranged from two snapshots sensed by
+the camera model.
 
 Each pair is the paper-lab scenario (no haze) at a random trolley start position, which changes the
 encoder quantisation of the 30 mm baseline, rendered at full resolution (640 x 480) at
@@ -6,8 +7,8 @@ encoder quantisation of the 30 mm baseline, rendered at full resolution (640 x 4
 squares saturate at this exposure, which is what the column fit in ``sensors/stereo/markers.py`` is
 for). The rotated set adds a random rotation of up to :data:`MAX_ROTATION_MRAD` per axis between
 the shots. Both modes are scored on the same renders, so paper mode shows where the paper's error
-came from. The targets are issue 4's; the truths are the harness's (``harness/truth.py``), never
-seen by the module.
+came from. The targets are the refined-mode requirements; the truths are the harness's
+(``harness/render/truth.py``), never seen by the module.
 
 All pairs share one loaded hall scene (``HallRenderer``): the start offset, the rotation and the
 seed only move the camera and reseed the noise, and moving a camera by parameter updates is what
@@ -28,15 +29,15 @@ from harness.render.renders import stereo_renders
 
 pytestmark = pytest.mark.slow
 
-#: Issue 4: every marker's range error without rotation [%] (the paper: up to 7.2 %).
+#: Required: every marker's range error without rotation [%] (the paper: up to 7.2 %).
 MAX_ERR_PCT = 0.5
-#: Issue 4: RMS range error over all markers and start positions without rotation [%].
+#: Required: RMS range error over all markers and start positions without rotation [%].
 MAX_RMS_PCT = 0.3
-#: Issue 4: share of the true ranges inside +-2 sigma of the stated uncertainty.
+#: Required: share of the true ranges inside +-2 sigma of the stated uncertainty.
 MIN_COVERAGE_2SIGMA = 0.95
-#: Issue 4: every marker's range error with up to 2 mrad of rotation between the shots [%].
+#: Required: every marker's range error with up to 2 mrad of rotation between the shots [%].
 MAX_ERR_ROTATED_PCT = 1.0
-#: Issue 4: at least this many random trolley start positions.
+#: Required: at least this many random trolley start positions.
 N_POSITIONS = 10
 #: Rotated pairs (each at its own start position and rotation).
 N_ROTATED = 6
@@ -55,7 +56,7 @@ ROT_TOL_MRAD = 0.15
 #: Paper mode (whole pixels, no rectification) on the same renders: "several percent".
 PAPER_MIN_WORST_PCT = 2.0
 PAPER_MIN_RMS_PCT = 1.0
-#: Issue 4 asks for an order of magnitude better than the paper: refined RMS / paper RMS at most this.
+#: Required: an order of magnitude better than the paper, refined RMS / paper RMS at most this.
 MAX_RMS_RATIO_TO_PAPER = 0.1
 #: The seed of the start positions, rotations and per-pair scenario seeds.
 SEED = 20240404
@@ -120,7 +121,7 @@ def test_every_marker_is_found_in_every_pair(scored):
                 o.details["markers"]
 
 
-def test_refined_mode_without_rotation_meets_issue_4(scored):
+def test_refined_mode_without_rotation_meets_the_range_bounds(scored):
     plain = [r for r, _, rotated in scored if not rotated]
     assert len(plain) >= N_POSITIONS
     err, z, found, total = _errors(plain)
@@ -134,7 +135,7 @@ def test_refined_mode_without_rotation_meets_issue_4(scored):
     assert np.mean(np.abs(z) <= 2.0) >= MIN_COVERAGE_2SIGMA
 
 
-def test_refined_mode_with_rotation_meets_issue_4(scored):
+def test_refined_mode_with_rotation_meets_the_range_bounds(scored):
     rotated = [r for r, _, rot in scored if rot]
     err, z, found, total = _errors(rotated)
     _report("refined, rotated", err, z)

@@ -20,7 +20,7 @@ from sensors.sway import (
 
 P = PAPER_LAB_PIVOT_PX
 CAL = SwayCalibration(roi_rows=(200, 320), pivot_px=P)
-#: a calibrated sensor must still meet the issue's max error
+#: a calibrated sensor must still meet refined mode's required max error
 MAX_DEG = 0.06
 F_PX = 1081.081                   # the paper-lab sway camera's focal length
 

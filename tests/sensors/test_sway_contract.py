@@ -123,7 +123,7 @@ def test_a_black_frame_at_the_cameras_black_level_is_frame_black(bit_depth, blac
     """No light: every pixel sits at the black level plus read noise (rope_synth's EMVA model).
 
     With the camera's black level in the calibration the frame is ``frame_black``; with 0 (what the
-    harness handed the sensor before issue 12 item 7) the pedestal reads as light and the same frame
+    harness used to hand the sensor) the pedestal reads as light and the same frame
     was ``rope_not_found``."""
     frame = render(RopeScene(illuminance=0.0, bit_depth=bit_depth, black_level_dn=black_level_dn))
     cal = SwayCalibration(roi_rows=(200, 320), pivot_px=PAPER_LAB_PIVOT_PX, black_level_dn=black_level_dn)

@@ -1,7 +1,7 @@
 """Refined mode on rope frames drawn in code (tests/sensors/rope_synth.py): the right angle, or no
 measurement with the right reason, never a crash and never a confident wrong number.
 
-The accuracy targets are the issue's for rendered frames of the paper-lab scenario (issue 5):
+The accuracy targets are those required on rendered frames of the paper-lab scenario:
 RMS <= 0.02 deg, |bias| <= 0.01 deg, max <= 0.06 deg over sway within +-15 deg at the default
 light; at a tenth of the illuminance with the same exposure RMS <= 0.05 deg and no dropouts. The
 drawn frames carry what makes those hard: a textured, vignetted wall, lens blur, shot and read
@@ -20,8 +20,8 @@ from rope_synth import PAPER_LAB_PIVOT_PX, Rope, RopeScene, at, render
 from sensors.common import Frame
 from sensors.sway import REASONS, RopeSwaySensor, SwayCalibration
 
-RMS_DEG, BIAS_DEG, MAX_DEG = 0.02, 0.01, 0.06      # issue 5, default light
-DIM_RMS_DEG = 0.05                                  # issue 5, a tenth of the light, no dropouts
+RMS_DEG, BIAS_DEG, MAX_DEG = 0.02, 0.01, 0.06      # required, default light
+DIM_RMS_DEG = 0.05                                  # required at a tenth of the light, no dropouts
 #: "confidently wrong": off by more than this ...
 WRONG_DEG = 0.1
 #: ... while claiming at least this confidence

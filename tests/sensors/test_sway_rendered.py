@@ -1,4 +1,4 @@
-"""Issue 5 on rendered frames: the paper-lab free sway within ±15°, sensed by the camera model.
+"""Refined sway accuracy on rendered frames: the paper-lab free sway within ±15°, sensed by the camera model.
 
 One half period of a free sway from 15° (12 Hz, 13 frames over the 2.0 s period of the 1 m rope)
 sweeps the angles through ±15° with their motion blur (2 sub-frames in the 4 ms exposure). The dim case re-senses the same
@@ -16,7 +16,7 @@ from harness.experiment.pipeline import evaluate_sway
 from harness.experiment.spec import experiment_from_mapping
 from harness.render.renders import Renders, render_experiment
 
-# The issue's bounds for refined mode.
+# The required bounds for refined mode on rendered frames.
 RMS_DEG = 0.02
 BIAS_DEG = 0.01
 MAX_DEG = 0.06

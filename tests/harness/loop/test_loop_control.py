@@ -11,7 +11,7 @@ from harness.loop.control import (HoldLastReading, InputShaper, LqrWeights, Shap
 from scenes.crane_dynamics import DriveSpec
 
 G = 9.80665
-#: Issue 16: the shaped move's residual sway ≤ 1 % of the unshaped one at the design frequency.
+#: Required: the shaped move's residual sway ≤ 1 % of the unshaped one at the design frequency.
 SHAPER_RESIDUAL_MAX = 0.01
 #: Singer & Seering: at +10 % frequency error ZV leaves cos(0.55π) = 15.6 %, ZVD cos² = 2.4 %.
 ZV_OFF_DESIGN_MIN, ZVD_OFF_DESIGN_MAX = 0.12, 0.04

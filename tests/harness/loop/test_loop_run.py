@@ -16,7 +16,7 @@ from harness.loop.scores import score_loop
 from scenes.crane_dynamics import CraneDynamicsSpec
 from scenes.scenario import load_preset
 
-#: Issue 16: the shaper alone leaves ≤ 1 % of the unshaped move's residual sway.
+#: Required: the shaper alone leaves ≤ 1 % of the unshaped move's residual sway.
 SHAPER_RESIDUAL_MAX = 0.01
 #: "Visibly fails": the residual sway exceeds the band tenfold.
 VISIBLE_FAILURE_BANDS = 10.0
