@@ -67,8 +67,8 @@ def _nominal_mapping() -> tuple[dict, list[str]]:
 
 
 def _toml(v) -> str:
-    from harness.report.sweep_page import _toml_value
-    return _toml_value(v)
+    from harness.sweep.toml_writer import toml_value
+    return toml_value(v)
 
 
 def _with_module(exp, role: str, path: str):

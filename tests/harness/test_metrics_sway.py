@@ -155,8 +155,9 @@ def test_black_sway_frames_are_scored_as_frame_black():
     """No light on the sway camera: every frame holds only the camera's black level (paper-lab's
     sway camera: 4 DN at 8 bit) plus read noise. The harness must hand the sensor that black level:
     before, it handed 0 and all frames were counted as ``rope_not_found``."""
-    from harness.experiment import experiment_from_mapping
-    from harness.pipeline import Renders, evaluate_sway
+    from harness.experiment.pipeline import evaluate_sway
+    from harness.experiment.spec import experiment_from_mapping
+    from harness.render.renders import Renders
     exp = experiment_from_mapping({"preset": "paper-lab"})
     assert exp.sway_sensor.black_level_dn > 0
     cam = exp.scenario.sway_camera.camera
