@@ -1,5 +1,5 @@
-# The two commands of the README. Both do all the set-up first (idempotent, quick when done).
-.PHONY: setup demo test bench clean
+# The commands of the README. Each does all the set-up first (idempotent, quick when done).
+.PHONY: setup demo test check bench clean
 
 setup:
 	@bash tools/setup.sh
@@ -9,6 +9,11 @@ demo: setup
 
 test: setup
 	.venv/bin/python -m pytest -q
+
+# The fast tier: the suite without the tests marked slow (full-resolution renders, sweeps, the
+# paper job). `make test` stays the whole suite, and it is what CI runs.
+check: setup
+	.venv/bin/python -m pytest -q -m "not slow"
 
 bench: setup
 	.venv/bin/craneval bench

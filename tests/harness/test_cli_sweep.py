@@ -129,6 +129,7 @@ def _alive(pid: int) -> bool:
     return state != "Z"  # an orphan that exited but was not reaped yet is gone for our purposes
 
 
+@pytest.mark.slow  # three sweeps, two of them CLI processes
 def test_sigkill_then_resume_equals_an_uninterrupted_run(tmp_path):
     """kill -9 the sweep after a few records; its orphaned workers exit; --resume keeps every record
     written before the kill untouched, runs only the rest, and the rows equal an uninterrupted run's."""

@@ -119,6 +119,7 @@ def test_a_rescore_with_every_render_cached_starts_no_renderer(tmp_path, monkeyp
     assert (report.n_ok, report.renders) == (3, 0)
 
 
+@pytest.mark.slow  # three sweeps in a process pool
 def test_sensor_and_module_changes_reuse_the_renders(tmp_path):
     """Renders depend on the scenario only: a new read noise or a new module under test re-senses
     and re-scores the cached renders (0 renders, counted in the workers), and the scores change."""
@@ -189,6 +190,7 @@ def test_schedule_order_renders_distinct_scenes_first():
     assert sorted(t.task_id for t in order) == sorted(t.task_id for t in s.tasks)
 
 
+@pytest.mark.slow  # starts a Dask cluster
 def test_dask_and_local_give_identical_results(tmp_path):
     """The same sweep through the local pool and a local Dask cluster (2 worker processes)."""
     distributed = pytest.importorskip("distributed")

@@ -131,6 +131,7 @@ def test_a_second_run_without_force_exits_2_and_keeps_the_first(run_dir, capsys)
     assert not [p for p in run_dir.parent.iterdir() if p.name.startswith(f".{run_dir.name}.")]
 
 
+@pytest.mark.slow  # a second run of the paper job
 def test_force_replaces_the_directory(tmp_path):
     out = tmp_path / "out"
     out.mkdir()

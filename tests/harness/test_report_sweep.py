@@ -138,6 +138,7 @@ def test_t_interval_by_hand():
     assert one.mean == 7.0 and np.isnan(one.lo)
 
 
+@pytest.mark.slow  # writes the page twice, gallery renders included
 def test_page_is_well_formed_and_every_image_and_link_exists(envelope_sweep):
     page = write_report(envelope_sweep, cache=RenderCache(envelope_sweep.parent / "cache"))
     p = check_page(page)
@@ -161,6 +162,7 @@ def test_gallery_case_file_reproduces_its_task(envelope_sweep):
     assert [t.task_id for t in sweep.tasks] == [row["task_id"]]
 
 
+@pytest.mark.slow  # three sweeps, two pages
 def test_trend_over_earlier_runs_of_the_same_sweep(tmp_path):
     _run(tmp_path / "nightly-1", _sweep_mapping(name="nightly", seeds=1))
     _run(tmp_path / "other", _sweep_mapping(name="other", seeds=1))
@@ -185,6 +187,7 @@ def test_failed_tasks_are_listed_and_the_page_survives_them(tmp_path):
     assert 'id="failed"' in text and "fake failure" in text
 
 
+@pytest.mark.slow  # writes the whole page again
 def test_report_command(tmp_path, envelope_sweep, capsys):
     assert main(["report", str(envelope_sweep)]) == 0
     assert "wrote" in capsys.readouterr().out

@@ -28,6 +28,7 @@ def full_capture(paper_lab):
     return scn, r, capture_stereo(scn, r)
 
 
+@pytest.mark.slow  # full-resolution capture (full_capture)
 def test_disparity_times_depth_is_f_times_baseline(full_capture):
     scn, _, cap = full_capture
     spec = camera_spec(scn, "stereo_camera")
@@ -41,6 +42,7 @@ def test_disparity_times_depth_is_f_times_baseline(full_capture):
     assert 10.5 < d.min() and d.max() < 26.0
 
 
+@pytest.mark.slow  # full-resolution capture (full_capture)
 def test_visibility_mask_excludes_points_leaving_the_second_view(full_capture):
     _, _, cap = full_capture
     W = cap.disparity_px.shape[1]
@@ -50,6 +52,7 @@ def test_visibility_mask_excludes_points_leaving_the_second_view(full_capture):
     assert 0.85 < cap.visible_both.mean() < 0.99
 
 
+@pytest.mark.slow  # full-resolution capture (full_capture)
 def test_marker_truth_ranges_are_the_presets(full_capture, paper_lab):
     _, _, cap = full_capture
     got = [m["range_m"] for m in cap.markers[0]]
@@ -57,6 +60,7 @@ def test_marker_truth_ranges_are_the_presets(full_capture, paper_lab):
     assert np.max(np.abs(np.subtract(got, want))) < RANGE_TOL_M
 
 
+@pytest.mark.slow  # full-resolution capture (full_capture)
 def test_rendered_range_on_boards_matches_ray_plane_intersection(full_capture):
     """The exact pass's range on every board pixel equals the analytic ray/board-plane range."""
     scn, r, cap = full_capture
@@ -74,6 +78,7 @@ def test_rendered_range_on_boards_matches_ray_plane_intersection(full_capture):
         assert err.max() < RANGE_TOL_M, (g.index, err.max())
 
 
+@pytest.mark.slow  # full-resolution capture and a 64 spp render
 def test_opencv_finds_the_rendered_corners_where_truth_says(full_capture):
     """This checks where the geometry lands in the image, so the light is chosen not to disturb
     the corner detector: one downlight above the camera (no shadow edge crosses a board; with the

@@ -16,6 +16,9 @@ from harness.experiment.pipeline import evaluate_sway
 from harness.experiment.spec import experiment_from_mapping
 from harness.render.renders import Renders, render_experiment
 
+#: Full-resolution renders of 13 frames (about 100 s of the fixture here): the fast tier leaves them out.
+pytestmark = pytest.mark.slow
+
 # The required bounds for refined mode on rendered frames.
 RMS_DEG = 0.02
 BIAS_DEG = 0.01
