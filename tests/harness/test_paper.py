@@ -72,7 +72,7 @@ def _finite(x) -> bool:
 
 
 def test_summary_has_the_documented_keys_with_finite_values_in_their_units(run_dir):
-    """The keys of issue 7 / README "summary.json", for both modes, finite and physically plausible."""
+    """The keys of README "summary.json", for both modes, finite and physically plausible."""
     s = _strict_json(run_dir / "summary.json")
     for mode in ("paper", "refined"):
         for table in (s["stereo"][mode], s["stereo"][mode]["rotated"]):
@@ -151,6 +151,7 @@ def test_a_second_run_without_force_exits_2_and_keeps_the_first(run_dir, capsys)
     assert not [p for p in run_dir.parent.iterdir() if p.name.startswith(f".{run_dir.name}.")]
 
 
+@pytest.mark.slow  # a second run of the paper job
 def test_force_replaces_the_directory(tmp_path):
     out = tmp_path / "out"
     out.mkdir()
