@@ -26,20 +26,23 @@ Why this design (measured on the Middlebury 2014 Motorcycle pair, see ``tests/se
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
 
 from sensors.common import SensorInputError
 
-#: Profiles of the matcher. "two_costs" is the accurate default (the Middlebury numbers); "single"
-#: runs only the intensity SGBM (about a third of the time) and marks everything it is unsure of as
-#: a hole; "fast" runs that SGBM on row pairs averaged into one row (half the rows, full columns, so
-#: the horizontal sub-pixel disparity keeps its precision) and interpolates the rows back: about
-#: 60 % of "single"'s time at the same median error on the paper-lab pairs (the real-time profile
-#: of :class:`sensors.stereo.MotionStereo`).
-PROFILES = ("two_costs", "single", "fast")
+#: Profiles of the matcher. "accurate" is the one for real images (clean, noisy, unequal gains; see
+#: :func:`_match_accurate`): plain SGBM's verified pixels, holes filled only where a coarse match
+#: passed its own checks or where the geometry shows the pixel hidden from the second view.
+#: "two_costs" keeps the agreement of two costs (the Middlebury Motorcycle numbers; it guesses the
+#: left border strip, see :func:`_combine`); "single" runs only the intensity SGBM (about a third
+#: of the time) and marks everything it is unsure of as a hole; "fast" runs that SGBM on row pairs
+#: averaged into one row (half the rows, full columns, so the horizontal sub-pixel disparity keeps
+#: its precision) and interpolates the rows back: about 60 % of "single"'s time at the same median
+#: error on the paper-lab pairs (the real-time profile of :class:`sensors.stereo.MotionStereo`).
+PROFILES = ("accurate", "two_costs", "single", "fast")
 
 #: Largest rank-transform window: its 224 neighbours still give each one a uint8 step (255 // 224).
 RANK_WINDOW_MAX_PX = 15
@@ -150,11 +153,12 @@ def _window_offsets(h: int) -> list[tuple[int, int]]:
     return [(dy, dx) for dy in range(-h, h + 1) for dx in range(-h, h + 1) if dy or dx]
 
 
-def _sgbm(spec: DenseMatcherSpec, lr_check: bool = True, speckles: bool = True) -> cv2.StereoSGBM:
+def _sgbm(spec: DenseMatcherSpec, lr_check: bool = True, speckles: bool = True,
+          prefilter_cap: int = 63) -> cv2.StereoSGBM:
     area = spec.block_px * spec.block_px
     return cv2.StereoSGBM_create(
         minDisparity=spec.min_disparity_px, numDisparities=spec.levels, blockSize=spec.block_px,
-        P1=spec.p1 * area, P2=spec.p2 * area, disp12MaxDiff=1 if lr_check else -1, preFilterCap=63,
+        P1=spec.p1 * area, P2=spec.p2 * area, disp12MaxDiff=1 if lr_check else -1, preFilterCap=prefilter_cap,
         uniquenessRatio=spec.uniqueness_pct, speckleWindowSize=spec.speckle_px if speckles else 0,
         speckleRange=spec.speckle_range_px, mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
 
@@ -200,16 +204,18 @@ def match(left: np.ndarray, right: np.ndarray, spec: DenseMatcherSpec = DenseMat
     """Disparity of ``left`` against ``right`` (rectified, uint8, same shape); float32, NaN = hole.
 
     The disparity is ``u_left - u_right`` (positive for points in front of the cameras), on the
-    left image's pixel grid.
+    left image's pixel grid. An image without texture (one grey level) gives all holes: nothing
+    in it can be matched.
     """
-    if left.shape != right.shape or left.ndim != 2:
-        raise SensorInputError(f"match needs two 2-D images of one shape, got {left.shape} and {right.shape}")
-    if left.dtype != np.uint8 or right.dtype != np.uint8:
-        raise SensorInputError(f"match needs uint8 images, got {left.dtype} and {right.dtype}")
+    _check_images(left, right, spec)
+    if not (np.ptp(left) and np.ptp(right)):
+        return np.full(left.shape, np.nan, np.float32)
     pad = spec.levels + max(spec.min_disparity_px, 0)
     if spec.profile == "fast":
         return _match_row_pairs(_sgbm(spec), left, right, pad, spec)
-    if spec.profile == "single":
+    if spec.profile == "accurate":
+        out = _match_accurate(left, right, spec)
+    elif spec.profile == "single":
         out = _sgbm_padded(_sgbm(spec), left, right, pad)
     else:
         # the agreement of the two costs is a stricter check than SGBM's own left-right check
@@ -221,6 +227,119 @@ def match(left: np.ndarray, right: np.ndarray, spec: DenseMatcherSpec = DenseMat
         out = _combine(d_int, d_rank, spec)
     if spec.smooth_window_px:
         out = _robust_smooth(out, spec.smooth_window_px, spec.smooth_tol_px)
+    return out
+
+
+def _check_images(left: np.ndarray, right: np.ndarray, spec: DenseMatcherSpec) -> None:
+    """Two 2-D uint8 images of one shape, wide enough for the disparity range searched."""
+    if left.shape != right.shape or left.ndim != 2:
+        raise SensorInputError(f"match needs two 2-D (single-channel) images of one shape, got {left.shape} "
+                               f"and {right.shape}")
+    if left.dtype != np.uint8 or right.dtype != np.uint8:
+        raise SensorInputError(f"match needs uint8 images, got {left.dtype} and {right.dtype}")
+    span_px = abs(spec.min_disparity_px) + spec.levels
+    if span_px >= left.shape[1]:
+        raise SensorInputError(
+            f"match: disparity range {spec.min_disparity_px}..{spec.min_disparity_px + spec.levels} px "
+            f"(num_disparities {spec.num_disparities} rounded up to {spec.levels} levels) does not fit images "
+            f"{left.shape[1]} px wide; need |min_disparity_px| + levels < width")
+
+
+#: OpenCV SGBM's own pre-filter cap (its default, 0, stands for 15). The "accurate" profile's core
+#: is plain SGBM: every pixel it keeps has plain SGBM's value and passed plain SGBM's checks.
+PLAIN_PREFILTER_CAP = 15
+
+
+def _match_accurate(left: np.ndarray, right: np.ndarray, spec: DenseMatcherSpec) -> np.ndarray:
+    """The "accurate" profile: plain SGBM's verified pixels, and fills that are verified too.
+
+    * Core: SGBM at full resolution with its left-right, uniqueness and speckle checks (no padding:
+      the left border strip comes from the coarse match below, which is padded and cheap).
+    * Hidden pixels (:func:`_fill_hidden`): a hole whose left neighbour's surface, continued, lands in
+      the second image where its right neighbour (nearer) already lands is occluded there; it takes
+      the farther surface. This is checked from the geometry alone, never guessed at the border.
+    * Coarse fills (:func:`_coarse_match`): the remaining holes take the value of SGBM on 2x2 averaged
+      images where that match passed its own left-right, uniqueness and speckle checks. Averaging
+      four pixels halves the camera noise, and the coarse match costs about an eighth of the core
+      (a quarter of the pixels, half the levels), which is what keeps holes low under noise.
+
+    Pixels whose match would fall outside the second image (``u - d < 0``) stay holes.
+    """
+    d = _sgbm_plain(_sgbm(spec, prefilter_cap=PLAIN_PREFILTER_CAP), left, right)
+    hole = cv2.compare(d, d, cv2.CMP_NE)  # 255 at NaN
+    coarse = _coarse_match(left, right, spec)
+    d = _fill_hidden(d, spec.agree_tol_px)
+    hole &= cv2.compare(d, d, cv2.CMP_NE)
+    cv2.copyTo(coarse, hole, d)
+    return d
+
+
+def _sgbm_plain(matcher: cv2.StereoSGBM, left: np.ndarray, right: np.ndarray) -> np.ndarray:
+    """OpenCV SGBM as it is (its leftmost ``levels`` columns stay holes), in px, NaN = hole."""
+    raw = matcher.compute(left, right)
+    d = np.multiply(raw, np.float32(1.0 / 16.0), dtype=np.float32)
+    np.copyto(d, np.float32(np.nan), where=raw < (matcher.getMinDisparity() * 16))
+    return d
+
+
+def _coarse_match(left: np.ndarray, right: np.ndarray, spec: DenseMatcherSpec) -> np.ndarray:
+    """SGBM on 2x2 averages of both images (padded on the left), back on the full grid.
+
+    Each coarse pixel gives its four full-resolution pixels twice its disparity. Pixels whose match
+    falls left of the second image stay holes (padding only lets the others match).
+    """
+    h, w = left.shape
+    out = np.full((h, w), np.nan, np.float32)
+    if h < 4 or w < 4:
+        return out
+    size = (w // 2, h // 2)
+    lo = spec.min_disparity_px // 2
+    hi = -(-(spec.min_disparity_px + spec.levels) // 2)
+    half = replace(spec, min_disparity_px=lo, num_disparities=hi - lo)
+    small = [cv2.resize(img, size, interpolation=cv2.INTER_AREA) for img in (left, right)]
+    d = _sgbm_padded(_sgbm(half), *small, half.levels + max(lo, 0))
+    d *= np.float32(2.0)
+    full = np.repeat(np.repeat(d, 2, axis=0), 2, axis=1)
+    out[:full.shape[0], :full.shape[1]] = full
+    u = np.arange(w, dtype=np.float32)
+    with np.errstate(invalid="ignore"):
+        out[out > u] = np.nan
+    return out
+
+
+def _row_before(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per pixel, the nearest finite value at or left of it in its row and that value's column.
+
+    Where there is none: value NaN, column -1.
+    """
+    w = d.shape[1]
+    col = np.where(np.isfinite(d), np.arange(w, dtype=np.int32), np.int32(-1))
+    np.maximum.accumulate(col, axis=1, out=col)
+    val = np.take_along_axis(d, np.maximum(col, 0), axis=1)
+    val[col < 0] = np.nan
+    return val, col
+
+
+def _fill_hidden(d: np.ndarray, tol_px: float) -> np.ndarray:
+    """Holes that the second view cannot see, filled with the farther surface beside them.
+
+    In the first (left) view the background just left of a nearer surface is hidden from the right
+    view: continued at disparity ``b`` (its nearest valid value on the left, at column ``u_b``),
+    pixel ``u`` lands at ``u - b`` in the right image, where the nearer surface (the nearest valid
+    value ``a > b`` on the right, at ``u_a``) lands at ``u_a - a``. A hole is hidden, and takes ``b``,
+    when ``u_a - a <= u - b + tol_px``: the occluded band is exactly ``a - b`` wide. Holes with no
+    valid pixel on their left (the left border strip) are never filled here.
+    """
+    b, _ = _row_before(d)
+    a_rev, col_rev = _row_before(d[:, ::-1])
+    w = d.shape[1]
+    a, u_a = a_rev[:, ::-1], (w - 1 - col_rev[:, ::-1]).astype(np.float32)
+    u = np.arange(w, dtype=np.float32)
+    with np.errstate(invalid="ignore"):
+        hidden = (a > b + tol_px) & (u_a - a <= u - b + tol_px) & (u_a < w)
+    hidden &= ~np.isfinite(d)
+    out = d.copy()
+    out[hidden] = b[hidden]
     return out
 
 
