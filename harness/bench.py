@@ -22,6 +22,7 @@ BENCHMARKS: dict[str, tuple[str, int]] = {
     "render": ("harness.benchmarks.render", 5),
     "sequence": ("harness.benchmarks.sequence", 20),
     "engine": ("harness.benchmarks.engine", 5),
+    "stereo-real": ("harness.benchmarks.stereo_real", 3),
 }
 
 
@@ -55,7 +56,7 @@ def run_benchmarks(names: list[str] | None = None, *, repeats: int | None = None
     unknown = [n for n in names if n not in BENCHMARKS]
     if unknown:
         raise UsageError(f"unknown benchmark(s) {', '.join(unknown)}; known: {', '.join(BENCHMARKS)}")
-    out: list[TimingStats] = []
+    out = BenchResults()
     for name in names:
         module_path, default_repeats = BENCHMARKS[name]
         try:
@@ -68,7 +69,16 @@ def run_benchmarks(names: list[str] | None = None, *, repeats: int | None = None
         progress(f"bench: {name} ({repeats or default_repeats} repetitions)...")
         series = module.run(repeats=repeats or default_repeats)
         out.extend(TimingStats.of(k, v) for k, v in series.items())
+        out.reports.update(getattr(series, "reports", {}))  # tables beside the timings (stereo-real)
     return out
+
+
+class BenchResults(list):
+    """Timing stats, and per benchmark that has one a report ``{"text": ..., "data": ...}``."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.reports: dict[str, dict] = {}
 
 
 def machine_description() -> dict:
@@ -84,8 +94,11 @@ def format_table(stats: list[TimingStats]) -> str:
     for s in stats:
         rows.append(f"{s.name:44s} {s.n:5d} {s.median_ms:9.3f} {s.iqr_ms:8.3f} {s.std_ms:8.3f} {s.min_ms:8.3f} "
                     f"{s.p99_ms:8.3f} {s.max_ms:8.3f}")
+    rows.extend(f"\n{rep['text']}" for rep in getattr(stats, "reports", {}).values())
     return "\n".join(rows)
 
 
 def to_json(stats: list[TimingStats]) -> str:
-    return json.dumps({"machine": machine_description(), "series": [asdict(s) for s in stats]}, indent=2)
+    reports = {k: rep["data"] for k, rep in getattr(stats, "reports", {}).items()}
+    return json.dumps({"machine": machine_description(), "series": [asdict(s) for s in stats],
+                       **({"reports": reports} if reports else {})}, indent=2)
