@@ -255,23 +255,49 @@ def _match_accurate(left: np.ndarray, right: np.ndarray, spec: DenseMatcherSpec)
 
     * Core: SGBM at full resolution with its left-right, uniqueness and speckle checks (no padding:
       the left border strip comes from the coarse match below, which is padded and cheap).
-    * Hidden pixels (:func:`_fill_hidden`): a hole whose left neighbour's surface, continued, lands in
-      the second image where its right neighbour (nearer) already lands is occluded there; it takes
-      the farther surface. This is checked from the geometry alone, never guessed at the border.
+    * Hidden pixels (:func:`_hidden`): a hole whose left neighbour's surface, continued, lands in the
+      second image where its right neighbour (nearer) already lands is occluded there; it takes the
+      farther surface. This is checked from the geometry of the verified pixels, never guessed at
+      the border.
     * Coarse fills (:func:`_coarse_match`): the remaining holes take the value of SGBM on 2x2 averaged
       images where that match passed its own left-right, uniqueness and speckle checks. Averaging
       four pixels halves the camera noise, and the coarse match costs about an eighth of the core
-      (a quarter of the pixels, half the levels), which is what keeps holes low under noise.
+      (a quarter of the pixels, half the levels), which is what keeps holes few under noise.
 
-    Pixels whose match would fall outside the second image (``u - d < 0``) stay holes.
+    Pixels whose match would fall outside the second image (``u - d < 0``) stay holes. All fills
+    work on the holes' flat indices only (no full-frame passes besides the matchers).
     """
     d = _sgbm_plain(_sgbm(spec, prefilter_cap=PLAIN_PREFILTER_CAP), left, right)
-    hole = cv2.compare(d, d, cv2.CMP_NE)  # 255 at NaN
-    coarse = _coarse_match(left, right, spec)
-    d = _fill_hidden(d, spec.agree_tol_px)
-    hole &= cv2.compare(d, d, cv2.CMP_NE)
-    cv2.copyTo(coarse, hole, d)
+    flat = d.ravel()
+    hole = np.flatnonzero(cv2.compare(d, d, cv2.CMP_NE).ravel())  # NaN != NaN
+    if hole.size == 0:
+        return d
+    w = d.shape[1]
+    u = (hole % w).astype(np.float32)
+    before, after, after_u = _run_neighbours(hole, w, flat)
+    hidden = _hidden(u, before, after, after_u, spec.agree_tol_px)
+    flat[hole[hidden]] = before[hidden]
+    with np.errstate(invalid="ignore"):
+        # the left border strip: where the surface on the right, continued, would match outside
+        # the second image, a coarse value is a match found for a pixel that has none
+        outside = np.isnan(before) & (u < after)
+    rest = hole[~hidden & ~outside]
+    flat[rest] = _coarse_match(left, right, spec, rest)
     return d
+
+
+def _hidden(u: np.ndarray, before: np.ndarray, after: np.ndarray, after_u: np.ndarray, tol_px: float) -> np.ndarray:
+    """Which holes (at columns ``u``) the second view cannot see: they take the farther surface.
+
+    In the left view the background just left of a nearer surface is hidden from the right view.
+    Continued at disparity ``b = before`` (the nearest valid value on the hole's left), pixel ``u``
+    lands at ``u - b`` in the right image, where the nearer surface (``a = after > b``, the nearest
+    valid value on its right, at column ``u_a = after_u``) lands at ``u_a - a``. A hole is hidden when
+    ``u_a - a <= u - b + tol_px``: the occluded band is ``a - b`` wide. Holes with no valid pixel on
+    their left (the left border strip) or none on their right (NaN) are never hidden.
+    """
+    with np.errstate(invalid="ignore"):
+        return (after > before + tol_px) & (after_u - after <= u - before + tol_px)
 
 
 def _sgbm_plain(matcher: cv2.StereoSGBM, left: np.ndarray, right: np.ndarray) -> np.ndarray:
@@ -282,65 +308,75 @@ def _sgbm_plain(matcher: cv2.StereoSGBM, left: np.ndarray, right: np.ndarray) ->
     return d
 
 
-def _coarse_match(left: np.ndarray, right: np.ndarray, spec: DenseMatcherSpec) -> np.ndarray:
-    """SGBM on 2x2 averages of both images (padded on the left), back on the full grid.
+def _coarse_match(left: np.ndarray, right: np.ndarray, spec: DenseMatcherSpec, at: np.ndarray) -> np.ndarray:
+    """Disparity [px] at the flat pixel indices ``at`` from SGBM on 2x2 averages of both images.
 
-    Each coarse pixel gives its four full-resolution pixels twice its disparity. Pixels whose match
-    falls left of the second image stay holes (padding only lets the others match).
+    The coarse match is padded on the left (so that the border strip can match) and each coarse
+    pixel gives its four full-resolution pixels twice its disparity. Pixels whose match falls left
+    of the second image, and the last row / column of an odd-sized image, get NaN.
     """
     h, w = left.shape
-    out = np.full((h, w), np.nan, np.float32)
-    if h < 4 or w < 4:
+    out = np.full(at.size, np.nan, np.float32)
+    if h < 4 or w < 4 or at.size == 0:
         return out
-    size = (w // 2, h // 2)
     lo = spec.min_disparity_px // 2
     hi = -(-(spec.min_disparity_px + spec.levels) // 2)
     half = replace(spec, min_disparity_px=lo, num_disparities=hi - lo)
-    small = [cv2.resize(img, size, interpolation=cv2.INTER_AREA) for img in (left, right)]
+    small = [cv2.resize(img, (w // 2, h // 2), interpolation=cv2.INTER_AREA) for img in (left, right)]
     d = _sgbm_padded(_sgbm(half), *small, half.levels + max(lo, 0))
-    d *= np.float32(2.0)
-    full = np.repeat(np.repeat(d, 2, axis=0), 2, axis=1)
-    out[:full.shape[0], :full.shape[1]] = full
-    u = np.arange(w, dtype=np.float32)
+    return _upsample_at(d, at, w, spec.agree_tol_px)
+
+
+def _upsample_at(d: np.ndarray, at: np.ndarray, w: int, tol_px: float) -> np.ndarray:
+    """Twice the half-resolution disparity ``d`` at the flat full-resolution indices ``at``.
+
+    Coarse pixel ``(i, j)`` covers full pixels ``2i..2i+1``, ``2j..2j+1``, so its centre lies at
+    ``(2i + 0.5, 2j + 0.5)``. Where the four coarse pixels around a full pixel are all valid and lie
+    within ``tol_px`` (full-resolution px) of each other, the value is their bilinear interpolation;
+    elsewhere (a depth edge, a hole) it is the covering coarse pixel's. NaN outside the coarse grid
+    and where the match would fall left of the second image.
+    """
+    hs, ws = d.shape
+    y, x = np.divmod(at, w)
+    out = np.full(at.size, np.nan, np.float32)
+    inside = (y < 2 * hs) & (x < 2 * ws)
+    y, x = y[inside], x[inside]
+    fy, fx = np.clip((y - 0.5) / 2.0, 0, hs - 1), np.clip((x - 0.5) / 2.0, 0, ws - 1)
+    i0, j0 = np.minimum(fy.astype(np.int64), hs - 2), np.minimum(fx.astype(np.int64), ws - 2)
+    wy, wx = (fy - i0).astype(np.float32), (fx - j0).astype(np.float32)
+    q00, q01, q10, q11 = d[i0, j0], d[i0, j0 + 1], d[i0 + 1, j0], d[i0 + 1, j0 + 1]
+    vals = d[y // 2, x // 2]
     with np.errstate(invalid="ignore"):
-        out[out > u] = np.nan
+        lin = (q00 * (1 - wx) + q01 * wx) * (1 - wy) + (q10 * (1 - wx) + q11 * wx) * wy
+        spread = np.maximum(np.maximum(q00, q01), np.maximum(q10, q11)) - np.minimum(np.minimum(q00, q01),
+                                                                                     np.minimum(q10, q11))
+        smooth = spread <= tol_px / 2.0
+        vals = np.where(smooth, lin, vals) * np.float32(2.0)
+        vals[vals > x] = np.nan
+    out[inside] = vals
     return out
 
 
-def _row_before(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per pixel, the nearest finite value at or left of it in its row and that value's column.
-
-    Where there is none: value NaN, column -1.
-    """
-    w = d.shape[1]
-    col = np.where(np.isfinite(d), np.arange(w, dtype=np.int32), np.int32(-1))
-    np.maximum.accumulate(col, axis=1, out=col)
-    val = np.take_along_axis(d, np.maximum(col, 0), axis=1)
-    val[col < 0] = np.nan
-    return val, col
-
-
-def _fill_hidden(d: np.ndarray, tol_px: float) -> np.ndarray:
-    """Holes that the second view cannot see, filled with the farther surface beside them.
-
-    In the first (left) view the background just left of a nearer surface is hidden from the right
-    view: continued at disparity ``b`` (its nearest valid value on the left, at column ``u_b``),
-    pixel ``u`` lands at ``u - b`` in the right image, where the nearer surface (the nearest valid
-    value ``a > b`` on the right, at ``u_a``) lands at ``u_a - a``. A hole is hidden, and takes ``b``,
-    when ``u_a - a <= u - b + tol_px``: the occluded band is exactly ``a - b`` wide. Holes with no
-    valid pixel on their left (the left border strip) are never filled here.
-    """
-    b, _ = _row_before(d)
-    a_rev, col_rev = _row_before(d[:, ::-1])
-    w = d.shape[1]
-    a, u_a = a_rev[:, ::-1], (w - 1 - col_rev[:, ::-1]).astype(np.float32)
-    u = np.arange(w, dtype=np.float32)
-    with np.errstate(invalid="ignore"):
-        hidden = (a > b + tol_px) & (u_a - a <= u - b + tol_px) & (u_a < w)
-    hidden &= ~np.isfinite(d)
-    out = d.copy()
-    out[hidden] = b[hidden]
-    return out
+def _run_neighbours(hole: np.ndarray, w: int, flat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For each hole (sorted flat indices into a row-major image ``w`` wide): the nearest valid value
+    on its left and on its right in its row, and the column of the right one (NaN where none)."""
+    n = hole.size
+    pos = hole % w
+    new_run = np.empty(n, bool)
+    new_run[0] = True
+    np.not_equal(np.diff(hole), 1, out=new_run[1:])
+    new_run[1:] |= pos[1:] == 0
+    first = np.flatnonzero(new_run)
+    length = np.diff(first, append=n)
+    start, start_pos = hole[first], pos[first]
+    end_pos = start_pos + length - 1
+    nan = np.float32(np.nan)
+    b_val = np.where(start_pos > 0, flat[np.maximum(start - 1, 0)], nan)
+    a_ok = end_pos < w - 1
+    a_val = np.where(a_ok, flat[np.minimum(start + length, flat.size - 1)], nan)
+    a_col = np.where(a_ok, end_pos + 1, -1).astype(np.float32)
+    a_col[~a_ok] = nan
+    return np.repeat(b_val, length), np.repeat(a_val, length), np.repeat(a_col, length)
 
 
 def _half_rows(img: np.ndarray) -> np.ndarray:
