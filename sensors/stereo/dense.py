@@ -422,11 +422,23 @@ def _match_row_pairs(matcher: cv2.StereoSGBM, left: np.ndarray, right: np.ndarra
     """
     h, w = left.shape
     if h < 4:
-        return _sgbm_padded(matcher, left, right, pad)
+        return _inside(_sgbm_padded(matcher, left, right, pad))
     d = _sgbm_padded(matcher, _half_rows(left), _half_rows(right), pad)
     if spec.smooth_window_px:
         d = _robust_smooth(d, spec.smooth_window_px, spec.smooth_tol_px)
-    return _rows_back(d, h, spec.agree_tol_px)
+    return _inside(_rows_back(d, h, spec.agree_tol_px))
+
+
+def _inside(d: np.ndarray) -> np.ndarray:
+    """``d`` with holes where the match ``u - d`` falls left of the second image (in place).
+
+    The padding lets the left border strip match; a value whose match lies in the padding is
+    not a measurement.
+    """
+    u = np.arange(d.shape[1], dtype=np.float32)
+    with np.errstate(invalid="ignore"):
+        d[d > u] = np.nan
+    return d
 
 
 def _rank_row_pairs(matcher: cv2.StereoSGBM, left: np.ndarray, right: np.ndarray, pad: int,
