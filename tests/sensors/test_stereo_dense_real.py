@@ -81,3 +81,94 @@ def test_hidden_pixels_take_the_farther_surface_only_across_the_occluded_band():
     # strip (u < 20, no valid pixel on its left) and the right end (u >= 50) are never hidden
     assert hole[hidden].tolist() == list(range(33, 40))
     np.testing.assert_array_equal(before[hidden], 10.0)
+
+
+# --------------------------------------------------------------------------- the dev set (issue 14)
+def _dev_pairs() -> list[str]:
+    import json
+    from harness.benchmarks.stereo_real import DEV_SET
+    try:
+        return [p["name"] for p in json.loads((DEV_SET / "MANIFEST.json").read_text())["pairs"]]
+    except FileNotFoundError:
+        return []
+
+
+DEV_PAIRS = _dev_pairs()
+CONDITIONS = ("clean", "noise", "gain")
+BOUNDS = ("totbad2", "bad2_common", "a50")
+
+#: Bounds of issue 14 the "accurate" profile does not meet, with what `craneval bench stereo-real`
+#: measured (ours vs plain SGBM). Strict: a bound that starts to hold fails here until it is removed.
+KNOWN_GAPS = {
+    ("clean", "mb2005_art_third", "totbad2"): "0.725 x SGBM's (27.1 vs 37.4 %)",
+    ("clean", "mb2005_books_third", "a50"): "0.301 vs 0.292 px",
+    ("clean", "mb2005_laundry_third", "totbad2"): "0.811 x SGBM's (25.7 vs 31.6 %)",
+    ("clean", "mb2005_moebius_third", "totbad2"): "0.717 x SGBM's (20.0 vs 27.9 %)",
+    ("clean", "mb2005_moebius_third", "a50"): "0.228 vs 0.208 px",
+    ("clean", "mb2006_wood2_half", "totbad2"): "0.725 x SGBM's (13.9 vs 19.2 %)",
+    ("noise", "mb2005_art_third", "totbad2"): "0.751 x SGBM's (32.0 vs 42.6 %)",
+    ("noise", "mb2005_art_third", "a50"): "0.363 vs 0.333 px",
+    ("noise", "mb2005_books_third", "a50"): "0.343 vs 0.333 px",
+    ("noise", "mb2005_laundry_third", "totbad2"): "0.754 x SGBM's (29.7 vs 39.3 %)",
+    ("noise", "mb2005_laundry_third", "a50"): "0.403 vs 0.396 px",
+    ("noise", "mb2005_moebius_third", "totbad2"): "0.731 x SGBM's (22.5 vs 30.8 %)",
+    ("noise", "mb2006_wood2_half", "a50"): "0.518 vs 0.438 px",
+    ("gain", "mb2005_art_third", "totbad2"): "0.719 x SGBM's (31.6 vs 44.0 %)",
+    ("gain", "mb2005_art_third", "a50"): "0.291 vs 0.271 px",
+    ("gain", "mb2005_books_third", "a50"): "0.326 vs 0.292 px",
+    ("gain", "mb2005_laundry_third", "totbad2"): "0.757 x SGBM's (27.3 vs 36.0 %)",
+    ("gain", "mb2005_moebius_third", "totbad2"): "0.717 x SGBM's (20.9 vs 29.2 %)",
+    ("gain", "mb2005_moebius_third", "a50"): "0.228 vs 0.208 px",
+    ("gain", "eth3d_playground", "a50"): "0.291 vs 0.289 px",
+}
+
+
+@pytest.fixture(scope="module")
+def dev_rows():
+    from harness.benchmarks import stereo_real as B
+    from harness.errors import UsageError
+    try:
+        pairs = B.load_pairs()
+    except UsageError as exc:
+        pytest.skip(str(exc))
+    rows = B.evaluate(pairs, profiles=("accurate",), repeats=1)
+    return {(r.condition, r.pair): r for r in rows if r.matcher == "accurate"}
+
+
+def _cases():
+    for condition in CONDITIONS:
+        for pair in DEV_PAIRS or ["(dev set absent)"]:
+            for bound in BOUNDS:
+                gap = KNOWN_GAPS.get((condition, pair, bound))
+                marks = [pytest.mark.xfail(strict=True, reason=f"known gap: {gap}")] if gap else []
+                yield pytest.param(condition, pair, bound, marks=marks, id=f"{condition}-{pair}-{bound}")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("condition, pair, bound", list(_cases()))
+def test_accurate_meets_issue_14_bounds_on_the_dev_set(dev_rows, condition, pair, bound):
+    """Per pair and condition against plain SGBM: total bad-2 <= 0.7 x, bad-2 over the pixels both
+    estimate <= SGBM's there, A50 <= SGBM's (``harness.benchmarks.stereo_real``)."""
+    r = dev_rows[(condition, pair)]
+    if bound == "totbad2":
+        assert r.totbad2_ratio <= TOTBAD2_RATIO_MAX, f"total bad-2 {r.totbad2_pct:.2f} % = {r.totbad2_ratio:.3f} x SGBM's"
+    elif bound == "bad2_common":
+        assert r.bad2_common_pct <= r.sgbm_bad2_common_pct, (r.bad2_common_pct, r.sgbm_bad2_common_pct)
+    else:
+        assert r.a50_px <= r.sgbm_a50_px, (r.a50_px, r.sgbm_a50_px)
+
+
+@pytest.mark.slow
+def test_cpu_time_against_sgbm_on_the_dev_set():
+    """Median over the pairs (clean) of each profile's CPU time / SGBM's, interleaved in one process:
+    accurate <= 1.5 x, fast <= 0.7 x (issue 14)."""
+    from harness.benchmarks import stereo_real as B
+    from harness.errors import UsageError
+    try:
+        pairs = B.load_pairs()
+    except UsageError as exc:
+        pytest.skip(str(exc))
+    rows = B.evaluate(pairs, conditions=("clean",), repeats=5)
+    verdicts = B.time_verdicts(rows)
+    for profile, bound in B.TIME_BOUNDS.items():
+        assert verdicts[profile]["median_cpu_ratio"] <= bound, (profile, verdicts[profile])
