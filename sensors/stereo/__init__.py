@@ -12,7 +12,9 @@ fused with references of known size seen at different depths (the levelling staf
 the boards' squares), which also fixes the offset the rotation fit leaves; the boards' disparities
 come from a model fit of their columns that copes with saturated white squares. Dense profiles
 (:data:`sensors.stereo.dense.PROFILES`): the sensor runs "fast" (real time, paper-lab pairs);
-"two_costs" is the accurate one that the Middlebury test holds to the issue's numbers.
+"accurate" is the one for real images under camera noise and unequal gains (``craneval bench
+stereo-real``); "two_costs" (the default) is the one the Middlebury Motorcycle test holds to issue
+4's numbers.
 """
 from sensors.stereo.contract import (BaselineEstimate, MarkerRange, StereoCalibration, StereoResult,
                                      StereoSensor)

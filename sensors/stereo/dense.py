@@ -1,6 +1,14 @@
-"""Dense disparity: two semi-global matchers with different costs, kept where they agree.
+"""Dense disparity: semi-global matching (OpenCV SGBM) with checked fills, in several profiles.
 
-Why this design (measured on the Middlebury 2014 Motorcycle pair, see ``tests/sensors/test_stereo_dense.py``):
+The "accurate" profile (:func:`_match_accurate`, issue 14) is measured on ten real pairs
+(Middlebury 2005/2006, ETH3D), clean, with camera noise and with unequal gains, against plain SGBM
+(``craneval bench stereo-real``, ``tests/sensors/test_stereo_dense_real.py``): it keeps plain SGBM's
+verified pixels as they are and adds only values that are checked, by the occlusion geometry of
+the verified pixels or by a coarse SGBM's own checks; a pixel whose match falls outside the
+second image stays a hole.
+
+Why the "two_costs" design (measured on the Middlebury 2014 Motorcycle pair, see
+``tests/sensors/test_stereo_dense.py``):
 
 * OpenCV's SGBM leaves the leftmost ``num_disparities`` columns empty; padding both images on the
   left lets those pixels match whenever their correspondence lies inside the second image.
@@ -261,8 +269,10 @@ def _match_accurate(left: np.ndarray, right: np.ndarray, spec: DenseMatcherSpec)
       the border.
     * Coarse fills (:func:`_coarse_match`): the remaining holes take the value of SGBM on 2x2 averaged
       images where that match passed its own left-right, uniqueness and speckle checks. Averaging
-      four pixels halves the camera noise, and the coarse match costs about an eighth of the core
-      (a quarter of the pixels, half the levels), which is what keeps holes few under noise.
+      four pixels halves the camera noise (which is what keeps holes few under noise), and the
+      coarse match costs about a quarter of the core (a quarter of the pixels, half the levels).
+      Where the surface on a border hole's right, continued, would match outside the second image,
+      no coarse value is taken: in that strip it is a match found for a pixel that has none.
 
     Pixels whose match would fall outside the second image (``u - d < 0``) stay holes. All fills
     work on the holes' flat indices only (no full-frame passes besides the matchers).
@@ -324,34 +334,22 @@ def _coarse_match(left: np.ndarray, right: np.ndarray, spec: DenseMatcherSpec, a
     half = replace(spec, min_disparity_px=lo, num_disparities=hi - lo)
     small = [cv2.resize(img, (w // 2, h // 2), interpolation=cv2.INTER_AREA) for img in (left, right)]
     d = _sgbm_padded(_sgbm(half), *small, half.levels + max(lo, 0))
-    return _upsample_at(d, at, w, spec.agree_tol_px)
+    return _upsample_at(d, at, w)
 
 
-def _upsample_at(d: np.ndarray, at: np.ndarray, w: int, tol_px: float) -> np.ndarray:
+def _upsample_at(d: np.ndarray, at: np.ndarray, w: int) -> np.ndarray:
     """Twice the half-resolution disparity ``d`` at the flat full-resolution indices ``at``.
 
-    Coarse pixel ``(i, j)`` covers full pixels ``2i..2i+1``, ``2j..2j+1``, so its centre lies at
-    ``(2i + 0.5, 2j + 0.5)``. Where the four coarse pixels around a full pixel are all valid and lie
-    within ``tol_px`` (full-resolution px) of each other, the value is their bilinear interpolation;
-    elsewhere (a depth edge, a hole) it is the covering coarse pixel's. NaN outside the coarse grid
-    and where the match would fall left of the second image.
+    Coarse pixel ``(i, j)`` covers full pixels ``2i..2i+1``, ``2j..2j+1`` (bilinear interpolation
+    inside surfaces changed no figure of the dev set by 0.01 and cost 5 % of the profile's time).
+    NaN outside the coarse grid and where the match would fall left of the second image.
     """
-    hs, ws = d.shape
     y, x = np.divmod(at, w)
     out = np.full(at.size, np.nan, np.float32)
-    inside = (y < 2 * hs) & (x < 2 * ws)
-    y, x = y[inside], x[inside]
-    fy, fx = np.clip((y - 0.5) / 2.0, 0, hs - 1), np.clip((x - 0.5) / 2.0, 0, ws - 1)
-    i0, j0 = np.minimum(fy.astype(np.int64), hs - 2), np.minimum(fx.astype(np.int64), ws - 2)
-    wy, wx = (fy - i0).astype(np.float32), (fx - j0).astype(np.float32)
-    q00, q01, q10, q11 = d[i0, j0], d[i0, j0 + 1], d[i0 + 1, j0], d[i0 + 1, j0 + 1]
-    vals = d[y // 2, x // 2]
+    inside = (y < 2 * d.shape[0]) & (x < 2 * d.shape[1])
+    x = x[inside]
+    vals = d[y[inside] // 2, x // 2] * np.float32(2.0)
     with np.errstate(invalid="ignore"):
-        lin = (q00 * (1 - wx) + q01 * wx) * (1 - wy) + (q10 * (1 - wx) + q11 * wx) * wy
-        spread = np.maximum(np.maximum(q00, q01), np.maximum(q10, q11)) - np.minimum(np.minimum(q00, q01),
-                                                                                     np.minimum(q10, q11))
-        smooth = spread <= tol_px / 2.0
-        vals = np.where(smooth, lin, vals) * np.float32(2.0)
         vals[vals > x] = np.nan
     out[inside] = vals
     return out
