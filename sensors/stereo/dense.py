@@ -263,7 +263,7 @@ def _match_accurate(left: np.ndarray, right: np.ndarray, spec: DenseMatcherSpec)
 
     * Core: SGBM at full resolution with its left-right, uniqueness and speckle checks (no padding:
       the left border strip comes from the coarse match below, which is padded and cheap).
-    * Hidden pixels (:func:`_hidden`): a hole whose left neighbour's surface, continued, lands in the
+    * Hidden pixels (:meth:`_HoleRuns.hidden`): a hole whose left neighbour's surface, continued, lands in the
       second image where its right neighbour (nearer) already lands is occluded there; it takes the
       farther surface. This is checked from the geometry of the verified pixels, never guessed at
       the border.
@@ -282,32 +282,12 @@ def _match_accurate(left: np.ndarray, right: np.ndarray, spec: DenseMatcherSpec)
     hole = np.flatnonzero(cv2.compare(d, d, cv2.CMP_NE).ravel())  # NaN != NaN
     if hole.size == 0:
         return d
-    w = d.shape[1]
-    u = (hole % w).astype(np.float32)
-    before, after, after_u = _run_neighbours(hole, w, flat)
-    hidden = _hidden(u, before, after, after_u, spec.agree_tol_px)
-    flat[hole[hidden]] = before[hidden]
-    with np.errstate(invalid="ignore"):
-        # the left border strip: where the surface on the right, continued, would match outside
-        # the second image, a coarse value is a match found for a pixel that has none
-        outside = np.isnan(before) & (u < after)
-    rest = hole[~hidden & ~outside]
+    runs = _HoleRuns(hole, d.shape[1], flat)
+    hidden, farther = runs.hidden(spec.agree_tol_px)
+    flat[hole[hidden]] = farther
+    rest = hole[~hidden & ~runs.outside()]
     flat[rest] = _coarse_match(left, right, spec, rest)
     return d
-
-
-def _hidden(u: np.ndarray, before: np.ndarray, after: np.ndarray, after_u: np.ndarray, tol_px: float) -> np.ndarray:
-    """Which holes (at columns ``u``) the second view cannot see: they take the farther surface.
-
-    In the left view the background just left of a nearer surface is hidden from the right view.
-    Continued at disparity ``b = before`` (the nearest valid value on the hole's left), pixel ``u``
-    lands at ``u - b`` in the right image, where the nearer surface (``a = after > b``, the nearest
-    valid value on its right, at column ``u_a = after_u``) lands at ``u_a - a``. A hole is hidden when
-    ``u_a - a <= u - b + tol_px``: the occluded band is ``a - b`` wide. Holes with no valid pixel on
-    their left (the left border strip) or none on their right (NaN) are never hidden.
-    """
-    with np.errstate(invalid="ignore"):
-        return (after > before + tol_px) & (after_u - after <= u - before + tol_px)
 
 
 def _sgbm_plain(matcher: cv2.StereoSGBM, left: np.ndarray, right: np.ndarray) -> np.ndarray:
@@ -355,26 +335,57 @@ def _upsample_at(d: np.ndarray, at: np.ndarray, w: int) -> np.ndarray:
     return out
 
 
-def _run_neighbours(hole: np.ndarray, w: int, flat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """For each hole (sorted flat indices into a row-major image ``w`` wide): the nearest valid value
-    on its left and on its right in its row, and the column of the right one (NaN where none)."""
-    n = hole.size
-    pos = hole % w
-    new_run = np.empty(n, bool)
-    new_run[0] = True
-    np.not_equal(np.diff(hole), 1, out=new_run[1:])
-    new_run[1:] |= pos[1:] == 0
-    first = np.flatnonzero(new_run)
-    length = np.diff(first, append=n)
-    start, start_pos = hole[first], pos[first]
-    end_pos = start_pos + length - 1
-    nan = np.float32(np.nan)
-    b_val = np.where(start_pos > 0, flat[np.maximum(start - 1, 0)], nan)
-    a_ok = end_pos < w - 1
-    a_val = np.where(a_ok, flat[np.minimum(start + length, flat.size - 1)], nan)
-    a_col = np.where(a_ok, end_pos + 1, -1).astype(np.float32)
-    a_col[~a_ok] = nan
-    return np.repeat(b_val, length), np.repeat(a_val, length), np.repeat(a_col, length)
+class _HoleRuns:
+    """The runs of holes along the rows of a disparity map, and the valid values that bound them.
+
+    ``hole``: sorted flat indices of the holes of ``flat``, a row-major map ``w`` wide. Per run:
+    its first pixel's column, its length, the nearest valid value on its left (``before``, NaN at
+    the left border) and on its right (``after``, NaN at the right border) and the column of the
+    latter. Everything works on the holes alone (no full-frame pass).
+    """
+
+    def __init__(self, hole: np.ndarray, w: int, flat: np.ndarray) -> None:
+        n = hole.size
+        self.pos = hole % w
+        new_run = np.empty(n, bool)
+        new_run[0] = True
+        np.not_equal(np.diff(hole), 1, out=new_run[1:])
+        new_run[1:] |= self.pos[1:] == 0
+        first = np.flatnonzero(new_run)
+        self.length = np.diff(first, append=n)
+        start = hole[first]
+        self.start_pos = self.pos[first]
+        self.end_pos = self.start_pos + self.length - 1  # last hole of the run
+        nan = np.float32(np.nan)
+        self.before = np.where(self.start_pos > 0, flat[np.maximum(start - 1, 0)], nan)
+        self.after = np.where(self.end_pos < w - 1, flat[np.minimum(start + self.length, flat.size - 1)], nan)
+        self.after_u = (self.end_pos + 1).astype(np.float32)
+
+    def hidden(self, tol_px: float) -> tuple[np.ndarray, np.ndarray]:
+        """Which holes the second view cannot see (a mask over ``hole``), and their values.
+
+        In the left view the background just left of a nearer surface is hidden from the right
+        view. Continued at disparity ``b = before``, pixel ``u`` lands at ``u - b`` in the right
+        image, where the nearer surface (``a = after > b``, at column ``u_a``) lands at ``u_a - a``.
+        A hole is hidden, and takes ``b``, when ``u_a - a <= u - b + tol_px``: the occluded band is
+        ``a - b`` wide. Runs at the left border (no ``b``: the strip whose matches fall outside
+        the second image) or at the right border are never hidden.
+        """
+        b, a = self.before, self.after
+        with np.errstate(invalid="ignore"):
+            jump = a > b + tol_px
+            lo = np.where(jump, np.ceil(self.after_u - a + b - tol_px), np.inf)
+        first = np.maximum(lo, self.start_pos)  # first hidden column of each run (inf: none)
+        count = np.clip(self.end_pos + 1 - first, 0, None).astype(np.int64)
+        return self.pos >= np.repeat(first, self.length), np.repeat(b, count)
+
+    def outside(self) -> np.ndarray:
+        """Holes of the left border strip whose right-hand surface, continued, would match outside
+        the second image (``u < after`` in a run that starts at column 0): a mask over ``hole``."""
+        with np.errstate(invalid="ignore"):
+            end = np.where(self.start_pos == 0, np.ceil(self.after), 0)
+        end = np.nan_to_num(end, nan=0.0)  # a row without any valid pixel: nothing to continue
+        return self.pos < np.repeat(end, self.length)
 
 
 def _half_rows(img: np.ndarray) -> np.ndarray:
@@ -412,7 +423,8 @@ def _rows_back(d: np.ndarray, h: int, tol_px: float) -> np.ndarray:
 
 def _match_row_pairs(matcher: cv2.StereoSGBM, left: np.ndarray, right: np.ndarray, pad: int,
                      spec: DenseMatcherSpec) -> np.ndarray:
-    """The "fast" profile: SGBM on row-pair averages, robust smoothing, rows interpolated back.
+    """The "fast" profile: SGBM on row-pair averages, robust smoothing, rows interpolated back, and
+    the holes that the occlusion geometry shows hidden from the second view filled (:meth:`_HoleRuns.hidden`).
 
     Rectified matches lie on one row, so averaging two rows keeps every column (and the
     disparity's sub-pixel precision) and halves the matcher's work; it also averages the two rows'
@@ -421,10 +433,20 @@ def _match_row_pairs(matcher: cv2.StereoSGBM, left: np.ndarray, right: np.ndarra
     h, w = left.shape
     if h < 4:
         return _inside(_sgbm_padded(matcher, left, right, pad))
-    d = _sgbm_padded(matcher, _half_rows(left), _half_rows(right), pad)
+    d = _fill_hidden(_inside(_sgbm_padded(matcher, _half_rows(left), _half_rows(right), pad)), spec.agree_tol_px)
     if spec.smooth_window_px:
         d = _robust_smooth(d, spec.smooth_window_px, spec.smooth_tol_px)
-    return _inside(_rows_back(d, h, spec.agree_tol_px))
+    return _rows_back(d, h, spec.agree_tol_px)
+
+
+def _fill_hidden(d: np.ndarray, tol_px: float) -> np.ndarray:
+    """``d`` with its hidden holes (:meth:`_HoleRuns.hidden`) given the farther surface's value (in place)."""
+    flat = d.ravel()
+    hole = np.flatnonzero(cv2.compare(d, d, cv2.CMP_NE).ravel())  # NaN != NaN
+    if hole.size:
+        hidden, farther = _HoleRuns(hole, d.shape[1], flat).hidden(tol_px)
+        flat[hole[hidden]] = farther
+    return d
 
 
 def _inside(d: np.ndarray) -> np.ndarray:

@@ -67,20 +67,31 @@ def test_accurate_leaves_the_strip_without_correspondence_unknown():
 def test_hidden_pixels_take_the_farther_surface_only_across_the_occluded_band():
     """A row: background 10 px, a hole, foreground 16 px. The band the right view cannot see is
     ``16 - 10 = 6`` px wide left of the foreground; only holes in it are filled (with 10)."""
-    from sensors.stereo.dense import _hidden, _run_neighbours
-    rows = np.full((2, 60), np.nan, np.float32)
+    from sensors.stereo.dense import _HoleRuns
+    rows = np.full((3, 60), np.nan, np.float32)
     rows[:, 20:30] = 10.0  # background, ends at u = 29
     rows[:, 40:50] = 16.0  # foreground from u = 40: the hole is u = 30..39, 10 px wide
     rows[1, 40:50] = 10.5  # second row: no nearer surface, nothing is hidden
+    rows[2, 36:40] = 16.0  # third row: the foreground reaches u = 36, the band moves with it
     flat = rows.ravel()
     hole = np.flatnonzero(np.isnan(flat))
-    u = (hole % 60).astype(np.float32)
-    before, after, after_u = _run_neighbours(hole, 60, flat)
-    hidden = _hidden(u, before, after, after_u, 1.0)
+    hidden, farther = _HoleRuns(hole, 60, flat).hidden(1.0)
     # u - 10 >= 40 - 16 - 1  <=>  u >= 33: the 6 px band and the 1 px tolerance; the left border
     # strip (u < 20, no valid pixel on its left) and the right end (u >= 50) are never hidden
-    assert hole[hidden].tolist() == list(range(33, 40))
-    np.testing.assert_array_equal(before[hidden], 10.0)
+    assert hole[hidden].tolist() == list(range(33, 40)) + [120 + u for u in range(30, 36)]
+    np.testing.assert_array_equal(farther, 10.0)
+
+
+def test_border_holes_whose_right_surface_would_match_outside_get_no_value():
+    """A row whose first valid pixel (u = 15) has disparity 12: continued leftwards, that surface
+    matches left of the right image for u < 12; those holes are 'outside', u = 12..14 are not."""
+    from sensors.stereo.dense import _HoleRuns
+    rows = np.full((2, 40), np.nan, np.float32)
+    rows[0, 15:] = 12.0
+    rows[1, 5:] = 3.0  # a far surface: only u < 3 of its strip is outside
+    flat = rows.ravel()
+    hole = np.flatnonzero(np.isnan(flat))
+    assert hole[_HoleRuns(hole, 40, flat).outside()].tolist() == list(range(12)) + [40, 41, 42]
 
 
 # --------------------------------------------------------------------------- the dev set (issue 14)
