@@ -183,3 +183,27 @@ def test_cpu_time_against_sgbm_on_the_dev_set():
     verdicts = B.time_verdicts(rows)
     for profile, bound in B.TIME_BOUNDS.items():
         assert verdicts[profile]["median_cpu_ratio"] <= bound, (profile, verdicts[profile])
+
+
+@pytest.mark.slow
+def test_craneval_bench_stereo_real_prints_the_table_and_json(monkeypatch, capsys):
+    """``craneval bench stereo-real [--json]`` (two pairs here, to keep it short)."""
+    import json
+    from harness.benchmarks import stereo_real as B
+    from harness.cli import main
+    from harness.errors import UsageError
+    try:
+        pairs = B.load_pairs()[:2]
+    except UsageError as exc:
+        pytest.skip(str(exc))
+    monkeypatch.setattr(B, "load_pairs", lambda: pairs)
+    assert main(["bench", "stereo-real", "--repeats", "1"]) == 0
+    text = capsys.readouterr().out
+    assert "stereo_real.accurate.noise.cpu" in text and "totbad2%" in text
+    assert text.count(pairs[0].name) == 3 * (1 + len(B.PROFILES))  # SGBM and each profile, 3 conditions
+    assert main(["bench", "stereo-real", "--repeats", "1", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)["reports"]["stereo-real"]
+    assert len(data["rows"]) == 2 * 3 * (1 + len(B.PROFILES))
+    assert set(data["time"]) == set(B.PROFILES)
+    row = next(r for r in data["rows"] if r["matcher"] == "accurate")
+    assert set(row["verdicts"]) == {"totbad2", "bad2_common", "a50"}
