@@ -205,9 +205,8 @@ def evaluate(pairs: list[Pair], *, profiles=PROFILES, conditions=CONDITIONS, rep
                 matchers.update({p: _ours(p, pair.levels) for p in profiles})
                 out, samples = _timed(matchers, left, right, repeats)
                 cpu = {k: float(np.median(v)) for k, v in samples.items()}
-                for k, v in samples.items() if series is not None else ():
-                    total = series.setdefault(f"stereo_real.{k}.{condition}.cpu", [0.0] * repeats)
-                    total[:] = [t + x for t, x in zip(total, v)]
+                if series is not None:
+                    _add_series(series, condition, samples)
                 ref = _figures(pair.truth, out["sgbm"], out["sgbm"])
                 for name, est in out.items():
                     f = _figures(pair.truth, est, out["sgbm"])
@@ -218,6 +217,13 @@ def evaluate(pairs: list[Pair], *, profiles=PROFILES, conditions=CONDITIONS, rep
     finally:
         cv2.setNumThreads(threads)
     return rows
+
+
+def _add_series(series: dict, condition: str, samples: dict) -> None:
+    """Add one pair's CPU times [ms] per repetition to the per-matcher, per-condition totals."""
+    for matcher, times in samples.items():
+        total = series.setdefault(f"stereo_real.{matcher}.{condition}.cpu", [0.0] * len(times))
+        total[:] = [t + x for t, x in zip(total, times)]
 
 
 def time_verdicts(rows: list[Row]) -> dict[str, dict[str, float | bool]]:
