@@ -423,8 +423,7 @@ def _rows_back(d: np.ndarray, h: int, tol_px: float) -> np.ndarray:
 
 def _match_row_pairs(matcher: cv2.StereoSGBM, left: np.ndarray, right: np.ndarray, pad: int,
                      spec: DenseMatcherSpec) -> np.ndarray:
-    """The "fast" profile: SGBM on row-pair averages, robust smoothing, rows interpolated back, and
-    the holes that the occlusion geometry shows hidden from the second view filled (:meth:`_HoleRuns.hidden`).
+    """The "fast" profile: SGBM on row-pair averages, robust smoothing, rows interpolated back.
 
     Rectified matches lie on one row, so averaging two rows keeps every column (and the
     disparity's sub-pixel precision) and halves the matcher's work; it also averages the two rows'
@@ -433,20 +432,13 @@ def _match_row_pairs(matcher: cv2.StereoSGBM, left: np.ndarray, right: np.ndarra
     h, w = left.shape
     if h < 4:
         return _inside(_sgbm_padded(matcher, left, right, pad))
-    d = _fill_hidden(_inside(_sgbm_padded(matcher, _half_rows(left), _half_rows(right), pad)), spec.agree_tol_px)
+    # filling its hidden holes (_HoleRuns.hidden, as "accurate" does) would cut its total bad-2 on
+    # the dev set from 0.76 to 0.69 x plain SGBM's but cost 0.04 x SGBM's time: the profile would
+    # no longer keep to 0.7 x
+    d = _inside(_sgbm_padded(matcher, _half_rows(left), _half_rows(right), pad))
     if spec.smooth_window_px:
         d = _robust_smooth(d, spec.smooth_window_px, spec.smooth_tol_px)
     return _rows_back(d, h, spec.agree_tol_px)
-
-
-def _fill_hidden(d: np.ndarray, tol_px: float) -> np.ndarray:
-    """``d`` with its hidden holes (:meth:`_HoleRuns.hidden`) given the farther surface's value (in place)."""
-    flat = d.ravel()
-    hole = np.flatnonzero(cv2.compare(d, d, cv2.CMP_NE).ravel())  # NaN != NaN
-    if hole.size:
-        hidden, farther = _HoleRuns(hole, d.shape[1], flat).hidden(tol_px)
-        flat[hole[hidden]] = farther
-    return d
 
 
 def _inside(d: np.ndarray) -> np.ndarray:
