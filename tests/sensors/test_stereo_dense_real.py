@@ -207,3 +207,28 @@ def test_craneval_bench_stereo_real_prints_the_table_and_json(monkeypatch, capsy
     assert set(data["time"]) == set(B.PROFILES)
     row = next(r for r in data["rows"] if r["matcher"] == "accurate")
     assert set(row["verdicts"]) == {"totbad2", "bad2_common", "a50"}
+
+
+@pytest.mark.parametrize("bound", [
+    pytest.param("bad2", marks=pytest.mark.xfail(strict=True, reason="known gap: bad-2 7.03 % > 4 % (plain SGBM's "
+                                                                     "own 5.4 % are kept as they are)")),
+    "totbad2", "a50", "density"])
+def test_accurate_on_motorcycle(bound):
+    """Issue 14: Motorcycle keeps issue 4's bounds (bad-2 <= 4 %, total bad-2 <= 12 %, A50 <= 0.15 px,
+    density >= 90 %; scikit-image's quarter-size pair, 64 levels)."""
+    import cv2
+    from harness.metrics.disparity import eth3d, middlebury
+    data = pytest.importorskip("skimage.data")
+    left, right, truth = data.stereo_motorcycle()
+    left, right = (cv2.cvtColor(img, cv2.COLOR_RGB2GRAY) for img in (left, right))
+    cv2.setNumThreads(1)
+    d = match(left, right, DenseMatcherSpec(num_disparities=64, profile="accurate"))
+    mb, e = middlebury(truth, d), eth3d(truth, d)
+    if bound == "bad2":
+        assert e.bad_pct[2.0] <= 4.0
+    elif bound == "totbad2":
+        assert mb.totbad_pct[2.0] <= 12.0
+    elif bound == "a50":
+        assert mb.quantiles_px[50] <= 0.15
+    else:
+        assert e.coverage_pct >= 90.0
