@@ -1,4 +1,4 @@
-"""Checks of the command line's outputs and numbers, run before any work (issue 17).
+"""Checks of the command line's outputs and numbers, run before any work.
 
 A command that renders for minutes and then finds that ``--out`` lies under a file, or that
 ``--cache-size-gib`` is NaN, has wasted those minutes and printed a traceback (exit 1, which this

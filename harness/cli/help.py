@@ -1,6 +1,6 @@
 """What ``craneval CMD --help`` says beyond the options: each command's description and exit codes.
 
-In one table so that every command has both (issue 17: ``gate``, ``results``, ``report``, ``doctor``
+In one table so that every command has both (``gate``, ``results``, ``report``, ``doctor``
 and ``bench`` had no description, no command listed its exit codes). A command module that sets its
 own ``description=`` or ``epilog=`` keeps it.
 """

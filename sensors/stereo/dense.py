@@ -1,6 +1,14 @@
-"""Dense disparity: two semi-global matchers with different costs, kept where they agree.
+"""Dense disparity: semi-global matching (OpenCV SGBM) with checked fills, in several profiles.
 
-Why this design (measured on the Middlebury 2014 Motorcycle pair, see ``tests/sensors/test_stereo_dense.py``):
+The "accurate" profile (:func:`_match_accurate`) is measured on ten real pairs
+(Middlebury 2005/2006, ETH3D), clean, with camera noise and with unequal gains, against plain SGBM
+(``craneval bench stereo-real``, ``tests/sensors/test_stereo_dense_real.py``): it keeps plain SGBM's
+verified pixels as they are and adds only values that are checked, by the occlusion geometry of
+the verified pixels or by a coarse SGBM's own checks; a pixel whose match falls outside the
+second image stays a hole.
+
+Why the "two_costs" design (measured on the Middlebury 2014 Motorcycle pair, see
+``tests/sensors/test_stereo_dense.py``):
 
 * OpenCV's SGBM leaves the leftmost ``num_disparities`` columns empty; padding both images on the
   left lets those pixels match whenever their correspondence lies inside the second image.
@@ -26,20 +34,23 @@ Why this design (measured on the Middlebury 2014 Motorcycle pair, see ``tests/se
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
 
 from sensors.common import SensorInputError
 
-#: Profiles of the matcher. "two_costs" is the accurate default (the Middlebury numbers); "single"
-#: runs only the intensity SGBM (about a third of the time) and marks everything it is unsure of as
-#: a hole; "fast" runs that SGBM on row pairs averaged into one row (half the rows, full columns, so
-#: the horizontal sub-pixel disparity keeps its precision) and interpolates the rows back: about
-#: 60 % of "single"'s time at the same median error on the paper-lab pairs (the real-time profile
-#: of :class:`sensors.stereo.MotionStereo`).
-PROFILES = ("two_costs", "single", "fast")
+#: Profiles of the matcher. "accurate" is the one for real images (clean, noisy, unequal gains; see
+#: :func:`_match_accurate`): plain SGBM's verified pixels, holes filled only where a coarse match
+#: passed its own checks or where the geometry shows the pixel hidden from the second view.
+#: "two_costs" keeps the agreement of two costs (the Middlebury Motorcycle numbers; it guesses the
+#: left border strip, see :func:`_combine`); "single" runs only the intensity SGBM (about a third
+#: of the time) and marks everything it is unsure of as a hole; "fast" runs that SGBM on row pairs
+#: averaged into one row (half the rows, full columns, so the horizontal sub-pixel disparity keeps
+#: its precision) and interpolates the rows back: about 60 % of "single"'s time at the same median
+#: error on the paper-lab pairs (the real-time profile of :class:`sensors.stereo.MotionStereo`).
+PROFILES = ("accurate", "two_costs", "single", "fast")
 
 #: Largest rank-transform window: its 224 neighbours still give each one a uint8 step (255 // 224).
 RANK_WINDOW_MAX_PX = 15
@@ -150,11 +161,12 @@ def _window_offsets(h: int) -> list[tuple[int, int]]:
     return [(dy, dx) for dy in range(-h, h + 1) for dx in range(-h, h + 1) if dy or dx]
 
 
-def _sgbm(spec: DenseMatcherSpec, lr_check: bool = True, speckles: bool = True) -> cv2.StereoSGBM:
+def _sgbm(spec: DenseMatcherSpec, lr_check: bool = True, speckles: bool = True,
+          prefilter_cap: int = 63) -> cv2.StereoSGBM:
     area = spec.block_px * spec.block_px
     return cv2.StereoSGBM_create(
         minDisparity=spec.min_disparity_px, numDisparities=spec.levels, blockSize=spec.block_px,
-        P1=spec.p1 * area, P2=spec.p2 * area, disp12MaxDiff=1 if lr_check else -1, preFilterCap=63,
+        P1=spec.p1 * area, P2=spec.p2 * area, disp12MaxDiff=1 if lr_check else -1, preFilterCap=prefilter_cap,
         uniquenessRatio=spec.uniqueness_pct, speckleWindowSize=spec.speckle_px if speckles else 0,
         speckleRange=spec.speckle_range_px, mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
 
@@ -200,16 +212,18 @@ def match(left: np.ndarray, right: np.ndarray, spec: DenseMatcherSpec = DenseMat
     """Disparity of ``left`` against ``right`` (rectified, uint8, same shape); float32, NaN = hole.
 
     The disparity is ``u_left - u_right`` (positive for points in front of the cameras), on the
-    left image's pixel grid.
+    left image's pixel grid. An image without texture (one grey level) gives all holes: nothing
+    in it can be matched.
     """
-    if left.shape != right.shape or left.ndim != 2:
-        raise SensorInputError(f"match needs two 2-D images of one shape, got {left.shape} and {right.shape}")
-    if left.dtype != np.uint8 or right.dtype != np.uint8:
-        raise SensorInputError(f"match needs uint8 images, got {left.dtype} and {right.dtype}")
+    _check_images(left, right, spec)
+    if not (np.ptp(left) and np.ptp(right)):
+        return np.full(left.shape, np.nan, np.float32)
     pad = spec.levels + max(spec.min_disparity_px, 0)
     if spec.profile == "fast":
         return _match_row_pairs(_sgbm(spec), left, right, pad, spec)
-    if spec.profile == "single":
+    if spec.profile == "accurate":
+        out = _match_accurate(left, right, spec)
+    elif spec.profile == "single":
         out = _sgbm_padded(_sgbm(spec), left, right, pad)
     else:
         # the agreement of the two costs is a stricter check than SGBM's own left-right check
@@ -222,6 +236,156 @@ def match(left: np.ndarray, right: np.ndarray, spec: DenseMatcherSpec = DenseMat
     if spec.smooth_window_px:
         out = _robust_smooth(out, spec.smooth_window_px, spec.smooth_tol_px)
     return out
+
+
+def _check_images(left: np.ndarray, right: np.ndarray, spec: DenseMatcherSpec) -> None:
+    """Two 2-D uint8 images of one shape, wide enough for the disparity range searched."""
+    if left.shape != right.shape or left.ndim != 2:
+        raise SensorInputError(f"match needs two 2-D (single-channel) images of one shape, got {left.shape} "
+                               f"and {right.shape}")
+    if left.dtype != np.uint8 or right.dtype != np.uint8:
+        raise SensorInputError(f"match needs uint8 images, got {left.dtype} and {right.dtype}")
+    span_px = abs(spec.min_disparity_px) + spec.levels
+    if span_px >= left.shape[1]:
+        raise SensorInputError(
+            f"match: disparity range {spec.min_disparity_px}..{spec.min_disparity_px + spec.levels} px "
+            f"(num_disparities {spec.num_disparities} rounded up to {spec.levels} levels) does not fit images "
+            f"{left.shape[1]} px wide; need |min_disparity_px| + levels < width")
+
+
+#: OpenCV SGBM's own pre-filter cap (its default, 0, stands for 15). The "accurate" profile's core
+#: is plain SGBM: every pixel it keeps has plain SGBM's value and passed plain SGBM's checks.
+PLAIN_PREFILTER_CAP = 15
+
+
+def _match_accurate(left: np.ndarray, right: np.ndarray, spec: DenseMatcherSpec) -> np.ndarray:
+    """The "accurate" profile: plain SGBM's verified pixels, and fills that are verified too.
+
+    * Core: SGBM at full resolution with its left-right, uniqueness and speckle checks (no padding:
+      the left border strip comes from the coarse match below, which is padded and cheap).
+    * Hidden pixels (:meth:`_HoleRuns.hidden`): a hole whose left neighbour's surface, continued, lands in the
+      second image where its right neighbour (nearer) already lands is occluded there; it takes the
+      farther surface. This is checked from the geometry of the verified pixels, never guessed at
+      the border.
+    * Coarse fills (:func:`_coarse_match`): the remaining holes take the value of SGBM on 2x2 averaged
+      images where that match passed its own left-right, uniqueness and speckle checks. Averaging
+      four pixels halves the camera noise (which is what keeps holes few under noise), and the
+      coarse match costs about a quarter of the core (a quarter of the pixels, half the levels).
+      Where the surface on a border hole's right, continued, would match outside the second image,
+      no coarse value is taken: in that strip it is a match found for a pixel that has none.
+
+    Pixels whose match would fall outside the second image (``u - d < 0``) stay holes. All fills
+    work on the holes' flat indices only (no full-frame passes besides the matchers).
+    """
+    d = _sgbm_plain(_sgbm(spec, prefilter_cap=PLAIN_PREFILTER_CAP), left, right)
+    flat = d.ravel()
+    hole = np.flatnonzero(cv2.compare(d, d, cv2.CMP_NE).ravel())  # NaN != NaN
+    if hole.size == 0:
+        return d
+    runs = _HoleRuns(hole, d.shape[1], flat)
+    hidden, farther = runs.hidden(spec.agree_tol_px)
+    flat[hole[hidden]] = farther
+    rest = hole[~hidden & ~runs.outside()]
+    flat[rest] = _coarse_match(left, right, spec, rest)
+    return d
+
+
+def _sgbm_plain(matcher: cv2.StereoSGBM, left: np.ndarray, right: np.ndarray) -> np.ndarray:
+    """OpenCV SGBM as it is (its leftmost ``levels`` columns stay holes), in px, NaN = hole."""
+    raw = matcher.compute(left, right)
+    d = np.multiply(raw, np.float32(1.0 / 16.0), dtype=np.float32)
+    np.copyto(d, np.float32(np.nan), where=raw < (matcher.getMinDisparity() * 16))
+    return d
+
+
+def _coarse_match(left: np.ndarray, right: np.ndarray, spec: DenseMatcherSpec, at: np.ndarray) -> np.ndarray:
+    """Disparity [px] at the flat pixel indices ``at`` from SGBM on 2x2 averages of both images.
+
+    The coarse match is padded on the left (so that the border strip can match) and each coarse
+    pixel gives its four full-resolution pixels twice its disparity. Pixels whose match falls left
+    of the second image, and the last row / column of an odd-sized image, get NaN.
+    """
+    h, w = left.shape
+    out = np.full(at.size, np.nan, np.float32)
+    if h < 4 or w < 4 or at.size == 0:
+        return out
+    lo = spec.min_disparity_px // 2
+    hi = -(-(spec.min_disparity_px + spec.levels) // 2)
+    half = replace(spec, min_disparity_px=lo, num_disparities=hi - lo)
+    small = [cv2.resize(img, (w // 2, h // 2), interpolation=cv2.INTER_AREA) for img in (left, right)]
+    d = _sgbm_padded(_sgbm(half), *small, half.levels + max(lo, 0))
+    return _upsample_at(d, at, w)
+
+
+def _upsample_at(d: np.ndarray, at: np.ndarray, w: int) -> np.ndarray:
+    """Twice the half-resolution disparity ``d`` at the flat full-resolution indices ``at``.
+
+    Coarse pixel ``(i, j)`` covers full pixels ``2i..2i+1``, ``2j..2j+1`` (bilinear interpolation
+    inside surfaces changed no figure of the dev set by 0.01 and cost 5 % of the profile's time).
+    NaN outside the coarse grid and where the match would fall left of the second image.
+    """
+    y, x = np.divmod(at, w)
+    out = np.full(at.size, np.nan, np.float32)
+    inside = (y < 2 * d.shape[0]) & (x < 2 * d.shape[1])
+    x = x[inside]
+    vals = d[y[inside] // 2, x // 2] * np.float32(2.0)
+    with np.errstate(invalid="ignore"):
+        vals[vals > x] = np.nan
+    out[inside] = vals
+    return out
+
+
+class _HoleRuns:
+    """The runs of holes along the rows of a disparity map, and the valid values that bound them.
+
+    ``hole``: sorted flat indices of the holes of ``flat``, a row-major map ``w`` wide. Per run:
+    its first pixel's column, its length, the nearest valid value on its left (``before``, NaN at
+    the left border) and on its right (``after``, NaN at the right border) and the column of the
+    latter. Everything works on the holes alone (no full-frame pass).
+    """
+
+    def __init__(self, hole: np.ndarray, w: int, flat: np.ndarray) -> None:
+        n = hole.size
+        self.pos = hole % w
+        new_run = np.empty(n, bool)
+        new_run[0] = True
+        np.not_equal(np.diff(hole), 1, out=new_run[1:])
+        new_run[1:] |= self.pos[1:] == 0
+        first = np.flatnonzero(new_run)
+        self.length = np.diff(first, append=n)
+        start = hole[first]
+        self.start_pos = self.pos[first]
+        self.end_pos = self.start_pos + self.length - 1  # last hole of the run
+        nan = np.float32(np.nan)
+        self.before = np.where(self.start_pos > 0, flat[np.maximum(start - 1, 0)], nan)
+        self.after = np.where(self.end_pos < w - 1, flat[np.minimum(start + self.length, flat.size - 1)], nan)
+        self.after_u = (self.end_pos + 1).astype(np.float32)
+
+    def hidden(self, tol_px: float) -> tuple[np.ndarray, np.ndarray]:
+        """Which holes the second view cannot see (a mask over ``hole``), and their values.
+
+        In the left view the background just left of a nearer surface is hidden from the right
+        view. Continued at disparity ``b = before``, pixel ``u`` lands at ``u - b`` in the right
+        image, where the nearer surface (``a = after > b``, at column ``u_a``) lands at ``u_a - a``.
+        A hole is hidden, and takes ``b``, when ``u_a - a <= u - b + tol_px``: the occluded band is
+        ``a - b`` wide. Runs at the left border (no ``b``: the strip whose matches fall outside
+        the second image) or at the right border are never hidden.
+        """
+        b, a = self.before, self.after
+        with np.errstate(invalid="ignore"):
+            jump = a > b + tol_px
+            lo = np.where(jump, np.ceil(self.after_u - a + b - tol_px), np.inf)
+        first = np.maximum(lo, self.start_pos)  # first hidden column of each run (inf: none)
+        count = np.clip(self.end_pos + 1 - first, 0, None).astype(np.int64)
+        return self.pos >= np.repeat(first, self.length), np.repeat(b, count)
+
+    def outside(self) -> np.ndarray:
+        """Holes of the left border strip whose right-hand surface, continued, would match outside
+        the second image (``u < after`` in a run that starts at column 0): a mask over ``hole``."""
+        with np.errstate(invalid="ignore"):
+            end = np.where(self.start_pos == 0, np.ceil(self.after), 0)
+        end = np.nan_to_num(end, nan=0.0)  # a row without any valid pixel: nothing to continue
+        return self.pos < np.repeat(end, self.length)
 
 
 def _half_rows(img: np.ndarray) -> np.ndarray:
@@ -267,11 +431,26 @@ def _match_row_pairs(matcher: cv2.StereoSGBM, left: np.ndarray, right: np.ndarra
     """
     h, w = left.shape
     if h < 4:
-        return _sgbm_padded(matcher, left, right, pad)
-    d = _sgbm_padded(matcher, _half_rows(left), _half_rows(right), pad)
+        return _inside(_sgbm_padded(matcher, left, right, pad))
+    # filling its hidden holes (_HoleRuns.hidden, as "accurate" does) would cut its total bad-2 on
+    # the dev set from 0.76 to 0.69 x plain SGBM's but cost 0.04 x SGBM's time: the profile would
+    # no longer keep to 0.7 x
+    d = _inside(_sgbm_padded(matcher, _half_rows(left), _half_rows(right), pad))
     if spec.smooth_window_px:
         d = _robust_smooth(d, spec.smooth_window_px, spec.smooth_tol_px)
     return _rows_back(d, h, spec.agree_tol_px)
+
+
+def _inside(d: np.ndarray) -> np.ndarray:
+    """``d`` with holes where the match ``u - d`` falls left of the second image (in place).
+
+    The padding lets the left border strip match; a value whose match lies in the padding is
+    not a measurement.
+    """
+    u = np.arange(d.shape[1], dtype=np.float32)
+    with np.errstate(invalid="ignore"):
+        d[d > u] = np.nan
+    return d
 
 
 def _rank_row_pairs(matcher: cv2.StereoSGBM, left: np.ndarray, right: np.ndarray, pad: int,

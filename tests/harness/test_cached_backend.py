@@ -1,4 +1,4 @@
-"""A row scored from cached renders names the backend that rendered them (issue 17: it said
+"""A row scored from cached renders names the backend that rendered them (it said
 ``backend = "none"``, the state of the process that only read the cache)."""
 from __future__ import annotations
 

@@ -7,6 +7,8 @@ import math
 import numpy as np
 import pytest
 
+from scenes.constants import REC709_LUMINANCE_WEIGHTS
+
 from harness.camera.sensor import (
     LUMINOUS_EFFICACY_FREQUENCY_HZ,
     PLANCK_J_S,
@@ -86,7 +88,7 @@ def test_rgb_input_for_mono_uses_luminance_and_colour_uses_per_channel_qe():
     spec = _small(xci_v3_ccd, 16)
     cam = CameraSensor(spec)
     rgb = np.random.default_rng(1).uniform(0, 50, spec.shape + (3,))
-    y = rgb @ np.array([0.212671, 0.715160, 0.072169])
+    y = rgb @ np.array(REC709_LUMINANCE_WEIGHTS)
     np.testing.assert_allclose(cam.photons(rgb), cam.photons(y), rtol=EXACT_REL_TOL)
 
     cspec = _small(xci_v3_ccd, 16, colour="rgb", prnu_percent=0.0, dsnu_e=0.0, dark_current_e_per_s=0.0)

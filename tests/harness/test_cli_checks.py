@@ -1,4 +1,4 @@
-"""Usage errors exit 2 with one message, before any work (issue 17): unreadable input files, outputs
+"""Usage errors exit 2 with one message, before any work: unreadable input files, outputs
 that cannot be written, bad numeric flags, a scheduler address that is not Dask, a cache that is a file.
 
 Each command's work is replaced by a function that fails the test if it is reached, so "before any

@@ -1,4 +1,4 @@
-"""``craneval --version`` and every command's ``--help``: a description and its exit codes (issue 17)."""
+"""``craneval --version`` and every command's ``--help``: a description and its exit codes."""
 from __future__ import annotations
 
 import importlib.metadata as md

@@ -50,7 +50,7 @@ def run_dir(tmp_path_factory):
 
 
 def test_provenance_says_when_the_run_started_and_with_which_software(run_dir):
-    """Issue 17: ``started_at`` was the end time, and the versions of OpenCV, NumPy and craneval were missing."""
+    """``started_at`` used to be the end time, and the versions of OpenCV, NumPy and craneval were missing."""
     from datetime import datetime
     pv = _strict_json(run_dir / "summary.json")["provenance"]
     started = datetime.strptime(pv["started_at"], "%Y-%m-%dT%H:%M:%S%z").timestamp()

@@ -1,5 +1,5 @@
 """Progress off a terminal (CI logs, ``| tee``): plain lines at a modest rate, with n/N, elapsed and ETA
-(issue 17: tqdm was switched off there, so a sweep, the gate and the report phase printed nothing)."""
+(tqdm was switched off there, so a sweep, the gate and the report phase printed nothing)."""
 from __future__ import annotations
 
 import io

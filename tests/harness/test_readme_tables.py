@@ -1,5 +1,5 @@
 """The README's table of ``results.parquet``'s columns is generated from the code and up to date
-(issue 17: the columns and their units were undocumented)."""
+(the columns and their units were undocumented)."""
 from __future__ import annotations
 
 import re

@@ -1,5 +1,5 @@
 """Renders too big for the machine are refused before rendering, with the estimate and the limit
-(issue 17: a 16384 x 16384 camera just tried to allocate; with resolution_scale 4 Dr.Jit failed
+(a 16384 x 16384 camera just tried to allocate; with resolution_scale 4 Dr.Jit failed
 after 16 s with "invalid size")."""
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The sweep heat maps' colour scale is centred on the tolerance (issue 17: with the tolerance outside
+"""The sweep heat maps' colour scale is centred on the tolerance (with the tolerance outside
 the data's range, passing cells were coloured red and failing ones pale)."""
 from __future__ import annotations
 

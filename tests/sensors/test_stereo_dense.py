@@ -2,7 +2,7 @@
 
 Metrics per ``shared/notes/metrics.md`` (Middlebury SDK ``evaldisp``), over pixels with finite truth,
 at 741 x 500, 64 levels: bad-2.0 over estimated pixels, totbad-2.0 (holes count as bad), median
-absolute error A50, density. Targets from issue 4; plain OpenCV SGBM (3-way, block 3) scores
+absolute error A50, density. Targets: the Motorcycle bounds; plain OpenCV SGBM (3-way, block 3) scores
 5.3 %, 17.9 %, 0.177 px, 86.7 % on the same pair. Time is a benchmark, not asserted here.
 """
 from __future__ import annotations
