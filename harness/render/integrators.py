@@ -23,11 +23,12 @@ here a pixel's lamps are weighted by what they give it, and only visibility rema
 The vertices are unrolled (``max_depth`` <= :data:`MAX_DEPTH`), so the kernel has no loop.
 
 :func:`for_scene` decides whether a loaded scene qualifies (a plain ``path`` integrator, every
-BSDF ``diffuse``, no medium); otherwise the scene's own integrator renders it.
+BSDF ``diffuse``, no medium); a hazy scene may qualify for :mod:`harness.render.volumetric`'s
+HazePath; otherwise the scene's own integrator renders it.
 """
 from __future__ import annotations
 
-from harness.render import backend
+from harness.render import backend, volumetric
 
 #: Deepest path this integrator unrolls (3 = one bounce of indirect light); deeper uses ``path``.
 MAX_DEPTH = 4
@@ -142,7 +143,8 @@ def qualifies(scene, integrator_dict: dict) -> str | None:
 
 
 def for_scene(scene, integrator_dict: dict):
-    """:class:`DiffusePath` for a qualifying scene, else None (render with the scene's own)."""
-    if qualifies(scene, integrator_dict) is not None:
-        return None
-    return _diffuse_path_class()(scene, int(integrator_dict["max_depth"]))
+    """:class:`DiffusePath` for a qualifying clear scene, :class:`harness.render.volumetric.HazePath`
+    for a qualifying hazy one, else None (render with the scene's own)."""
+    if qualifies(scene, integrator_dict) is None:
+        return _diffuse_path_class()(scene, int(integrator_dict["max_depth"]))
+    return volumetric.for_scene(scene, integrator_dict)

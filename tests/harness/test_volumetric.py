@@ -1,0 +1,121 @@
+"""The hazy hall's integrator (HazePath) renders what Mitsuba's ``volpath`` renders, with less noise.
+
+Unbiasedness as for DiffusePath (tests/harness/test_integrators.py): block z-tests of the two
+estimators of the same path-length-limited transport, the noise measured from two seeds each, at
+several visibilities and depths; then analytic checks (Beer-Lambert, an absorbing layer) that need
+no reference renderer at all. Koschmieder's check (test_haze_render) needs a haze layer under a
+null-BSDF boundary, which HazePath does not cover: it stays with volpath (tested below). Without the
+boundary it does not hold in Mitsuba: the sun sits at a distance that grows with a point's distance
+from the scene's centre (2 |p - c|, measured), so an endless haze is not uniformly lit.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from harness.render import integrators, volumetric
+from harness.render.adapter import load_scene, render
+from harness.render.hall import HallRenderer
+from scenes import haze as H
+from scenes.scenario import load_preset
+from tests.harness.test_haze_render import _orthographic, _panel, koschmieder_contrast
+from tests.harness.test_integrators import MAX_BLOCK_Z, _block_z, _pair, _small_open_scene
+
+#: The issue's tolerance for the absorption-only golden scene.
+GOLDEN_TOL = 0.005
+
+
+def _hazy_open_scene(visibility_m: float, max_depth: int) -> dict:
+    """The small open scene of every lamp kind, without its sky (see volumetric.qualifies), in haze."""
+    d = _small_open_scene(2)
+    del d["sky"]
+    return H.add_haze(d, H.HazeSpec(enabled=True, visibility_m=visibility_m), max_depth=max_depth)
+
+
+@pytest.mark.parametrize("visibility_m,max_depth", [(5.0, 2), (20.0, 2), (60.0, 2), (20.0, 3), (5.0, 8), (20.0, 8)])
+def test_agrees_with_volpath(visibility_m, max_depth):
+    d = _hazy_open_scene(visibility_m, max_depth)
+    scene = load_scene(d)
+    ours = integrators.for_scene(scene, d["integrator"])
+    assert ours is not None and ours.to_string().startswith("HazePath"), volumetric.qualifies(scene, d["integrator"])
+    a = _pair(scene, ours, spp=256)
+    b = _pair(scene, None, spp=256)
+    z = _block_z(a, b)
+    assert np.abs(z).max() < MAX_BLOCK_Z, f"max |z| {np.abs(z).max():.2f} at V={visibility_m} m, depth {max_depth}"
+    assert np.median(np.abs(a[0] - a[1])) < np.median(np.abs(b[0] - b[1]))
+    if max_depth == 3:  # the comparison has power: one scattering order less is seen
+        shallower = _pair(scene, volumetric.for_scene(scene, {"type": "volpath", "max_depth": 2}), spp=256)
+        assert np.abs(_block_z(shallower, b)).max() > 3 * MAX_BLOCK_Z
+
+
+@pytest.fixture(scope="module")
+def hazy_hall():
+    return HallRenderer(load_preset("paper-lab", overrides=[
+        "render.resolution_scale=0.125", "haze.enabled=true", "haze.visibility_m=20.0"]))
+
+
+def test_hazy_hall_matches_volpath_with_less_noise(hazy_hall):
+    r = hazy_hall
+    assert r.integrator is not None and r.integrator.to_string().startswith("HazePath"), r.integrator_name
+    ours = _pair(r.scene, r.integrator, spp=64)
+    ref = _pair(r.scene, None, spp=64)
+    z = _block_z(ours, ref)
+    assert np.abs(z).max() < MAX_BLOCK_Z
+    assert np.median(np.abs(ours[0] - ours[1])) < 0.5 * np.median(np.abs(ref[0] - ref[1]))
+
+
+def _panel_scene(distance_m: float, spec: H.HazeSpec, max_depth: int) -> dict:
+    scene = {"type": "scene", "integrator": {"type": "path"},
+             "camera": _orthographic((0, 0, 0), (0, 1, 0), (0, 0, 1), 0.1),
+             "panel": _panel((0, distance_m, 0), (0, -1, 0), 0.5, 0.5, emitter={"type": "area", "radiance": 1.0})}
+    return H.add_haze(scene, spec, max_depth=max_depth)
+
+
+@pytest.mark.parametrize("convention, distance_m", [("wmo-5%", 10.0), ("koschmieder-2%", 10.0), ("wmo-5%", 20.0)])
+def test_unscattered_transmittance_is_beer_lambert(convention, distance_m):
+    """test_haze_render's Beer-Lambert check, rendered by HazePath (max_depth 1: unscattered light)."""
+    spec = H.HazeSpec(enabled=True, visibility_m=30.0, albedo=0.9, g=0.7, convention=convention)
+    d = _panel_scene(distance_m, spec, 1)
+    scene = load_scene(d)
+    ours = integrators.for_scene(scene, d["integrator"])
+    assert ours is not None
+    measured = float(render(scene, spp=64, seed=7, integrator=ours)[..., 1].mean())
+    assert measured == pytest.approx(math.exp(-spec.sigma_t_per_m * distance_m), rel=0.01)
+
+
+@pytest.mark.parametrize("optical_depth", [0.5, 2.0])
+def test_absorbing_layer_is_golden(optical_depth):
+    """Absorption only (albedo 0) at full depth 8: the panel seen through a layer of optical depth
+    τ reads exp(-τ) within 0.5 %; every scattering term must vanish, not only the first."""
+    spec = H.HazeSpec(enabled=True, visibility_m=30.0, albedo=0.0)
+    distance_m = optical_depth / spec.sigma_t_per_m
+    d = _panel_scene(distance_m, spec, 8)
+    scene = load_scene(d)
+    img = render(scene, spp=16, seed=3, integrator=integrators.for_scene(scene, d["integrator"]))
+    assert float(img[..., 1].mean()) == pytest.approx(math.exp(-optical_depth), rel=GOLDEN_TOL)
+
+
+def test_scenes_it_does_not_cover_keep_volpath():
+    with_sky = H.add_haze(_small_open_scene(2), H.HazeSpec(enabled=True, visibility_m=20.0), max_depth=3)
+    assert "sky" in volumetric.qualifies(load_scene(with_sky), with_sky["integrator"])
+    d = _hazy_open_scene(20.0, 3)
+    assert "max_depth" in volumetric.qualifies(load_scene(d), {"type": "volpath", "max_depth": volumetric.MAX_DEPTH + 1})
+    assert "plain volpath" in volumetric.qualifies(load_scene(d), {"type": "volpath", "max_depth": 3, "hide_emitters": True})
+    bounded = dict(d, boundary={"type": "rectangle", "bsdf": {"type": "diffuse"}, "interior": H.medium_ref()})
+    assert "bounds a medium" in volumetric.qualifies(load_scene(bounded), d["integrator"])
+    clear = _small_open_scene(2)
+    assert "not in a medium" in volumetric.qualifies(load_scene(clear), {"type": "volpath", "max_depth": 2})
+    assert integrators.for_scene(load_scene(clear), clear["integrator"]).to_string().startswith("DiffusePath")
+
+
+
+def test_koschmieder_scene_keeps_volpath(monkeypatch):
+    """test_haze_render's Koschmieder scene (built by its own builder) is left to volpath."""
+    import tests.harness.test_haze_render as T
+    seen = []
+    monkeypatch.setattr(T.render, "load_scene", lambda d: seen.append(d) or load_scene(d))
+    koschmieder_contrast(5.0, max_depth=2, spp=1, seed=0)
+    reason = volumetric.qualifies(load_scene(seen[0]), seen[0]["integrator"])
+    assert reason is not None and "BSDF" in reason
