@@ -18,6 +18,7 @@ from harness.camera.sensor import CameraSensor
 from harness.experiment.calibration import stereo_calibration, sway_calibration
 from harness.experiment.modules import build_module
 from harness.experiment.spec import Experiment, camera_sensor_spec
+from harness.render.adequacy import task_scores
 from harness.render.renders import Renders
 from scenes.constants import REC709_LUMINANCE_WEIGHTS
 from sensors.common import EncoderCounts, Frame
@@ -203,7 +204,10 @@ def evaluate_sway(exp: Experiment, renders: Renders) -> Outcome:
 
 
 def evaluate(exp: Experiment, renders: Renders) -> Outcome:
-    """Both sensors of one experiment, scored. Cheap: no rendering."""
+    """Both sensors of one experiment, scored, with the renders' adequacy (``render.noise_ratio``,
+    count ``render.inadequate``: :func:`harness.render.adequacy.task_scores`). Cheap: no rendering."""
     a, b = evaluate_stereo(exp, renders), evaluate_sway(exp, renders)
-    return Outcome({**a.metrics, **b.metrics}, {**a.counts, **b.counts}, {**a.timings_ms, **b.timings_ms},
+    ad_metrics, ad_counts = task_scores(renders.truth.get("adequacy"))
+    return Outcome({**a.metrics, **b.metrics, **ad_metrics}, {**a.counts, **b.counts, **ad_counts},
+                   {**a.timings_ms, **b.timings_ms},
                    {"stereo": a.details, "sway": b.details})

@@ -97,3 +97,41 @@ def assess_experiment(exp, renderer=None, *, spp: int | None = None, warn: bool 
         if warn and not out[which].adequate:
             _warn(out[which], f"{which} camera: ")
     return out
+
+
+#: A sweep task checks its own renders at this share of its spp (two renders per camera), then
+#: scales the ratio to the task's spp by sqrt(assessed spp / task spp): render noise falls as
+#: 1/sqrt(spp) for independent samples, and no slower for stratified ones, so the scaled ratio
+#: is an upper estimate. Half the spp twice costs about one extra frame per camera.
+TASK_SPP_SHARE = 0.5
+
+
+def assess_task(exp, renderer) -> dict:
+    """Render adequacy of one sweep task, JSON-able, for its renders' truth (the render cache keeps it).
+
+    ``{"stereo": {"noise_ratio": r, "spp": task spp, "assessed_spp": n}, "sway": {...},
+    "noise_ratio": max of the two, "inadequate": 0 | 1}``; ``noise_ratio`` is render noise over the
+    camera's temporal noise at the task's spp (:func:`assess`), ``inadequate`` 1 where it exceeds
+    :data:`MAX_RENDER_TO_SENSOR_NOISE`. ``renderer`` is the task's HallRenderer (no reload).
+    """
+    from harness.render.adapter import stratified_spp
+
+    spp = stratified_spp(int(exp.scenario.render.spp))
+    assessed = assess_experiment(exp, renderer, spp=max(1, round(spp * TASK_SPP_SHARE)), warn=False)
+    out: dict = {}
+    for which, a in assessed.items():
+        out[which] = {"noise_ratio": a.ratio * math.sqrt(a.spp / spp), "spp": spp, "assessed_spp": a.spp}
+    worst = max(v["noise_ratio"] for v in out.values())
+    out["noise_ratio"] = worst
+    out["inadequate"] = int(worst > MAX_RENDER_TO_SENSOR_NOISE)
+    return out
+
+
+def task_scores(adequacy: dict | None) -> tuple[dict[str, float], dict[str, int]]:
+    """(metrics, counts) of :func:`assess_task`'s result for a task's outcome; NaN and no count
+    for renders cached before tasks were assessed."""
+    if adequacy is None:
+        return {"render.noise_ratio": math.nan}, {}
+    metrics = {"render.noise_ratio": float(adequacy["noise_ratio"])}
+    metrics.update({f"render.noise_ratio_{w}": float(adequacy[w]["noise_ratio"]) for w in ("stereo", "sway")})
+    return metrics, {"render.inadequate": int(adequacy["inadequate"])}

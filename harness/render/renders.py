@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from harness.render.adequacy import assess_task
 from harness.render.capture import capture_stereo
 from harness.render.hall import HallRenderer
 from harness.render.sequence import render_sway_sequence
@@ -51,4 +52,6 @@ def render_experiment(exp, *, progress=None) -> Renders:
     seq = render_sway_sequence(scn, r, exposure_s=exp.sway_sensor.exposure_s, progress=progress)
     out.arrays["sway/radiance"] = seq.radiance
     out.truth["sway"] = seq.truth
+    # Each task checks its own render noise against its cameras (flagged in results and report).
+    out.truth["adequacy"] = assess_task(exp, r)
     return out

@@ -117,6 +117,22 @@ def _build(data: SweepData, assets: Path, *, cache) -> str:
             + "\n</main></body></html>\n")
 
 
+def _adequacy_banner(ok_rows: list[dict]) -> list[str]:
+    """A warning when any task's render noise exceeds the adequacy bound (``count.render.inadequate``,
+    :func:`harness.render.adequacy.assess_task`): those scores measure the renderer, not the sensor."""
+    from harness.render.adequacy import MAX_RENDER_TO_SENSOR_NOISE
+    bad = [r for r in ok_rows if r.get("count.render.inadequate") == 1]
+    if not bad:
+        return []
+    worst = max(bad, key=lambda r: r.get("metric.render.noise_ratio", 0.0))
+    ids = ", ".join(escape(str(r.get("task_id"))) for r in bad[:8]) + (", ..." if len(bad) > 8 else "")
+    return [f'<p class="bad"><b>Render noise too high in {len(bad)} of {len(ok_rows)} tasks</b>: their render noise '
+            f'exceeds {MAX_RENDER_TO_SENSOR_NOISE:.2f} of the camera\'s temporal noise (worst '
+            f'{worst.get("metric.render.noise_ratio", float("nan")):.2f}, task {escape(str(worst.get("task_id")))}), '
+            f'so their scores measure Monte-Carlo noise; raise <code>render.spp</code> '
+            f'(column <code>render.inadequate</code>). Tasks: {ids}.</p>']
+
+
 def _header(data: SweepData) -> list[str]:
     plan = data.plan
     sw = plan.get("sweep", {})
@@ -130,6 +146,7 @@ def _header(data: SweepData) -> list[str]:
                          if first.get(k + "_version"))
     sampler = sw.get("sampler", {})
     parts.append(f"<h1>Sweep report: {escape(data.name)}</h1>")
+    parts += _adequacy_banner(ok)
     parts.append(
         f'<p class="meta">{escape(str(data.root))} · {n_plan} tasks planned, {len(ok)} ok, {len(failed)} failed, '
         f'{n_plan - len(data.rows)} not run · {sampler.get("kind", "grid")} sampler, '
