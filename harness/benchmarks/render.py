@@ -1,11 +1,27 @@
 """Render benchmark: one warm 640x480 view of the paper-lab hall (64 spp, no haze), and the exact
-truth pass. Issue 2's budget: <= 2 s and <= 0.5 s on this 2-core machine with the CPU backend."""
+truth pass. Issue 2's budget: <= 2 s and <= 0.5 s on this 2-core machine with the CPU backend.
+
+Haze series (issue 19): the stereo view at 20 m visibility rendered by HazePath and by volpath,
+and the clear view by DiffusePath, each priced at EQUAL render noise: the time of one frame at the
+spp where the adequacy ratio (render noise / camera temporal noise, :mod:`harness.render.adequacy`)
+meets its bound of 1/3. Render time grows as spp and noise falls as 1/sqrt(spp), so that time is
+``t(spp) * (ratio(spp) / bound)^2``, from two renders (seeds 1, 2) at a measured spp. They run at
+:data:`HAZE_RESOLUTION_SCALE` (the same lens on bigger pixels, exposures scaled by the pixel area
+so the cameras see the same photons per pixel) to keep volpath's frames affordable; compare the
+three series with each other, within one run.
+"""
 from __future__ import annotations
 
+import gc
 import time
 
 from harness.render.hall import HallRenderer
 from scenes.scenario import load_preset
+
+HAZE_VISIBILITY_M = 20.0
+HAZE_RESOLUTION_SCALE = 0.25
+#: Measured spp per series: enough for a stable median noise, few for volpath's slow frames.
+HAZE_SPP = {"clear": 64, "haze": 16, "volpath": 16}
 
 
 def run(*, repeats: int) -> dict[str, list[float]]:
@@ -26,4 +42,53 @@ def run(*, repeats: int) -> dict[str, list[float]]:
         out["render.stereo_view_64spp"].append((t1 - t0) * 1e3)
         out["render.truth_pass"].append((t2 - t1) * 1e3)
         out["render.sway_view_64spp"].append((t3 - t2) * 1e3)
+    del r
+    out.update(haze_at_equal_noise(repeats=repeats))
+    return out
+
+
+def _experiment(scale: float, haze: bool):
+    from harness.experiment.spec import experiment_from_mapping
+    area = (1.0 / scale) ** 2  # pixel area against paper-lab's
+    ov = [f"render.resolution_scale={scale}", f"stereo_sensor.exposure_s={0.01 / area}"]
+    if haze:
+        ov += ["haze.enabled=true", f"haze.visibility_m={HAZE_VISIBILITY_M}"]
+    return experiment_from_mapping({"preset": "paper-lab"}, overrides=ov)
+
+
+def _at_bound_ms(renderer, integrator, spec, spp: int) -> tuple[float, float]:
+    """(ms of one frame at the spp where the adequacy ratio meets its bound, the ratio at ``spp``)."""
+    from harness.render.adapter import render, stratified_spp
+    from harness.render.adequacy import MAX_RENDER_TO_SENSOR_NOISE, assess
+    imgs, times = [], []
+    for seed in (1, 2):
+        t0 = time.perf_counter()
+        imgs.append(render(renderer.scene, spp=spp, seed=seed, sensor=0, integrator=integrator))
+        times.append(time.perf_counter() - t0)
+    ratio = assess(imgs[0], imgs[1], spec, spp=stratified_spp(spp), warn=False).ratio
+    return min(times) * 1e3 * (ratio / MAX_RENDER_TO_SENSOR_NOISE) ** 2, ratio
+
+
+def haze_at_equal_noise(*, repeats: int, scale: float = HAZE_RESOLUTION_SCALE,
+                        spp: dict[str, int] | None = None) -> dict[str, list[float]]:
+    """The stereo view priced at equal render noise [ms]: clear (DiffusePath), haze (HazePath), haze
+    (volpath); plus the adequacy ratio x 1000 of each at its measured spp (``*.ratio_milli``)."""
+    from harness.experiment.spec import camera_sensor_spec
+    from harness.render.adapter import render
+    spp = {**HAZE_SPP, **(spp or {})}
+    out: dict[str, list[float]] = {}
+    for name, haze, own in (("clear", False, True), ("haze", True, True), ("volpath", True, False)):
+        exp = _experiment(scale, haze)
+        r = HallRenderer(exp.scenario)
+        integrator = r.integrator if own else None
+        render(r.scene, spp=1, seed=0, integrator=integrator)  # warm-up: kernel compilation
+        spec = camera_sensor_spec(exp, "stereo")
+        key = {"clear": "render.clear_stereo_at_bound", "haze": f"render.haze{HAZE_VISIBILITY_M:g}m_stereo_at_bound",
+               "volpath": f"render.haze{HAZE_VISIBILITY_M:g}m_volpath_stereo_at_bound"}[name]
+        for _ in range(repeats):
+            ms, ratio = _at_bound_ms(r, integrator, spec, spp[name])
+            out.setdefault(key, []).append(ms)
+            out.setdefault(f"{key}.ratio_milli", []).append(ratio * 1e3)
+        del r
+        gc.collect()  # free the scene before the next loads (mitsuba.md: else a recompile)
     return out
