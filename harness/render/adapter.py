@@ -6,7 +6,9 @@ it free of Mitsuba imports:
 * a 4x4 ``numpy`` array anywhere (``to_world`` keys) is a transform, converted to
   ``mi.ScalarTransform4f``;
 * ``{"type": "bitmap", "data": ndarray, ...}`` is a texture from an array (H x W or H x W x C,
-  linear values), converted to ``mi.Bitmap``.
+  linear values), converted to ``mi.Bitmap``;
+* ``{"type": "gridvolume", "data": ndarray, ...}`` is a volume from an array (nz x ny x nx [x C],
+  values at cell centres, ``scenes.plume``), converted to ``mi.VolumeGrid``.
 """
 from __future__ import annotations
 
@@ -65,6 +67,13 @@ def to_mitsuba_dict(d):
             out = {k: to_mitsuba_dict(v) for k, v in d.items() if k != "data"}
             out["bitmap"] = mi.Bitmap(data)
             out.setdefault("raw", True)  # our arrays are linear already: no sRGB decoding
+            return out
+        if d.get("type") == "gridvolume" and isinstance(d.get("data"), np.ndarray):
+            data = np.ascontiguousarray(d["data"], dtype=np.float32)
+            if data.ndim == 3:
+                data = data[..., None]
+            out = {k: to_mitsuba_dict(v) for k, v in d.items() if k != "data"}
+            out["grid"] = mi.VolumeGrid(data)
             return out
         return {k: to_mitsuba_dict(v) for k, v in d.items()}
     if isinstance(d, np.ndarray) and d.shape == (4, 4):
