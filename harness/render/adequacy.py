@@ -109,29 +109,43 @@ TASK_SPP_SHARE = 0.5
 def assess_task(exp, renderer) -> dict:
     """Render adequacy of one sweep task, JSON-able, for its renders' truth (the render cache keeps it).
 
-    ``{"stereo": {"noise_ratio": r, "spp": task spp, "assessed_spp": n}, "sway": {...},
-    "noise_ratio": max of the two, "inadequate": 0 | 1}``; ``noise_ratio`` is render noise over the
-    camera's temporal noise at the task's spp (:func:`assess`), ``inadequate`` 1 where it exceeds
-    :data:`MAX_RENDER_TO_SENSOR_NOISE`. ``renderer`` is the task's HallRenderer (no reload).
+    Per camera ``{"noise_ratio": r, "spp": task spp, "assessed_spp": n}``, where ``r`` is render
+    noise over the camera's temporal noise at the task's spp (:func:`assess`), or None with a
+    ``"reason"`` where no pixel lies between dark and saturation; then ``"noise_ratio"``, the worst
+    camera's (None if neither was assessed), and ``"inadequate"``: 1 where it exceeds
+    :data:`MAX_RENDER_TO_SENSOR_NOISE`, else 0. ``renderer`` is the task's HallRenderer (no reload).
     """
+    from harness.experiment.spec import camera_sensor_spec
     from harness.render.adapter import stratified_spp
 
     spp = stratified_spp(int(exp.scenario.render.spp))
-    assessed = assess_experiment(exp, renderer, spp=max(1, round(spp * TASK_SPP_SHARE)), warn=False)
+    half = stratified_spp(max(1, round(spp * TASK_SPP_SHARE)))
     out: dict = {}
-    for which, a in assessed.items():
-        out[which] = {"noise_ratio": a.ratio * math.sqrt(a.spp / spp), "spp": spp, "assessed_spp": a.spp}
-    worst = max(v["noise_ratio"] for v in out.values())
-    out["noise_ratio"] = worst
-    out["inadequate"] = int(worst > MAX_RENDER_TO_SENSOR_NOISE)
+    for which in ("stereo", "sway"):
+        a, b = (renderer.radiance(f"{which}_camera", spp=half, seed=s) for s in ASSESSMENT_SEEDS)
+        entry: dict = {"spp": spp, "assessed_spp": half}
+        try:
+            ad = assess(a, b, camera_sensor_spec(exp, which), spp=half, warn=False)
+            entry["noise_ratio"] = ad.ratio * math.sqrt(half / spp)
+        except ValueError as exc:  # every pixel dark or saturated: nothing to compare
+            entry.update(noise_ratio=None, reason=str(exc))
+        out[which] = entry
+    ratios = [v["noise_ratio"] for v in out.values() if v["noise_ratio"] is not None]
+    out["noise_ratio"] = max(ratios) if ratios else None
+    out["inadequate"] = int(bool(ratios) and max(ratios) > MAX_RENDER_TO_SENSOR_NOISE)
     return out
 
 
 def task_scores(adequacy: dict | None) -> tuple[dict[str, float], dict[str, int]]:
-    """(metrics, counts) of :func:`assess_task`'s result for a task's outcome; NaN and no count
-    for renders cached before tasks were assessed."""
+    """(metrics, counts) of :func:`assess_task`'s result for a task's outcome: ``render.noise_ratio``
+    (and per camera), count ``render.inadequate``; count ``render.unassessed`` (cameras that could
+    not be assessed). NaN and no counts for renders cached before tasks were assessed."""
     if adequacy is None:
         return {"render.noise_ratio": math.nan}, {}
-    metrics = {"render.noise_ratio": float(adequacy["noise_ratio"])}
-    metrics.update({f"render.noise_ratio_{w}": float(adequacy[w]["noise_ratio"]) for w in ("stereo", "sway")})
-    return metrics, {"render.inadequate": int(adequacy["inadequate"])}
+
+    def num(v):
+        return math.nan if v is None else float(v)
+    metrics = {"render.noise_ratio": num(adequacy["noise_ratio"])}
+    metrics.update({f"render.noise_ratio_{w}": num(adequacy[w]["noise_ratio"]) for w in ("stereo", "sway")})
+    unassessed = sum(adequacy[w]["noise_ratio"] is None for w in ("stereo", "sway"))
+    return metrics, {"render.inadequate": int(adequacy["inadequate"]), "render.unassessed": int(unassessed)}

@@ -65,3 +65,11 @@ def test_report_header_warns_only_when_a_task_is_flagged(results):
 def test_renders_cached_before_assessment_give_no_flag():
     metrics, counts = task_scores(None)
     assert math.isnan(metrics["render.noise_ratio"]) and counts == {}
+
+
+def test_a_camera_with_nothing_to_assess_is_counted_not_fatal():
+    adequacy = {"stereo": {"noise_ratio": None, "reason": "no pixel"}, "sway": {"noise_ratio": 0.5},
+                "noise_ratio": 0.5, "inadequate": 1}
+    metrics, counts = task_scores(adequacy)
+    assert math.isnan(metrics["render.noise_ratio_stereo"]) and metrics["render.noise_ratio"] == 0.5
+    assert counts == {"render.inadequate": 1, "render.unassessed": 1}
