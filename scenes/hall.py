@@ -157,6 +157,11 @@ def _shapes(scn: Scenario, pose: CranePose) -> dict:
     return shapes
 
 
+def hall_box_m(scn: Scenario) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """(lo, hi) corners of the hall's inside [m]: the box a plume grid fills."""
+    return (0.0, 0.0, 0.0), tuple(float(c) for c in scn.hall.size_m)
+
+
 def scene_dict(scn: Scenario, pose: CranePose) -> dict:
     """The whole scene with both cameras (sensor 0: stereo camera, 1: sway camera)."""
     d = {"type": "scene",
@@ -169,7 +174,8 @@ def scene_dict(scn: Scenario, pose: CranePose) -> dict:
     # illuminance scale and each exposure window's flicker by parameter updates.
     d.update(lighting.emitters(scn.lighting))
     if scn.haze.enabled:
-        d = haze.add_haze(d, scn.haze, max_depth=max(scn.render.max_depth, haze.DEFAULT_MAX_DEPTH))
+        d = haze.add_haze(d, scn.haze, max_depth=max(scn.render.max_depth, haze.DEFAULT_MAX_DEPTH),
+                          bounds_m=hall_box_m(scn))
     return d
 
 

@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from scenes.flicker import _check_numbers
+from scenes.plume import PlumeSpec
 
 #: Contrast threshold ε of each visibility convention.
 CONTRAST_THRESHOLDS: dict[str, float] = {"wmo-5%": 0.05, "koschmieder-2%": 0.02}
@@ -95,6 +96,9 @@ class HazeSpec:
     ``g``             1     (-1, 1)      Henyey-Greenstein asymmetry (dust 0.6-0.8, forward)
     ``convention``    -     wmo-5% |     contrast threshold that defines V
                             koschmieder-2%
+    ``plumes``        -     -            dust plumes on top of the background (``scenes.plume``);
+                                         any makes the haze a grid volume (volpath renders it)
+    ``grid_cell_m``   m     > 0          cell size of that grid
     ================  ====  ===========  ===================================================
     """
 
@@ -107,6 +111,10 @@ class HazeSpec:
         "unit": "1", "range": (-1.0, 1.0), "doc": "Henyey-Greenstein asymmetry parameter, open interval (-1, 1); dust scatters forward"})
     convention: Literal["wmo-5%", "koschmieder-2%"] = field(default=DEFAULT_CONVENTION, metadata={
         "doc": "contrast threshold of the visibility: 5 % (WMO) or 2 % (Koschmieder)"})
+    plumes: tuple[PlumeSpec, ...] = field(default=(), metadata={
+        "doc": "dust plumes added to the background haze (a grid volume; see scenes.plume)"})
+    grid_cell_m: float = field(default=0.25, metadata={
+        "unit": "m", "gt": 0.0, "doc": "cell size of the grid that carries the plumes"})
 
     def __post_init__(self) -> None:
         _check_numbers(self)
@@ -134,7 +142,7 @@ def medium_ref() -> dict:
     return {"type": "ref", "id": MEDIUM_ID}
 
 
-def add_haze(scene: dict, spec: HazeSpec, *, max_depth: int = DEFAULT_MAX_DEPTH) -> dict:
+def add_haze(scene: dict, spec: HazeSpec, *, max_depth: int = DEFAULT_MAX_DEPTH, bounds_m=None) -> dict:
     """A copy of ``scene`` with the haze in it: medium at :data:`MEDIUM_ID`, on every sensor, volpath.
 
     ==========  ====  =====  ================================================================
@@ -143,6 +151,8 @@ def add_haze(scene: dict, spec: HazeSpec, *, max_depth: int = DEFAULT_MAX_DEPTH)
     scene       -     -      a plain scene dict (``harness.render.hall.load_scene`` format)
     spec        -     -      the haze; ``enabled=False`` returns an unchanged copy
     max_depth   -     >= 1   volpath path length (1 = unscattered light only)
+    bounds_m    m     -      (lo, hi) corners of the box a plume grid fills (needed with plumes;
+                             outside it the haze has no extinction)
     ==========  ====  =====  ================================================================
 
     One medium object is shared by all sensors (by reference), so a sweep or sequence changes it
@@ -166,7 +176,15 @@ def add_haze(scene: dict, spec: HazeSpec, *, max_depth: int = DEFAULT_MAX_DEPTH)
         if key in old:
             integrator[key] = old[key]
     out["integrator"] = integrator
-    out[MEDIUM_ID] = medium_dict(spec)
+    if spec.plumes:
+        if bounds_m is None:
+            raise ValueError("a haze with plumes needs bounds_m (the box its grid fills, e.g. the hall)")
+        from scenes import plume
+        lo, hi = bounds_m
+        out[MEDIUM_ID] = plume.medium_dict(spec, plume.haze_grid(spec, spec.plumes, lo, hi,
+                                                                   plume.grid_shape(lo, hi, spec.grid_cell_m)))
+    else:
+        out[MEDIUM_ID] = medium_dict(spec)
     sensors = [k for k, v in out.items() if isinstance(v, dict) and v.get("type") in SENSOR_TYPES]
     if not sensors:
         raise ValueError("add_haze found no sensor in the scene; the haze hangs on the sensors, so "
@@ -180,5 +198,5 @@ def add_haze(scene: dict, spec: HazeSpec, *, max_depth: int = DEFAULT_MAX_DEPTH)
     return out
 
 
-__all__ = ["CONTRAST_THRESHOLDS", "DEFAULT_CONVENTION", "MEDIUM_ID", "DEFAULT_MAX_DEPTH", "HazeSpec",
+__all__ = ["CONTRAST_THRESHOLDS", "DEFAULT_CONVENTION", "MEDIUM_ID", "DEFAULT_MAX_DEPTH", "HazeSpec", "PlumeSpec",
            "sigma_t_per_m", "visibility_m", "koschmieder_contrast", "medium_dict", "medium_ref", "add_haze"]

@@ -19,11 +19,11 @@ Nothing here imports Mitsuba: the builders return arrays and plain dicts.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from scenes.haze import CONTRAST_THRESHOLDS, DEFAULT_CONVENTION, HazeSpec, _threshold
+# scenes.haze imports PlumeSpec from here (HazeSpec.plumes): import it inside the functions.
 
 
 @dataclass(frozen=True)
@@ -41,11 +41,11 @@ class PlumeSpec:
     =================  ====  =====  ==========================================================
     """
 
-    source_m: tuple[float, float, float]
-    rate_m: float
-    spread_m: float = 0.5
-    spread_growth: float = 0.2
-    scale_height_m: float = 3.0
+    source_m: tuple[float, float, float] = field(metadata={"unit": "m", "doc": "source point (x, y, z) in hall coordinates"})
+    rate_m: float = field(metadata={"unit": "m", "doc": "extinction carried through the plane at the source (integral of sigma_t dA)"})
+    spread_m: float = field(default=0.5, metadata={"unit": "m", "doc": "horizontal standard deviation at the source"})
+    spread_growth: float = field(default=0.2, metadata={"unit": "1", "doc": "growth of that standard deviation per metre of rise"})
+    scale_height_m: float = field(default=3.0, metadata={"unit": "m", "doc": "rise over which the carried extinction falls by e"})
 
     def __post_init__(self) -> None:
         src = tuple(self.source_m)
@@ -107,7 +107,7 @@ class HazeGrid:
         return np.where(inside, out, 0.0)
 
 
-def haze_grid(spec: HazeSpec, plumes: tuple[PlumeSpec, ...], lo_m, hi_m, shape: tuple[int, int, int]) -> HazeGrid:
+def haze_grid(spec, plumes: tuple[PlumeSpec, ...], lo_m, hi_m, shape: tuple[int, int, int]) -> HazeGrid:
     """The background haze of ``spec`` (its σt, or 0 when disabled) plus ``plumes``, on a grid."""
     lo, hi = np.asarray(lo_m, float), np.asarray(hi_m, float)
     if lo.shape != (3,) or hi.shape != (3,) or np.any(hi <= lo):
@@ -124,7 +124,7 @@ def haze_grid(spec: HazeSpec, plumes: tuple[PlumeSpec, ...], lo_m, hi_m, shape: 
     return HazeGrid(sigma.astype(np.float32), lo, hi)
 
 
-def medium_dict(spec: HazeSpec, grid: HazeGrid) -> dict:
+def medium_dict(spec, grid: HazeGrid) -> dict:
     """The grid as a Mitsuba ``heterogeneous`` medium (``gridvolume`` from an array: the harness's
     adapter converts ``{"type": "gridvolume", "data": ndarray}``), with the haze's albedo and phase."""
     return {"type": "heterogeneous", "albedo": float(spec.albedo), "phase": {"type": "hg", "g": float(spec.g)},
@@ -143,13 +143,47 @@ def optical_depth(grid: HazeGrid, origins_m: np.ndarray, ends_m: np.ndarray, *, 
     return sig.mean(axis=1) * length
 
 
-def ray_visibility_m(tau: np.ndarray, length_m: np.ndarray, *, convention: str = DEFAULT_CONVENTION) -> np.ndarray:
+def ray_visibility_m(tau: np.ndarray, length_m: np.ndarray, *, convention: str = "wmo-5%") -> np.ndarray:
     """Visibility [m] along rays of optical depth ``tau`` and length ``length_m``: ln(1/ε) L / τ
     (inf where τ = 0: clear air)."""
+    from scenes.haze import _threshold
     tau, length = np.asarray(tau, float), np.asarray(length_m, float)
     with np.errstate(divide="ignore"):
         return np.where(tau > 0, math.log(1.0 / _threshold(convention)) * length / np.where(tau > 0, tau, 1.0), np.inf)
 
 
-__all__ = ["PlumeSpec", "HazeGrid", "plume_sigma_t_per_m", "haze_grid", "medium_dict", "optical_depth",
-           "ray_visibility_m", "CONTRAST_THRESHOLDS"]
+def view_visibility_m(spec, bounds_m, centre_m, points_m: np.ndarray, *, chunk: int = 20000) -> np.ndarray:
+    """Visibility [m] along each camera ray, from ``centre_m`` to the surface point it sees
+    (``points_m`` (H, W, 3), NaN = nothing hit, which gives NaN): :func:`ray_visibility_m` of the
+    ray's optical depth through the haze of ``spec`` (HazeSpec) over ``bounds_m``; the background
+    visibility everywhere without plumes, inf in clear air. Rays are marched at half a grid cell."""
+    pts = np.asarray(points_m, float)
+    hit = np.all(np.isfinite(pts), axis=-1)
+    out = np.full(pts.shape[:-1], np.nan)
+    if not spec.enabled and not spec.plumes:
+        out[hit] = np.inf
+        return out
+    if not spec.plumes:
+        out[hit] = spec.visibility_m
+        return out
+    lo, hi = bounds_m
+    grid = haze_grid(spec, spec.plumes, lo, hi, grid_shape(lo, hi, spec.grid_cell_m))
+    ends = pts[hit]
+    origins = np.broadcast_to(np.asarray(centre_m, float), ends.shape)
+    vis = np.empty(len(ends))
+    for a in range(0, len(ends), chunk):
+        o, e = origins[a:a + chunk], ends[a:a + chunk]
+        tau = optical_depth(grid, o, e, step_m=spec.grid_cell_m / 2)
+        vis[a:a + chunk] = ray_visibility_m(tau, np.linalg.norm(e - o, axis=-1), convention=spec.convention)
+    out[hit] = vis
+    return out
+
+
+def grid_shape(lo_m, hi_m, cell_m: float) -> tuple[int, int, int]:
+    """(nz, ny, nx) of cells about ``cell_m`` wide filling the box (at least 2 per axis)."""
+    n = np.maximum(2, np.ceil((np.asarray(hi_m, float) - np.asarray(lo_m, float)) / cell_m).astype(int))
+    return int(n[2]), int(n[1]), int(n[0])
+
+
+__all__ = ["PlumeSpec", "HazeGrid", "plume_sigma_t_per_m", "haze_grid", "grid_shape", "medium_dict", "optical_depth",
+           "ray_visibility_m", "view_visibility_m"]

@@ -28,6 +28,8 @@ from harness.io.exr import read_exr, write_exr
 from harness.render import backend
 from harness.render.capture import StereoCapture, SwayCapture
 from harness.render.truth import OCCLUSION_ABS_M, OCCLUSION_REL
+from scenes.hall import hall_box_m
+from scenes.plume import view_visibility_m
 from scenes.rig import camera_spec
 from scenes.scenario import Scenario
 from scenes.spec import to_dict
@@ -39,6 +41,9 @@ _TRUTH_CHANNELS = {
     "range_m": "Euclidean distance from the camera centre to that surface point [m]; NaN = nothing hit",
     "object_id": "id of the shape seen at the pixel centre (objects.json), 0 = nothing hit [integer]",
 }
+#: Stereo views in haze add this channel (scenes.plume.view_visibility_m).
+_VISIBILITY_CHANNEL = {"visibility_m": "meteorological visibility along the pixel's ray, ln(1/eps) L / tau for its "
+                                       "length L and optical depth tau to the surface seen [m]; NaN = nothing hit"}
 
 
 def _truth_channels(v) -> dict:
@@ -84,9 +89,14 @@ def write_dataset(out_dir: str | Path, scn: Scenario, stereo: StereoCapture, swa
             write_exr(tmp / f"stereo/view{k}.exr", {"RGB": stereo.radiance[k]})
             files[f"stereo/view{k}.exr"] = {"meaning": f"stereo view {k} ({'first' if k == 0 else 'second'} "
                                             f"snapshot), {rad_meaning}", "channels": {"R,G,B": "cd/m^2 scale"}}
-            write_exr(tmp / f"stereo/view{k}_truth.exr", _truth_channels(stereo.views[k]))
+            channels, meanings = _truth_channels(stereo.views[k]), dict(_TRUTH_CHANNELS)
+            if scn.haze.enabled:
+                channels["visibility_m"] = view_visibility_m(scn.haze, hall_box_m(scn), stereo.poses[k].centre_m, np.where(
+                    stereo.views[k].object_id[..., None] > 0, stereo.views[k].position_m, np.nan)).astype(np.float32)
+                meanings.update(_VISIBILITY_CHANNEL)
+            write_exr(tmp / f"stereo/view{k}_truth.exr", channels)
             files[f"stereo/view{k}_truth.exr"] = {"meaning": f"exact truth of stereo view {k}, sampled at pixel "
-                                                  "centres (i + 0.5)", "channels": _TRUTH_CHANNELS}
+                                                  "centres (i + 0.5)", "channels": meanings}
         write_exr(tmp / "stereo/pair_truth.exr", {"disparity_px": stereo.disparity_px,
                                                    "vertical_disparity_px": stereo.vertical_disparity_px,
                                                    "visible_both": stereo.visible_both.astype(np.float32)})
