@@ -38,6 +38,14 @@ Russian roulette from vertex :data:`RR_VERTEX` on: survive with ``q = min(max(β
 (q > 0 wherever β > 0) and divide β by ``q``; the expected throughput is unchanged, so the bias
 is exactly zero. Vertices are unrolled (``max_depth`` <= :data:`MAX_DEPTH`).
 
+Measured (paper-lab stereo view, 160x120 with exposures scaled by the pixel area, 20 m visibility,
+one process; ``harness.benchmarks.render.haze_at_equal_noise``), time at equal render noise (the
+adequacy ratio at its bound 1/3) against the clear view by DiffusePath: at max_depth 2 (single
+scattering, the clear view's depth) HazePath 2.2x, volpath 1184x; at max_depth 8 (``add_haze``'s
+default) HazePath 2460x, volpath 8967x. The multiply scattered light (the image's mean radiance
+rises from 34 to 85 cd/m² between depth 2 and 8 at 80x60) carries nearly all the noise; three lamp
+picks per segment, and MIS with directions sampled around the lamps, did not reduce it (tried).
+
 :func:`qualifies` says whether a loaded scene fits (a ``volpath`` integrator, every BSDF
 ``diffuse``, one homogeneous medium on every sensor, no shape bounding a medium); otherwise
 ``integrators.for_scene`` leaves the scene to its own integrator.
