@@ -97,3 +97,55 @@ def assess_experiment(exp, renderer=None, *, spp: int | None = None, warn: bool 
         if warn and not out[which].adequate:
             _warn(out[which], f"{which} camera: ")
     return out
+
+
+#: A sweep task checks its own renders at this share of its spp (two renders per camera), then
+#: scales the ratio to the task's spp by sqrt(assessed spp / task spp): render noise falls as
+#: 1/sqrt(spp) for independent samples, and no slower for stratified ones, so the scaled ratio
+#: is an upper estimate. Half the spp twice costs about one extra frame per camera.
+TASK_SPP_SHARE = 0.5
+
+
+def assess_task(exp, renderer) -> dict:
+    """Render adequacy of one sweep task, JSON-able, for its renders' truth (the render cache keeps it).
+
+    Per camera ``{"noise_ratio": r, "spp": task spp, "assessed_spp": n}``, where ``r`` is render
+    noise over the camera's temporal noise at the task's spp (:func:`assess`), or None with a
+    ``"reason"`` where no pixel lies between dark and saturation; then ``"noise_ratio"``, the worst
+    camera's (None if neither was assessed), and ``"inadequate"``: 1 where it exceeds
+    :data:`MAX_RENDER_TO_SENSOR_NOISE`, else 0. ``renderer`` is the task's HallRenderer (no reload).
+    """
+    from harness.experiment.spec import camera_sensor_spec
+    from harness.render.adapter import stratified_spp
+
+    spp = stratified_spp(int(exp.scenario.render.spp))
+    half = stratified_spp(max(1, round(spp * TASK_SPP_SHARE)))
+    out: dict = {}
+    for which in ("stereo", "sway"):
+        a, b = (renderer.radiance(f"{which}_camera", spp=half, seed=s) for s in ASSESSMENT_SEEDS)
+        entry: dict = {"spp": spp, "assessed_spp": half}
+        try:
+            ad = assess(a, b, camera_sensor_spec(exp, which), spp=half, warn=False)
+            entry["noise_ratio"] = ad.ratio * math.sqrt(half / spp)
+        except ValueError as exc:  # every pixel dark or saturated: nothing to compare
+            entry.update(noise_ratio=None, reason=str(exc))
+        out[which] = entry
+    ratios = [v["noise_ratio"] for v in out.values() if v["noise_ratio"] is not None]
+    out["noise_ratio"] = max(ratios) if ratios else None
+    out["inadequate"] = int(bool(ratios) and max(ratios) > MAX_RENDER_TO_SENSOR_NOISE)
+    return out
+
+
+def task_scores(adequacy: dict | None) -> tuple[dict[str, float], dict[str, int]]:
+    """(metrics, counts) of :func:`assess_task`'s result for a task's outcome: ``render.noise_ratio``
+    (and per camera), count ``render.inadequate``; count ``render.unassessed`` (cameras that could
+    not be assessed). NaN and no counts for renders cached before tasks were assessed."""
+    if adequacy is None:
+        return {"render.noise_ratio": math.nan}, {}
+
+    def num(v):
+        return math.nan if v is None else float(v)
+    metrics = {"render.noise_ratio": num(adequacy["noise_ratio"])}
+    metrics.update({f"render.noise_ratio_{w}": num(adequacy[w]["noise_ratio"]) for w in ("stereo", "sway")})
+    unassessed = sum(adequacy[w]["noise_ratio"] is None for w in ("stereo", "sway"))
+    return metrics, {"render.inadequate": int(adequacy["inadequate"]), "render.unassessed": int(unassessed)}

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from harness.render import backend
+from harness.render.adequacy import assess_task
 from harness.render.capture import capture_stereo
 from harness.render.hall import HallRenderer
 from harness.render.sequence import render_sway_sequence
@@ -53,6 +54,8 @@ def render_experiment(exp, *, progress=None) -> Renders:
     out.arrays["sway/radiance"] = seq.radiance
     out.truth["sway"] = seq.truth
     out.truth["render"] = {"backend": backend.info().variant}  # a cache hit elsewhere still says what rendered it
+    # Each task checks its own render noise against its cameras (flagged in results and report).
+    out.truth["adequacy"] = assess_task(exp, r)
     return out
 
 
