@@ -46,8 +46,9 @@ def test_the_render_closure_holds_the_renderer_and_the_scene_not_the_sensors():
                  "harness.render.luxmeter", "harness.render.capture", "harness.render.sequence",
                  "scenes.hall", "scenes.rig", "scenes.lighting", "scenes.haze", "scenes.pendulum"):
         assert must in closure, must
-    # sensing happens after the cache: the camera model and the modules under test are not render code
-    assert not [m for m in closure if m.startswith(("sensors", "harness.camera", "harness.metrics"))]
+    # sensing happens after the cache: the modules under test and the metrics are not render code (the
+    # camera model is: each task's render-adequacy check, cached with the renders, uses its noise)
+    assert not [m for m in closure if m.startswith(("sensors", "harness.metrics", "harness.gate", "harness.sweep"))]
 
 
 def test_render_key_follows_the_render_code(monkeypatch):
