@@ -162,10 +162,3 @@ def source_digest(files: dict[str, Path]) -> str:
 def render_code_digest() -> str:
     """Digest of the code that decides what a render contains (see the module docstring)."""
     return source_digest(import_closure(RENDER_ENTRY_POINTS))
-
-
-def code_identity() -> dict[str, object]:
-    """What results record about the code that made them: the render-code digest and the metric
-    definitions' versions (runs that differ in either are not one series)."""
-    from harness.metrics import metric_versions
-    return {"render_code": render_code_digest(), "metric_versions": dict(metric_versions())}

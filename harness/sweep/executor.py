@@ -37,14 +37,8 @@ from typing import Callable, Iterable, Iterator, Protocol
 from harness.errors import RenderError, UsageError
 from harness.experiment.spec import Experiment, render_key
 from harness.io.cache import RenderCache
-from harness.provenance import (
-    code_identity,
-    git_commit,
-    now_iso,
-    software_versions,
-    worker_name,
-)
-from harness.sweep.results import ResultsStore, TaskResult
+from harness.provenance import git_commit, now_iso, software_versions, worker_name
+from harness.sweep.results import ResultsStore, TaskResult, code_identity
 from harness.sweep.spec import Sweep, Task
 
 #: Attempts per task: the first and one retry.

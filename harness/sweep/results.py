@@ -72,6 +72,14 @@ class TaskResult:
 # ---------------------------------------------------------------------------------------------
 # Provenance
 
+def code_identity() -> dict[str, object]:
+    """What results record about the code that made them: the render-code digest and the metric
+    definitions' versions (runs that differ in either are not one series)."""
+    from harness.metrics import metric_versions
+    from harness.provenance import render_code_digest
+    return {"render_code": render_code_digest(), "metric_versions": dict(metric_versions())}
+
+
 def upgrade_plan(plan: dict) -> dict:
     """A plan of an older format read as this one. Format 1 (before code identities) gets
     ``code = {"render_code": "", "metric_versions": {}}``: the code that made it is unrecorded, so
@@ -369,5 +377,5 @@ def summary(root: str | Path, *, by: str | None = None, max_failures: int = 10) 
     return "\n".join(lines)
 
 
-__all__ = ["TaskResult", "ResultsStore", "RESULTS_FORMAT", "upgrade_plan",
+__all__ = ["TaskResult", "ResultsStore", "RESULTS_FORMAT", "code_identity", "upgrade_plan",
            "flat_row", "rows_to_table", "read_table", "summary"]
