@@ -1,0 +1,120 @@
+"""Calibration of the down-looking sway camera from frames of the hook at rest at several hoist heights.
+
+At rest the rope hangs plumb, so the target's centre lies at ``pivot - L e_z`` for each rope
+length ``L`` (from the hoist encoder or a tape: the only outside input). From those frames:
+
+* the target's true radius and what pixels and lens add to its image's variance (``radius_m``,
+  ``size_var_px2``): the disc's tangential image variance is ``R^2 / (4 s^2 (1 - sin^2 theta)) + v``
+  at range ``s``, linear in ``(R^2, v)`` (one height: ``v`` stays as given);
+* the camera's tilt against the plumb line (a rotation about the trolley's x and y axes applied to
+  ``cam_to_trolley``) and, with two or more heights, the pivot's horizontal offset from the
+  optical centre: the rest direction moves as ``offset / L``, the tilt does not. The camera's yaw
+  about the vertical is not observable at rest; it stays as given (mechanical alignment; a yaw
+  error ``e`` leaks ``e * theta_y`` into ``theta_x`` and back).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from typing import Sequence
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from sensors.common import Frame, SensorInputError
+from sensors.sway.downlook import DownlookSwaySensor
+from sensors.sway.downlook_contract import DownlookCalibration, DownlookParams
+from sensors.sway.downlook_geometry import axis_from_section
+
+
+@dataclass(frozen=True)
+class DownlookCalibrationResult:
+    """A fitted calibration and how well the rest frames agree with it.
+
+    ``residual_deg``: RMS angle between the measured and the fitted rest directions [deg];
+    ``radius_residual``: RMS relative misfit of the size model; ``fitted``: the names fitted.
+    """
+
+    calibration: DownlookCalibration
+    residual_deg: float
+    radius_residual: float
+    frames_used: int
+    fitted: tuple[str, ...]
+
+
+def _rotvec_matrix(wx: float, wy: float) -> np.ndarray:
+    """Rotation by the small rotation vector (wx, wy, 0) [rad] (Rodrigues)."""
+    th = math.hypot(wx, wy)
+    if th == 0:
+        return np.eye(3)
+    k = np.array([wx, wy, 0.0]) / th
+    kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + math.sin(th) * kx + (1 - math.cos(th)) * kx @ kx
+
+
+def _fit_size(cal: DownlookCalibration, blobs, lengths: np.ndarray, fit_var: bool) -> tuple[float, float, float]:
+    """``(radius_m, size_var_px2, rms relative misfit)`` from the rest blobs' tangential variances."""
+    f2 = cal.fx * cal.fy
+    piv = np.asarray(cal.pivot_m, float)
+    ranges = np.linalg.norm(piv[None, :] - lengths[:, None] * np.array([0.0, 0.0, 1.0]), axis=1)
+    raw = np.array([b.minor2 / 4.0 for b in blobs]) + cal.size_var_px2 / f2
+    t2 = np.array([(b.xc ** 2 + b.yc ** 2) / (1 + b.xc ** 2 + b.yc ** 2) for b in blobs])
+    g = 1.0 / (4.0 * ranges ** 2 * (1.0 - t2))
+    if fit_var:
+        a = np.stack([g, np.full_like(g, 1.0 / f2)], axis=1)
+        (r2, v), *_ = np.linalg.lstsq(a, raw, rcond=None)
+    else:
+        v = cal.size_var_px2
+        r2 = float(g @ (raw - v / f2) / (g @ g))
+    if r2 <= 0:
+        raise SensorInputError(f"rest frames give a non-positive target radius^2 ({r2:.3g} m^2)")
+    misfit = (g * r2 + v / f2 - raw) / raw
+    return math.sqrt(r2), float(v), float(np.sqrt(np.mean(misfit ** 2)))
+
+
+def calibrate_downlook(rest: Sequence[tuple[Frame, float]], base: DownlookCalibration, *,
+                       params: DownlookParams = DownlookParams()) -> DownlookCalibrationResult:
+    """Fit radius, blur variance, tilt and pivot offset from ``(frame, rope_length_m)`` pairs at rest.
+
+    ``base`` holds the intrinsics, distortion, nominal mounting and pattern; its ``radius_m`` is the
+    starting value. Raises SensorInputError when a frame gives no target or too few frames remain.
+    """
+    if len(rest) < 1:
+        raise SensorInputError("calibrate_downlook needs at least one (frame, rope_length_m) pair")
+    sensor = DownlookSwaySensor(base, params)
+    blobs, lengths = [], []
+    for i, (frame, length) in enumerate(rest):
+        b = sensor.locate(frame)
+        if not b:
+            raise SensorInputError(f"rest frame {i} (rope {length} m) gives no target: {b.reason}: {b.detail}")
+        blobs.append(b)
+        lengths.append(float(length))
+    lengths_m = np.asarray(lengths)
+    several = np.ptp(lengths_m) > 0.2 * lengths_m.max()
+    radius, var, size_res = _fit_size(base, blobs, lengths_m, fit_var=several)
+    pivot0 = np.asarray(base.pivot_m, float)
+    rot0 = base.rotation()
+    meas = []
+    for b, length in zip(blobs, lengths_m):
+        s2 = radius ** 2 / (radius ** 2 + length ** 2)
+        xa, ya, _ = axis_from_section(b.xc, b.yc, sin2_alpha=s2)
+        meas.append((xa, ya))
+    meas = np.asarray(meas)
+
+    def predicted(q):
+        rot = _rotvec_matrix(q[0], q[1]) @ rot0
+        piv = pivot0 + (np.array([q[2], q[3], 0.0]) if several else 0.0)
+        cam = (piv[None, :] - lengths_m[:, None] * np.array([0.0, 0.0, 1.0])) @ rot   # R^T p per row
+        return cam[:, :2] / cam[:, 2:3]
+
+    q0 = np.zeros(4 if several else 2)
+    sol = least_squares(lambda q: (predicted(np.r_[q, 0, 0][:4]) - meas).ravel(), q0, xtol=1e-15, ftol=1e-15)
+    q = np.r_[sol.x, 0, 0][:4]
+    rot = _rotvec_matrix(q[0], q[1]) @ rot0
+    pivot = pivot0 + (np.array([q[2], q[3], 0.0]) if several else 0.0)
+    res = predicted(q) - meas
+    cal = replace(base, cam_to_trolley=tuple(map(tuple, rot)), pivot_m=tuple(float(c) for c in pivot),
+                  pattern=replace(base.pattern, radius_m=radius), size_var_px2=var)
+    fitted = ("radius_m", "tilt") + (("size_var_px2", "pivot_m") if several else ())
+    return DownlookCalibrationResult(cal, math.degrees(float(np.sqrt(np.mean(np.sum(res ** 2, axis=1))))),
+                                     size_res, len(blobs), fitted)
