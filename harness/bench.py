@@ -19,6 +19,7 @@ from harness.errors import UsageError
 BENCHMARKS: dict[str, tuple[str, int]] = {
     "stereo": ("harness.benchmarks.stereo", 30),
     "sway": ("harness.benchmarks.sway", 500),
+    "sway2d": ("harness.benchmarks.sway2d", 300),
     "render": ("harness.benchmarks.render", 5),
     "sequence": ("harness.benchmarks.sequence", 20),
     "engine": ("harness.benchmarks.engine", 5),

@@ -54,7 +54,7 @@ from sensors.common import Frame, NoMeasurement, SensorInputError
 from sensors.sway.downlook_contract import (REASONS_2D, STEPS_2D, DownlookCalibration, DownlookParams,
                                             DownlookReading, TargetPattern)
 from sensors.sway.downlook_geometry import Blob, hook_rotation_deg, solve_pose
-from sensors.sway.downlook_image import Analysis, Maps, full_search, window
+from sensors.sway.downlook_image import Analysis, Maps, full_search, second_target, window
 
 __all__ = ["DownlookCalibration", "DownlookParams", "DownlookReading", "DownlookSwaySensor", "REASONS_2D",
            "STEPS_2D", "TargetPattern"]
@@ -113,6 +113,11 @@ class DownlookSwaySensor:
             if isinstance(blob, NoMeasurement) and blob.reason != "target_lost":
                 self.reset()
                 return blob
+            if isinstance(blob, Blob):
+                other = second_target(frame.image, blob, self.calibration.black_level_dn, self.params)
+                if other is not None:
+                    self.reset()
+                    return other
         if not isinstance(blob, Blob):
             search = "full"
             blob = self._locate(frame, analysis, sat)

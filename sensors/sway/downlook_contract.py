@@ -124,8 +124,10 @@ class DownlookParams:
     min_area_px            px      smallest disc image (pixels above half level)
     two_target_share       -       a second blob of this share of the disc's area is a target
     saturated_share        -       saturated when this share of the disc's pixels is clipped
-    shape_tolerance        -       occluded when the disc's pixel count departs from its
-                                   moments' ellipse area by more than this share
+    outline_tolerance_px   px      occluded when ``outline_min_pixels`` edge pixels' sub-pixel
+    outline_min_pixels     -       edges lie further than this from the moments' ellipse
+    max_edge_width_px      px      target_lost when the edge ring (coverage 0.1-0.9) is wider
+                                   than this plus 3 blur sigmas (a smooth patch, not a disc)
     margin_px              px      search window beyond the predicted pattern extent
     confidence_ref_deg     deg     per-axis sigma at which confidence falls to half
     max_rate_gap_s         s       no rate from a previous reading older than this
@@ -138,7 +140,9 @@ class DownlookParams:
     min_area_px: int = 20
     two_target_share: float = 0.3
     saturated_share: float = 0.01
-    shape_tolerance: float = 0.15
+    outline_tolerance_px: float = 1.0
+    outline_min_pixels: int = 4
+    max_edge_width_px: float = 3.0
     margin_px: int = 12
     confidence_ref_deg: float = 0.01
     max_rate_gap_s: float = 0.5

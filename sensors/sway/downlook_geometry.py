@@ -71,11 +71,15 @@ class Blob:
     marker: tuple[float, float] | None
     centroid_px: tuple[float, float]
     radius_px: float
+    level_dn: float            # the disc's plateau above black [DN]
+    background_dn: float       # the background around it, above black [DN]
 
 
 def _ray(cal: DownlookCalibration, x: float, y: float) -> np.ndarray:
-    v = cal.rotation() @ np.array([x, y, 1.0])
-    return v / np.linalg.norm(v)
+    """The unit ray through normalised image point (x, y), in the trolley frame."""
+    (a, b, c), (d, e, f), (g, h, i) = cal.cam_to_trolley
+    n = math.sqrt(x * x + y * y + 1.0)
+    return np.array([a * x + b * y + c, d * x + e * y + f, g * x + h * y + i]) / n
 
 
 def _range_for_length(ray: np.ndarray, pivot: np.ndarray, length_m: float) -> float:
@@ -106,7 +110,7 @@ def solve_pose(cal: DownlookCalibration, xc: float, yc: float, minor2: float,
         rng = _range_for_length(ray, pivot, length_m)
     centre = rng * ray
     d = centre - pivot
-    length = float(np.linalg.norm(d))
+    length = math.sqrt(float(d @ d))
     return (math.degrees(math.atan2(d[0], -d[2])), math.degrees(math.atan2(d[1], -d[2])), length,
             centre, d / length)
 

@@ -8,12 +8,19 @@ import math
 
 import cv2
 import numpy as np
+from scipy.special import ndtri
 
 from sensors.common import NoMeasurement
 from sensors.sway.downlook_contract import DownlookCalibration, DownlookParams
 from sensors.sway.downlook_geometry import Blob
 
 _MAD = 1.4826
+
+
+def _median(a: np.ndarray) -> float:
+    """Upper median by partition (several times faster than np.median on the short arrays here)."""
+    k = a.size // 2
+    return float(np.partition(a, k)[k])
 
 class Maps:
     """Undistorted normalised coordinates of pixel centres and each pixel's normalised area."""
@@ -64,32 +71,112 @@ class Maps:
 def _background_plane(win: np.ndarray) -> tuple[np.ndarray, float]:
     """A plane fitted to the window's 2-px border (robustly: off-median pixels dropped) and its noise sigma."""
     h, w = win.shape
-    mask = np.zeros((h, w), bool)
-    mask[:2], mask[-2:], mask[:, :2], mask[:, -2:] = True, True, True, True
-    rr, cc = np.nonzero(mask)
-    val = win[rr, cc].astype(np.float64)
-    med = float(np.median(val))
-    sigma = max(_MAD * float(np.median(np.abs(val - med))), 0.3)
+    rows = np.arange(h, dtype=np.float64) - h / 2
+    cols = np.arange(w, dtype=np.float64) - w / 2
+    # the border as four strips: top, bottom (full rows), left, right (between them)
+    val = np.concatenate([win[:2].ravel(), win[-2:].ravel(), win[2:-2, :2].ravel(), win[2:-2, -2:].ravel()])
+    cc = np.concatenate([np.tile(cols, 4), np.tile(cols[[0, 1]], h - 4), np.tile(cols[[-2, -1]], h - 4)])
+    rr = np.concatenate([np.repeat(rows[[0, 1]], w), np.repeat(rows[[-2, -1]], w),
+                         np.repeat(rows[2:-2], 2), np.repeat(rows[2:-2], 2)])
+    val = val.astype(np.float64)
+    med = _median(val)
+    sigma = max(_MAD * _median(np.abs(val - med)), 0.3)
     keep = np.abs(val - med) <= 4 * sigma
-    a = np.stack([np.ones(int(keep.sum())), cc[keep] - w / 2, rr[keep] - h / 2], axis=1)
+    a = np.stack([np.ones(int(keep.sum())), cc[keep], rr[keep]], axis=1)
     coef = np.linalg.lstsq(a, val[keep], rcond=None)[0]
-    yy = (np.arange(h, dtype=np.float32) - np.float32(h / 2))[:, None]
-    xx = (np.arange(w, dtype=np.float32) - np.float32(w / 2))[None, :]
-    plane = np.float32(coef[0]) + np.float32(coef[1]) * xx + np.float32(coef[2]) * yy
+    plane = (np.float32(coef[0]) + np.float32(coef[1]) * cols.astype(np.float32)[None, :]
+             + np.float32(coef[2]) * rows.astype(np.float32)[:, None])
     return plane, sigma
+
+
+#: the annulus outside the disc's half-level outline that gives the background around it [px]
+_RIM_IN_PX, _RIM_OUT_PX = 3.0, 7.0
+
+
+def _rim_background(res: np.ndarray, core: np.ndarray, blocked: np.ndarray, grown: np.ndarray, sigma_bg: float):
+    """What the background around a blob adds to the window's plane, per direction, and how well.
+
+    A textured floor is not a plane: under the disc's 2-px rim its deviation from the window's
+    plane would weigh in the centroid. The annulus 3-7 px outside the outline (in the metric of
+    the outline's own ellipse, other blobs excluded) is cut into sectors ~6 px long; each sector's
+    mean residual, interpolated in angle, is the correction for the pixels in its direction.
+
+    Returns ``(correction, sector, sigma_white, sigma_sector)`` for the ``grown`` pixels (in
+    ``np.nonzero`` order): the correction [DN], each pixel's nearest sector, the residuals' robust
+    sigma within sectors [DN], and the standard error of a sector's correction at the rim [DN]: the
+    sectors' inner-half minus outer-half difference (2 px apart), less its white-noise part, scaled
+    by 2.25 for the ~4.5 px from the annulus' middle to the rim (a smooth texture changes about
+    linearly over so little).
+    """
+    m = cv2.moments(core, binaryImage=True)
+    cu, cv_ = m["m10"] / m["m00"], m["m01"] / m["m00"]
+    mu = np.array([[m["mu20"], m["mu11"]], [m["mu11"], m["mu02"]]]) / m["m00"]
+    r_eq = 2.0 * max(np.linalg.det(mu), 1e-12) ** 0.25
+    inv = np.linalg.inv(4.0 * mu) * r_eq * r_eq
+    h, w = res.shape
+    dy = np.arange(h, dtype=np.float32)[:, None] - np.float32(cv_)
+    dx = np.arange(w, dtype=np.float32)[None, :] - np.float32(cu)
+    rho2 = (np.float32(inv[0, 0]) * dx * dx + np.float32(2 * inv[0, 1]) * dx * dy) + np.float32(inv[1, 1]) * dy * dy
+    r_in, r_mid, r_out = r_eq + _RIM_IN_PX, r_eq + 0.5 * (_RIM_IN_PX + _RIM_OUT_PX), r_eq + _RIM_OUT_PX
+    ay, ax = np.nonzero((rho2 >= r_in * r_in) & (rho2 <= r_out * r_out) & ~blocked)
+    gy, gx = np.nonzero(grown)
+    k = int(min(64, max(8, 2 * math.pi * (r_eq + 5) / 6)))
+    if ay.size < 3 * k:
+        return np.zeros(gy.size, np.float32), np.zeros(gy.size, np.intp), sigma_bg, 0.0
+    scale = k / (2 * math.pi)
+    vals = res[ay, ax].astype(np.float64)
+    ok = np.abs(vals - _median(vals)) <= 4 * sigma_bg
+    vals, ay, ax = vals[ok], ay[ok], ax[ok]
+    sec = ((np.arctan2(ay - cv_, ax - cu) + math.pi) * scale).astype(np.intp) % k
+    outer = rho2[ay, ax] > r_mid * r_mid
+    counts = np.bincount(sec, minlength=k)
+    means = np.bincount(sec, vals, minlength=k) / np.maximum(counts, 1)
+    means[counts < 3] = _median(vals)
+    sigma = _MAD * _median(np.abs(vals - means[sec]))
+    n_out = np.bincount(sec, outer, minlength=k)
+    n_in = counts - n_out
+    both = (n_in >= 2) & (n_out >= 2)
+    sigma_sector = 0.0
+    if both.any():
+        s_out = np.bincount(sec, vals * outer, minlength=k)
+        d = (means * counts - s_out)[both] / n_in[both] - s_out[both] / n_out[both]
+        excess = float(np.mean(d * d - sigma ** 2 * (1 / n_in[both] + 1 / n_out[both])))
+        sigma_sector = 2.25 * math.sqrt(max(excess, 0.0))
+    # the grown pixels get the correction of their direction, interpolated between sector centres
+    f = (np.arctan2(gy - cv_, gx - cu) + math.pi) * scale
+    g = f - 0.5
+    k0 = np.floor(g)
+    t = g - k0
+    k0 = k0.astype(np.intp) % k
+    return (1 - t) * means[k0] + t * means[(k0 + 1) % k], f.astype(np.intp) % k, sigma, sigma_sector
+
+
+def _sector_covariance(dx, dy, sens, sector, sigma_sector: float) -> np.ndarray:
+    """Centroid covariance from one independent background error per sector: ``sens = d(weight)/d(bg)``."""
+    if sigma_sector == 0:
+        return np.zeros((2, 2))
+    k = int(sector.max()) + 1
+    gx = np.bincount(sector, sens * dx, minlength=k)
+    gy = np.bincount(sector, sens * dy, minlength=k)
+    return sigma_sector ** 2 * np.array([[_dot(gx, gx), _dot(gx, gy)], [_dot(gx, gy), _dot(gy, gy)]])
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> float:
+    """Sum of products without BLAS: OpenBLAS threads a long dot product, and on a busy machine
+    its threads wait on each other for 100x the work (measured: 140 ms instead of 0.1 ms)."""
+    return float(np.multiply(a, b).sum())
 
 
 def _weighted_moments(x, y, wgt, var_w):
     """Weighted centroid, second central moments and the centroid's 2x2 noise covariance."""
     sw = float(wgt.sum())
-    xc, yc = float(wgt @ x) / sw, float(wgt @ y) / sw
+    xc, yc = _dot(wgt, x) / sw, _dot(wgt, y) / sw
     dx, dy = x - xc, y - yc
-    m = np.array([[float(wgt @ (dx * dx)), float(wgt @ (dx * dy))],
-                  [0.0, float(wgt @ (dy * dy))]]) / sw
+    dxx, dxy, dyy = dx * dx, dx * dy, dy * dy
+    m = np.array([[_dot(wgt, dxx), _dot(wgt, dxy)], [0.0, _dot(wgt, dyy)]]) / sw
     m[1, 0] = m[0, 1]
     # d(xc)/d(w_i) = dx_i / sw: the centroid's covariance from independent weight noise
-    cov = np.array([[float(var_w @ (dx * dx)), float(var_w @ (dx * dy))],
-                    [0.0, float(var_w @ (dy * dy))]]) / (sw * sw)
+    cov = np.array([[_dot(var_w, dxx), _dot(var_w, dxy)], [0.0, _dot(var_w, dyy)]]) / (sw * sw)
     cov[1, 0] = cov[0, 1]
     return xc, yc, m, cov
 
@@ -130,7 +217,7 @@ class Analysis:
         if a_main < p.min_area_px:
             return NoMeasurement("target_lost", f"the brightest blob has {a_main} px above half level, "
                                  f"fewer than {p.min_area_px}")
-        marker = self._marker(stats, cents, order, main)
+        marker = self._marker(stats, cents, order, main, binary.shape)
         others = [int(k) for k in order[1:] if k != marker and stats[k, cv2.CC_STAT_AREA] >= p.two_target_share * a_main]
         if others:
             return NoMeasurement("two_targets", f"blobs of {a_main} and {int(stats[others[0], cv2.CC_STAT_AREA])} px")
@@ -139,7 +226,7 @@ class Analysis:
             return edge
         return self._moments(raw, win, plane, sigma_bg, labels, stats, main, marker, u0, v0)
 
-    def _marker(self, stats, cents, order, main) -> int | None:
+    def _marker(self, stats, cents, order, main, shape) -> int | None:
         """The component that is the marker: the right size share and distance from the disc."""
         a_main = stats[main, cv2.CC_STAT_AREA]
         r_main = math.sqrt(a_main / math.pi)
@@ -147,7 +234,9 @@ class Analysis:
             share = stats[k, cv2.CC_STAT_AREA] / a_main
             dist = math.hypot(*(cents[k] - cents[main])) / (r_main * self.marker_offset_share)
             if 0.3 * self.marker_area_share <= share <= 3 * self.marker_area_share and 0.7 <= dist <= 1.3:
-                return int(k)
+                x, y, w, h = (int(stats[k, i]) for i in range(4))
+                # a marker cut by the window's side would pull the rotation: better none
+                return int(k) if x > 0 and y > 0 and x + w < shape[1] and y + h < shape[0] else None
         return None
 
     def _edge(self, st, shape, u0: int, v0: int):
@@ -167,74 +256,113 @@ class Analysis:
         return cv2.dilate(sub, self.kernel), x, y
 
     def _moments(self, raw, win, plane, sigma_bg, labels, stats, main, marker, u0, v0) -> Blob | NoMeasurement:
+        """Checks, coverage weights and moments of the disc (module docstring, step 2)."""
         p, cal = self.p, self.cal
-        H, W = raw.shape
         st = stats[main]
-        x0, y0 = max(int(st[0]) - 3, 0), max(int(st[1]) - 3, 0)
-        x1, y1 = min(int(st[0] + st[2]) + 3, W), min(int(st[1] + st[3]) + 3, H)
-        core = (labels[y0:y1, x0:x1] == main).astype(np.uint8)
-        grown = cv2.dilate(core, self.kernel).astype(bool)
-        # pixels of other blobs (the marker, specks) and their surroundings are not the disc's
-        others = cv2.dilate(((labels[y0:y1, x0:x1] != main) & (labels[y0:y1, x0:x1] > 0)).astype(np.uint8),
-                            self.kernel).astype(bool)
-        grown &= ~others
+        pad = int(_RIM_OUT_PX) + 3
+        x0, y0 = max(int(st[0]) - pad, 0), max(int(st[1]) - pad, 0)
+        x1, y1 = min(int(st[0] + st[2]) + pad, raw.shape[1]), min(int(st[1] + st[3]) + pad, raw.shape[0])
+        lab = labels[y0:y1, x0:x1]
+        core = (lab == main).astype(np.uint8)
+        # the disc dilated by 2 px (its partial pixels), less other blobs (marker, specks) and their rims
+        blocked = cv2.dilate(((lab != main) & (lab > 0)).astype(np.uint8), self.kernel).astype(bool)
+        grown = cv2.dilate(core, self.kernel).astype(bool) & ~blocked
         inner = cv2.erode(core, self.kernel).astype(bool)
         if not inner.any():
             inner = core.astype(bool)
-        sub_raw = raw[y0:y1, x0:x1]
-        clipped = int(np.count_nonzero(sub_raw[grown] >= self.sat))
+        clipped = int(np.count_nonzero(raw[y0:y1, x0:x1][grown] >= self.sat))
         if clipped > p.saturated_share * st[cv2.CC_STAT_AREA]:
             return NoMeasurement("saturated", f"{clipped} of the target's {int(st[cv2.CC_STAT_AREA])} px are at "
                                  f"full scale ({self.sat:g} DN)")
-        level = win[y0:y1, x0:x1][inner]
-        top = float(np.median(level))
-        sigma_top = max(_MAD * float(np.median(np.abs(level - top))), sigma_bg)
-        bg = plane[y0:y1, x0:x1][grown]
-        contrast = top - float(np.median(bg))
-        full = self.sat - cal.black_level_dn
-        if contrast < max(p.detect_snr * sigma_bg, p.min_contrast * full):
+        sub = win[y0:y1, x0:x1]
+        level = sub[inner]
+        top = _median(level)
+        sigma_top = max(_MAD * _median(np.abs(level - top)), sigma_bg)
+        # only the rim needs the local background: inside, c = (T - b) / (T - b) = 1 whatever b is
+        ring = grown & ~inner
+        rim, sec, sigma_rim, sigma_sector = _rim_background(sub - plane[y0:y1, x0:x1], core, blocked, ring, sigma_bg)
+        bg_box = plane[y0:y1, x0:x1].copy()
+        bg_box[ring] += rim.astype(np.float32)
+        sector_box = np.zeros(ring.shape, np.intp)
+        sector_box[ring] = sec
+        bg, sector = bg_box[grown], sector_box[grown]
+        sigma_bg = max(min(sigma_rim, sigma_bg), 0.3)
+        contrast = top - _median(bg)
+        if contrast < max(p.detect_snr * sigma_bg, p.min_contrast * (self.sat - cal.black_level_dn)):
             return NoMeasurement("target_lost", f"the blob's plateau is only {contrast:.1f} DN above the background")
         rr, cc = np.nonzero(grown)
         denom = np.maximum(top - bg, np.float32(1e-3))
-        c = (win[y0:y1, x0:x1][grown] - bg) / denom
+        c = ((sub[grown] - bg) / denom).astype(np.float64)
         var_c = (sigma_bg ** 2 + (sigma_top ** 2 - sigma_bg ** 2) * np.clip(c, 0, 1)) / (denom * denom)
-        rows, cols = rr + (v0 + y0), cc + (u0 + x0)
-        x, y, area = self.maps.at(rows, cols)
-        wgt = c.astype(np.float64) * area
-        xc, yc, m2, cov = _weighted_moments(x, y, wgt, var_c.astype(np.float64) * area * area)
+        x, y, area = self.maps.at(rr + (v0 + y0), cc + (u0 + x0))
+        xc, yc, m2, cov = _weighted_moments(x, y, c * area, var_c.astype(np.float64) * area * area)
+        # d(c)/d(b) = -(1 - c) / (T - b): the rim's pixels carry a sector's background error
+        sens = area * (1.0 - np.clip(c, 0, 1)) / denom / float((c * area).sum())
+        cov += _sector_covariance(x - xc, y - yc, sens, sector, sigma_sector)
+        px = float(np.mean(area))                  # normalised area of one pixel here
+        m2 -= cal.size_var_px2 * px * np.eye(2)    # what pixels and lens add
+        # the edge ring: the grown disc less its 2-px erosion (interior pixels dipped by noise stay out)
+        edge = (c - 3 * np.sqrt(var_c) > 0.1) & (c + 3 * np.sqrt(var_c) < 0.9) & ~inner[grown]
+        bad = self._outline(x - xc, y - yc, c, edge, m2, px)
+        if bad is not None:
+            return bad
         # the tangential direction (across the radius to the principal point) carries alpha
         r = math.hypot(xc, yc)
-        e = (-yc / r, xc / r) if r > 1e-9 else (1.0, 0.0)
-        blur = cal.size_var_px2 * (e[0] ** 2 / cal.fx ** 2 + e[1] ** 2 / cal.fy ** 2)
-        minor2 = 4.0 * max(e[0] ** 2 * m2[0, 0] + 2 * e[0] * e[1] * m2[0, 1] + e[1] ** 2 * m2[1, 1] - blur, 1e-12)
-        # whole-disc test: pixel count at half level against the moments' ellipse area (in pixels)
-        n_half = int(np.count_nonzero(c > 0.5))
-        m2_px = m2 / float(np.mean(area)) - cal.size_var_px2 * np.eye(2)
-        px_area = max(4.0 * math.pi * math.sqrt(max(np.linalg.det(m2_px), 0.0)), 1.0)
-        if abs(n_half / px_area - 1.0) > p.shape_tolerance:
-            return NoMeasurement("occluded", f"the blob's {n_half} px at half level do not fill its moments' "
-                                 f"ellipse of {px_area:.0f} px: not a whole disc")
-        mk = self._marker_centre(raw, win, plane, labels, marker, u0, v0) if marker is not None else None
-        u_px, v_px = self.maps.to_pixel(xc, yc)
-        return Blob(xc, yc, cov, minor2, mk, (u_px, v_px), math.sqrt(n_half / math.pi))
+        e = np.array([-yc / r, xc / r]) if r > 1e-9 else np.array([1.0, 0.0])
+        minor2 = 4.0 * max(float(e @ m2 @ e), 1e-12)
+        mk = self._marker_centre(win, plane, labels, stats[marker], marker, u0, v0) if marker is not None else None
+        radius_px = 2.0 * max(np.linalg.det(m2), 0.0) ** 0.25 / math.sqrt(px)   # uniform disc: m2 = r^2 / 4
+        return Blob(xc, yc, cov, minor2, mk, self.maps.to_pixel(xc, yc), radius_px, top, top - contrast)
 
-    def _marker_centre(self, raw, win, plane, labels, k, u0, v0) -> tuple[float, float] | None:
-        """The marker's centroid (normalised), background-subtracted over its 2-px dilation."""
-        H, W = raw.shape
-        ys, xs = np.nonzero(labels == k)
-        x0, y0 = max(int(xs.min()) - 3, 0), max(int(ys.min()) - 3, 0)
-        x1, y1 = min(int(xs.max()) + 4, W), min(int(ys.max()) + 4, H)
+    def _outline(self, dx, dy, c, band, m2, px) -> NoMeasurement | None:
+        """target_lost when the blob has no sharp edge, occluded when its edge is not the moments' ellipse.
+
+        The edge pixels ``band`` (coverage clearly within 0.1-0.9, off the disc's interior) each give a sub-pixel edge radius: the pixel's own radius
+        in the ellipse's metric plus its distance inside the edge, ``sigma_e * Phi^-1(c)`` for an
+        edge blurred by ``sigma_e^2 = size_var_px2``. A whole disc puts them all on the ellipse of
+        its moments; a disc cut by an edge or an object in front does not.
+        """
+        p = self.p
+        det = float(np.linalg.det(m2))
+        if det <= 0 or np.count_nonzero(band) < 8:
+            return NoMeasurement("target_lost", "the blob has no edge ring to speak of")
+        inv = np.linalg.inv(4.0 * m2)
+        bx, by = dx[band], dy[band]
+        rho = np.sqrt(inv[0, 0] * bx * bx + 2 * inv[0, 1] * bx * by + inv[1, 1] * by * by)
+        r_px = 2.0 * det ** 0.25 / math.sqrt(px)              # equivalent radius in pixels
+        sigma_e = math.sqrt(max(self.cal.size_var_px2, 1.0 / 12.0))
+        edge_px = rho * r_px + sigma_e * ndtri(c[band])
+        width_px = np.count_nonzero(band) / (2 * math.pi * r_px)
+        if width_px > p.max_edge_width_px + 3 * sigma_e:
+            return NoMeasurement("target_lost", f"the blob's edge is {width_px:.1f} px wide: a smooth patch, "
+                                 f"not the target")
+        # a cut shows as a run of edge pixels off the ellipse; one pixel off is an interior noise dip
+        miss = np.abs(edge_px - r_px)
+        n_off = int(np.count_nonzero(miss > p.outline_tolerance_px))
+        if n_off >= p.outline_min_pixels:
+            return NoMeasurement("occluded", f"{n_off} edge pixels lie up to {miss.max():.1f} px off the disc's "
+                                 f"moments' ellipse: not a whole disc")
+        return None
+
+    def _marker_centre(self, win, plane, labels, st, k, u0, v0) -> tuple[float, float] | None:
+        """The marker's centroid (normalised) over its 2-px dilation, background as for the disc."""
+        pad = int(_RIM_OUT_PX) + 3
+        x0, y0 = max(int(st[0]) - pad, 0), max(int(st[1]) - pad, 0)
+        x1, y1 = min(int(st[0] + st[2]) + pad, win.shape[1]), min(int(st[1] + st[3]) + pad, win.shape[0])
         lab = labels[y0:y1, x0:x1]
-        grown = cv2.dilate((lab == k).astype(np.uint8), self.kernel).astype(bool)
-        grown &= ~cv2.dilate(((lab != k) & (lab > 0)).astype(np.uint8), self.kernel).astype(bool)
+        core = (lab == k).astype(np.uint8)
+        blocked = cv2.dilate(((lab != k) & (lab > 0)).astype(np.uint8), self.kernel).astype(bool)
+        grown = cv2.dilate(core, self.kernel).astype(bool) & ~blocked
+        res = win[y0:y1, x0:x1] - plane[y0:y1, x0:x1]
+        rim = _rim_background(res, core, blocked, grown, 1e9)[0]
         rr, cc = np.nonzero(grown)
-        s = (win[y0:y1, x0:x1] - plane[y0:y1, x0:x1])[grown].astype(np.float64)
+        s = res[grown].astype(np.float64) - rim
         x, y, area = self.maps.at(rr + v0 + y0, cc + u0 + x0)
         w = s * area
         sw = float(w.sum())
         if sw <= 0:
             return None
-        return float(w @ x) / sw, float(w @ y) / sw
+        return _dot(w, x) / sw, _dot(w, y) / sw
 
 
 def full_search(img: np.ndarray, cal: DownlookCalibration, p: DownlookParams,
@@ -253,8 +381,8 @@ def full_search(img: np.ndarray, cal: DownlookCalibration, p: DownlookParams,
         return NoMeasurement("frame_black", f"the brightest 4x4 block is {top:.1f} DN, below the dark floor "
                              f"{floor:.1f} DN")
     sub = small[::2, ::2].ravel()
-    bg = float(np.median(sub))
-    sigma = max(_MAD * float(np.median(np.abs(sub - bg))), 0.1)
+    bg = _median(sub)
+    sigma = max(_MAD * _median(np.abs(sub - bg)), 0.1)
     if top - bg < max(p.detect_snr * sigma, p.min_contrast * full):
         return NoMeasurement("target_lost", f"the brightest 4x4 block is {top - bg:.1f} DN above the background "
                              f"(block noise {sigma:.2f} DN)")
@@ -279,3 +407,26 @@ def window(u: float, v: float, half: float, w: int, h: int) -> tuple[int, int, i
     """The square window of half-size ``half`` around ``(u, v)``, clipped to a w x h image."""
     return (max(int(u - half), 0), max(int(v - half), 0), min(int(math.ceil(u + half)), w),
             min(int(math.ceil(v + half)), h))
+
+
+def second_target(img: np.ndarray, blob, black_dn: float, p: DownlookParams) -> NoMeasurement | None:
+    """two_targets when the frame, decimated 4x, holds another target-sized blob beside the tracked one.
+
+    The tracked frame's window sees only its surroundings; this cheap look at every 16th pixel,
+    thresholded half-way between the tracked disc's background and plateau, catches a second
+    reflector anywhere in the view.
+    """
+    dec = img[2::4, 2::4]
+    thr = black_dn + blob.background_dn + 0.5 * (blob.level_dn - blob.background_dn)
+    n, _lab, stats, cents = cv2.connectedComponentsWithStats((dec > thr).astype(np.uint8), connectivity=8)
+    if n <= 2:
+        return None
+    u, v = blob.centroid_px
+    own = np.hypot(4.0 * cents[1:, 0] + 2.0 - u, 4.0 * cents[1:, 1] + 2.0 - v) <= 0.5 * blob.radius_px + 4.0
+    big = stats[1:, cv2.CC_STAT_AREA] * 16.0 >= p.two_target_share * math.pi * blob.radius_px ** 2
+    others = np.flatnonzero(big & ~own)
+    if others.size == 0:
+        return None
+    j = int(others[0]) + 1
+    return NoMeasurement("two_targets", f"a second target-sized blob at ({4 * cents[j, 0] + 2:.0f}, "
+                         f"{4 * cents[j, 1] + 2:.0f}) px beside the tracked one at ({u:.0f}, {v:.0f})")

@@ -19,10 +19,10 @@ sample's ray undistorted by inverting the Brown-Conrady model with our own itera
 so that the oracle does not share the sensor's code), cast into the target plane and tested
 against the discs. Motion blur: coverage averaged over sub-frame poses. The mean signal
 ``background * (1 - c) + target * c`` [DN above black] (the target is opaque) then goes through an
-optional Gaussian lens blur
-(applied to the pixel-integrated signal, which keeps every centroid exact) and an EMVA 1288-style
-sensor: Poisson shot noise on the electrons (``signal / gain``), Gaussian read
-noise [DN], the black level, rounding, clipping to the bit depth; all draws from a seeded Generator.
+optional Gaussian lens blur (applied to the pixel-integrated signal, which keeps every centroid
+exact) and an EMVA 1288-style sensor: Poisson shot noise on the electrons (``signal / gain``),
+Gaussian read noise [DN], the black level, rounding, clipping to the bit depth; all draws from a
+seeded Generator.
 """
 from __future__ import annotations
 
@@ -191,9 +191,14 @@ def coverage(scene: DownlookScene, pose: HookPose) -> np.ndarray:
     return cov
 
 
-def mean_signal_dn(scene: DownlookScene, poses: list[HookPose]) -> np.ndarray:
-    """The noiseless signal above black [DN]: the coverage averaged over the sub-frame ``poses``."""
+def mean_signal_dn(scene: DownlookScene, poses: list[HookPose], *, others: tuple[HookPose, ...] = ()) -> np.ndarray:
+    """The noiseless signal above black [DN]: the coverage averaged over the sub-frame ``poses``.
+
+    ``others`` are further targets (the same pattern) in the view, e.g. a second crane's hook.
+    """
     cov = sum(coverage(scene, p) for p in poses) / len(poses)
+    for q in others:
+        cov = np.minimum(cov + coverage(scene, q), 1.0)
     signal = scene.background_dn * (1.0 - cov) + scene.target_dn * cov
     if scene.psf_sigma_px > 0:
         signal = cv2.GaussianBlur(signal, (0, 0), scene.psf_sigma_px, borderType=cv2.BORDER_REFLECT)
@@ -209,10 +214,10 @@ def expose(scene: DownlookScene, signal_dn: np.ndarray, rng: np.random.Generator
 
 
 def render(scene: DownlookScene, pose: HookPose | list[HookPose], *, seed: int, timestamp_s: float = 0.0,
-           counts=None) -> Frame:
+           counts=None, others: tuple[HookPose, ...] = ()) -> Frame:
     """One camera frame of the target at ``pose`` (or averaged over sub-frame poses: motion blur)."""
     poses = pose if isinstance(pose, list) else [pose]
-    img = expose(scene, mean_signal_dn(scene, poses), np.random.default_rng(seed))
+    img = expose(scene, mean_signal_dn(scene, poses, others=others), np.random.default_rng(seed))
     return Frame(img, timestamp_s=timestamp_s, bit_depth=scene.bit_depth, counts=counts)
 
 
