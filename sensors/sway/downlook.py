@@ -23,15 +23,20 @@ the marker about the rope, measured in the swing frame (the target frame at rest
 the smallest rotation from the downward vertical to the rope), from +x toward +y.
 
 Method, per frame (all vectorised; the search is a window around the predicted position, the whole
-frame at 1/4 scale only when there is no track):
+frame at 1/4 scale only when there is no track; while tracking, every 16th pixel of the frame is
+looked at for a second target):
 
-1. Segmentation at half the level between the local background (a plane fitted to the window's
-   border) and the peak; the largest component is the disc, a small one at the pattern's offset
-   the marker; a second large one is ``two_targets``.
+1. Segmentation of the window at half the peak's height over its border's level; the largest
+   component is the disc, a small one at the pattern's offset the marker; a second large one is
+   ``two_targets``; a disc touching the image edge is ``occluded``.
 2. Coverage weights ``c = (I - b(x)) / (T - b(x))`` (``T`` the disc's plateau), exact for an opaque
-   uniform disc over a planar background, on the disc dilated by 2 px (partial pixels count), in
-   undistorted normalised coordinates (per-pixel map and area element when there is distortion,
-   so no centroid bias from the lens): the intensity-weighted centroid and second moments.
+   uniform disc, on the disc dilated by 2 px (partial pixels count), in undistorted normalised
+   coordinates (per-pixel map and area element when there is distortion, so no centroid bias
+   from the lens): the centroid and second moments. The background ``b`` is a plane fitted to the
+   window's border plus, on the disc's rim, a per-direction correction from an annulus just
+   outside it (a textured floor is not a plane). The edge pixels must lie on the moments' ellipse
+   (``occluded`` otherwise: something in front of the disc) and be sharp (``target_lost``
+   otherwise: a bright smooth patch of floor is not the target).
 3. Perspective: the disc faces the camera (it hangs along the rope that starts at the camera), so
    its image is the section of a right circular cone of half-angle ``alpha`` by the image plane,
    whose centre is NOT the image of the disc's centre: with ``theta`` the angle of the cone's axis

@@ -50,8 +50,7 @@ class DownlookCalibration:
     ===================  =====  ===============================================================
     field                unit   meaning
     ===================  =====  ===============================================================
-    fx, fy, cx, cy       px     pinhole intrinsics (OpenCV convention, pixel centres at i + 0.5
-                                are ``u = fx x + cx - 0.5``... see :meth:`camera_matrix`)
+    fx, fy, cx, cy       px     pinhole intrinsics, (cx, cy) in this package's pixel convention
     width_px, height_px  px     the frame size the camera delivers
     k1, k2, k3, p1, p2   -      Brown-Conrady distortion (OpenCV's model)
     cam_to_trolley       -      3x3 rotation, camera vectors -> trolley frame (rows)

@@ -5,6 +5,7 @@ See :mod:`sensors.sway.downlook` for the method.
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -68,25 +69,42 @@ class Maps:
         return cal.fx * xd + cal.cx, cal.fy * yd + cal.cy
 
 
-def _background_plane(win: np.ndarray) -> tuple[np.ndarray, float]:
-    """A plane fitted to the window's 2-px border (robustly: off-median pixels dropped) and its noise sigma."""
-    h, w = win.shape
-    rows = np.arange(h, dtype=np.float64) - h / 2
-    cols = np.arange(w, dtype=np.float64) - w / 2
-    # the border as four strips: top, bottom (full rows), left, right (between them)
-    val = np.concatenate([win[:2].ravel(), win[-2:].ravel(), win[2:-2, :2].ravel(), win[2:-2, -2:].ravel()])
-    cc = np.concatenate([np.tile(cols, 4), np.tile(cols[[0, 1]], h - 4), np.tile(cols[[-2, -1]], h - 4)])
-    rr = np.concatenate([np.repeat(rows[[0, 1]], w), np.repeat(rows[[-2, -1]], w),
-                         np.repeat(rows[2:-2], 2), np.repeat(rows[2:-2], 2)])
-    val = val.astype(np.float64)
-    med = _median(val)
-    sigma = max(_MAD * _median(np.abs(val - med)), 0.3)
-    keep = np.abs(val - med) <= 4 * sigma
-    a = np.stack([np.ones(int(keep.sum())), cc[keep], rr[keep]], axis=1)
-    coef = np.linalg.lstsq(a, val[keep], rcond=None)[0]
-    plane = (np.float32(coef[0]) + np.float32(coef[1]) * cols.astype(np.float32)[None, :]
-             + np.float32(coef[2]) * rows.astype(np.float32)[:, None])
-    return plane, sigma
+@lru_cache(maxsize=8)
+def _border(h: int, w: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Flat indices of a h x w window's 2-px border and their column, row offsets from the middle."""
+    mask = np.zeros((h, w), bool)
+    mask[:2], mask[-2:], mask[:, :2], mask[:, -2:] = True, True, True, True
+    idx = np.flatnonzero(mask)
+    return idx, idx % w - w / 2, idx // w - h / 2
+
+
+class _Plane:
+    """A plane ``a + b x + c y`` fitted to a window's 2-px border (robustly: off-median pixels dropped).
+
+    ``x, y`` are column and row offsets from the window's middle; :meth:`box` evaluates it on a
+    sub-box only (the whole window never needs it). ``median`` and ``sigma`` are the border's.
+    """
+
+    def __init__(self, raw: np.ndarray, black_dn: float) -> None:
+        h, w = raw.shape
+        self.h, self.w = h, w
+        idx, cc, rr = _border(h, w)
+        val = raw.ravel()[idx].astype(np.float64) - black_dn
+        med = _median(val)
+        self.median, self.sigma = med, max(_MAD * _median(np.abs(val - med)), 0.3)
+        keep = np.abs(val - med) <= 4 * self.sigma
+        v, x, y = val[keep], cc[keep], rr[keep]
+        # normal equations of v = a + b x + c y
+        n, sx, sy = float(v.size), float(x.sum()), float(y.sum())
+        sxx, sxy, syy = _dot(x, x), _dot(x, y), _dot(y, y)
+        rhs = np.array([float(v.sum()), _dot(x, v), _dot(y, v)])
+        self.coef = np.linalg.solve(np.array([[n, sx, sy], [sx, sxx, sxy], [sy, sxy, syy]]), rhs)
+
+    def box(self, y0: int, y1: int, x0: int, x1: int) -> np.ndarray:
+        a, b, c = (np.float32(q) for q in self.coef)
+        cols = np.arange(x0, x1, dtype=np.float32) - np.float32(self.w / 2)
+        rows = np.arange(y0, y1, dtype=np.float32) - np.float32(self.h / 2)
+        return a + b * cols[None, :] + c * rows[:, None]
 
 
 #: the annulus outside the disc's half-level outline that gives the background around it [px]
@@ -111,8 +129,8 @@ def _rim_background(res: np.ndarray, core: np.ndarray, blocked: np.ndarray, grow
     m = cv2.moments(core, binaryImage=True)
     cu, cv_ = m["m10"] / m["m00"], m["m01"] / m["m00"]
     mu = np.array([[m["mu20"], m["mu11"]], [m["mu11"], m["mu02"]]]) / m["m00"]
-    r_eq = 2.0 * max(np.linalg.det(mu), 1e-12) ** 0.25
-    inv = np.linalg.inv(4.0 * mu) * r_eq * r_eq
+    r_eq = 2.0 * max(_det2(mu), 1e-12) ** 0.25
+    inv = _inv2(4.0 * mu) * r_eq * r_eq
     h, w = res.shape
     dy = np.arange(h, dtype=np.float32)[:, None] - np.float32(cv_)
     dx = np.arange(w, dtype=np.float32)[None, :] - np.float32(cu)
@@ -161,6 +179,15 @@ def _sector_covariance(dx, dy, sens, sector, sigma_sector: float) -> np.ndarray:
     return sigma_sector ** 2 * np.array([[_dot(gx, gx), _dot(gx, gy)], [_dot(gx, gy), _dot(gy, gy)]])
 
 
+def _det2(m) -> float:
+    return float(m[0, 0] * m[1, 1] - m[0, 1] * m[1, 0])
+
+
+def _inv2(m) -> np.ndarray:
+    """Inverse of a 2x2 matrix in closed form (np.linalg costs ~30 us per call on 2x2)."""
+    return np.array([[m[1, 1], -m[0, 1]], [-m[1, 0], m[0, 0]]]) / _det2(m)
+
+
 def _dot(a: np.ndarray, b: np.ndarray) -> float:
     """Sum of products without BLAS: OpenBLAS threads a long dot product, and on a busy machine
     its threads wait on each other for 100x the work (measured: 140 ms instead of 0.1 ms)."""
@@ -198,15 +225,16 @@ class Analysis:
         was too small: the caller searches the whole frame).
         """
         p, cal = self.p, self.cal
-        win = raw.astype(np.float32) - np.float32(cal.black_level_dn)
-        plane, sigma_bg = _background_plane(win)
-        sig = win - plane
-        peak = float(cv2.boxFilter(sig, -1, (3, 3)).max())
+        plane = _Plane(raw, cal.black_level_dn)
+        # segmentation on the raw DN at half the peak's height over the border's level: a gentle
+        # background slope moves that level by far less than half the disc's contrast
+        peak = float(raw.max()) - cal.black_level_dn - plane.median
         full = self.sat - cal.black_level_dn
-        if peak < max(p.detect_snr * sigma_bg, p.min_contrast * full):
-            return NoMeasurement("target_lost", f"the brightest 3x3 mean is {peak:.1f} DN above the "
-                                 f"background (noise {sigma_bg:.2f} DN)")
-        binary = (sig > np.float32(0.5 * peak)).astype(np.uint8)
+        if peak < max(p.detect_snr * plane.sigma, p.min_contrast * full):
+            return NoMeasurement("target_lost", f"the brightest pixel is {peak:.1f} DN above the "
+                                 f"background (noise {plane.sigma:.2f} DN)")
+        thr = cal.black_level_dn + plane.median + 0.5 * peak
+        binary = cv2.threshold(raw, thr, 1, cv2.THRESH_BINARY)[1].astype(np.uint8, copy=False)
         n, labels, stats, cents = cv2.connectedComponentsWithStats(binary, connectivity=8)
         if n < 2:
             return NoMeasurement("target_lost", "nothing above half the peak level")
@@ -218,13 +246,14 @@ class Analysis:
             return NoMeasurement("target_lost", f"the brightest blob has {a_main} px above half level, "
                                  f"fewer than {p.min_area_px}")
         marker = self._marker(stats, cents, order, main, binary.shape)
-        others = [int(k) for k in order[1:] if k != marker and stats[k, cv2.CC_STAT_AREA] >= p.two_target_share * a_main]
+        others = [int(k) for k in order[1:]
+                  if k != marker and stats[k, cv2.CC_STAT_AREA] >= p.two_target_share * a_main]
         if others:
             return NoMeasurement("two_targets", f"blobs of {a_main} and {int(stats[others[0], cv2.CC_STAT_AREA])} px")
         edge = self._edge(stats[main], raw.shape, u0, v0)
         if edge is not None:
             return edge
-        return self._moments(raw, win, plane, sigma_bg, labels, stats, main, marker, u0, v0)
+        return self._moments(raw, plane, labels, stats, main, marker, u0, v0)
 
     def _marker(self, stats, cents, order, main, shape) -> int | None:
         """The component that is the marker: the right size share and distance from the disc."""
@@ -255,7 +284,7 @@ class Analysis:
         sub = (labels[y:y + h, x:x + w] == k).astype(np.uint8)
         return cv2.dilate(sub, self.kernel), x, y
 
-    def _moments(self, raw, win, plane, sigma_bg, labels, stats, main, marker, u0, v0) -> Blob | NoMeasurement:
+    def _moments(self, raw, plane: _Plane, labels, stats, main, marker, u0, v0) -> Blob | NoMeasurement:
         """Checks, coverage weights and moments of the disc (module docstring, step 2)."""
         p, cal = self.p, self.cal
         st = stats[main]
@@ -274,14 +303,16 @@ class Analysis:
         if clipped > p.saturated_share * st[cv2.CC_STAT_AREA]:
             return NoMeasurement("saturated", f"{clipped} of the target's {int(st[cv2.CC_STAT_AREA])} px are at "
                                  f"full scale ({self.sat:g} DN)")
-        sub = win[y0:y1, x0:x1]
+        sub = raw[y0:y1, x0:x1].astype(np.float32) - np.float32(cal.black_level_dn)
+        plane_box = plane.box(y0, y1, x0, x1)
+        sigma_bg = plane.sigma
         level = sub[inner]
         top = _median(level)
         sigma_top = max(_MAD * _median(np.abs(level - top)), sigma_bg)
         # only the rim needs the local background: inside, c = (T - b) / (T - b) = 1 whatever b is
         ring = grown & ~inner
-        rim, sec, sigma_rim, sigma_sector = _rim_background(sub - plane[y0:y1, x0:x1], core, blocked, ring, sigma_bg)
-        bg_box = plane[y0:y1, x0:x1].copy()
+        rim, sec, sigma_rim, sigma_sector = _rim_background(sub - plane_box, core, blocked, ring, sigma_bg)
+        bg_box = plane_box
         bg_box[ring] += rim.astype(np.float32)
         sector_box = np.zeros(ring.shape, np.intp)
         sector_box[ring] = sec
@@ -310,23 +341,24 @@ class Analysis:
         r = math.hypot(xc, yc)
         e = np.array([-yc / r, xc / r]) if r > 1e-9 else np.array([1.0, 0.0])
         minor2 = 4.0 * max(float(e @ m2 @ e), 1e-12)
-        mk = self._marker_centre(win, plane, labels, stats[marker], marker, u0, v0) if marker is not None else None
-        radius_px = 2.0 * max(np.linalg.det(m2), 0.0) ** 0.25 / math.sqrt(px)   # uniform disc: m2 = r^2 / 4
+        mk = self._marker_centre(raw, plane, labels, stats[marker], marker, u0, v0) if marker is not None else None
+        radius_px = 2.0 * max(_det2(m2), 0.0) ** 0.25 / math.sqrt(px)   # uniform disc: m2 = r^2 / 4
         return Blob(xc, yc, cov, minor2, mk, self.maps.to_pixel(xc, yc), radius_px, top, top - contrast)
 
     def _outline(self, dx, dy, c, band, m2, px) -> NoMeasurement | None:
         """target_lost when the blob has no sharp edge, occluded when its edge is not the moments' ellipse.
 
-        The edge pixels ``band`` (coverage clearly within 0.1-0.9, off the disc's interior) each give a sub-pixel edge radius: the pixel's own radius
-        in the ellipse's metric plus its distance inside the edge, ``sigma_e * Phi^-1(c)`` for an
-        edge blurred by ``sigma_e^2 = size_var_px2``. A whole disc puts them all on the ellipse of
+        The edge pixels ``band`` (coverage clearly within 0.1-0.9, off the disc's interior) each
+        give a sub-pixel edge radius: the pixel's own radius in the ellipse's metric plus its
+        distance inside the edge, ``sigma_e * Phi^-1(c)`` for an edge blurred by
+        ``sigma_e^2 = size_var_px2``. A whole disc puts them all on the ellipse of
         its moments; a disc cut by an edge or an object in front does not.
         """
         p = self.p
-        det = float(np.linalg.det(m2))
+        det = _det2(m2)
         if det <= 0 or np.count_nonzero(band) < 8:
             return NoMeasurement("target_lost", "the blob has no edge ring to speak of")
-        inv = np.linalg.inv(4.0 * m2)
+        inv = _inv2(4.0 * m2)
         bx, by = dx[band], dy[band]
         rho = np.sqrt(inv[0, 0] * bx * bx + 2 * inv[0, 1] * bx * by + inv[1, 1] * by * by)
         r_px = 2.0 * det ** 0.25 / math.sqrt(px)              # equivalent radius in pixels
@@ -344,16 +376,16 @@ class Analysis:
                                  f"moments' ellipse: not a whole disc")
         return None
 
-    def _marker_centre(self, win, plane, labels, st, k, u0, v0) -> tuple[float, float] | None:
+    def _marker_centre(self, raw, plane: _Plane, labels, st, k, u0, v0) -> tuple[float, float] | None:
         """The marker's centroid (normalised) over its 2-px dilation, background as for the disc."""
         pad = int(_RIM_OUT_PX) + 3
         x0, y0 = max(int(st[0]) - pad, 0), max(int(st[1]) - pad, 0)
-        x1, y1 = min(int(st[0] + st[2]) + pad, win.shape[1]), min(int(st[1] + st[3]) + pad, win.shape[0])
+        x1, y1 = min(int(st[0] + st[2]) + pad, raw.shape[1]), min(int(st[1] + st[3]) + pad, raw.shape[0])
         lab = labels[y0:y1, x0:x1]
         core = (lab == k).astype(np.uint8)
         blocked = cv2.dilate(((lab != k) & (lab > 0)).astype(np.uint8), self.kernel).astype(bool)
         grown = cv2.dilate(core, self.kernel).astype(bool) & ~blocked
-        res = win[y0:y1, x0:x1] - plane[y0:y1, x0:x1]
+        res = raw[y0:y1, x0:x1].astype(np.float32) - np.float32(self.cal.black_level_dn) - plane.box(y0, y1, x0, x1)
         rim = _rim_background(res, core, blocked, grown, 1e9)[0]
         rr, cc = np.nonzero(grown)
         s = res[grown].astype(np.float64) - rim
