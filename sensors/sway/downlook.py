@@ -187,9 +187,11 @@ class DownlookSwaySensor:
         sx, sy, length, centre, rope = solve_pose(cal, b.xc, b.yc, b.minor2, enc)
         # the angles' Jacobian in the centroid (finite differences of the same geometry)
         h = 1e-7
-        jx = solve_pose(cal, b.xc + h, b.yc, b.minor2, enc)
-        jy = solve_pose(cal, b.xc, b.yc + h, b.minor2, enc)
-        jac = np.array([[jx[0] - sx, jy[0] - sx], [jx[1] - sy, jy[1] - sy]]) / h
+        # (the tilt refinement is a tiny smooth offset: the Jacobian does without it)
+        s0 = solve_pose(cal, b.xc, b.yc, b.minor2, enc, refine=False)
+        jx = solve_pose(cal, b.xc + h, b.yc, b.minor2, enc, refine=False)
+        jy = solve_pose(cal, b.xc, b.yc + h, b.minor2, enc, refine=False)
+        jac = np.array([[jx[0] - s0[0], jy[0] - s0[0]], [jx[1] - s0[1], jy[1] - s0[1]]]) / h
         cov = jac @ b.cov_c @ jac.T
         sig_x, sig_y = math.sqrt(max(cov[0, 0], 0.0)), math.sqrt(max(cov[1, 1], 0.0))
         rot = hook_rotation_deg(cal, centre, rope, b.marker) if b.marker is not None else None

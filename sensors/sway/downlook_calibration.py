@@ -8,7 +8,9 @@ length ``L`` (from the hoist encoder or a tape: the only outside input). From th
   at range ``s``, linear in ``(R^2, v)`` (one height: ``v`` stays as given);
 * the camera's tilt against the plumb line (a rotation about the trolley's x and y axes applied to
   ``cam_to_trolley``) and, with two or more heights, the pivot's horizontal offset from the
-  optical centre: the rest direction moves as ``offset / L``, the tilt does not. The camera's yaw
+  optical centre: the rest direction moves as ``offset / L``, the tilt does not. The model is the
+  exact image centre of the horizontal disc at each height (:func:`disc_image_centre`), so the
+  perspective offset of a large, slightly oblique disc does not leak into the fit. The camera's yaw
   about the vertical is not observable at rest; it stays as given (mechanical alignment; a yaw
   error ``e`` leaks ``e * theta_y`` into ``theta_x`` and back).
 """
@@ -24,7 +26,7 @@ from scipy.optimize import least_squares
 from sensors.common import Frame, SensorInputError
 from sensors.sway.downlook import DownlookSwaySensor
 from sensors.sway.downlook_contract import DownlookCalibration, DownlookParams
-from sensors.sway.downlook_geometry import axis_from_section
+from sensors.sway.downlook_geometry import disc_image_centre
 
 
 @dataclass(frozen=True)
@@ -94,18 +96,14 @@ def calibrate_downlook(rest: Sequence[tuple[Frame, float]], base: DownlookCalibr
     radius, var, size_res = _fit_size(base, blobs, lengths_m, fit_var=several)
     pivot0 = np.asarray(base.pivot_m, float)
     rot0 = base.rotation()
-    meas = []
-    for b, length in zip(blobs, lengths_m):
-        s2 = radius ** 2 / (radius ** 2 + length ** 2)
-        xa, ya, _ = axis_from_section(b.xc, b.yc, sin2_alpha=s2)
-        meas.append((xa, ya))
-    meas = np.asarray(meas)
+    # the rest images' centres against the exact image centre of a horizontal disc at each height
+    meas = np.array([(b.xc, b.yc) for b in blobs])
+    up = np.array([0.0, 0.0, 1.0])
 
     def predicted(q):
         rot = _rotvec_matrix(q[0], q[1]) @ rot0
         piv = pivot0 + (np.array([q[2], q[3], 0.0]) if several else 0.0)
-        cam = (piv[None, :] - lengths_m[:, None] * np.array([0.0, 0.0, 1.0])) @ rot   # R^T p per row
-        return cam[:, :2] / cam[:, 2:3]
+        return np.array([disc_image_centre(rot.T @ (piv - length * up), rot.T @ up, radius) for length in lengths_m])
 
     q0 = np.zeros(4 if several else 2)
     sol = least_squares(lambda q: (predicted(np.r_[q, 0, 0][:4]) - meas).ravel(), q0, xtol=1e-15, ftol=1e-15)

@@ -88,27 +88,52 @@ def _range_for_length(ray: np.ndarray, pivot: np.ndarray, length_m: float) -> fl
     return rp + math.sqrt(max(rp * rp - float(pivot @ pivot) + length_m * length_m, 0.0))
 
 
-def solve_pose(cal: DownlookCalibration, xc: float, yc: float, minor2: float,
-               length_m: float | None) -> tuple[float, float, float, np.ndarray, np.ndarray]:
-    """``(sway_x_deg, sway_y_deg, rope_length_m, target_centre, rope_unit)`` from the disc's section.
+def disc_image_centre(centre_cam: np.ndarray, normal_cam: np.ndarray, radius_m: float) -> tuple[float, float]:
+    """Centre of a disc's image ellipse on z = 1 (camera frame), exact for any pose: from its conic.
 
-    With ``length_m`` (encoder) the range follows from it and alpha from the range; otherwise both
-    from the section's minor axis.
+    The plane-to-image homography ``H = [e1 e2 centre]`` maps the disc's outline
+    ``a^2 + b^2 = R^2`` to the conic ``H^-T diag(1, 1, -R^2) H^-1``, whose centre solves
+    ``A c = -b`` (its 2x2 block and first two entries of its last column).
+    """
+    n = normal_cam / math.sqrt(float(normal_cam @ normal_cam))
+    e1 = np.cross(n, (1.0, 0.0, 0.0) if abs(n[0]) < 0.9 else (0.0, 1.0, 0.0))
+    e1 /= math.sqrt(float(e1 @ e1))
+    hi = np.linalg.inv(np.column_stack([e1, np.cross(n, e1), centre_cam]))
+    c = hi.T @ np.diag([1.0, 1.0, -radius_m * radius_m]) @ hi
+    det = c[0, 0] * c[1, 1] - c[0, 1] * c[1, 0]
+    return ((-c[1, 1] * c[0, 2] + c[0, 1] * c[1, 2]) / det, (c[1, 0] * c[0, 2] - c[0, 0] * c[1, 2]) / det)
+
+
+def solve_pose(cal: DownlookCalibration, xc: float, yc: float, minor2: float,
+               length_m: float | None, *, refine: bool = True) -> tuple[float, float, float, np.ndarray, np.ndarray]:
+    """``(sway_x_deg, sway_y_deg, rope_length_m, target_centre, rope_unit)`` from the disc's image.
+
+    First the cone section (the disc facing the camera): with ``length_m`` (encoder) the range
+    follows from it and alpha from the range; otherwise both from the section's minor axis. Then,
+    with ``refine``, the disc is turned to face along the rope it hangs from (when the pivot is
+    off the optical centre the two differ by ``offset / L``, and the image centre of a disc
+    tilted by that is ~0.05 px off at 2 m for 3 cm) and the axis point is corrected by the
+    exact image centre's miss (:func:`disc_image_centre`), twice: the correction is smooth and small.
     """
     pivot = np.asarray(cal.pivot_m, float)
     big_r = cal.pattern.radius_m
     if length_m is None:
         xa, ya, s2 = axis_from_section(xc, yc, minor2=minor2)
-        ray = _ray(cal, xa, ya)
         rng = big_r * math.sqrt((1.0 - s2) / s2)
     else:
-        ray = _ray(cal, xc, yc)
+        xa, ya = xc, yc
         for _ in range(2):
-            rng = _range_for_length(ray, pivot, length_m)
+            rng = _range_for_length(_ray(cal, xa, ya), pivot, length_m)
             xa, ya, _s2 = axis_from_section(xc, yc, sin2_alpha=big_r ** 2 / (big_r ** 2 + rng ** 2))
-            ray = _ray(cal, xa, ya)
-        rng = _range_for_length(ray, pivot, length_m)
-    centre = rng * ray
+        rng = _range_for_length(_ray(cal, xa, ya), pivot, length_m)
+    rot = cal.rotation()
+    for _ in range(2 if refine and any(cal.pivot_m) else 0):
+        centre = rng * _ray(cal, xa, ya)
+        px, py = disc_image_centre(rot.T @ centre, rot.T @ (pivot - centre), big_r)
+        xa, ya = xa + (xc - px), ya + (yc - py)
+        if length_m is not None:
+            rng = _range_for_length(_ray(cal, xa, ya), pivot, length_m)
+    centre = rng * _ray(cal, xa, ya)
     d = centre - pivot
     length = math.sqrt(float(d @ d))
     return (math.degrees(math.atan2(d[0], -d[2])), math.degrees(math.atan2(d[1], -d[2])), length,

@@ -14,7 +14,7 @@ import pytest
 
 from downlook_synth import DownlookScene, HookPose, coverage, expose, mean_signal_dn, project, target_frame
 from sensors.sway.downlook import TargetPattern
-from sensors.sway.downlook_geometry import section_of_cone
+from sensors.sway.downlook_geometry import disc_image_centre, section_of_cone
 
 #: a small disc's image centre against the projection of its centre [px] (the brief's bound)
 SMALL_CENTRE_PX = 0.01
@@ -93,3 +93,16 @@ def test_motion_blur_averages_the_sub_frame_poses():
     spread = lambda img, c: float((img * (c - (img * c).sum() / img.sum()) ** 2).sum() / img.sum())
     assert spread(blurred, u) > spread(sharp, u) + 10.0     # ~0.06 rad of sway at 700 px: 40 px of travel
     assert spread(blurred, v) == pytest.approx(spread(sharp, v), rel=1e-3)
+
+
+@pytest.mark.parametrize("sway", [(0.0, 0.0), (10.0, -6.0)])
+def test_oblique_disc_image_centre(sway):
+    """Pivot 0.3 m off the optical centre: the disc (perpendicular to the rope) is seen ~8 deg obliquely."""
+    scene = DownlookScene(pivot_m=(0.3, -0.1, 0.0))
+    pose = HookPose(sway[0], sway[1], 2.0)
+    centre, e1, e2 = target_frame(scene, pose)
+    r = np.asarray(scene.cam_to_trolley)
+    x, y = disc_image_centre(r.T @ centre, r.T @ np.cross(e1, e2), scene.pattern.radius_m)
+    expect_uv = np.array([scene.fx * x + scene.cx, scene.fy * y + scene.cy])
+    got, _m, _sw = _disc_moments(coverage(scene, pose), expect_uv, scene.fx * scene.pattern.radius_m / 2.0)
+    assert np.abs(got - expect_uv).max() <= SECTION_CENTRE_PX

@@ -128,9 +128,18 @@ def test_uncalibrated_mounting_fails_the_targets():
 def test_calibration_recovers_the_mounting():
     cal = calibrated()
     rot_err = np.asarray(cal.cam_to_trolley) @ TILT.T
-    assert math.degrees(math.acos(min(1.0, (np.trace(rot_err) - 1) / 2))) < 0.002
-    assert np.abs(np.asarray(cal.pivot_m) - INSTALLED.pivot_m).max() < 1e-3
+    assert math.degrees(math.acos(min(1.0, (np.trace(rot_err) - 1) / 2))) < 0.001
+    assert np.abs(np.asarray(cal.pivot_m) - INSTALLED.pivot_m).max() < 0.5e-3
     assert cal.pattern.radius_m == pytest.approx(INSTALLED.pattern.radius_m, rel=1e-3)
+
+
+def test_true_mounting_leaves_no_bias():
+    """With the mounting exactly known, what is left is the sensor's own bias: the disc hangs along
+    the rope, 1 deg oblique to the line of sight at 2 m with the pivot 3.6 cm off the optical centre
+    (modelled as a disc facing the camera, the bias was -0.0036/+0.0024 deg here)."""
+    true = replace(calibrated(), cam_to_trolley=tuple(map(tuple, TILT)), pivot_m=INSTALLED.pivot_m)
+    e = _errors(true, sequence("night", 2.0))
+    assert (np.abs(e["bias"]) <= 0.2 * BIAS_DEG).all()
 
 
 def test_motion_blur_at_the_fastest_sway():
