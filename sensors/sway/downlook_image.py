@@ -377,7 +377,11 @@ class Analysis:
         return None
 
     def _marker_centre(self, raw, plane: _Plane, labels, st, k, u0, v0) -> tuple[float, float] | None:
-        """The marker's centroid (normalised) over its 2-px dilation, background as for the disc."""
+        """The marker's centroid (normalised) over its 2-px dilation, less the local background.
+
+        The local background is the median residual over the plane on the 2-px frame of a box
+        ~8 px around the marker: the marker is small, so one level does what the disc's sectors do.
+        """
         pad = int(_RIM_OUT_PX) + 3
         x0, y0 = max(int(st[0]) - pad, 0), max(int(st[1]) - pad, 0)
         x1, y1 = min(int(st[0] + st[2]) + pad, raw.shape[1]), min(int(st[1] + st[3]) + pad, raw.shape[0])
@@ -386,9 +390,10 @@ class Analysis:
         blocked = cv2.dilate(((lab != k) & (lab > 0)).astype(np.uint8), self.kernel).astype(bool)
         grown = cv2.dilate(core, self.kernel).astype(bool) & ~blocked
         res = raw[y0:y1, x0:x1].astype(np.float32) - np.float32(self.cal.black_level_dn) - plane.box(y0, y1, x0, x1)
-        rim = _rim_background(res, core, blocked, grown, 1e9)[0]
+        frame = _border(*res.shape)[0]
+        local = _median(res.ravel()[frame])
         rr, cc = np.nonzero(grown)
-        s = res[grown].astype(np.float64) - rim
+        s = res[grown].astype(np.float64) - local
         x, y, area = self.maps.at(rr + v0 + y0, cc + u0 + x0)
         w = s * area
         sw = float(w.sum())
