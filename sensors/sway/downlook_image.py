@@ -447,23 +447,25 @@ def window(u: float, v: float, half: float, w: int, h: int) -> tuple[int, int, i
 
 
 def second_target(img: np.ndarray, blob, black_dn: float, p: DownlookParams) -> NoMeasurement | None:
-    """two_targets when the frame, decimated 4x, holds another target-sized blob beside the tracked one.
+    """two_targets when the frame, decimated, holds another target-sized blob beside the tracked one.
 
-    The tracked frame's window sees only its surroundings; this cheap look at every 16th pixel,
-    thresholded half-way between the tracked disc's background and plateau, catches a second
-    reflector anywhere in the view.
+    The tracked frame's window sees only its surroundings; this cheap look at every 4th pixel of
+    every 4th row (8th for frames wider than 1200 px), thresholded half-way between the tracked
+    disc's background and plateau, catches a second reflector anywhere in the view.
     """
-    dec = img[2::4, 2::4]
+    step = 4 if img.shape[1] <= 1200 else 8
+    dec = img[step // 2::step, step // 2::step]
     thr = black_dn + blob.background_dn + 0.5 * (blob.level_dn - blob.background_dn)
     n, _lab, stats, cents = cv2.connectedComponentsWithStats((dec > thr).astype(np.uint8), connectivity=8)
     if n <= 2:
         return None
     u, v = blob.centroid_px
-    own = np.hypot(4.0 * cents[1:, 0] + 2.0 - u, 4.0 * cents[1:, 1] + 2.0 - v) <= 0.5 * blob.radius_px + 4.0
-    big = stats[1:, cv2.CC_STAT_AREA] * 16.0 >= p.two_target_share * math.pi * blob.radius_px ** 2
+    half = step / 2.0
+    own = np.hypot(step * cents[1:, 0] + half - u, step * cents[1:, 1] + half - v) <= 0.5 * blob.radius_px + step
+    big = stats[1:, cv2.CC_STAT_AREA] * float(step * step) >= p.two_target_share * math.pi * blob.radius_px ** 2
     others = np.flatnonzero(big & ~own)
     if others.size == 0:
         return None
     j = int(others[0]) + 1
-    return NoMeasurement("two_targets", f"a second target-sized blob at ({4 * cents[j, 0] + 2:.0f}, "
-                         f"{4 * cents[j, 1] + 2:.0f}) px beside the tracked one at ({u:.0f}, {v:.0f})")
+    return NoMeasurement("two_targets", f"a second target-sized blob at ({step * cents[j, 0] + half:.0f}, "
+                         f"{step * cents[j, 1] + half:.0f}) px beside the tracked one at ({u:.0f}, {v:.0f})")
