@@ -1,0 +1,471 @@
+"""The down-looking camera's image side: pixel maps, the window's blob analysis, the full-frame search.
+
+See :mod:`sensors.sway.downlook` for the method.
+"""
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+
+import cv2
+import numpy as np
+from scipy.special import ndtri
+
+from sensors.common import NoMeasurement
+from sensors.sway.downlook_contract import DownlookCalibration, DownlookParams
+from sensors.sway.downlook_geometry import Blob
+
+_MAD = 1.4826
+
+
+def _median(a: np.ndarray) -> float:
+    """Upper median by partition (several times faster than np.median on the short arrays here)."""
+    k = a.size // 2
+    return float(np.partition(a, k)[k])
+
+class Maps:
+    """Undistorted normalised coordinates of pixel centres and each pixel's normalised area."""
+
+    def __init__(self, cal: DownlookCalibration) -> None:
+        self.cal = cal
+        self.full = None
+        if cal.distorted:
+            h, w = cal.height_px, cal.width_px
+            crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-12)
+            k, dc = cal.camera_matrix(), cal.dist_coeffs()
+
+            def und(us, vs):
+                uu, vv = np.meshgrid(us, vs)
+                pts = np.stack([uu.ravel(), vv.ravel()], axis=1)[:, None, :].astype(np.float64)
+                return cv2.undistortPoints(pts, k, dc, criteria=crit).reshape(vv.shape + (2,))
+
+            # OpenCV's K has pixel centres at integers: centre of pixel i is i, its corners i -+ 0.5
+            c = und(np.arange(w, dtype=float), np.arange(h, dtype=float))
+            q = und(np.arange(w + 1, dtype=float) - 0.5, np.arange(h + 1, dtype=float) - 0.5)
+            # area of each pixel's image quad (shoelace on its corners, both diagonals)
+            d1 = q[1:, 1:] - q[:-1, :-1]
+            d2 = q[:-1, 1:] - q[1:, :-1]
+            area = 0.5 * np.abs(d1[..., 0] * d2[..., 1] - d1[..., 1] * d2[..., 0])
+            self.full = (c[..., 0].astype(np.float32), c[..., 1].astype(np.float32), area.astype(np.float32))
+
+    def at(self, rows: np.ndarray, cols: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(x, y, area) of the pixels at image ``rows``, ``cols`` (integer index arrays), float64."""
+        cal = self.cal
+        if self.full is None:
+            x = (cols + 0.5 - cal.cx) / cal.fx
+            y = (rows + 0.5 - cal.cy) / cal.fy
+            return x, y, np.full(x.shape, 1.0 / (cal.fx * cal.fy))
+        mx, my, ma = self.full
+        return (mx[rows, cols].astype(np.float64), my[rows, cols].astype(np.float64),
+                ma[rows, cols].astype(np.float64))
+
+    def to_pixel(self, x: float, y: float) -> tuple[float, float]:
+        """Normalised undistorted coordinates -> distorted pixel coordinates (package convention)."""
+        cal = self.cal
+        r2 = x * x + y * y
+        k = 1 + r2 * (cal.k1 + r2 * (cal.k2 + r2 * cal.k3))
+        xd = x * k + 2 * cal.p1 * x * y + cal.p2 * (r2 + 2 * x * x)
+        yd = y * k + cal.p1 * (r2 + 2 * y * y) + 2 * cal.p2 * x * y
+        return cal.fx * xd + cal.cx, cal.fy * yd + cal.cy
+
+
+@lru_cache(maxsize=8)
+def _border(h: int, w: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Flat indices of a h x w window's 2-px border and their column, row offsets from the middle."""
+    mask = np.zeros((h, w), bool)
+    mask[:2], mask[-2:], mask[:, :2], mask[:, -2:] = True, True, True, True
+    idx = np.flatnonzero(mask)
+    return idx, idx % w - w / 2, idx // w - h / 2
+
+
+class _Plane:
+    """A plane ``a + b x + c y`` fitted to a window's 2-px border (robustly: off-median pixels dropped).
+
+    ``x, y`` are column and row offsets from the window's middle; :meth:`box` evaluates it on a
+    sub-box only (the whole window never needs it). ``median`` and ``sigma`` are the border's.
+    """
+
+    def __init__(self, raw: np.ndarray, black_dn: float) -> None:
+        h, w = raw.shape
+        self.h, self.w = h, w
+        idx, cc, rr = _border(h, w)
+        val = raw.ravel()[idx].astype(np.float64) - black_dn
+        med = _median(val)
+        self.median, self.sigma = med, max(_MAD * _median(np.abs(val - med)), 0.3)
+        keep = np.abs(val - med) <= 4 * self.sigma
+        v, x, y = val[keep], cc[keep], rr[keep]
+        # normal equations of v = a + b x + c y
+        n, sx, sy = float(v.size), float(x.sum()), float(y.sum())
+        sxx, sxy, syy = _dot(x, x), _dot(x, y), _dot(y, y)
+        rhs = np.array([float(v.sum()), _dot(x, v), _dot(y, v)])
+        self.coef = np.linalg.solve(np.array([[n, sx, sy], [sx, sxx, sxy], [sy, sxy, syy]]), rhs)
+
+    def box(self, y0: int, y1: int, x0: int, x1: int) -> np.ndarray:
+        a, b, c = (np.float32(q) for q in self.coef)
+        cols = np.arange(x0, x1, dtype=np.float32) - np.float32(self.w / 2)
+        rows = np.arange(y0, y1, dtype=np.float32) - np.float32(self.h / 2)
+        return a + b * cols[None, :] + c * rows[:, None]
+
+
+#: the annulus outside the disc's half-level outline that gives the background around it [px]
+_RIM_IN_PX, _RIM_OUT_PX = 3.0, 7.0
+
+
+def _rim_background(res: np.ndarray, core: np.ndarray, blocked: np.ndarray, grown: np.ndarray, sigma_bg: float):
+    """What the background around a blob adds to the window's plane, per direction, and how well.
+
+    A textured floor is not a plane: under the disc's 2-px rim its deviation from the window's
+    plane would weigh in the centroid. The annulus 3-7 px outside the outline (in the metric of
+    the outline's own ellipse, other blobs excluded) is cut into sectors ~6 px long; each sector's
+    mean residual, interpolated in angle, is the correction for the pixels in its direction.
+
+    Returns ``(correction, sector, sigma_white, sigma_sector)`` for the ``grown`` pixels (in
+    ``np.nonzero`` order): the correction [DN], each pixel's nearest sector, the residuals' robust
+    sigma within sectors [DN], and the standard error of a sector's correction at the rim [DN]: the
+    sectors' inner-half minus outer-half difference (2 px apart), less its white-noise part, scaled
+    by 2.25 for the ~4.5 px from the annulus' middle to the rim (a smooth texture changes about
+    linearly over so little).
+    """
+    m = cv2.moments(core, binaryImage=True)
+    cu, cv_ = m["m10"] / m["m00"], m["m01"] / m["m00"]
+    mu = np.array([[m["mu20"], m["mu11"]], [m["mu11"], m["mu02"]]]) / m["m00"]
+    r_eq = 2.0 * max(_det2(mu), 1e-12) ** 0.25
+    inv = _inv2(4.0 * mu) * r_eq * r_eq
+    h, w = res.shape
+    dy = np.arange(h, dtype=np.float32)[:, None] - np.float32(cv_)
+    dx = np.arange(w, dtype=np.float32)[None, :] - np.float32(cu)
+    rho2 = (np.float32(inv[0, 0]) * dx * dx + np.float32(2 * inv[0, 1]) * dx * dy) + np.float32(inv[1, 1]) * dy * dy
+    r_in, r_mid, r_out = r_eq + _RIM_IN_PX, r_eq + 0.5 * (_RIM_IN_PX + _RIM_OUT_PX), r_eq + _RIM_OUT_PX
+    ay, ax = np.nonzero((rho2 >= r_in * r_in) & (rho2 <= r_out * r_out) & ~blocked)
+    gy, gx = np.nonzero(grown)
+    k = int(min(64, max(8, 2 * math.pi * (r_eq + 5) / 6)))
+    if ay.size < 3 * k:
+        return np.zeros(gy.size, np.float32), np.zeros(gy.size, np.intp), sigma_bg, 0.0
+    scale = k / (2 * math.pi)
+    vals = res[ay, ax].astype(np.float64)
+    ok = np.abs(vals - _median(vals)) <= 4 * sigma_bg
+    vals, ay, ax = vals[ok], ay[ok], ax[ok]
+    sec = ((np.arctan2(ay - cv_, ax - cu) + math.pi) * scale).astype(np.intp) % k
+    outer = rho2[ay, ax] > r_mid * r_mid
+    counts = np.bincount(sec, minlength=k)
+    means = np.bincount(sec, vals, minlength=k) / np.maximum(counts, 1)
+    means[counts < 3] = _median(vals)
+    sigma = _MAD * _median(np.abs(vals - means[sec]))
+    n_out = np.bincount(sec, outer, minlength=k)
+    n_in = counts - n_out
+    both = (n_in >= 2) & (n_out >= 2)
+    sigma_sector = 0.0
+    if both.any():
+        s_out = np.bincount(sec, vals * outer, minlength=k)
+        d = (means * counts - s_out)[both] / n_in[both] - s_out[both] / n_out[both]
+        excess = float(np.mean(d * d - sigma ** 2 * (1 / n_in[both] + 1 / n_out[both])))
+        sigma_sector = 2.25 * math.sqrt(max(excess, 0.0))
+    # the grown pixels get the correction of their direction, interpolated between sector centres
+    f = (np.arctan2(gy - cv_, gx - cu) + math.pi) * scale
+    g = f - 0.5
+    k0 = np.floor(g)
+    t = g - k0
+    k0 = k0.astype(np.intp) % k
+    return (1 - t) * means[k0] + t * means[(k0 + 1) % k], f.astype(np.intp) % k, sigma, sigma_sector
+
+
+def _sector_covariance(dx, dy, sens, sector, sigma_sector: float) -> np.ndarray:
+    """Centroid covariance from one independent background error per sector: ``sens = d(weight)/d(bg)``."""
+    if sigma_sector == 0:
+        return np.zeros((2, 2))
+    k = int(sector.max()) + 1
+    gx = np.bincount(sector, sens * dx, minlength=k)
+    gy = np.bincount(sector, sens * dy, minlength=k)
+    return sigma_sector ** 2 * np.array([[_dot(gx, gx), _dot(gx, gy)], [_dot(gx, gy), _dot(gy, gy)]])
+
+
+def _det2(m) -> float:
+    return float(m[0, 0] * m[1, 1] - m[0, 1] * m[1, 0])
+
+
+def _inv2(m) -> np.ndarray:
+    """Inverse of a 2x2 matrix in closed form (np.linalg costs ~30 us per call on 2x2)."""
+    return np.array([[m[1, 1], -m[0, 1]], [-m[1, 0], m[0, 0]]]) / _det2(m)
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> float:
+    """Sum of products without BLAS: OpenBLAS threads a long dot product, and on a busy machine
+    its threads wait on each other for 100x the work (measured: 140 ms instead of 0.1 ms)."""
+    return float(np.multiply(a, b).sum())
+
+
+def _weighted_moments(x, y, wgt, var_w):
+    """Weighted centroid, second central moments and the centroid's 2x2 noise covariance."""
+    sw = float(wgt.sum())
+    xc, yc = _dot(wgt, x) / sw, _dot(wgt, y) / sw
+    dx, dy = x - xc, y - yc
+    dxx, dxy, dyy = dx * dx, dx * dy, dy * dy
+    m = np.array([[_dot(wgt, dxx), _dot(wgt, dxy)], [0.0, _dot(wgt, dyy)]]) / sw
+    m[1, 0] = m[0, 1]
+    # d(xc)/d(w_i) = dx_i / sw: the centroid's covariance from independent weight noise
+    cov = np.array([[_dot(var_w, dxx), _dot(var_w, dxy)], [0.0, _dot(var_w, dyy)]]) / (sw * sw)
+    cov[1, 0] = cov[0, 1]
+    return xc, yc, m, cov
+
+
+class Analysis:
+    """One window's blob analysis (the module docstring's steps 1-2); see :meth:`run`."""
+
+    def __init__(self, cal: DownlookCalibration, p: DownlookParams, maps: Maps, sat_dn: float) -> None:
+        self.cal, self.p, self.maps, self.sat = cal, p, maps, sat_dn
+        pat = cal.pattern
+        self.marker_area_share = (pat.marker_radius_m / pat.radius_m) ** 2
+        self.marker_offset_share = pat.marker_offset_m / pat.radius_m
+        self.kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
+
+    def run(self, raw: np.ndarray, u0: int, v0: int) -> Blob | NoMeasurement | str:
+        """The blob in ``raw`` (a window whose top-left pixel is image ``(u0, v0)``).
+
+        Returns "retry" when the disc touches the window's side but not the image's (the window
+        was too small: the caller searches the whole frame).
+        """
+        p, cal = self.p, self.cal
+        plane = _Plane(raw, cal.black_level_dn)
+        # segmentation on the raw DN at half the peak's height over the border's level: a gentle
+        # background slope moves that level by far less than half the disc's contrast
+        peak = float(raw.max()) - cal.black_level_dn - plane.median
+        full = self.sat - cal.black_level_dn
+        if peak < max(p.detect_snr * plane.sigma, p.min_contrast * full):
+            return NoMeasurement("target_lost", f"the brightest pixel is {peak:.1f} DN above the "
+                                 f"background (noise {plane.sigma:.2f} DN)")
+        thr = cal.black_level_dn + plane.median + 0.5 * peak
+        binary = cv2.threshold(raw, thr, 1, cv2.THRESH_BINARY)[1].astype(np.uint8, copy=False)
+        n, labels, stats, cents = cv2.connectedComponentsWithStats(binary, connectivity=8)
+        if n < 2:
+            return NoMeasurement("target_lost", "nothing above half the peak level")
+        areas = stats[1:, cv2.CC_STAT_AREA]
+        order = np.argsort(areas)[::-1] + 1
+        main = int(order[0])
+        a_main = int(stats[main, cv2.CC_STAT_AREA])
+        if a_main < p.min_area_px:
+            return NoMeasurement("target_lost", f"the brightest blob has {a_main} px above half level, "
+                                 f"fewer than {p.min_area_px}")
+        marker = self._marker(stats, cents, order, main, binary.shape)
+        others = [int(k) for k in order[1:]
+                  if k != marker and stats[k, cv2.CC_STAT_AREA] >= p.two_target_share * a_main]
+        if others:
+            return NoMeasurement("two_targets", f"blobs of {a_main} and {int(stats[others[0], cv2.CC_STAT_AREA])} px")
+        edge = self._edge(stats[main], raw.shape, u0, v0)
+        if edge is not None:
+            return edge
+        return self._moments(raw, plane, labels, stats, main, marker, u0, v0)
+
+    def _marker(self, stats, cents, order, main, shape) -> int | None:
+        """The component that is the marker: the right size share and distance from the disc."""
+        a_main = stats[main, cv2.CC_STAT_AREA]
+        r_main = math.sqrt(a_main / math.pi)
+        for k in order[1:]:
+            share = stats[k, cv2.CC_STAT_AREA] / a_main
+            dist = math.hypot(*(cents[k] - cents[main])) / (r_main * self.marker_offset_share)
+            if 0.3 * self.marker_area_share <= share <= 3 * self.marker_area_share and 0.7 <= dist <= 1.3:
+                x, y, w, h = (int(stats[k, i]) for i in range(4))
+                # a marker cut by the window's side would pull the rotation: better none
+                return int(k) if x > 0 and y > 0 and x + w < shape[1] and y + h < shape[0] else None
+        return None
+
+    def _edge(self, st, shape, u0: int, v0: int):
+        x, y, w, h = (int(st[i]) for i in (cv2.CC_STAT_LEFT, cv2.CC_STAT_TOP, cv2.CC_STAT_WIDTH, cv2.CC_STAT_HEIGHT))
+        H, W = self.cal.height_px, self.cal.width_px
+        if u0 + x <= 1 or v0 + y <= 1 or u0 + x + w >= W - 1 or v0 + y + h >= H - 1:
+            return NoMeasurement("occluded", f"the target's blob (columns {u0 + x}-{u0 + x + w - 1}, rows "
+                                 f"{v0 + y}-{v0 + y + h - 1}) touches the image edge")
+        if x <= 2 or y <= 2 or x + w >= shape[1] - 2 or y + h >= shape[0] - 2:
+            return "retry"
+        return None
+
+    def _mask(self, labels, k, bbox_pad, shape):
+        """Component ``k`` dilated by 2 px, as (rows, cols) of the window, and the bbox offset used."""
+        x, y, w, h = bbox_pad
+        sub = (labels[y:y + h, x:x + w] == k).astype(np.uint8)
+        return cv2.dilate(sub, self.kernel), x, y
+
+    def _moments(self, raw, plane: _Plane, labels, stats, main, marker, u0, v0) -> Blob | NoMeasurement:
+        """Checks, coverage weights and moments of the disc (module docstring, step 2)."""
+        p, cal = self.p, self.cal
+        st = stats[main]
+        pad = int(_RIM_OUT_PX) + 3
+        x0, y0 = max(int(st[0]) - pad, 0), max(int(st[1]) - pad, 0)
+        x1, y1 = min(int(st[0] + st[2]) + pad, raw.shape[1]), min(int(st[1] + st[3]) + pad, raw.shape[0])
+        lab = labels[y0:y1, x0:x1]
+        core = (lab == main).astype(np.uint8)
+        # the disc dilated by 2 px (its partial pixels), less other blobs (marker, specks) and their rims
+        blocked = cv2.dilate(((lab != main) & (lab > 0)).astype(np.uint8), self.kernel).astype(bool)
+        grown = cv2.dilate(core, self.kernel).astype(bool) & ~blocked
+        inner = cv2.erode(core, self.kernel).astype(bool)
+        if not inner.any():
+            inner = core.astype(bool)
+        clipped = int(np.count_nonzero(raw[y0:y1, x0:x1][grown] >= self.sat))
+        if clipped > p.saturated_share * st[cv2.CC_STAT_AREA]:
+            return NoMeasurement("saturated", f"{clipped} of the target's {int(st[cv2.CC_STAT_AREA])} px are at "
+                                 f"full scale ({self.sat:g} DN)")
+        sub = raw[y0:y1, x0:x1].astype(np.float32) - np.float32(cal.black_level_dn)
+        plane_box = plane.box(y0, y1, x0, x1)
+        sigma_bg = plane.sigma
+        level = sub[inner]
+        top = _median(level)
+        sigma_top = max(_MAD * _median(np.abs(level - top)), sigma_bg)
+        # only the rim needs the local background: inside, c = (T - b) / (T - b) = 1 whatever b is
+        ring = grown & ~inner
+        rim, sec, sigma_rim, sigma_sector = _rim_background(sub - plane_box, core, blocked, ring, sigma_bg)
+        bg_box = plane_box
+        bg_box[ring] += rim.astype(np.float32)
+        sector_box = np.zeros(ring.shape, np.intp)
+        sector_box[ring] = sec
+        bg, sector = bg_box[grown], sector_box[grown]
+        sigma_bg = max(min(sigma_rim, sigma_bg), 0.3)
+        contrast = top - _median(bg)
+        if contrast < max(p.detect_snr * sigma_bg, p.min_contrast * (self.sat - cal.black_level_dn)):
+            return NoMeasurement("target_lost", f"the blob's plateau is only {contrast:.1f} DN above the background")
+        rr, cc = np.nonzero(grown)
+        denom = np.maximum(top - bg, np.float32(1e-3))
+        c = ((sub[grown] - bg) / denom).astype(np.float64)
+        var_c = (sigma_bg ** 2 + (sigma_top ** 2 - sigma_bg ** 2) * np.clip(c, 0, 1)) / (denom * denom)
+        x, y, area = self.maps.at(rr + (v0 + y0), cc + (u0 + x0))
+        xc, yc, m2, cov = _weighted_moments(x, y, c * area, var_c.astype(np.float64) * area * area)
+        # d(c)/d(b) = -(1 - c) / (T - b): the rim's pixels carry a sector's background error
+        sens = area * (1.0 - np.clip(c, 0, 1)) / denom / float((c * area).sum())
+        cov += _sector_covariance(x - xc, y - yc, sens, sector, sigma_sector)
+        px = float(np.mean(area))                  # normalised area of one pixel here
+        m2 -= cal.size_var_px2 * px * np.eye(2)    # what pixels and lens add
+        # the edge ring: the grown disc less its 2-px erosion (interior pixels dipped by noise stay out)
+        edge = (c - 3 * np.sqrt(var_c) > 0.1) & (c + 3 * np.sqrt(var_c) < 0.9) & ~inner[grown]
+        bad = self._outline(x - xc, y - yc, c, edge, m2, px)
+        if bad is not None:
+            return bad
+        # the tangential direction (across the radius to the principal point) carries alpha
+        r = math.hypot(xc, yc)
+        e = np.array([-yc / r, xc / r]) if r > 1e-9 else np.array([1.0, 0.0])
+        minor2 = 4.0 * max(float(e @ m2 @ e), 1e-12)
+        mk = self._marker_centre(raw, plane, labels, stats[marker], marker, u0, v0) if marker is not None else None
+        radius_px = 2.0 * max(_det2(m2), 0.0) ** 0.25 / math.sqrt(px)   # uniform disc: m2 = r^2 / 4
+        return Blob(xc, yc, cov, minor2, mk, self.maps.to_pixel(xc, yc), radius_px, top, top - contrast)
+
+    def _outline(self, dx, dy, c, band, m2, px) -> NoMeasurement | None:
+        """target_lost when the blob has no sharp edge, occluded when its edge is not the moments' ellipse.
+
+        The edge pixels ``band`` (coverage clearly within 0.1-0.9, off the disc's interior) each
+        give a sub-pixel edge radius: the pixel's own radius in the ellipse's metric plus its
+        distance inside the edge, ``sigma_e * Phi^-1(c)`` for an edge blurred by
+        ``sigma_e^2 = size_var_px2``. A whole disc puts them all on the ellipse of
+        its moments; a disc cut by an edge or an object in front does not.
+        """
+        p = self.p
+        det = _det2(m2)
+        if det <= 0 or np.count_nonzero(band) < 8:
+            return NoMeasurement("target_lost", "the blob has no edge ring to speak of")
+        inv = _inv2(4.0 * m2)
+        bx, by = dx[band], dy[band]
+        rho = np.sqrt(inv[0, 0] * bx * bx + 2 * inv[0, 1] * bx * by + inv[1, 1] * by * by)
+        r_px = 2.0 * det ** 0.25 / math.sqrt(px)              # equivalent radius in pixels
+        sigma_e = math.sqrt(max(self.cal.size_var_px2, 1.0 / 12.0))
+        edge_px = rho * r_px + sigma_e * ndtri(c[band])
+        width_px = np.count_nonzero(band) / (2 * math.pi * r_px)
+        if width_px > p.max_edge_width_px + 3 * sigma_e:
+            return NoMeasurement("target_lost", f"the blob's edge is {width_px:.1f} px wide: a smooth patch, "
+                                 f"not the target")
+        # a cut shows as a run of edge pixels off the ellipse; one pixel off is an interior noise dip
+        miss = np.abs(edge_px - r_px)
+        n_off = int(np.count_nonzero(miss > p.outline_tolerance_px))
+        if n_off >= p.outline_min_pixels:
+            return NoMeasurement("occluded", f"{n_off} edge pixels lie up to {miss.max():.1f} px off the disc's "
+                                 f"moments' ellipse: not a whole disc")
+        return None
+
+    def _marker_centre(self, raw, plane: _Plane, labels, st, k, u0, v0) -> tuple[float, float] | None:
+        """The marker's centroid (normalised) over its 2-px dilation, less the local background.
+
+        The local background is the median residual over the plane on the 2-px frame of a box
+        ~8 px around the marker: the marker is small, so one level does what the disc's sectors do.
+        """
+        pad = int(_RIM_OUT_PX) + 3
+        x0, y0 = max(int(st[0]) - pad, 0), max(int(st[1]) - pad, 0)
+        x1, y1 = min(int(st[0] + st[2]) + pad, raw.shape[1]), min(int(st[1] + st[3]) + pad, raw.shape[0])
+        lab = labels[y0:y1, x0:x1]
+        core = (lab == k).astype(np.uint8)
+        blocked = cv2.dilate(((lab != k) & (lab > 0)).astype(np.uint8), self.kernel).astype(bool)
+        grown = cv2.dilate(core, self.kernel).astype(bool) & ~blocked
+        res = raw[y0:y1, x0:x1].astype(np.float32) - np.float32(self.cal.black_level_dn) - plane.box(y0, y1, x0, x1)
+        frame = _border(*res.shape)[0]
+        local = _median(res.ravel()[frame])
+        rr, cc = np.nonzero(grown)
+        s = res[grown].astype(np.float64) - local
+        x, y, area = self.maps.at(rr + v0 + y0, cc + u0 + x0)
+        w = s * area
+        sw = float(w.sum())
+        if sw <= 0:
+            return None
+        return _dot(w, x) / sw, _dot(w, y) / sw
+
+
+def full_search(img: np.ndarray, cal: DownlookCalibration, p: DownlookParams,
+                sat_dn: float) -> tuple[int, int, int, int] | NoMeasurement:
+    """The whole frame at 1/4 scale (4x4 block means): a window ``(u0, v0, u1, v1)`` around the target.
+
+    Also where ``frame_black`` is decided: only a frame without a tracked target needs the check.
+    """
+    h, w = img.shape
+    small = cv2.resize(img, (w // 4, h // 4), interpolation=cv2.INTER_AREA).astype(np.float32)
+    black = cal.black_level_dn
+    full = sat_dn - black
+    top = float(small.max())
+    floor = black + p.dark_floor * full
+    if top < floor:
+        return NoMeasurement("frame_black", f"the brightest 4x4 block is {top:.1f} DN, below the dark floor "
+                             f"{floor:.1f} DN")
+    sub = small[::2, ::2].ravel()
+    bg = _median(sub)
+    sigma = max(_MAD * _median(np.abs(sub - bg)), 0.1)
+    if top - bg < max(p.detect_snr * sigma, p.min_contrast * full):
+        return NoMeasurement("target_lost", f"the brightest 4x4 block is {top - bg:.1f} DN above the background "
+                             f"(block noise {sigma:.2f} DN)")
+    binary = (small > np.float32(bg + 0.5 * (top - bg))).astype(np.uint8)
+    n, _labels, stats, cents = cv2.connectedComponentsWithStats(binary, connectivity=8)
+    areas = stats[1:, cv2.CC_STAT_AREA]
+    order = np.argsort(areas)[::-1] + 1
+    k = int(order[0])
+    big = [int(j) for j in order[1:] if areas[j - 1] >= p.two_target_share * areas[k - 1]]
+    if big:
+        return NoMeasurement("two_targets", f"blobs of {areas[k - 1] * 16} and {areas[big[0] - 1] * 16} px "
+                             f"(at 1/4 scale) in the frame")
+    # block i covers pixels 4i .. 4i + 3; the pattern reaches (offset + marker radius) / radius disc radii
+    u, v = 4.0 * cents[k] + 2.0
+    r_px = math.sqrt(16.0 * areas[k - 1] / math.pi)
+    pat = cal.pattern
+    half = r_px * (pat.marker_offset_m + pat.marker_radius_m) / pat.radius_m + p.margin_px + 4
+    return window(u, v, half, w, h)
+
+
+def window(u: float, v: float, half: float, w: int, h: int) -> tuple[int, int, int, int]:
+    """The square window of half-size ``half`` around ``(u, v)``, clipped to a w x h image."""
+    return (max(int(u - half), 0), max(int(v - half), 0), min(int(math.ceil(u + half)), w),
+            min(int(math.ceil(v + half)), h))
+
+
+def second_target(img: np.ndarray, blob, black_dn: float, p: DownlookParams) -> NoMeasurement | None:
+    """two_targets when the frame, decimated, holds another target-sized blob beside the tracked one.
+
+    The tracked frame's window sees only its surroundings; this cheap look at every 4th pixel of
+    every 4th row (8th for frames wider than 1200 px), thresholded half-way between the tracked
+    disc's background and plateau, catches a second reflector anywhere in the view.
+    """
+    step = 4 if img.shape[1] <= 1200 else 8
+    dec = img[step // 2::step, step // 2::step]
+    thr = black_dn + blob.background_dn + 0.5 * (blob.level_dn - blob.background_dn)
+    n, _lab, stats, cents = cv2.connectedComponentsWithStats((dec > thr).astype(np.uint8), connectivity=8)
+    if n <= 2:
+        return None
+    u, v = blob.centroid_px
+    half = step / 2.0
+    own = np.hypot(step * cents[1:, 0] + half - u, step * cents[1:, 1] + half - v) <= 0.5 * blob.radius_px + step
+    big = stats[1:, cv2.CC_STAT_AREA] * float(step * step) >= p.two_target_share * math.pi * blob.radius_px ** 2
+    others = np.flatnonzero(big & ~own)
+    if others.size == 0:
+        return None
+    j = int(others[0]) + 1
+    return NoMeasurement("two_targets", f"a second target-sized blob at ({step * cents[j, 0] + half:.0f}, "
+                         f"{step * cents[j, 1] + half:.0f}) px beside the tracked one at ({u:.0f}, {v:.0f})")
