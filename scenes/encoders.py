@@ -6,6 +6,7 @@ loses a fraction of the travel; electrical jitter adds a few counts (both off by
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -24,8 +25,17 @@ def count(position_m: float, m_per_count: float, *, spec: EncoderSpec, rng: np.r
     return c
 
 
+AXES = ("trolley", "bridge", "hoist")
+
+
 def counts(trolley_x_m: float, bridge_y_m: float, hoist_m: float, *, spec: EncoderSpec,
-           rng: np.random.Generator | None = None) -> dict[str, int]:
-    return {"trolley": count(trolley_x_m, spec.trolley_m_per_count, spec=spec, rng=rng),
-            "bridge": count(bridge_y_m, spec.bridge_m_per_count, spec=spec, rng=rng),
-            "hoist": count(hoist_m, spec.hoist_m_per_count, spec=spec, rng=rng)}
+           rng: np.random.Generator | None = None, moving: tuple[str, ...] = AXES) -> dict[str, int]:
+    """The three counts; count jitter only on the ``moving`` axes (a drive at rest reports a
+    constant count: its encoder sits still between two code edges)."""
+    unknown = set(moving) - set(AXES)
+    if unknown:
+        raise ValueError(f"moving axes {sorted(unknown)} unknown; expected some of {', '.join(AXES)}")
+    still = dataclasses.replace(spec, count_noise_sigma=0.0)
+    pos = {"trolley": (trolley_x_m, spec.trolley_m_per_count), "bridge": (bridge_y_m, spec.bridge_m_per_count),
+           "hoist": (hoist_m, spec.hoist_m_per_count)}
+    return {a: count(x, res, spec=spec if a in moving else still, rng=rng) for a, (x, res) in pos.items()}

@@ -11,6 +11,7 @@ import numpy as np
 from scenes import haze, lighting, textures
 from scenes.camera import mitsuba_sensor
 from scenes.geometry import box, cylinder_to_world, diffuse, rectangle, rot_down_to, scale, translate
+from scenes.placement import scene_objects
 from scenes.rig import (CranePose, camera_pose, camera_spec, marker_geometry, rope_direction, rope_length,
                         rope_pivot, trolley_bottom_centre)
 from scenes.scenario import Scenario
@@ -142,6 +143,54 @@ def rope_shapes(scn: Scenario, pose: CranePose) -> dict:
             "payload": {"type": "cube", "to_world": M["payload"], "bsdf": _ref("mat_payload")}}
 
 
+def _albedo_key(albedo) -> str:
+    return "mat_obj_" + "_".join(f"{float(a):.6g}".replace(".", "p").replace("-", "m") for a in albedo)
+
+
+def object_materials(scn: Scenario) -> dict:
+    """One diffuse BSDF per distinct object albedo (shared: see :func:`materials`)."""
+    out = {}
+    for o in scene_objects(scn):
+        for alb in (o.albedo, *([o.info["carton_albedo"]] if "carton_albedo" in o.info else [])):
+            out.setdefault(_albedo_key(alb), diffuse(alb))
+    return out
+
+
+def _cap(M: np.ndarray, z: float, flip: bool) -> np.ndarray:
+    """An end disc of a unit cylinder (``M``) at local height z; normal out of the cylinder."""
+    return M @ translate([0.0, 0.0, z]) @ (np.diag([1.0, -1.0, -1.0, 1.0]) if flip else np.eye(4))
+
+
+def object_shapes(scn: Scenario) -> dict:
+    """Every obstacle's shapes: ``obj_<name>`` (+ ``__cap0/1`` end discs, ``__<part>`` parts)."""
+    out = {}
+    for o in scene_objects(scn):
+        for part in o.parts:
+            alb = o.info["carton_albedo"] if "__load" in part.shape_id else o.albedo
+            bsdf = _ref(_albedo_key(alb))
+            if part.kind == "box":
+                out[part.shape_id] = {"type": "cube", "to_world": part.to_world, "bsdf": bsdf}
+            elif part.kind == "cylinder":
+                out[part.shape_id] = {"type": "cylinder", "to_world": part.to_world, "bsdf": bsdf}
+                out[part.shape_id + "__cap0"] = {"type": "disk", "to_world": _cap(part.to_world, 0.0, True), "bsdf": bsdf}
+                out[part.shape_id + "__cap1"] = {"type": "disk", "to_world": _cap(part.to_world, 1.0, False), "bsdf": bsdf}
+            else:
+                kind = "obj" if part.path.lower().endswith(".obj") else "ply"
+                out[part.shape_id] = {"type": kind, "filename": part.path, "to_world": part.to_world, "bsdf": bsdf}
+    return out
+
+
+def object_table(scn: Scenario, shape_names: list[str]) -> list[dict]:
+    """The truth's table of obstacles: name, kind, key path, sizes and the object ids of its shapes
+    (``shape_names`` is the scene's object-id table, id = index + 1)."""
+    index = {n: i + 1 for i, n in enumerate(shape_names)}
+    rows = []
+    for o in scene_objects(scn):
+        ids = [index[k] for k in shape_names if k == o.shape_ids[0] or k.startswith(f"obj_{o.name}__")]
+        rows.append({"name": o.name, "kind": o.kind, "key": o.key, "object_ids": ids, **o.info})
+    return rows
+
+
 def object_names(scn: Scenario) -> list[str]:
     """The object-id table: id = index + 1 (0 = nothing hit)."""
     return list(_shapes(scn, CranePose(scn.crane.trolley_x_m, scn.crane.bridge_y_m)))
@@ -154,6 +203,7 @@ def _shapes(scn: Scenario, pose: CranePose) -> dict:
     shapes.update(marker_shapes(scn))
     shapes.update(staff_shapes(scn))
     shapes.update(rope_shapes(scn, pose))
+    shapes.update(object_shapes(scn))  # last: the built-in shapes keep their ids
     return shapes
 
 
@@ -164,6 +214,7 @@ def scene_dict(scn: Scenario, pose: CranePose) -> dict:
     for which in ("stereo_camera", "sway_camera"):
         d[which] = mitsuba_sensor(camera_spec(scn, which), camera_pose(scn, which, pose), spp=scn.render.spp)
     d.update(materials(scn))
+    d.update(object_materials(scn))
     d.update(_shapes(scn, pose))
     # Lamps at their rated output and time-average flicker; the renderer applies the target
     # illuminance scale and each exposure window's flicker by parameter updates.

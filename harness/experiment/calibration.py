@@ -7,8 +7,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from scenes.camera import project, rotation_look
-from scenes.rig import camera_pose, camera_spec, reference_pose, rope_pivot
+from scenes.camera import project
+from scenes.feasibility import disparity_levels
+from scenes.rig import camera_pose, camera_spec, mount_rotation, reference_pose, rope_pivot
 from scenes.scenario import Scenario
 from sensors.stereo import StereoCalibration
 from sensors.sway import SwayCalibration
@@ -16,18 +17,17 @@ from sensors.sway import SwayCalibration
 #: The sway camera's region of interest: full width, this share of the height around the centre
 #: (the paper's "full width, part of the height").
 SWAY_ROI_HEIGHT_FRACTION = 0.25
-#: The closest surface the workspace map must see; sets the matcher's disparity levels (paper-lab:
-#: 32 levels, as the issue's "32-level disparity range").
-MIN_MAPPING_DEPTH_M = 1.1
 
 
 def stereo_calibration(scn: Scenario) -> StereoCalibration:
     spec = camera_spec(scn, "stereo_camera")
     cam = scn.stereo_camera
-    R_world_from_cv = rotation_look(cam.forward, cam.image_down)
+    R_world_from_cv = mount_rotation(cam)
     # Camera centre in crane coordinates with every encoder count at zero (homing position).
     origin = np.array([0.0, 0.0, scn.crane.trolley_bottom_z_m]) + np.asarray(cam.offset_m)
-    n_levels = int(np.ceil(spec.fx_px * scn.stereo.baseline_m / MIN_MAPPING_DEPTH_M / 16.0) * 16)
+    # The search covers stereo.min_mapping_depth_m (paper-lab: 1.1 m, 32 levels, the issue's
+    # "32-level disparity range"); the feasibility checks keep every marker inside it.
+    n_levels = disparity_levels(scn, spec)
     return StereoCalibration(
         fx_px=spec.fx_px, fy_px=spec.fx_px, cx_px=spec.cx_px, cy_px=spec.cy_px,
         width_px=spec.width_px, height_px=spec.height_px,
@@ -36,7 +36,7 @@ def stereo_calibration(scn: Scenario) -> StereoCalibration:
         R_cam_from_crane=tuple(map(tuple, R_world_from_cv.T.tolist())),
         camera_origin_crane_m=tuple(origin.tolist()),
         staff_graduation_m=scn.staff.graduation_m, marker_squares=scn.markers.squares,
-        marker_square_m=scn.markers.square_m, disparity_range_px=(0, max(16, n_levels)))
+        marker_square_m=scn.markers.square_m, disparity_range_px=(0, n_levels))
 
 
 def sway_calibration(scn: Scenario) -> SwayCalibration:
@@ -46,7 +46,8 @@ def sway_calibration(scn: Scenario) -> SwayCalibration:
     h = spec.height_px
     half = max(4, round(h * SWAY_ROI_HEIGHT_FRACTION / 2))
     # The rope's expected width in pixels follows the resolution (diameter x fx / distance).
-    dist_m = abs(float(np.asarray(scn.sway_camera.forward) @ (rope_pivot(scn, pose) - camera_pose(scn, "sway_camera", pose).centre_m)))
+    cam = camera_pose(scn, "sway_camera", pose)
+    dist_m = abs(float(cam.R_world_from_cv[:, 2] @ (rope_pivot(scn, pose) - cam.centre_m)))
     width_px = scn.rope.diameter_m * spec.fx_px / max(dist_m, 1e-6)
     return SwayCalibration(roi_rows=(h // 2 - half, h // 2 + half), pivot_px=(float(pivot[0]), float(pivot[1])),
                            rope_width_px=(max(2.0, 0.4 * width_px), 2.5 * width_px + 3.0))

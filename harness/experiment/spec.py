@@ -18,8 +18,8 @@ from scenes.scenario import (
     NON_SCENE_SECTIONS,
     Scenario,
     _read_toml,
-    apply_overrides,
-    resolve_mapping,
+    check_feasible,
+    merged_mapping,
 )
 from scenes.spec import build, param, to_dict
 
@@ -71,8 +71,8 @@ _EXTRA_KEYS = {f.name for f in fields(ExtrasSpec)}
 assert _EXTRA_KEYS == NON_SCENE_SECTIONS, "keep scenes.scenario.NON_SCENE_SECTIONS in step with ExtrasSpec"
 
 
-def experiment_from_mapping(data: dict, *, source: str | None = None, overrides=()) -> Experiment:
-    merged = apply_overrides(resolve_mapping(data, source=source), list(overrides))
+def experiment_from_mapping(data: dict, *, source: str | None = None, overrides=(), base_dir=None) -> Experiment:
+    merged = merged_mapping(data, source=source, overrides=list(overrides), base_dir=base_dir)
     scene_part = {k: v for k, v in merged.items() if k not in _EXTRA_KEYS}
     extra_part = {k: v for k, v in merged.items() if k in _EXTRA_KEYS}
     problems: list[str] = []
@@ -99,6 +99,7 @@ def experiment_from_mapping(data: dict, *, source: str | None = None, overrides=
                             f"{cam.pixel_pitch_um} um); set both")
     if problems:
         raise ScenarioError(problems, source=source)
+    check_feasible(scn, source=source)
     return Experiment(scn, extras.stereo_sensor, extras.sway_sensor, extras.modules)
 
 
@@ -124,7 +125,8 @@ def camera_sensor_spec(exp: Experiment, which: str) -> CameraSensorSpec:
 def load_experiment(path: str | Path, *, overrides=()) -> Experiment:
     """Read, merge over the preset, apply overrides, validate everything. Writes nothing."""
     path = Path(path)
-    return experiment_from_mapping(_read_toml(path), source=str(path), overrides=overrides)
+    return experiment_from_mapping(_read_toml(path), source=str(path), overrides=overrides,
+                                   base_dir=path.resolve().parent)
 
 
 def render_relevant(exp: Experiment) -> dict:

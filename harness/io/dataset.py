@@ -28,6 +28,7 @@ from harness.io.exr import read_exr, write_exr
 from harness.render import backend
 from harness.render.capture import StereoCapture, SwayCapture
 from harness.render.truth import OCCLUSION_ABS_M, OCCLUSION_REL
+from scenes.hall import object_table
 from scenes.rig import camera_spec
 from scenes.scenario import Scenario
 from scenes.spec import to_dict
@@ -78,6 +79,9 @@ def write_dataset(out_dir: str | Path, scn: Scenario, stereo: StereoCapture, swa
         files["scenario.json"] = {"meaning": "the resolved scenario (preset merged with overrides)"}
         write_json(tmp / "objects.json", {str(i + 1): n for i, n in enumerate(object_names)})
         files["objects.json"] = {"meaning": "object id -> shape name; 0 = nothing hit"}
+        write_json(tmp / "scene_objects.json", object_table(scn, object_names))
+        files["scene_objects.json"] = {"meaning": "the obstacles ([objects]): name, kind, scenario key path, sizes, "
+                                                  "and the object ids (objects.json) of their shapes"}
         rad_meaning = ("linear RGB radiance rendered by Mitsuba, renderer photometric scale: the Y of RGB is "
                        "luminance in cd/m^2")
         for k in range(2):

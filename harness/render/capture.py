@@ -25,6 +25,7 @@ from scenes.rig import (
     rope_direction,
     rope_length,
     rope_pivot,
+    stereo_crane_poses,
 )
 from scenes.scenario import Scenario
 
@@ -59,10 +60,9 @@ class SwayCapture:
 
 
 def stereo_plan(scn: Scenario) -> tuple[list[CranePose], np.ndarray]:
-    """The two trolley poses and the second shot's rotation [rad] (camera frame), from the seed."""
-    ref = reference_pose(scn)
-    x1 = ref.trolley_x_m + scn.stereo.trolley_start_offset_m
-    poses = [ref.moved(trolley_x_m=x1), ref.moved(trolley_x_m=x1 + scn.stereo.baseline_m)]
+    """The two crane poses (moved along ``stereo.axis``) and the second shot's rotation [rad]
+    (camera frame), from the seed."""
+    poses = stereo_crane_poses(scn)
     rot = np.asarray(scn.stereo.rotation_mrad, float) * 1e-3
     if scn.stereo.rotation_sigma_mrad > 0:
         rot = rot + seeds.rng(scn.seed, "stereo.rotation").normal(0.0, scn.stereo.rotation_sigma_mrad * 1e-3, 3)
@@ -91,8 +91,9 @@ def capture_stereo(scn: Scenario, renderer: HallRenderer | None = None, *, expos
             progress(1)
         pos, oid = renderer.truth("stereo_camera")
         views.append(view_truth(pos, oid, pose))
+        # Only the moving axis jitters: a standing drive's encoder reports a constant count.
         counts.append(encoders.counts(cp.trolley_x_m, cp.bridge_y_m, rope_length(scn, cp), spec=scn.encoders,
-                                      rng=count_rng))
+                                      rng=count_rng, moving=(scn.stereo.axis,)))
         rseeds.append(rs)
         if progress:
             progress(1)

@@ -10,6 +10,8 @@ import numpy as np
 from harness.render.capture import capture_stereo
 from harness.render.hall import HallRenderer
 from harness.render.sequence import render_sway_sequence
+from scenes.feasibility import lamps_reaching
+from scenes.hall import object_table
 
 
 @dataclass
@@ -33,12 +35,14 @@ def stereo_renders(exp, renderer: HallRenderer, st) -> Renders:
     }
     truth = {
         "objects": renderer.object_names,
+        "scene_objects": object_table(exp.scenario, renderer.object_names),
         "stereo": {"counts": st.counts, "timestamps_s": st.timestamps_s, "rotation_rad": st.rotation_rad.tolist(),
                    "true_baseline_m": float(np.linalg.norm(st.poses[1].centre_m - st.poses[0].centre_m)),
                    "markers": st.markers[0], "render_seeds": st.render_seeds,
                    "camera_centre_m": np.asarray(st.poses[0].centre_m).tolist()},
         "lighting": {"lamp_scale": renderer.lamp_scale,
-                     "target_illuminance_lux": exp.scenario.lighting.target_illuminance_lux},
+                     "target_illuminance_lux": exp.scenario.lighting.target_illuminance_lux,
+                     "lamps_reaching_target": lamps_reaching(exp.scenario)["lit"]},
     }
     return Renders(arrays, truth)
 

@@ -16,7 +16,7 @@ from scenes.camera import project
 from scenes.hall import moving_transforms
 from scenes.motion import FrameSchedule, frame_schedule
 from scenes.pendulum import PendulumSpec, RopeTrajectory, simulate_pendulum
-from scenes.rig import CranePose, camera_pose, camera_spec, rope_direction, rope_pivot
+from scenes.rig import CranePose, camera_pose, camera_spec, rope_direction, rope_pivot, sway_pendulum_spec
 from scenes.scenario import Scenario
 
 
@@ -30,12 +30,7 @@ class SwaySequence:
 
 
 def pendulum_spec(scn: Scenario) -> PendulumSpec:
-    q = scn.sway_sequence
-    return PendulumSpec(length_m=scn.rope.length_m, damping_ratio=q.damping_ratio,
-                        initial_sway_x_deg=q.initial_sway_x_deg, initial_sway_y_deg=q.initial_sway_y_deg,
-                        initial_rate_x_deg_s=q.initial_rate_x_deg_s, initial_rate_y_deg_s=q.initial_rate_y_deg_s,
-                        trolley_start_m=scn.crane.trolley_x_m, bridge_start_m=scn.crane.bridge_y_m,
-                        trolley_moves=q.trolley_moves, bridge_moves=q.bridge_moves, hoist_moves=q.hoist_moves)
+    return sway_pendulum_spec(scn)
 
 
 def crane_pose_at(traj: RopeTrajectory, idx) -> CranePose:

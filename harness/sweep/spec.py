@@ -451,7 +451,7 @@ def _resolve_base(spec: SweepSpec, base_dir: Path) -> dict:
             data = _read_toml(path)
         except ScenarioError as exc:
             raise ScenarioError([f"base: {p}" for p in exc.problems]) from None
-        return resolve_mapping(data, source=str(path))
+        return resolve_mapping(data, source=str(path), base_dir=path.resolve().parent)
     if spec.base not in preset_names():
         close = difflib.get_close_matches(spec.base, preset_names(), n=1)
         hint = f" (did you mean {close[0]!r}?)" if close else ""

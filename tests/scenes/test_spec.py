@@ -60,7 +60,7 @@ def test_missing_required_key_without_preset():
 
 
 def test_unknown_preset_lists_known(tmp_path):
-    with pytest.raises(ScenarioError, match="known presets: paper-lab"):
+    with pytest.raises(ScenarioError, match="known presets: coil-store, industrial-bay, paper-lab"):
         scenario_from_mapping({"preset": "nope"})
 
 

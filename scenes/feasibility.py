@@ -1,0 +1,309 @@
+"""Is the scenario physically possible? Checks run on the validated scenario before anything renders.
+
+Each check returns problems in the style of :mod:`scenes.spec` (``key.path: what is wrong; what
+is expected``), and :func:`feasibility_problems` collects all of them, so a user sees every problem
+of a file at once (``ScenarioError``, exit 2, nothing written). What is checked:
+
+* camera frames: ``forward`` and ``image_down`` non-zero and perpendicular;
+* cameras (stereo at both shots, sway) inside the hall and outside every solid: runway, girders,
+  trolley, pedestals, staff, hook, payload, boxes and cylinders (mesh interiors are not known);
+* markers: target pixel inside the image, every inner corner inside both stereo views, the board
+  above the floor and inside the hall; the staff inside the hall;
+* rope: hook and payload above the floor at the longest rope and the largest sway of the still
+  pose and the sway sequence;
+* objects: inside the hall; mesh files readable; seeded goods all placed; names unique;
+* stereo: every marker's and the staff's disparity inside the matcher's search ``[0, N)``;
+* lighting: the lux meter's point is lit by every lamp whose beam reaches it (no solid shadows it).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from scenes import hall
+from scenes.camera import CameraSpec, project
+from scenes.constants import STANDARD_GRAVITY_M_S2
+from scenes.geometry import rot_down_to
+from scenes.meshes import MeshFileError
+from scenes.objects import part_bounds_m
+from scenes.pendulum import simulate_pendulum
+from scenes.placement import place_goods, scene_objects
+from scenes.rig import (CranePose, camera_pose, camera_spec, marker_geometry, marker_target_px, reference_pose,
+                        rope_direction, rope_pivot, stereo_crane_poses, sway_pendulum_spec)
+from scenes.scenario import MOUNTED_CAMERAS, Scenario
+from scenes.solids import Solid, hits_matrix
+
+#: |cos| between forward and image_down above which the frame counts as not perpendicular.
+PERPENDICULAR_TOL = 1e-6
+#: Distance [m] a surface may poke through the hall's shell (float noise of the builders).
+SHELL_TOL_M = 1e-9
+#: Samples of the sway sequence's pendulum where crane moves drive it (a free sway is analytic).
+SWAY_SAMPLES = 400
+
+
+def feasibility_problems(scn: Scenario) -> list[str]:
+    """Every reason ``scn`` cannot be rendered as a physical scene (empty: feasible)."""
+    problems = camera_frame_problems(scn)
+    if problems:  # poses are undefined: the other checks need them
+        return problems
+    solids, objects, more = _solids(scn)
+    problems += more
+    problems += camera_problems(scn, solids)
+    problems += marker_problems(scn)
+    problems += staff_problems(scn)
+    problems += rope_problems(scn)
+    problems += object_problems(scn, objects)
+    problems += disparity_problems(scn)
+    problems += lux_point_problems(scn, solids)
+    return problems
+
+
+def camera_frame_problems(scn: Scenario) -> list[str]:
+    out = []
+    for which in MOUNTED_CAMERAS:
+        cam = getattr(scn, which)
+        f, d = np.asarray(cam.forward, float), np.asarray(cam.image_down, float)
+        nf, nd = np.linalg.norm(f), np.linalg.norm(d)
+        if not nf > 0:
+            out.append(f"{which}.forward: {list(cam.forward)} is zero; expected the optical axis direction")
+        if not nd > 0:
+            out.append(f"{which}.image_down: {list(cam.image_down)} is zero; expected the image's down direction")
+        if nf > 0 and nd > 0 and abs(f @ d) / (nf * nd) > PERPENDICULAR_TOL:
+            ang = math.degrees(math.acos(np.clip(f @ d / (nf * nd), -1, 1)))
+            out.append(f"{which}.image_down: {list(cam.image_down)} is at {ang:.4g} deg to forward {list(cam.forward)}; "
+                       "expected perpendicular (for a tilted mount keep them perpendicular and set tilt_deg)")
+    return out
+
+
+def _solids(scn: Scenario) -> tuple[list[Solid], list, list[str]]:
+    """The closed solids of the reference pose (crane, pedestals, staff, hook, payload, objects)."""
+    pose = reference_pose(scn)
+    shapes = {**hall.crane_shapes(scn, pose), **hall.marker_shapes(scn), **hall.staff_shapes(scn)}
+    solids = [Solid(k, "box", v["to_world"]) for k, v in shapes.items() if v["type"] == "cube"]
+    M = hall.rope_transforms(scn, pose)
+    solids += [Solid("hook", "box", M["hook"]), Solid("payload", "box", M["payload"])]
+    objects = scene_objects(scn)
+    for o in objects:
+        solids += o.solids()
+    return solids, objects, []
+
+
+def _inside_hall(scn: Scenario, lo, hi) -> bool:
+    size = np.asarray(scn.hall.size_m)
+    return bool(np.all(np.asarray(lo) >= -SHELL_TOL_M) and np.all(np.asarray(hi) <= size + SHELL_TOL_M))
+
+
+def _fmt(v) -> str:
+    return "(" + ", ".join(f"{float(x):.4g}" for x in v) + ")"
+
+
+#: Solids that move with the crane, so with the cameras: checked against the reference pose only.
+_MOVING = ("girder_", "trolley", "hook", "payload")
+
+
+def camera_problems(scn: Scenario, solids: list[Solid]) -> list[str]:
+    out = []
+    ref = reference_pose(scn)
+    places = [("stereo_camera", f"stereo shot {k + 1}", cp) for k, cp in enumerate(stereo_crane_poses(scn))]
+    places.append(("sway_camera", "reference pose", ref))
+    for which, when, cp in places:
+        c = camera_pose(scn, which, cp).centre_m
+        c_ref = camera_pose(scn, which, ref).centre_m
+        if not _inside_hall(scn, c, c):
+            out.append(f"{which}.offset_m: the camera centre {_fmt(c)} ({when}) lies outside the hall {_fmt(scn.hall.size_m)}")
+        inside = [s.name.removeprefix("obj_") for s in solids
+                  if s.contains(c_ref if s.name.startswith(_MOVING) else c)[0]]
+        if inside:
+            out.append(f"{which}.offset_m: the camera centre {_fmt(c)} ({when}) lies inside {', '.join(inside)}; "
+                       "a camera must sit outside every solid")
+    return out
+
+
+def marker_problems(scn: Scenario) -> list[str]:
+    out = []
+    full = scn.stereo_camera.camera
+    ref_pose = camera_pose(scn, "stereo_camera", reference_pose(scn))
+    spec = camera_spec(scn, "stereo_camera")
+    shots = [camera_pose(scn, "stereo_camera", cp) for cp in stereo_crane_poses(scn)]
+    w, h = scn.markers.board_size_m
+    for g, m in zip(marker_geometry(scn), scn.markers.markers):
+        key = f"markers.markers[{g.index - 1}]"
+        u, v = marker_target_px(m, full, ref_pose)
+        which = "centre_m" if m.centre_m is not None else "image_target_frac" if m.image_target_frac else "image_target_px"
+        if ref_pose.to_camera(g.centre_m)[2] <= 0:
+            out.append(f"{key}.centre_m: {_fmt(g.centre_m)} lies behind the stereo camera")
+            continue
+        if not (0 <= u < full.width_px and 0 <= v < full.height_px):
+            out.append(f"{key}.{which}: the board centre maps to pixel ({u:.1f}, {v:.1f}), outside the "
+                       f"{full.width_px}x{full.height_px} image")
+        for k, pose in enumerate(shots):
+            uv = project(spec, pose, g.corners_m)
+            z = pose.to_camera(g.corners_m)[:, 2]
+            if not (np.all(z > 0) and np.all(uv >= 0) and np.all(uv[:, 0] < spec.width_px) and np.all(uv[:, 1] < spec.height_px)):
+                out.append(f"{key}: inner corners leave the image in stereo shot {k + 1} (u {uv[:, 0].min():.1f}..{uv[:, 0].max():.1f}, "
+                           f"v {uv[:, 1].min():.1f}..{uv[:, 1].max():.1f} of {spec.width_px}x{spec.height_px}); "
+                           "move the marker or shorten stereo.baseline_m / stereo.trolley_start_offset_m")
+                break
+        corners = np.array([g.centre_m + a * w / 2 * g.u_axis + b * h / 2 * g.v_axis for a in (-1, 1) for b in (-1, 1)])
+        if corners[:, 2].min() <= 0:
+            out.append(f"{key}: the board reaches z = {corners[:, 2].min():.3f} m, below the floor (range "
+                       f"{g.range_m:.3f} m from a camera {ref_pose.centre_m[2]:.3f} m high); shorten its range or aim it higher")
+        elif not _inside_hall(scn, corners.min(0), corners.max(0)):
+            out.append(f"{key}: the board {_fmt(corners.min(0))}..{_fmt(corners.max(0))} leaves the hall {_fmt(scn.hall.size_m)}")
+    return out
+
+
+def staff_problems(scn: Scenario) -> list[str]:
+    st = scn.staff
+    lo = np.array([st.centre_m[0] - st.length_m / 2, st.centre_m[1] - st.width_m / 2, 0.0])
+    hi = np.array([st.centre_m[0] + st.length_m / 2, st.centre_m[1] + st.width_m / 2, st.thickness_m])
+    if _inside_hall(scn, lo, hi):
+        return []
+    return [f"staff.centre_m: the staff spans {_fmt(lo[:2])}..{_fmt(hi[:2])}, outside the hall floor {_fmt(scn.hall.size_m[:2])}"]
+
+
+def _sway_poses(scn: Scenario) -> list[CranePose]:
+    """The still pose and the sway sequence's poses of largest sway and longest rope."""
+    ref = reference_pose(scn)
+    q = scn.sway_sequence
+    poses = [ref]
+    if q.trolley_moves or q.bridge_moves or q.hoist_moves:
+        t_end = q.timing.start_s + q.timing.n_frames / q.timing.frame_rate_hz
+        tr = simulate_pendulum(sway_pendulum_spec(scn), np.linspace(0.0, t_end, SWAY_SAMPLES))
+        poses += [ref.moved(sway_x_deg=float(tr.sway_x_deg[i]), sway_y_deg=float(tr.sway_y_deg[i]),
+                            rope_length_m=float(tr.length_m[i])) for i in range(len(tr.time_s))]
+        return poses
+    # Free sway: energy bounds the angle, cos θmax = 1 - E / (g L); the rope length stays.
+    L = scn.rope.length_m
+    rate2 = math.radians(q.initial_rate_x_deg_s) ** 2 + math.radians(q.initial_rate_y_deg_s) ** 2
+    d0 = rope_direction(q.initial_sway_x_deg, q.initial_sway_y_deg)
+    energy = 0.5 * L * L * rate2 + STANDARD_GRAVITY_M_S2 * L * (1 + d0[2])
+    th = math.degrees(math.acos(max(-1.0, 1 - energy / (STANDARD_GRAVITY_M_S2 * L))))
+    if th > 0:
+        poses += [ref.moved(sway_x_deg=sx * min(th, 60.0), sway_y_deg=0.0) for sx in (-1, 1)]
+        poses += [ref.moved(sway_x_deg=0.0, sway_y_deg=sy * min(th, 60.0)) for sy in (-1, 1)]
+    return poses
+
+
+def _lowest_z(centre, R, size) -> float:
+    return float(centre[2] - np.abs(R[2, :]) @ (np.asarray(size) / 2))
+
+
+def rope_problems(scn: Scenario) -> list[str]:
+    r = scn.rope
+    worst = None
+    for pose in _sway_poses(scn):
+        p = rope_pivot(scn, pose)
+        d = rope_direction(pose.sway_x_deg, pose.sway_y_deg)
+        L = r.length_m if pose.rope_length_m is None else pose.rope_length_m
+        R = rot_down_to(d)
+        z = min(_lowest_z(p + d * (L + r.hook_m[2] / 2), R, r.hook_m),
+                _lowest_z(p + d * (L + r.hook_m[2] + r.payload_m[2] / 2), R, r.payload_m))
+        if worst is None or z < worst[0]:
+            worst = (z, L, math.degrees(math.acos(-d[2])))
+    z, L, th = worst
+    if z > 0:
+        return []
+    room = scn.crane.trolley_bottom_z_m - r.hook_m[2] - r.payload_m[2]
+    return [f"rope.length_m: at a rope length of {L:.3f} m and a sway of {th:.2f} deg the payload reaches "
+            f"z = {z:.3f} m, below the floor; the trolley at {scn.crane.trolley_bottom_z_m:.3f} m leaves "
+            f"at most {room:.3f} m of rope (hook {r.hook_m[2]} m + payload {r.payload_m[2]} m below it)"]
+
+
+def object_problems(scn: Scenario, objects) -> list[str]:
+    out = []
+    seen: dict[str, str] = {}
+    for o in objects:
+        if o.name in seen:
+            out.append(f"{o.key}: object name {o.name!r} is already used by {seen[o.name]}")
+        seen.setdefault(o.name, o.key)
+        for part in o.parts:
+            try:
+                lo, hi = part_bounds_m(part)
+            except MeshFileError as exc:
+                out.append(f"{o.key}.path: {exc}")
+                continue
+            if not _inside_hall(scn, lo, hi):
+                out.append(f"{o.key}: object {o.name!r} spans {_fmt(lo)}..{_fmt(hi)}, outside the hall {_fmt(scn.hall.size_m)}")
+                break
+    res = place_goods(scn)
+    for kind, n in res.missing.items():
+        group = getattr(scn.objects.procedural, kind + "s")
+        out.append(f"objects.procedural.{kind}s.count: only {group.count - n} of {group.count} fit in region_m "
+                   f"{list(scn.objects.procedural.region_m)} after {scn.objects.procedural.max_tries} draws each; "
+                   "lower the count or the clearances, or enlarge the region")
+    return out
+
+
+def disparity_levels(scn: Scenario, spec: CameraSpec | None = None) -> int:
+    """The matcher's disparity levels N (search [0, N)): ``ceil(fx B / z_min / 16) * 16``, at least 16."""
+    spec = spec or camera_spec(scn, "stereo_camera")
+    n = int(math.ceil(spec.fx_px * scn.stereo.baseline_m / scn.stereo.min_mapping_depth_m / 16.0) * 16)
+    return max(16, n)
+
+
+def disparity_problems(scn: Scenario) -> list[str]:
+    spec = camera_spec(scn, "stereo_camera")
+    p1, p2 = (camera_pose(scn, "stereo_camera", cp) for cp in stereo_crane_poses(scn))
+    n = disparity_levels(scn, spec)
+    st = scn.staff
+    points = {f"marker {g.index}": g.corners_m for g in marker_geometry(scn)}
+    points["the staff"] = np.array([[st.centre_m[0] + a * st.length_m / 2, st.centre_m[1], st.thickness_m]
+                                    for a in (-0.5, 0.0, 0.5)])
+    out = []
+    for what, P in points.items():
+        d = project(spec, p1, P)[:, 0] - project(spec, p2, P)[:, 0]
+        if d.min() < 0 or d.max() >= n:
+            z = p1.to_camera(P)[:, 2].min()
+            out.append(f"stereo.min_mapping_depth_m: {what} (depth {z:.3f} m) has disparities {d.min():.2f}..{d.max():.2f} px, "
+                       f"outside the matcher's search [0, {n}) for baseline {scn.stereo.baseline_m} m along the "
+                       f"{scn.stereo.axis}; set min_mapping_depth_m below {z:.3f} m (or turn the camera so the baseline "
+                       "runs along +image x)")
+    return out
+
+
+def lamps_reaching(scn: Scenario, solids: list[Solid] | None = None) -> dict[str, list[int]]:
+    """Which lamps light the lux meter's point: ``lit`` (in their beam, unshadowed), ``shadowed``
+    (in their beam but a solid blocks them), ``off`` (failed, dimmed to 0, or not aimed there);
+    lamp indices from 0, and the names of the solids that shadow each shadowed lamp."""
+    solids = _solids(scn)[0] if solids is None else solids
+    lt = scn.lighting
+    P = np.asarray(lt.target_point_m, float)
+    n = np.asarray(lt.target_normal, float) / np.linalg.norm(lt.target_normal)
+    out = {"lit": [], "shadowed": [], "off": [], "blockers": {}}
+    lamps = np.array([lamp.position_m for lamp in lt.lamps], float).reshape(-1, 3)
+    # Lift the point off its plane so the surface it lies on (floor) does not count.
+    hits = hits_matrix(solids, np.broadcast_to(P + 1e-6 * n, lamps.shape), lamps)
+    for i, lamp in enumerate(lt.lamps):
+        L = lamps[i]
+        to_p = (P - L) / np.linalg.norm(P - L)
+        aim = np.asarray(lamp.aim, float) / np.linalg.norm(lamp.aim)
+        beam = lamp.kind == "point" or math.degrees(math.acos(np.clip(aim @ to_p, -1, 1))) < (
+            lamp.cutoff_deg if lamp.kind == "spot" else 90.0)
+        if lamp.failed or lamp.dimming == 0 or not beam or (L - P) @ n <= 0:
+            out["off"].append(i)
+            continue
+        blockers = [s.name for s, hit in zip(solids, hits[:, i]) if hit]
+        if blockers:
+            out["shadowed"].append(i)
+            out["blockers"][i] = blockers
+        else:
+            out["lit"].append(i)
+    return out
+
+
+def lux_point_problems(scn: Scenario, solids: list[Solid]) -> list[str]:
+    if scn.lighting.target_illuminance_lux is None or not scn.lighting.lamps:
+        return []
+    reach = lamps_reaching(scn, solids)
+    p = _fmt(scn.lighting.target_point_m)
+    if reach["shadowed"]:
+        who = "; ".join(f"lamp {i} by {', '.join(b.removeprefix('obj_') for b in reach['blockers'][i])}"
+                        for i in reach["shadowed"])
+        return [f"lighting.target_point_m: the lux meter at {p} lies in a shadow ({who}); a lux target means "
+                "what a meter reads on open floor: move the point where every lamp that reaches it is unobstructed"]
+    if not reach["lit"]:
+        return [f"lighting.target_point_m: no lamp reaches the lux meter at {p} (all failed, dimmed to 0 or "
+                "aimed elsewhere), so target_illuminance_lux cannot be met"]
+    return []
