@@ -155,6 +155,14 @@ def plan_experiments(plan: PaperPlan, overrides: list[str]):
     each got (plan, exposure compensation, then the user's)."""
     from harness.experiment.spec import experiment_from_mapping
     from scenes.errors import ScenarioError
+    from scenes.scenario import parse_override
+    # The rails are the experiment (Tab. 2's level and yawed rail): a user rotation would replace
+    # both while summary.json still labels them, so it is refused (rotation_sigma_mrad adds to them).
+    for text in overrides:
+        if parse_override(text)[0][:2] == ["stereo", "rotation_mrad"]:
+            raise UsageError(f"override {text!r}: the paper job sets stereo.rotation_mrad itself, per rail "
+                             f"({', '.join(f'{k} {list(v)} mrad' for k, v in RAILS.items())}); "
+                             "use stereo.rotation_sigma_mrad for extra random rotation")
     stereo, used, problems = {}, {}, []
     for rail in RAILS:
         for k in range(plan.stereo_pairs):
