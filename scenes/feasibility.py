@@ -32,7 +32,7 @@ from scenes.placement import place_goods, scene_objects
 from scenes.rig import (CranePose, camera_pose, camera_spec, marker_geometry, marker_target_px, reference_pose,
                         rope_direction, rope_pivot, stereo_crane_poses, sway_pendulum_spec)
 from scenes.scenario import MOUNTED_CAMERAS, Scenario
-from scenes.solids import Solid, hits_matrix
+from scenes.solids import Solid, contains_matrix, hits_matrix
 
 #: |cos| between forward and image_down above which the frame counts as not perpendicular.
 PERPENDICULAR_TOL = 1e-6
@@ -112,8 +112,9 @@ def camera_problems(scn: Scenario, solids: list[Solid]) -> list[str]:
         c_ref = camera_pose(scn, which, ref).centre_m
         if not _inside_hall(scn, c, c):
             out.append(f"{which}.offset_m: the camera centre {_fmt(c)} ({when}) lies outside the hall {_fmt(scn.hall.size_m)}")
-        inside = [s.name.removeprefix("obj_") for s in solids
-                  if s.contains(c_ref if s.name.startswith(_MOVING) else c)[0]]
+        inside_now, inside_ref = contains_matrix(solids, [c, c_ref]).T
+        inside = [s.name.removeprefix("obj_") for s, a, b in zip(solids, inside_now, inside_ref)
+                  if (b if s.name.startswith(_MOVING) else a)]
         if inside:
             out.append(f"{which}.offset_m: the camera centre {_fmt(c)} ({when}) lies inside {', '.join(inside)}; "
                        "a camera must sit outside every solid")

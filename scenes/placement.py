@@ -1,7 +1,7 @@
 """Placing the seeded goods of ``[objects.procedural]`` (:mod:`scenes.goods`), and the scene's object list.
 
-Rejection sampling from the scenario's seed: every item draws its size, a yaw of 0 or 90 deg and a
-footprint position inside the region; a draw is kept when its footprint keeps ``clearance_m`` to
+Rejection sampling from the scenario's seed: every item draws its sizes (once, from its own child
+seed), then tries a yaw of 0 or 90 deg and a footprint position inside the region; a draw is kept when its footprint keeps ``clearance_m`` to
 every placed item and ``keep_clear_m`` to the markers, the staff and the payload's sway range, and
 none of its solids crosses a sight line (stereo camera -> marker boards and staff, at both shots;
 lux meter point -> lamps). Items are named ``<kind>_<k>`` (k from 1 per kind), in placement order,
@@ -51,7 +51,10 @@ def place_goods(scn: Scenario) -> PlacementResult:
     for kind, make in (("container", _container), ("rack", _rack), ("coil", _coil), ("pallet", _pallet)):
         group = getattr(spec, kind + "s")
         for k in range(1, group.count + 1):
-            if not placer.place(lambda xy, yaw, k=k: make(kind, k, group, xy, yaw, placer.rng)):
+            # The item's sizes come from its own child seed, so both yaws are the same item.
+            item_seed = int(rng.integers(2**63))
+            variants = [make(kind, k, group, (0.0, 0.0), yaw, np.random.default_rng(item_seed)) for yaw in (0.0, 90.0)]
+            if not placer.place(variants):
                 missing[kind] = group.count - k + 1
                 break
     return PlacementResult(tuple(placer.placed), missing)
@@ -63,35 +66,41 @@ class _Placer:
     def __init__(self, scn: Scenario, spec: ProceduralGoodsSpec, rng: np.random.Generator):
         self.spec, self.rng = spec, rng
         self.placed: list[SceneObject] = []
-        self.footprints: list[np.ndarray] = []   # (x0, y0, x1, y1), clearance not included
-        self.keep_out = _keep_out(scn, spec.keep_clear_m)
+        self.footprints = np.empty((0, 4))   # (x0, y0, x1, y1) of placed items, clearance not included
+        self.keep_out = np.array(_keep_out(scn, spec.keep_clear_m)).reshape(-1, 4)
         self.seg_a, self.seg_b = _sight_lines(scn)
 
-    def place(self, make) -> bool:
+    def place(self, variants: list[SceneObject]) -> bool:
+        """Try positions for one item (its yaw variants, built at the origin) until one fits."""
         x0, y0, x1, y1 = self.spec.region_m
         c = self.spec.clearance_m
+        boxes = [_footprint(v) for v in variants]
         for _ in range(self.spec.max_tries):
-            yaw = float(self.rng.choice([0.0, 90.0]))
-            obj = make((0.0, 0.0), yaw)  # draws the sizes
-            lo, hi = _footprint(obj)
+            j = int(self.rng.integers(len(variants)))
+            lo, hi = boxes[j]
             w, d = hi - lo
             if w > x1 - x0 or d > y1 - y0:
                 continue
             xy = np.array([self.rng.uniform(x0, x1 - w), self.rng.uniform(y0, y1 - d)]) - lo
             fp = np.concatenate([lo + xy, hi + xy])
-            if any(_overlap(fp, q, c) for q in self.footprints) or any(_overlap(fp, q, 0.0) for q in self.keep_out):
+            if _overlaps(fp, self.footprints, c) or _overlaps(fp, self.keep_out, 0.0):
                 continue
-            obj = _moved(obj, xy)
+            obj = _moved(variants[j], xy)
             if hits_matrix(obj.solids(), self.seg_a, self.seg_b).any():
                 continue
             self.placed.append(obj)
-            self.footprints.append(fp)
+            self.footprints = np.vstack([self.footprints, fp])
             return True
         return False
 
 
-def _overlap(a: np.ndarray, b: np.ndarray, gap: float) -> bool:
-    return not (a[2] + gap <= b[0] or b[2] + gap <= a[0] or a[3] + gap <= b[1] or b[3] + gap <= a[1])
+def _overlaps(a: np.ndarray, others: np.ndarray, gap: float) -> bool:
+    """Does footprint ``a`` come closer than ``gap`` to any of ``others`` (n, 4)?"""
+    if len(others) == 0:
+        return False
+    apart = ((a[2] + gap <= others[:, 0]) | (others[:, 2] + gap <= a[0])
+             | (a[3] + gap <= others[:, 1]) | (others[:, 3] + gap <= a[1]))
+    return not bool(apart.all())
 
 
 def _footprint(obj: SceneObject) -> tuple[np.ndarray, np.ndarray]:

@@ -9,6 +9,7 @@ positive (also non-uniform) scale: the same numbers the renderer traces.
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 from typing import Literal
 
@@ -56,6 +57,23 @@ class Solid:
         not count: the parameter interval is shrunk by 1e-9 at both ends.
         """
         return hits_matrix([self], start_m, end_m)[0]
+
+
+def contains_matrix(solids: list[Solid], points_m) -> np.ndarray:
+    """(S, N) bool: is point n strictly inside solid s (batched :meth:`Solid.contains`)."""
+    P = np.atleast_2d(np.asarray(points_m, float))
+    out = np.zeros((len(solids), len(P)), bool)
+    for kind in ("box", "cylinder"):
+        idx = [i for i, s in enumerate(solids) if s.kind == kind]
+        if not idx:
+            continue
+        inv = np.stack([solids[i].world_to_local for i in idx])
+        q = np.einsum("gij,nj->gni", inv[:, :3, :3], P) + inv[:, None, :3, 3]
+        if kind == "box":
+            out[idx] = np.all(np.abs(q) < 1.0, axis=-1)
+        else:
+            out[idx] = (q[..., 0] ** 2 + q[..., 1] ** 2 < 1.0) & (q[..., 2] > 0.0) & (q[..., 2] < 1.0)
+    return out
 
 
 def hits_matrix(solids: list[Solid], start_m, end_m) -> np.ndarray:
@@ -117,10 +135,14 @@ def box_solid(name: str, centre_m, size_m, R3=None) -> Solid:
 def cylinder_solid(name: str, start_m, axis, length_m: float, radius_m: float) -> Solid:
     """A cylinder from ``start_m`` along unit ``axis`` for ``length_m``, of ``radius_m``."""
     z = np.asarray(axis, float) / np.linalg.norm(axis)
-    ref = np.array([0.0, 0.0, 1.0]) if abs(z[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
-    x = np.cross(ref, z)
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
+    # x = ref x z with ref = +z (or +x for a near-vertical axis), y = z x x; written out: np.cross
+    # costs ~40 us a call, which 200 goods with two yaw variants each would feel.
+    if abs(z[2]) < 0.9:
+        x = np.array([-z[1], z[0], 0.0])
+    else:
+        x = np.array([0.0, -z[2], z[1]])
+    x /= math.sqrt(x @ x)
+    y = np.array([z[1] * x[2] - z[2] * x[1], z[2] * x[0] - z[0] * x[2], z[0] * x[1] - z[1] * x[0]])
     M = np.eye(4)
     M[:3, :3] = np.column_stack([x * radius_m, y * radius_m, z * length_m])
     M[:3, 3] = start_m

@@ -21,6 +21,7 @@ BENCHMARKS: dict[str, tuple[str, int]] = {
     "sway": ("harness.benchmarks.sway", 500),
     "render": ("harness.benchmarks.render", 5),
     "sequence": ("harness.benchmarks.sequence", 20),
+    "objects": ("harness.benchmarks.objects", 7),
     "engine": ("harness.benchmarks.engine", 5),
 }
 

@@ -187,12 +187,14 @@ def test_a_bad_axis_value_is_reported_once_with_its_axis_and_key():
 
 
 def test_combinations_that_fail_are_named_by_point():
-    """Each width is valid alone; only mixed camera/sensor widths break the cross-field check."""
+    """Each width is valid alone; only mixed camera/sensor widths break the cross-field check.
+    (704 px, not 320: a 320 px image would put paper-lab's marker targets outside it, which the
+    feasibility checks refuse on their own since issue 12.)"""
     problems = _problems({"base": "paper-lab", "axes": [
-        {"key": "stereo_camera.camera.width_px", "values": [640, 320]},
-        {"key": "stereo_sensor.width_px", "values": [640, 320]}]})
+        {"key": "stereo_camera.camera.width_px", "values": [640, 704]},
+        {"key": "stereo_sensor.width_px", "values": [640, 704]}]})
     assert len(problems) == 2
-    assert problems[0].startswith("point 1 (stereo_camera.camera.width_px=640, stereo_sensor.width_px=320, seed=0)")
+    assert problems[0].startswith("point 1 (stereo_camera.camera.width_px=640, stereo_sensor.width_px=704, seed=0)")
     assert "does not match" in problems[0]
 
 
