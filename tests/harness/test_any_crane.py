@@ -1,0 +1,58 @@
+"""Issue 12 on the harness side: stereo along the bridge, encoders of a standing axis, baselines
+beyond the old 1 m cap, and the paper job's rails that a user rotation must not replace."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from harness.errors import UsageError
+from harness.experiment.calibration import stereo_calibration
+from harness.paper.plan import PLANS, plan_experiments
+from harness.render.capture import capture_stereo
+from scenes.rig import camera_spec
+from scenes.errors import ScenarioError
+from scenes.scenario import load_preset
+
+DISPARITY_DEPTH_TOL_PX = 1e-4
+
+
+def test_stereo_along_the_bridge_truth_and_a_standing_trolley_count():
+    """The camera turned so that image x runs along +y; the bridge moves B = 0.25 m between the
+    shots: disparity x z = fx B, the trolley count is the same in both shots despite count jitter,
+    and the bridge count moves by B / resolution (+- the jitter)."""
+    scn = load_preset("industrial-bay", overrides=[
+        "stereo.axis=bridge", "stereo_camera.image_down=[1.0, 0.0, 0.0]", "stereo_camera.offset_m=[2.0, 0.0, -1.5]",
+        "staff.centre_m=[12.8, 20.0]", "encoders.count_noise_sigma=2.0", "render.resolution_scale=0.06", "render.spp=1"])
+    cap = capture_stereo(scn)
+    assert cap.crane_poses[1].bridge_y_m - cap.crane_poses[0].bridge_y_m == pytest.approx(0.25)
+    spec = camera_spec(scn, "stereo_camera")
+    v = np.isfinite(cap.disparity_px)
+    assert v.mean() > 0.99
+    err = np.abs(cap.disparity_px[v] - spec.fx_px * 0.25 / cap.views[0].depth_z_m[v])
+    assert err.max() < DISPARITY_DEPTH_TOL_PX
+    c0, c1 = cap.counts
+    assert c0["trolley"] == c1["trolley"] and c0["hoist"] == c1["hoist"]
+    assert abs((c1["bridge"] - c0["bridge"]) - 0.25 / scn.encoders.bridge_m_per_count) <= 20
+
+
+def test_trolley_stereo_keeps_the_standing_bridge_count():
+    scn = load_preset("paper-lab", overrides=["encoders.count_noise_sigma=3.0", "render.resolution_scale=0.1",
+                                              "render.spp=1"])
+    cap = capture_stereo(scn)
+    assert cap.counts[0]["bridge"] == cap.counts[1]["bridge"]
+
+
+def test_baselines_beyond_one_metre_where_the_markers_stay_in_view():
+    """The 1 m cap is gone; what limits B is the markers leaving the second view (feasibility)."""
+    scn = load_preset("industrial-bay", overrides=["stereo.baseline_m=1.05"])
+    cal = stereo_calibration(scn)
+    assert cal.disparity_range_px == (0, 624)   # ceil(2047.8 * 1.05 / 3.5 / 16) * 16
+    with pytest.raises(ScenarioError, match="markers.markers.0.: inner corners leave the image in stereo shot 2"):
+        load_preset("industrial-bay", overrides=["stereo.baseline_m=1.2"])
+
+
+def test_paper_job_refuses_a_user_rotation_that_would_replace_its_rails():
+    with pytest.raises(UsageError, match="the paper job sets stereo.rotation_mrad itself"):
+        plan_experiments(PLANS["quick"], ["stereo.rotation_mrad=[0.0, 2.0, 0.0]"])
+    stereo, _, _ = plan_experiments(PLANS["quick"], ["stereo.rotation_sigma_mrad=0.5"])
+    assert stereo["rotated", 0].scenario.stereo.rotation_mrad == (0.0, 1.0, 0.0)
