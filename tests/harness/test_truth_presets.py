@@ -176,3 +176,25 @@ def test_listed_box_and_lying_cylinder_truth_is_exact():
         q = Solid("coil", "cylinder", parts["obj_coil"].to_world)._local(P)
         assert np.hypot(q[:, 0], q[:, 1]).max() <= 1.0 + 1e-4
         assert np.abs(q[:, 2] - np.round(q[:, 2])).max() * 0.3 < SURFACE_TOL_M
+
+
+def test_a_users_ply_mesh_renders_posed_and_named(tmp_path):
+    """A 1 x 1 quad (file units) scaled to 0.3 m, lifted 0.05 m, in paper-lab's view: the exact
+    pass hits it at z = 0.05 m, and the truth table names it."""
+    (tmp_path / "quad.ply").write_text(
+        "ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\n"
+        "element face 2\nproperty list uchar int vertex_indices\nend_header\n"
+        "0 0 0\n1 0 0\n1 1 0\n0 1 0\n3 0 1 2\n3 0 2 3\n")
+    f = tmp_path / "s.toml"
+    f.write_text('preset = "paper-lab"\n[render]\nresolution_scale = 0.5\nspp = 1\n[[objects.meshes]]\n'
+                 'name = "plate"\npath = "quad.ply"\nposition_m = [3.5, 6.2, 0.05]\nscale = [0.3, 0.3, 1.0]\n')
+    from scenes.scenario import load_scenario
+    scn = load_scenario(f)
+    r = HallRenderer(scn)
+    cap = capture_stereo(scn, r)
+    row, = object_table(scn, r.object_names)
+    assert row["name"] == "plate" and row["kind"] == "mesh"
+    P = cap.views[0].position_m[cap.views[0].object_id == row["object_ids"][0]]
+    assert len(P) > 100
+    assert np.abs(P[:, 2] - 0.05).max() < SURFACE_TOL_M
+    assert P[:, 0].min() >= 3.5 - SURFACE_TOL_M and P[:, 0].max() <= 3.8 + SURFACE_TOL_M
