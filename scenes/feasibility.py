@@ -47,8 +47,7 @@ def feasibility_problems(scn: Scenario) -> list[str]:
     problems = camera_frame_problems(scn)
     if problems:  # poses are undefined: the other checks need them
         return problems
-    solids, objects, more = _solids(scn)
-    problems += more
+    solids, objects = _solids(scn)
     problems += camera_problems(scn, solids)
     problems += marker_problems(scn)
     problems += staff_problems(scn)
@@ -71,12 +70,13 @@ def camera_frame_problems(scn: Scenario) -> list[str]:
             out.append(f"{which}.image_down: {list(cam.image_down)} is zero; expected the image's down direction")
         if nf > 0 and nd > 0 and abs(f @ d) / (nf * nd) > PERPENDICULAR_TOL:
             ang = math.degrees(math.acos(np.clip(f @ d / (nf * nd), -1, 1)))
-            out.append(f"{which}.image_down: {list(cam.image_down)} is at {ang:.4g} deg to forward {list(cam.forward)}; "
-                       "expected perpendicular (for a tilted mount keep them perpendicular and set tilt_deg)")
+            out.append(f"{which}.image_down: {list(cam.image_down)} is at {ang:.4g} deg to forward "
+                       f"{list(cam.forward)}; expected perpendicular (for a tilted mount keep them "
+                       "perpendicular and set tilt_deg)")
     return out
 
 
-def _solids(scn: Scenario) -> tuple[list[Solid], list, list[str]]:
+def _solids(scn: Scenario) -> tuple[list[Solid], tuple]:
     """The closed solids of the reference pose (crane, pedestals, staff, hook, payload, objects)."""
     pose = reference_pose(scn)
     shapes = {**hall.crane_shapes(scn, pose), **hall.marker_shapes(scn), **hall.staff_shapes(scn)}
@@ -86,7 +86,7 @@ def _solids(scn: Scenario) -> tuple[list[Solid], list, list[str]]:
     objects = scene_objects(scn)
     for o in objects:
         solids += o.solids()
-    return solids, objects, []
+    return solids, objects
 
 
 def _inside_hall(scn: Scenario, lo, hi) -> bool:
@@ -111,7 +111,8 @@ def camera_problems(scn: Scenario, solids: list[Solid]) -> list[str]:
         c = camera_pose(scn, which, cp).centre_m
         c_ref = camera_pose(scn, which, ref).centre_m
         if not _inside_hall(scn, c, c):
-            out.append(f"{which}.offset_m: the camera centre {_fmt(c)} ({when}) lies outside the hall {_fmt(scn.hall.size_m)}")
+            out.append(f"{which}.offset_m: the camera centre {_fmt(c)} ({when}) lies outside the hall "
+                       f"{_fmt(scn.hall.size_m)}")
         inside_now, inside_ref = contains_matrix(solids, [c, c_ref]).T
         inside = [s.name.removeprefix("obj_") for s, a, b in zip(solids, inside_now, inside_ref)
                   if (b if s.name.startswith(_MOVING) else a)]
@@ -121,37 +122,52 @@ def camera_problems(scn: Scenario, solids: list[Solid]) -> list[str]:
     return out
 
 
+def _board_corners_m(g, size_m) -> np.ndarray:
+    w, h = size_m
+    return np.array([g.centre_m + a * w / 2 * g.u_axis + b * h / 2 * g.v_axis for a in (-1, 1) for b in (-1, 1)])
+
+
+def _outside_view(spec: CameraSpec, pose, points_m) -> np.ndarray | None:
+    """The points' pixels if any of them leaves the image (or lies behind the camera), else None."""
+    uv = project(spec, pose, points_m)
+    inside = (pose.to_camera(points_m)[:, 2] > 0) & np.all(uv >= 0, axis=1) \
+        & (uv[:, 0] < spec.width_px) & (uv[:, 1] < spec.height_px)
+    return None if inside.all() else uv
+
+
 def marker_problems(scn: Scenario) -> list[str]:
     out = []
     full = scn.stereo_camera.camera
     ref_pose = camera_pose(scn, "stereo_camera", reference_pose(scn))
     spec = camera_spec(scn, "stereo_camera")
     shots = [camera_pose(scn, "stereo_camera", cp) for cp in stereo_crane_poses(scn)]
-    w, h = scn.markers.board_size_m
     for g, m in zip(marker_geometry(scn), scn.markers.markers):
         key = f"markers.markers[{g.index - 1}]"
-        u, v = marker_target_px(m, full, ref_pose)
-        which = "centre_m" if m.centre_m is not None else "image_target_frac" if m.image_target_frac else "image_target_px"
         if ref_pose.to_camera(g.centre_m)[2] <= 0:
             out.append(f"{key}.centre_m: {_fmt(g.centre_m)} lies behind the stereo camera")
             continue
+        u, v = marker_target_px(m, full, ref_pose)
+        given = next(k for k in ("image_target_px", "image_target_frac", "centre_m") if getattr(m, k) is not None)
         if not (0 <= u < full.width_px and 0 <= v < full.height_px):
-            out.append(f"{key}.{which}: the board centre maps to pixel ({u:.1f}, {v:.1f}), outside the "
+            out.append(f"{key}.{given}: the board centre maps to pixel ({u:.1f}, {v:.1f}), outside the "
                        f"{full.width_px}x{full.height_px} image")
         for k, pose in enumerate(shots):
-            uv = project(spec, pose, g.corners_m)
-            z = pose.to_camera(g.corners_m)[:, 2]
-            if not (np.all(z > 0) and np.all(uv >= 0) and np.all(uv[:, 0] < spec.width_px) and np.all(uv[:, 1] < spec.height_px)):
-                out.append(f"{key}: inner corners leave the image in stereo shot {k + 1} (u {uv[:, 0].min():.1f}..{uv[:, 0].max():.1f}, "
-                           f"v {uv[:, 1].min():.1f}..{uv[:, 1].max():.1f} of {spec.width_px}x{spec.height_px}); "
-                           "move the marker or shorten stereo.baseline_m / stereo.trolley_start_offset_m")
+            uv = _outside_view(spec, pose, g.corners_m)
+            if uv is not None:
+                out.append(f"{key}: inner corners leave the image in stereo shot {k + 1} "
+                           f"(u {uv[:, 0].min():.1f}..{uv[:, 0].max():.1f}, "
+                           f"v {uv[:, 1].min():.1f}..{uv[:, 1].max():.1f} "
+                           f"of {spec.width_px}x{spec.height_px}); move the marker or shorten stereo.baseline_m / "
+                           "stereo.trolley_start_offset_m")
                 break
-        corners = np.array([g.centre_m + a * w / 2 * g.u_axis + b * h / 2 * g.v_axis for a in (-1, 1) for b in (-1, 1)])
+        corners = _board_corners_m(g, scn.markers.board_size_m)
         if corners[:, 2].min() <= 0:
             out.append(f"{key}: the board reaches z = {corners[:, 2].min():.3f} m, below the floor (range "
-                       f"{g.range_m:.3f} m from a camera {ref_pose.centre_m[2]:.3f} m high); shorten its range or aim it higher")
+                       f"{g.range_m:.3f} m from a camera {ref_pose.centre_m[2]:.3f} m high); "
+                       "shorten its range or aim it higher")
         elif not _inside_hall(scn, corners.min(0), corners.max(0)):
-            out.append(f"{key}: the board {_fmt(corners.min(0))}..{_fmt(corners.max(0))} leaves the hall {_fmt(scn.hall.size_m)}")
+            out.append(f"{key}: the board {_fmt(corners.min(0))}..{_fmt(corners.max(0))} leaves the hall "
+                       f"{_fmt(scn.hall.size_m)}")
     return out
 
 
@@ -161,7 +177,8 @@ def staff_problems(scn: Scenario) -> list[str]:
     hi = np.array([st.centre_m[0] + st.length_m / 2, st.centre_m[1] + st.width_m / 2, st.thickness_m])
     if _inside_hall(scn, lo, hi):
         return []
-    return [f"staff.centre_m: the staff spans {_fmt(lo[:2])}..{_fmt(hi[:2])}, outside the hall floor {_fmt(scn.hall.size_m[:2])}"]
+    return [f"staff.centre_m: the staff spans {_fmt(lo[:2])}..{_fmt(hi[:2])}, outside the hall floor "
+            f"{_fmt(scn.hall.size_m[:2])}"]
 
 
 def _sway_poses(scn: Scenario) -> list[CranePose]:
@@ -226,7 +243,8 @@ def object_problems(scn: Scenario, objects) -> list[str]:
                 out.append(f"{o.key}.path: {exc}")
                 continue
             if not _inside_hall(scn, lo, hi):
-                out.append(f"{o.key}: object {o.name!r} spans {_fmt(lo)}..{_fmt(hi)}, outside the hall {_fmt(scn.hall.size_m)}")
+                out.append(f"{o.key}: object {o.name!r} spans {_fmt(lo)}..{_fmt(hi)}, outside the hall "
+                           f"{_fmt(scn.hall.size_m)}")
                 break
     res = place_goods(scn)
     for kind, n in res.missing.items():
@@ -257,10 +275,10 @@ def disparity_problems(scn: Scenario) -> list[str]:
         d = project(spec, p1, P)[:, 0] - project(spec, p2, P)[:, 0]
         if d.min() < 0 or d.max() >= n:
             z = p1.to_camera(P)[:, 2].min()
-            out.append(f"stereo.min_mapping_depth_m: {what} (depth {z:.3f} m) has disparities {d.min():.2f}..{d.max():.2f} px, "
-                       f"outside the matcher's search [0, {n}) for baseline {scn.stereo.baseline_m} m along the "
-                       f"{scn.stereo.axis}; set min_mapping_depth_m below {z:.3f} m (or turn the camera so the baseline "
-                       "runs along +image x)")
+            out.append(f"stereo.min_mapping_depth_m: {what} (depth {z:.3f} m) has disparities "
+                       f"{d.min():.2f}..{d.max():.2f} px, outside the matcher's search [0, {n}) for baseline "
+                       f"{scn.stereo.baseline_m} m along the {scn.stereo.axis}; set min_mapping_depth_m below "
+                       f"{z:.3f} m (or turn the camera so the baseline runs along +image x)")
     return out
 
 

@@ -1,11 +1,12 @@
 """Placing the seeded goods of ``[objects.procedural]`` (:mod:`scenes.goods`), and the scene's object list.
 
 Rejection sampling from the scenario's seed: every item draws its sizes (once, from its own child
-seed), then tries a yaw of 0 or 90 deg and a footprint position inside the region; a draw is kept when its footprint keeps ``clearance_m`` to
-every placed item and ``keep_clear_m`` to the markers, the staff and the payload's sway range, and
-none of its solids crosses a sight line (stereo camera -> marker boards and staff, at both shots;
-lux meter point -> lamps). Items are named ``<kind>_<k>`` (k from 1 per kind), in placement order,
-so a seed gives the same names, ids and poses on every machine.
+seed), then tries a yaw of 0 or 90 deg and a footprint position inside the region; a draw is kept
+when its footprint keeps ``clearance_m`` to every placed item and ``keep_clear_m`` to the markers,
+the staff and the payload's sway range, and none of its solids crosses a sight line (stereo
+camera -> marker boards and staff, at both shots; lux meter point -> lamps). Items are named
+``<kind>_<k>`` (k from 1 per kind), in placement order, so a seed gives the same names, ids and
+poses on every machine.
 """
 from __future__ import annotations
 
