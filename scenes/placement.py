@@ -48,6 +48,10 @@ def place_goods(scn: Scenario) -> PlacementResult:
         return PlacementResult((), {})
     rng = np.random.default_rng([scn.seed, PLACEMENT_STREAM])
     placer = _Placer(scn, spec, rng)
+    # Listed boxes and cylinders are there first: the goods keep their clearance to them too.
+    listed = [o for o in explicit_objects(scn.objects) if o.solids()]
+    if listed:
+        placer.footprints = np.array([np.concatenate(_footprint(o)) for o in listed])
     missing = {}
     for kind, make in (("container", _container), ("rack", _rack), ("coil", _coil), ("pallet", _pallet)):
         group = getattr(spec, kind + "s")

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from scenes.objects import explicit_objects
 from scenes.placement import _footprint, _sight_lines, place_goods
 from scenes.scenario import load_preset
 from scenes.solids import hits_matrix
@@ -24,6 +25,11 @@ def test_goods_stay_in_the_region_apart_and_off_the_sight_lines():
     assert not res.missing
     x0, y0, x1, y1 = spec.region_m
     fps = [np.concatenate(_footprint(o)) for o in res.objects]
+    listed = [np.concatenate(_footprint(o)) for o in explicit_objects(scn.objects)]
+    assert len(listed) == 4  # the goods placed by hand in the camera's view
+    for f in fps:
+        for g in listed:
+            assert max(g[0] - f[2], f[0] - g[2], g[1] - f[3], f[1] - g[3]) >= spec.clearance_m - 1e-9
     for i, f in enumerate(fps):
         assert f[0] >= x0 - 1e-9 and f[1] >= y0 - 1e-9 and f[2] <= x1 + 1e-9 and f[3] <= y1 + 1e-9
         for g in fps[i + 1:]:

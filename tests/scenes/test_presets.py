@@ -68,9 +68,9 @@ def test_paper_lab_keeps_its_values_and_shapes():
 def test_coil_store_is_industrial_bay_plus_goods():
     bay, store = to_dict(load_preset("industrial-bay")), to_dict(load_preset("coil-store"))
     assert {k for k in bay if bay[k] != store[k]} == {"name", "objects"}
-    names = object_names(load_preset("coil-store"))
-    kinds = {n.split("_")[1] for n in names if n.startswith("obj_")}
-    assert kinds == {"container", "rack", "coil", "pallet"}
+    from scenes.placement import scene_objects
+    kinds = {o.kind for o in scene_objects(load_preset("coil-store"))}
+    assert kinds == {"container", "rack", "coil", "pallet", "box", "cylinder"}  # seeded + placed in view
 
 
 def test_camera_model_sets_sensor_and_intrinsics_and_own_keys_win():
