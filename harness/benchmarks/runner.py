@@ -22,6 +22,7 @@ BENCHMARKS: dict[str, tuple[str, int]] = {
     "sway2d": ("harness.benchmarks.sway2d", 300),
     "render": ("harness.benchmarks.render", 5),
     "sequence": ("harness.benchmarks.sequence", 20),
+    "objects": ("harness.benchmarks.objects", 7),
     "engine": ("harness.benchmarks.engine", 5),
     "stereo-real": ("harness.benchmarks.stereo_real", 3),
 }

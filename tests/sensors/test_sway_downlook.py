@@ -1,6 +1,6 @@
 """The 2-axis down-looking sway sensor on frames drawn exactly (tests/sensors/downlook_synth.py).
 
-Targets (issue 15, "what must be shown", for drawn frames here; rendered ones come with the NIR
+Targets (the requirements, "what must be shown", for drawn frames here; rendered ones come with the NIR
 renderer): rope 2-10 m, free 2-axis sway up to +-10 deg: RMSE <= 0.01 deg per axis, |bias| <= 0.005
 deg, max <= 0.03 deg, dropouts <= 1 %, at night (illuminator only) and under a bright textured
 ambient background. The camera is an installed one: lens distortion, lens blur, a tilt of a few
@@ -26,7 +26,7 @@ from sensors.sway.downlook import REASONS_2D, DownlookCalibration, DownlookSwayS
 from sensors.sway.downlook_calibration import _rotvec_matrix, calibrate_downlook
 from sensors.sway.downlook_geometry import axis_from_section, section_of_cone
 
-RMSE_DEG, BIAS_DEG, MAX_DEG, DROPOUT_SHARE = 0.01, 0.005, 0.03, 0.01     # issue 15
+RMSE_DEG, BIAS_DEG, MAX_DEG, DROPOUT_SHARE = 0.01, 0.005, 0.03, 0.01     # the requirements
 LENGTHS_M = (2.0, 4.0, 6.0, 10.0)
 AMP_DEG = (10.0, 7.0)          # the ellipse's semi-axes in theta_x, theta_y
 N_FRAMES = 100
