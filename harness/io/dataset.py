@@ -73,6 +73,10 @@ def write_dataset(out_dir: str | Path, scn: Scenario, stereo: StereoCapture, swa
                   object_names: list[str], *, overwrite: bool = False,
                   camera_images: dict[str, tuple[np.ndarray, int]] | None = None,
                   integrator: str | None = None) -> Path:
+    """Write the dataset layout (README, "Dataset layout") atomically; returns ``out_dir``.
+
+    Longer than 80 lines for a reason: it is flat, one block per file written, each beside the
+    meaning the manifest gives it, so that a file and its documentation cannot drift apart."""
     out_dir = Path(out_dir)
     files: dict[str, dict] = {}
     with atomic_directory(out_dir, overwrite=overwrite) as tmp:

@@ -217,6 +217,7 @@ def _write_tables(tmp: Path, pairs: list[PairResult], series: dict) -> None:
 def run_paper(out_dir: str | Path, *, plan: PaperPlan, overrides=(), force: bool = False,
               threads: int | None = None, command: str | None = None) -> dict:
     """Run the replication into ``out_dir`` (appears only when complete); returns summary.json's content.
+    (About 80 lines: one short block per part of the job, in the order summary.json lists them.)
 
     ``overrides`` (``key=value``, TOML values) apply to every experiment after the plan's own.
     An existing ``out_dir`` is a UsageError unless ``force``; it is checked, and every experiment

@@ -77,7 +77,11 @@ def _equiangular(t0, D, t_end):
 
 
 def _haze_path_class():
-    """The integrator class for the current Mitsuba variant."""
+    """The integrator class for the current Mitsuba variant.
+
+    Longer than 80 lines for a reason: the class must be defined after the variant is set (its base
+    class and types come from the variant's module), so its methods live inside this factory; each
+    method is short."""
     mi = backend.mitsuba()
     dr = backend.drjit()
     variant = mi.variant()
