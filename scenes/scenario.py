@@ -283,8 +283,8 @@ def resolve_mapping(data: dict, *, source: str | None = None) -> dict:
 
 
 #: Sections of an experiment file that do not describe the hall (camera electronics, modules under
-#: test): the scene-only loader skips them; ``harness.experiment.spec`` validates them.
-NON_SCENE_SECTIONS = frozenset({"stereo_sensor", "sway_sensor", "modules"})
+#: test, the closed-loop move): the scene-only loader skips them; ``harness.experiment.spec`` validates them.
+NON_SCENE_SECTIONS = frozenset({"stereo_sensor", "sway_sensor", "modules", "loop"})
 
 
 def scenario_from_mapping(data: dict, *, source: str | None = None, overrides: list[str] = ()) -> Scenario:

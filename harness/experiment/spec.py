@@ -13,6 +13,7 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 
 from harness.camera.sensor import CameraSensorSpec
+from harness.loop.spec import LoopSection
 from scenes.errors import ScenarioError
 from scenes.scenario import (
     NON_SCENE_SECTIONS,
@@ -53,18 +54,27 @@ class ExtrasSpec:
     stereo_sensor: CameraSensorSpec = param(CameraSensorSpec(), doc="stereo camera electronics (EMVA 1288)")
     sway_sensor: CameraSensorSpec = param(CameraSensorSpec(), doc="sway camera electronics (EMVA 1288)")
     modules: ModulesSpec = param(ModulesSpec(), doc="modules under test")
+    loop: LoopSection | None = param(None, doc="closed-loop anti-sway move (harness.loop.spec); absent: none")
 
 
 @dataclass(frozen=True)
 class Experiment:
+    """A scenario and what is not rendered. ``loop`` is None unless the file has a ``[loop]``
+    section; :meth:`to_dict` (hence every spec hash) then leaves it out, so experiments without
+    one keep the ids they had before the loop existed."""
+
     scenario: Scenario
     stereo_sensor: CameraSensorSpec
     sway_sensor: CameraSensorSpec
     modules: ModulesSpec
+    loop: LoopSection | None = None
 
     def to_dict(self) -> dict:
-        return {**to_dict(self.scenario), "stereo_sensor": to_dict(self.stereo_sensor),
-                "sway_sensor": to_dict(self.sway_sensor), "modules": to_dict(self.modules)}
+        d = {**to_dict(self.scenario), "stereo_sensor": to_dict(self.stereo_sensor),
+             "sway_sensor": to_dict(self.sway_sensor), "modules": to_dict(self.modules)}
+        if self.loop is not None:
+            d["loop"] = to_dict(self.loop)
+        return d
 
 
 _EXTRA_KEYS = {f.name for f in fields(ExtrasSpec)}
@@ -99,7 +109,7 @@ def experiment_from_mapping(data: dict, *, source: str | None = None, overrides=
                             f"{cam.pixel_pitch_um} um); set both")
     if problems:
         raise ScenarioError(problems, source=source)
-    return Experiment(scn, extras.stereo_sensor, extras.sway_sensor, extras.modules)
+    return Experiment(scn, extras.stereo_sensor, extras.sway_sensor, extras.modules, extras.loop)
 
 
 def camera_sensor_spec(exp: Experiment, which: str) -> CameraSensorSpec:

@@ -11,6 +11,7 @@ family          function                          source                      mo
 ``depth``       :func:`depth_errors`              AbsRel/RMSE/δ1 (Eigen 2014) stereo
 ``heightmap``   :func:`heightmap_errors`          RMSE vs truth height map    stereo
 ``sway``        :func:`score_sway`                metrics.md, paper §2        sway
+``loop``        :func:`loop_metrics`              issue 16 (acceptance test)  loop
 ==============  ================================  ==========================  ========
 
 Names are ``family.quantity_unit``; a bracketed qualifier picks one instance of a metric without
@@ -40,6 +41,7 @@ from harness.metrics.disparity import (
     score_disparity,
 )
 from harness.metrics.heightmap import HeightMapErrors, heightmap_errors
+from harness.metrics.loop import LoopMetrics, loop_metrics
 from harness.metrics.stereo import MarkerErrors, marker_range_errors
 from harness.metrics.sway import (
     Lag,
@@ -60,11 +62,12 @@ __all__ = ["Metric", "METRICS", "HEADLINE_METRICS", "FAMILY_MODULE", "BETTER_DIR
            "marker_range_errors", "MarkerErrors", "score_disparity", "middlebury", "eth3d", "kitti_d1",
            "DisparityScores", "MaskScores", "MiddleburyScores", "Eth3dScores", "depth_errors", "DepthErrors",
            "heightmap_errors", "HeightMapErrors", "score_sway", "sway_errors", "latency_stats", "lag_by_xcorr",
-           "phase_lag_deg", "pendulum_frequency_hz", "SwayScores", "SwayErrors", "LatencyStats", "Lag", "NoLag"]
+           "phase_lag_deg", "pendulum_frequency_hz", "SwayScores", "SwayErrors", "LatencyStats", "Lag", "NoLag",
+           "loop_metrics", "LoopMetrics"]
 
 #: The module under test whose output each family scores (the gate's "module identity" key).
 FAMILY_MODULE = {"marker": "stereo", "disparity": "stereo", "depth": "stereo", "heightmap": "stereo",
-                 "sway": "sway"}
+                 "sway": "sway", "loop": "sway"}
 BETTER_DIRECTIONS = ("lower", "higher", "zero")
 
 
@@ -80,7 +83,7 @@ class Metric:
     field       meaning
     ==========  ==================================================================
     name        ``family.quantity_unit`` (without a qualifier)
-    unit        ``m``, ``%``, ``px``, ``deg``, ``ms``, ``1`` (a share or ratio), ``count``
+    unit        ``m``, ``mm``, ``%``, ``px``, ``deg``, ``ms``, ``s``, ``1`` (a share or ratio), ``count``
     better      ``"lower"``, ``"higher"`` or ``"zero"`` (signed; ``|x|`` lower is better)
     definition  one line naming the source of the definition
     threshold   default regression threshold of the gate, in ``unit``
@@ -192,6 +195,17 @@ _ENTRIES: list[Metric] = [
            5.0),
     Metric("sway.phase_lag_deg", "deg", "zero", "paper §2: phase lag 360° f_n delay at the pendulum frequency",
            2.0),
+    # closed loop (harness.loop.scores): one full-speed move and stop, the spec Froude-scaled to the rope
+    Metric("loop.residual_sway_mm", "mm", "lower",
+           "issue 16: max hook sway from within_s after the halt to the end of the run", 0.5),
+    Metric("loop.settle_time_s", "s", "lower",
+           "issue 16: time from the halt until the hook sway stays inside the spec band (inf: never)", 0.1),
+    Metric("loop.peak_sway_deg", "deg", "lower", "issue 16: max sway angle from the vertical before the halt", 0.1),
+    Metric("loop.move_time_s", "s", "lower", "issue 16: from the trolley's start to its halt", 0.1),
+    Metric("loop.position_error_mm", "mm", "zero", "issue 16: trolley x at the end of the run minus the target",
+           1.0),
+    Metric("loop.passed", "1", "higher",
+           "issue 16: 1 if settle_time_s <= the spec's within_s (mean over moves: share that meet the spec)", 0.05),
 ]
 
 #: Every metric by name, in report order.

@@ -8,14 +8,14 @@ import harness.metrics as M
 
 #: Words of which a definition must name at least one, so that its source is stated.
 SOURCES = ("Middlebury", "ETH3D", "KITTI", "Eigen", "paper", "metrics.md", "share", "mean", "RMSE", "max",
-           "markers")
+           "markers", "issue 16")
 
 
 @pytest.mark.parametrize("name", M.metric_names())
 def test_every_entry_is_complete(name):
     m = M.METRICS[name]
     assert m.name == name
-    assert m.unit in {"m", "%", "px", "deg", "ms", "1", "count"}
+    assert m.unit in {"m", "mm", "%", "px", "deg", "ms", "s", "1", "count"}
     assert m.better in M.BETTER_DIRECTIONS
     assert m.threshold > 0, "a zero threshold makes the gate fail on any significant wiggle"
     assert m.definition and any(s in m.definition for s in SOURCES)
@@ -24,7 +24,7 @@ def test_every_entry_is_complete(name):
 
 
 def test_units_match_the_name_suffixes():
-    suffix_unit = {"_m": "m", "_pct": "%", "_px": "px", "_deg": "deg", "_ms": "ms"}
+    suffix_unit = {"_m": "m", "_mm": "mm", "_pct": "%", "_px": "px", "_deg": "deg", "_ms": "ms", "_s": "s"}
     for name, m in M.METRICS.items():
         for suffix, unit in suffix_unit.items():
             if name.endswith(suffix):
@@ -58,6 +58,7 @@ def test_every_result_name_is_registered():
         M.depth_errors(gt, gt * 1.01),
         M.heightmap_errors(gt, gt + 0.01),
         M.score_sway(t, sway, np.roll(sway, 1), latency_ms=np.full(t.size, 20.0), frequency_hz=0.5),
+        M.loop_metrics(_one_move_scores()),
     ]
     seen = set()
     for r in results:
@@ -65,6 +66,22 @@ def test_every_result_name_is_registered():
             seen.add(M.get_metric(name).name)
             assert isinstance(value, float), name
     assert seen == set(M.METRICS), set(M.METRICS) - seen
+
+
+def _one_move_scores():
+    from harness.loop.run import LoopSpec, run_loop
+    from harness.loop.scores import score_loop
+    from scenes.crane_dynamics import CraneDynamicsSpec
+    crane = CraneDynamicsSpec().froude_scaled(1.0, step_s=2e-3)
+    return score_loop(run_loop(LoopSpec(crane=crane, distance_m=3.0, controller="zv")))
+
+
+def test_loop_metrics_carry_the_move_s_scores():
+    s = _one_move_scores()
+    m = M.loop_metrics(s).as_metrics()
+    assert m["loop.residual_sway_mm"] == s.residual_sway_mm and m["loop.settle_time_s"] == s.settle_time_s
+    assert m["loop.passed"] == (1.0 if s.passed else 0.0) and m["loop.move_time_s"] == s.move_time_s
+    assert M.get_metric("loop.passed").better == "higher" and M.get_metric("loop.residual_sway_mm").unit == "mm"
 
 
 def test_metric_versions_cover_the_registry():
