@@ -6,6 +6,7 @@ import sys
 
 from harness.cli.bench import add_parser as add_bench_parser
 from harness.cli.gate import add_parsers as add_gate_parsers
+from harness.cli.loop import add_parser as add_loop_parser
 from harness.cli.paper import add_parser as add_paper_parser
 from harness.cli.render import add_parsers as add_render_parsers
 from harness.cli.sweep import add_parsers as add_sweep_parsers
@@ -16,7 +17,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="craneval", description="Validation harness for crane vision.")
     sub = p.add_subparsers(dest="command", required=True)
 
-    for add in (add_render_parsers, add_bench_parser, add_sweep_parsers, add_paper_parser, add_gate_parsers):
+    for add in (add_render_parsers, add_bench_parser, add_sweep_parsers, add_paper_parser, add_gate_parsers,
+                add_loop_parser):
         add(sub)
     return p
 
