@@ -22,6 +22,7 @@ BENCHMARKS: dict[str, tuple[str, int]] = {
     "render": ("harness.benchmarks.render", 5),
     "sequence": ("harness.benchmarks.sequence", 20),
     "engine": ("harness.benchmarks.engine", 5),
+    "loop": ("harness.benchmarks.loop", 40),
 }
 
 

@@ -5,7 +5,8 @@ speed to a halt, the hook's sway after it judged against a Froude-scaled accepta
 module names them for the registry. ``loop.passed`` is 1 or 0 per move, so its mean over a sweep's
 moves is the share of moves that meet the spec. A move that never settles has
 ``loop.settle_time_s = inf`` (never inside the band for good before the run ends), not NaN: it
-was measured, and it failed.
+was measured, and it failed. The sweep report drops non-finite values from its means, so a
+never-settling move leaves the settle-time mean and shows in ``loop.passed``; read the share there.
 """
 from __future__ import annotations
 

@@ -8,8 +8,9 @@ with the module's latency fixed at exposure/2 + 20 ms (above its measured ~2-10 
 does not depend on the machine's load and repeats bit for bit). The rendered sensor itself is
 tested on few frames and one short move in test_loop_rendered.py.
 
-Randomised per move (seeded): travel 1.5-3 m either way, rope 0.75-1.3 m (the dynamics and the
-Froude-scaled spec; the camera geometry is the lab's), light level 0.4-1.5 x, the wall texture.
+Randomised per move (seeded): rope 0.75-1.3 m (the dynamics and the Froude-scaled spec; the
+camera geometry is the lab's), travel 1.5-3 rope lengths either way (shorter ones do not reach
+full speed at the longer ropes: not the spec's move), light level 0.4-1.5 x, the wall texture.
 """
 from __future__ import annotations
 
@@ -36,8 +37,8 @@ VISIBLE_FAILURE_BANDS = 10.0
 def _move(i: int):
     """Move ``i`` of the randomised set: (experiment, synthetic scene)."""
     rng = np.random.default_rng([16, i])
-    distance = float(rng.choice([-1.0, 1.0]) * rng.uniform(1.5, 3.0))
     rope = float(rng.uniform(0.75, 1.3))
+    distance = float(rng.choice([-1.0, 1.0]) * rng.uniform(1.5, 3.0) * rope)
     exp = experiment_from_mapping({"preset": "paper-lab", "seed": i, "rope": {"length_m": rope},
                                    "loop": {"distance_m": distance, "sensor": "truth"}})
     scene = sl.rs.RopeScene(illuminance=float(rng.uniform(0.4, 1.5)), wall_seed=int(rng.integers(0, 1000)))
@@ -76,7 +77,7 @@ def test_synthetic_readings_match_the_loop_s_sway_angle():
 
 @pytest.mark.slow
 def test_refined_sensor_meets_the_spec_in_99_percent_of_100_randomised_moves():
-    """~4 s per move on 2 shared cores (7 min in all)."""
+    """~5 s per move on 2 shared cores (8 min in all)."""
     passed, worst = [], []
     for i in range(N_MOVES):
         run, _ = _run(i)
