@@ -101,3 +101,29 @@ def test_sensitivity_finds_the_latency_boundary_of_the_lab_crane():
     late = score_loop(run_loop(spec, with_latency(truth_sensor(), tol.first_failing, stamped_at="arrival")), acc)
     assert not late.passed
     assert score_loop(run_loop(spec, with_latency(truth_sensor(), 0.2)), acc).passed
+
+
+def test_a_sweep_of_loop_tasks_reports_the_share_of_moves_that_meet_the_spec(tmp_path):
+    """Two moves through the sweep engine (inline, truth sensor): each record holds the loop
+    metrics, and the mean of loop.passed over the rows is the share that met the spec."""
+    from harness.io.cache import RenderCache
+    from harness.loop.task import loop_task
+    from harness.sweep.executor import InlineExecutor, run_sweep
+    from harness.sweep.results import ResultsStore
+    from harness.sweep.spec import load_sweep
+    f = tmp_path / "sw.toml"
+    f.write_text('name = "loop-truth"\nbase = "paper-lab"\n[set]\n"loop.sensor" = "truth"\n'
+                 '"loop.latency_known" = false\n[sampler]\nkind = "grid"\n'
+                 '[[axes]]\nkey = "loop.distance_m"\nvalues = [2.0, 3.0]\n'
+                 '[[axes]]\nkey = "loop.added_latency_s"\nvalues = [0.0, 0.3]\n')
+    run_sweep(load_sweep(f), tmp_path / "out", executor=InlineExecutor(), cache=RenderCache(tmp_path / "c"),
+              task_fn=loop_task)
+    rows = ResultsStore(tmp_path / "out").rows()
+    assert len(rows) == 4
+    by_latency = {}
+    for r in rows:
+        by_latency.setdefault(r["param.loop.added_latency_s"], []).append(r["metric.loop.passed"])
+    # the perfect sensor passes both moves; 300 ms unknown to the controller fails both
+    assert by_latency == {0.0: [1.0, 1.0], 0.3: [0.0, 0.0]}
+    share = sum(r["metric.loop.passed"] for r in rows) / len(rows)
+    assert share == 0.5
