@@ -5,7 +5,8 @@ Files in the output directory:
 * ``summary.json``: the experiment's ``[loop]`` section, the acceptance spec, the registry metrics
   of each run (``sensor``: the move with the sensor in the loop; ``perfect``, ``shaper``: the
   references), the sensor's per-frame statistics, costs, and whatever the caller adds (adequacy,
-  sensitivity);
+  sensitivity). Strict JSON: a non-finite number is ``null`` (a settle time that never came, a
+  failing level the sensitivity search never met; ``loop.passed`` and ``at_least`` say which);
 * ``trajectory.csv``: every control tick of every run (long format, a ``run`` column);
 * ``readings.csv``: the readings the controller received (stamp, arrival, value, truth at the stamp);
 * ``frames.csv``: the module's answer per sensor frame (rendered sensor only), with its costs;
@@ -170,9 +171,19 @@ def _json(d) -> str:
     return json.dumps(d, indent=1, default=_json_default)
 
 
+def _finite_or_null(x):
+    if isinstance(x, dict):
+        return {k: _finite_or_null(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_finite_or_null(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
 def write_outputs(out: Path, data: dict, runs: dict) -> None:
     """Write every file of the module docstring into the (temporary) directory ``out``."""
-    write_json(out / "summary.json", data)
+    write_json(out / "summary.json", _finite_or_null(data))
     _write_tables(out, runs)
     _plots(out, runs)
     (out / "index.html").write_text(_html(data))

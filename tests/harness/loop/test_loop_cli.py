@@ -27,7 +27,7 @@ def _write(tmp_path, text=LAB):
 def test_loop_writes_summary_csv_plots_and_page(tmp_path):
     out = tmp_path / "out"
     assert main(["loop", str(_write(tmp_path)), "--out", str(out), "--quick"]) == 0
-    data = json.loads((out / "summary.json").read_text())
+    data = json.loads((out / "summary.json").read_text(), parse_constant=lambda c: pytest.fail(f"non-JSON {c}"))
     assert set(data["runs"]) == {"sensor", "perfect", "shaper"}
     assert data["passed"] is True and data["acceptance"]["band_mm"] == pytest.approx(5.0)
     for m in data["runs"]["sensor"]["metrics"]:
