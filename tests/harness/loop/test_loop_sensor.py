@@ -77,7 +77,7 @@ def test_synthetic_readings_match_the_loop_s_sway_angle():
 
 @pytest.mark.slow
 def test_refined_sensor_meets_the_spec_in_99_percent_of_100_randomised_moves():
-    """~5 s per move on 2 shared cores (8 min in all)."""
+    """~7 s per move on 2 shared cores at load 6-10 (697 s for the 100 when measured)."""
     passed, worst = [], []
     for i in range(N_MOVES):
         run, _ = _run(i)
