@@ -25,6 +25,7 @@ BENCHMARKS: dict[str, tuple[str, int]] = {
     "objects": ("harness.benchmarks.objects", 7),
     "engine": ("harness.benchmarks.engine", 5),
     "stereo-real": ("harness.benchmarks.stereo_real", 3),
+    "loop": ("harness.benchmarks.loop", 40),
 }
 
 
