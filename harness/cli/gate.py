@@ -1,6 +1,6 @@
 """``craneval gate`` and ``craneval report``: argparse and printing over :mod:`harness.gate`.
 
-Exit codes of ``craneval gate``: 0 no comparison worse, 1 worse or newly failing, 2 usage error.
+Exit codes of ``craneval gate``: :data:`GATE_EXIT_CODES`.
 """
 from __future__ import annotations
 
@@ -25,6 +25,16 @@ from harness.gate.suite import (
     sweep_of_results,
 )
 from harness.provenance import commit_text, software_versions
+
+
+#: The ``craneval gate --help`` epilog (also the README's table).
+GATE_EXIT_CODES = """exit codes:
+  0  every comparison of the suite was made, none worse or newly failing
+  1  a comparison is worse or newly failing (a regression)
+  2  usage error (bad baseline, suite or option), or not everything was compared: a condition,
+     metric, module, scenario or render code that does not match the baseline makes a comparison
+     "not comparable", and a gate that did not compare its whole suite does not pass; the summary
+     says "compared k of n" (metrics that neither side measured are left out of n)"""
 
 
 def _software() -> str:
@@ -94,8 +104,12 @@ def cmd_gate(args) -> int:
         write_junit(args.junit, result)
     print(render_markdown(result, all_rows=False), end="")
     counts = ", ".join(f"{n} {s}" for s, n in result.counts.items() if n)
-    verdict = "FAIL" if result.exit_code else "PASS"
-    print(f"craneval gate: {verdict} ({counts}; {len(records)} tasks of {where}, {failed} failed)")
+    print(f"craneval gate: {result.verdict} ({result.compared_text}: {counts}; {len(records)} tasks of {where}, "
+          f"{failed} failed)")
+    if result.exit_code == 2:
+        print(f"craneval gate: error: {result.compared_text} comparisons; a gate that did not compare its whole "
+              f"suite does not pass (regenerate the baseline with --update-baseline, or gate the suite it was "
+              f"made from)", file=sys.stderr)
     return result.exit_code
 
 
@@ -109,7 +123,8 @@ def cmd_report(args) -> int:
 
 def add_parsers(sub) -> None:
     """Register ``gate`` and ``report`` on the ``craneval`` subparsers."""
-    g = sub.add_parser("gate", help="regression gate: the fixed suite (or a finished sweep) against a baseline")
+    g = sub.add_parser("gate", help="regression gate: the fixed suite (or a finished sweep) against a baseline",
+                       epilog=GATE_EXIT_CODES, formatter_class=argparse.RawDescriptionHelpFormatter)
     g.add_argument("--baseline", required=True, metavar="FILE", help="baseline JSON, e.g. reports/baseline.json")
     g.add_argument("--junit", default=None, metavar="FILE", help="also write JUnit XML (one test case per comparison)")
     g.add_argument("--markdown", default=None, metavar="FILE", help="also write the full Markdown summary")

@@ -13,9 +13,15 @@ Each (condition, metric) pair is one :class:`Comparison`, marked
 * ``not significant`` — neither;
 * ``not comparable`` — the metric's definition version, the module under test that produces it,
   or the condition's scenario hash changed; the metric or condition is missing on one side; or
-  fewer than ``GateConfig.min_samples`` finite values on a side.
+  fewer than ``GateConfig.min_samples`` finite values on a side;
+* ``not measured`` — neither side has a single value of the metric for the condition (a metric
+  the suite does not produce there, e.g. depth metrics without a depth module): nothing to judge,
+  and nothing that the candidate lost.
 
-The verdict (:attr:`GateResult.exit_code`) is 1 on any ``worse`` or ``newly failing``, else 0.
+The verdict (:attr:`GateResult.exit_code`) is 1 on any ``worse`` or ``newly failing``; otherwise 2
+when any comparison is ``not comparable`` or there is none at all (nothing, or not everything,
+was compared: a gate that judged nothing must not pass — regenerate the baseline or run the
+suite it was made from); else 0.
 
 Why the test is chosen as it is (the design)
 --------------------------------------------
@@ -89,7 +95,7 @@ from harness.metrics import UnknownMetricError, get_metric, metric_versions
 #: Metric name of the per-condition "no measurement" comparison.
 NO_MEASUREMENT = "no_measurement"
 
-STATUSES = ("worse", "newly failing", "better", "not significant", "not comparable")
+STATUSES = ("worse", "newly failing", "better", "not significant", "not comparable", "not measured")
 
 TESTS = ("auto", "mannwhitney", "bootstrap")
 
@@ -285,9 +291,37 @@ class GateResult:
     candidate_provenance: Provenance | None = None
 
     @property
+    def n_judgeable(self) -> int:
+        """Comparisons the suite asks for: all but the ``not measured`` ones."""
+        return sum(c.status != "not measured" for c in self.comparisons)
+
+    @property
+    def n_compared(self) -> int:
+        """Comparisons actually judged: neither ``not comparable`` nor ``not measured``."""
+        return sum(c.status not in ("not comparable", "not measured") for c in self.comparisons)
+
+    @property
+    def complete(self) -> bool:
+        """Every comparison the suite asks for was judged, and there was at least one."""
+        return self.n_judgeable > 0 and self.n_compared == self.n_judgeable
+
+    @property
     def exit_code(self) -> int:
-        """1 when any comparison is worse or newly failing, else 0 (usage errors, 2, are the CLI's)."""
-        return 1 if any(c.failing for c in self.comparisons) else 0
+        """1 when any comparison is worse or newly failing; else 2 when not everything (or nothing)
+        was compared (:attr:`complete`); else 0."""
+        if any(c.failing for c in self.comparisons):
+            return 1
+        return 0 if self.complete else 2
+
+    @property
+    def verdict(self) -> str:
+        """``FAIL``, ``NOT COMPARABLE`` or ``PASS``, as :attr:`exit_code` decides."""
+        return {0: "PASS", 1: "FAIL", 2: "NOT COMPARABLE"}[self.exit_code]
+
+    @property
+    def compared_text(self) -> str:
+        """``compared k of n`` (the ``not measured`` ones left out of n)."""
+        return f"compared {self.n_compared} of {self.n_judgeable}"
 
     @property
     def counts(self) -> dict[str, int]:
@@ -478,6 +512,8 @@ def _metric_comparison(cond, name, b_metrics, c_metrics, bp, cp, config, scen):
         return Comparison(status="newly failing",
                           reason=f"no value in {c_all.size - c.size} of {c_all.size} candidate seeds vs "
                                  f"{b_all.size - b.size} of {b_all.size}", **common)
+    if b.size == 0 and c.size == 0:
+        return Comparison(status="not measured", reason="no value on either side", **common)
     if min(b.size, c.size) < config.min_samples:
         return Comparison(status="not comparable",
                           reason=f"too few values ({c.size} candidate, {b.size} baseline; "

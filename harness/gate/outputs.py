@@ -9,7 +9,8 @@ from pathlib import Path
 from harness.gate.comparison import GateResult
 from harness.io.atomic import write_bytes
 
-_ORDER = {"worse": 0, "newly failing": 1, "better": 2, "not comparable": 3, "not significant": 4}
+_ORDER = {"worse": 0, "newly failing": 1, "better": 2, "not comparable": 3, "not significant": 4,
+          "not measured": 5}
 
 
 def _fmt(x: float) -> str:
@@ -28,9 +29,8 @@ def render_markdown(result: GateResult, *, all_rows: bool = True) -> str:
     Rows are ordered failing first; ``all_rows=False`` leaves out the ``not significant`` ones.
     """
     counts = result.counts
-    verdict = "FAIL" if result.exit_code else "PASS"
-    lines = [f"## craneval gate: {verdict}", "",
-             " · ".join(f"{n} {s}" for s, n in counts.items() if n) or "no comparisons", ""]
+    lines = [f"## craneval gate: {result.verdict}", "",
+             " · ".join([result.compared_text] + [f"{n} {s}" for s, n in counts.items() if n]), ""]
     for label, pv in (("baseline", result.baseline_provenance), ("candidate", result.candidate_provenance)):
         if pv is not None and (pv.commit or pv.seeds or pv.created_at):
             seeds = ", ".join(map(str, pv.seeds)) or "–"
@@ -42,7 +42,7 @@ def render_markdown(result: GateResult, *, all_rows: bool = True) -> str:
               "|---|---|---|---|---|---|---|---|---|---|---|"]
     rows = sorted(result.comparisons, key=lambda c: _ORDER[c.status])
     for c in rows:
-        if not all_rows and c.status == "not significant":
+        if not all_rows and c.status in ("not significant", "not measured"):
             continue
         p = c.p_better_holm if c.status == "better" else c.p_worse_holm
         lines.append("| " + " | ".join(_cell(x) for x in (
@@ -61,11 +61,14 @@ def _x(s) -> str:
 
 def render_junit(result: GateResult, *, suite_name: str = "craneval gate") -> str:
     """JUnit XML: one ``testcase`` per comparison; worse and newly failing are ``failure``, not
-    comparable is ``skipped``. Built with ElementTree, so every name and message is escaped."""
+    comparable and not measured are ``skipped``. A gate that did not compare everything gets one
+    more test case, ``gate.suite``/``comparable``, with an ``error``: an all-skipped report would
+    read as a success in CI. Built with ElementTree, so every name and message is escaped."""
     counts = result.counts
     n_fail = counts["worse"] + counts["newly failing"]
-    attrs = dict(name=_x(suite_name), tests=str(len(result.comparisons)), failures=str(n_fail), errors="0",
-                 skipped=str(counts["not comparable"]))
+    incomplete = not result.complete
+    attrs = dict(name=_x(suite_name), tests=str(len(result.comparisons) + incomplete), failures=str(n_fail),
+                 errors=str(int(incomplete)), skipped=str(counts["not comparable"] + counts["not measured"]))
     root = ET.Element("testsuites", attrs)
     suite = ET.SubElement(root, "testsuite", attrs)
     props = ET.SubElement(suite, "properties")
@@ -81,10 +84,15 @@ def render_junit(result: GateResult, *, suite_name: str = "craneval gate") -> st
         if c.failing:
             el = ET.SubElement(case, "failure", type=c.status, message=_x(f"{c.status}: {c.reason}"))
             el.text = _x(detail)
-        elif c.status == "not comparable":
-            ET.SubElement(case, "skipped", message=_x(f"not comparable: {c.reason}"))
+        elif c.status in ("not comparable", "not measured"):
+            ET.SubElement(case, "skipped", message=_x(f"{c.status}: {c.reason}"))
         else:
             ET.SubElement(case, "system-out").text = _x(detail)
+    if incomplete:
+        case = ET.SubElement(suite, "testcase", classname="gate.suite", name="comparable", time="0")
+        ET.SubElement(case, "error", type="not comparable",
+                      message=_x(f"{result.compared_text} comparisons; the gate cannot pass on what it did not "
+                                 f"compare (regenerate the baseline, or gate the suite it was made from)"))
     ET.indent(root)
     return '<?xml version="1.0" encoding="utf-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
 

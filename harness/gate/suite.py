@@ -5,7 +5,7 @@
 specification without its seed — and compares each of :data:`GATE_METRICS` per condition with the
 baseline through :func:`harness.gate.comparison.compare` (significance after Holm over the suite **and** a
 change beyond the metric's threshold). Exit 1 on a worse or newly failing comparison, 2 on a usage
-error, 0 otherwise. ``--update-baseline`` runs the suite's conditions with
+error or when not every comparison was made (:attr:`GateResult.exit_code`), 0 otherwise. ``--update-baseline`` runs the suite's conditions with
 :data:`BASELINE_SEED_OFFSET`-based seeds instead (at least :data:`BASELINE_MIN_SEEDS`, and as many as
 exact Mann–Whitney needs to reach Holm's α/m) and writes the baseline atomically.
 

@@ -8,6 +8,7 @@ modules is ``test_gate_power.py``.
 from __future__ import annotations
 
 import json
+import re
 import textwrap
 from pathlib import Path
 
@@ -96,12 +97,44 @@ def test_from_results_judges_a_finished_sweep(with_baseline, tmp_path, capsys):
     assert "wall-clock metrics left out: sway.latency_median_ms (--timing" in text  # the default
 
 
-def test_a_changed_condition_is_not_comparable(with_baseline, capsys):
+def test_a_changed_condition_is_not_comparable_and_the_gate_does_not_pass(with_baseline, tmp_path, capsys):
+    """Nothing compared is no pass (issue 17): exit 2, the summary says 0 of N compared, and the
+    JUnit report carries an error instead of an all-skipped (green) suite."""
+    import xml.etree.ElementTree as ET
     changed = SUITE.replace('"render.spp" = 4', '"render.spp" = 8')
-    assert _gate(with_baseline, "--markdown", str(with_baseline / "nc.md"), suite=changed) == 0
+    junit = tmp_path / "nc.xml"
+    assert _gate(with_baseline, "--markdown", str(with_baseline / "nc.md"), "--junit", str(junit),
+                 suite=changed) == 2
     text = (with_baseline / "nc.md").read_text()
+    n = 2 * len(cli_gate.GATE_METRICS)
     assert "not comparable" in text and "scenario of the condition changed" in text
-    assert text.splitlines()[2].endswith("not comparable")  # the counts line: nothing else
+    assert text.splitlines()[0] == "## craneval gate: NOT COMPARABLE"
+    assert text.splitlines()[2] == f"compared 0 of {n} · {n} not comparable"
+    out = capsys.readouterr().out
+    assert f"craneval gate: NOT COMPARABLE (compared 0 of {n}: {n} not comparable;" in out
+    suite = ET.parse(junit).getroot().find("testsuite")
+    assert suite.get("errors") == "1" and int(suite.get("skipped")) == n
+    error = suite.find("testcase/error")
+    assert error is not None and f"compared 0 of {n}" in error.get("message")
+
+
+def test_from_results_of_another_sweep_does_not_pass(with_baseline, tmp_path, capsys):
+    other = SUITE.replace("values = [100.0, 300.0]", "values = [150.0, 200.0]")
+    out = tmp_path / "other"
+    assert _gate(with_baseline, "--out", str(out), suite=other) == 2
+    capsys.readouterr()
+    assert main(["gate", "--baseline", str(with_baseline / "baseline.json"), "--from-results", str(out)]) == 2
+    text = capsys.readouterr().out
+    assert re.search(r"craneval gate: NOT COMPARABLE \(compared 0 of [1-9][0-9]*: ", text)
+
+
+def test_an_empty_baseline_does_not_pass(with_baseline, tmp_path, capsys):
+    data = json.loads((with_baseline / "baseline.json").read_text())
+    data["conditions"] = {}
+    (tmp_path / "baseline.json").write_text(json.dumps(data))
+    (tmp_path / "cache").symlink_to(with_baseline / "cache")
+    assert _gate(tmp_path) == 2
+    assert "NOT COMPARABLE (compared 0 of" in capsys.readouterr().out
 
 
 def test_latency_only_against_a_baseline_from_this_host(with_baseline):
@@ -161,3 +194,10 @@ def test_committed_baseline_matches_the_shipped_suite():
     assert run.provenance.scenarios == want, "gate.toml, the scene or the render code changed: run craneval gate --update-baseline"
     assert len(run.provenance.seeds) >= cli_gate.BASELINE_MIN_SEEDS
     assert set(run.provenance.seeds).isdisjoint(range(sweep.spec.sampler.seeds_per_point))
+
+
+def test_help_lists_the_exit_codes(capsys):
+    with pytest.raises(SystemExit):
+        main(["gate", "--help"])
+    text = capsys.readouterr().out
+    assert "exit codes:" in text and "not everything was compared" in text and "compared k of n" in text

@@ -10,6 +10,7 @@ false-alarm rates and power (``.venv/bin/python tests/harness/test_gate.py``).
 from __future__ import annotations
 
 import json
+import math
 import xml.etree.ElementTree as ET
 
 import numpy as np
@@ -256,7 +257,28 @@ def test_not_comparable_when_provenance_changes(change, reason):
     pv = G.Provenance(**{**dict(modules={"sway": "m"}, scenarios={"c": "h"}), **change})
     res = G.compare(G.RunSamples(b.samples, b.no_measurement, pv), c)
     row = _status(res)
-    assert row.status == "not comparable" and reason in row.reason and res.exit_code == 0
+    # nothing else to compare: the gate does not pass on it (issue 17), it says "not comparable"
+    assert row.status == "not comparable" and reason in row.reason and res.exit_code == 2
+    assert res.verdict == "NOT COMPARABLE" and res.compared_text.startswith("compared ")
+
+
+def test_only_a_complete_comparison_passes():
+    """0: everything compared and nothing worse; 2: something (or everything) not comparable, or no
+    comparison at all; 1 wins over 2. A metric without a value on either side is not measured and
+    does not count against the suite."""
+    b, c = _tiny([0.1] * 10, [0.1] * 5)
+    assert G.compare(b, c).exit_code == 0
+    c.samples["c"]["sway.max_abs_deg"] = [0.1] * 5          # not in the baseline
+    res = G.compare(b, c)
+    assert res.exit_code == 2 and res.n_compared == res.n_judgeable - 1
+    empty = G.RunSamples({}, {}, b.provenance)
+    assert G.compare(empty, empty).exit_code == 2 and G.compare(empty, empty).compared_text == "compared 0 of 0"
+    b2, c2 = _tiny([0.1] * 10, [0.1] * 5)
+    b2.samples["c"]["sway.p95_abs_deg"] = [None] * 10
+    c2.samples["c"]["sway.p95_abs_deg"] = [math.nan] * 5
+    res = G.compare(b2, c2)
+    assert _status(res, "sway.p95_abs_deg").status == "not measured" and res.exit_code == 0
+    assert _mixed_result().exit_code == 1                  # worse, though one metric is not comparable
 
 
 def test_not_comparable_when_too_few_or_missing_or_unknown():
@@ -353,7 +375,10 @@ def test_junit_is_well_formed_with_one_case_per_comparison(tmp_path):
     root = ET.parse(path).getroot()                        # raises on malformed XML
     suite = root.find("testsuite")
     cases = suite.findall("testcase")
-    assert len(cases) == len(res.comparisons) == int(suite.get("tests"))
+    # one per comparison, plus the suite's "comparable" case: the oddly named metric is not comparable
+    assert len(cases) == len(res.comparisons) + 1 == int(suite.get("tests"))
+    assert [c.get("name") for c in cases if c.find("error") is not None] == ["comparable"]
+    assert suite.get("errors") == "1"
     failures = [c for c in cases if c.find("failure") is not None]
     assert len(failures) == len(res.failures) == int(suite.get("failures")) == 2
     assert {f.find("failure").get("type") for f in failures} == {"worse", "newly failing"}
