@@ -70,7 +70,25 @@ def cmd_sweep(args) -> int:
     print(f"craneval sweep: {report.line()}; results in {report.out_dir}")
     from harness.report.sweep_page import report_after_sweep  # DIR/index.html (issue 7)
     report_after_sweep(report.out_dir, cache=cache)
-    return 0
+    return _verdict(report.out_dir)
+
+
+#: ``craneval sweep``'s exit codes besides 0 (every task ok) and 2 (usage error, nothing written):
+#: 1 = some tasks failed (recorded), 3 = infrastructure lost (:class:`harness.errors.InfrastructureError`).
+EXIT_TASKS_FAILED = 1
+
+
+def _verdict(out_dir: Path) -> int:
+    """0 when every task of the sweep in ``out_dir`` has an ok record, else 1 with a line saying why
+    (failed tasks kept from an earlier run count too: the sweep as a whole has not succeeded)."""
+    from harness.sweep.results import ResultsStore
+    store = ResultsStore.open(out_dir)
+    failed = sum(status != "ok" for status in store.completed().values())
+    if not failed:
+        return 0
+    print(f"craneval sweep: {failed} of {len(store.task_ids)} tasks failed (see {Path(out_dir) / 'index.html'}#failed; "
+          f"--resume --retry-failed runs them again); exit {EXIT_TASKS_FAILED}", file=sys.stderr)
+    return EXIT_TASKS_FAILED
 
 
 def cmd_results(args) -> int:

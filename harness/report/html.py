@@ -27,6 +27,7 @@ table{border-collapse:collapse;margin:.6em 0;font-size:.88em;width:100%}
 th,td{border-bottom:1px solid #e3e7ec;padding:5px 8px;text-align:left;vertical-align:top}
 th{background:#f0f3f6;font-weight:600}td.num{text-align:right;font-variant-numeric:tabular-nums;white-space:nowrap}
 .ok{color:#1e8449}.bad{color:#b03a2e}.warn{color:#a04000}
+.banner{padding:8px 12px;border-radius:4px;border:1px solid currentColor;background:#fdf2f0}
 img{max-width:100%;height:auto;border:1px solid #e3e7ec;border-radius:4px;display:block;margin:.5em 0}
 code{background:#f0f3f6;padding:1px 4px;border-radius:3px;font-size:.9em;word-break:break-all}
 pre{background:#f0f3f6;padding:8px 10px;border-radius:4px;overflow-x:auto;font-size:.85em;white-space:pre-wrap;

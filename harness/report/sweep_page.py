@@ -117,6 +117,19 @@ def _build(data: SweepData, assets: Path, *, cache) -> str:
             + "\n</main></body></html>\n")
 
 
+def _banner(n_plan: int, n_failed: int, n_missing: int) -> list[str]:
+    """A visible line at the top when the sweep did not succeed: failed tasks, tasks not run."""
+    parts = []
+    if n_failed:
+        parts.append(f'<p class="banner bad"><strong>{n_failed} of {n_plan} tasks failed</strong>: their '
+                     f'metrics are missing from every plot below; see <a href="#failed">failed tasks</a> '
+                     f'(<code>craneval sweep --resume --retry-failed</code> runs them again).</p>')
+    if n_missing:
+        parts.append(f'<p class="banner warn"><strong>{n_missing} of {n_plan} tasks not run</strong> (the sweep '
+                     f'was stopped, or lost its workers): <code>craneval sweep --resume</code> runs them.</p>')
+    return parts
+
+
 def _header(data: SweepData) -> list[str]:
     plan = data.plan
     sw = plan.get("sweep", {})
@@ -130,6 +143,7 @@ def _header(data: SweepData) -> list[str]:
                          if first.get(k + "_version"))
     sampler = sw.get("sampler", {})
     parts.append(f"<h1>Sweep report: {escape(data.name)}</h1>")
+    parts.extend(_banner(n_plan, len(failed), n_plan - len(data.rows)))
     parts.append(
         f'<p class="meta">{escape(str(data.root))} · {n_plan} tasks planned, {len(ok)} ok, {len(failed)} failed, '
         f'{n_plan - len(data.rows)} not run · {sampler.get("kind", "grid")} sampler, '

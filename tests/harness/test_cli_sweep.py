@@ -184,3 +184,20 @@ def test_sigkill_then_resume_equals_an_uninterrupted_run(tmp_path):
     assert _stable(got) == _stable(want)
     plan = json.loads((tmp_path / "out" / "plan.json").read_text())
     assert [t["task_id"] for t in plan["tasks"]] == [r["task_id"] for r in got]
+
+
+def test_a_sweep_with_failed_tasks_exits_1_and_its_report_says_so_at_the_top(tmp_path, capsys):
+    """Failed tasks are recorded, the rest run, and the command exits 1 (issue 17: it exited 0);
+    the report's first lines carry a banner with the count."""
+    sweep = _write(tmp_path, GOOD)
+    args = ["sweep", str(sweep), "--out", str(tmp_path / "out"), "--cache", str(tmp_path / "cache"),
+            "--workers", "1", "--task-fn", "harness.testing.faults:failing_fake_task"]
+    assert main(args) == 1
+    captured = capsys.readouterr()
+    assert "4 tasks: ran 4 (2 ok, 2 failed)" in captured.out
+    assert "craneval sweep: 2 of 4 tasks failed" in captured.err
+    page = (tmp_path / "out" / "index.html").read_text()
+    head = page[page.index("<h1>"):page.index("<nav>")]
+    assert 'class="banner bad"' in head and "2 of 4 tasks failed" in head
+    assert main(args + ["--resume"]) == 1   # still failed: the sweep has not succeeded
+    assert "2 of 4 tasks failed" in capsys.readouterr().err
