@@ -480,6 +480,39 @@ def _values_to_check(axis: AxisSpec, sampler: SamplerSpec) -> list:
     return _from_unit(axis, np.array([0.0, 1.0 - 1e-12]))
 
 
+def _axis_count(axis: AxisSpec) -> int:
+    """Grid points an axis gives, from its specification alone (no value is made): its values, or
+    its steps — for an integer range at most the integers it spans (rounding merges the rest)."""
+    if axis.values is not None:
+        return len(axis.values)
+    if axis.integer:
+        lo, hi = axis.range
+        return min(axis.steps, math.floor(hi) - math.ceil(lo) + 3)  # +2: rounding may reach past either end
+    return axis.steps
+
+
+def task_count_problem(spec: SweepSpec) -> str | None:
+    """Why the sweep is too large to expand (more than :data:`MAX_TASKS` tasks), or None.
+
+    Pure arithmetic on the specification, so that ``steps = 1e9`` is refused at once instead of
+    after making a billion values."""
+    k = spec.sampler.seeds_per_point
+    if spec.sampler.kind != "grid":
+        n_points, how = spec.sampler.n, f"{spec.sampler.n} points (sampler.n)"
+    else:
+        counts = [_axis_count(a) for a in spec.axes]
+        n_points = math.prod(counts)
+        how = " x ".join(f"axes[{i}] ({a.key}): {c} {'values' if a.values is not None else 'steps'}"
+                         for i, (a, c) in enumerate(zip(spec.axes, counts))) or "1 point"
+        wide = [f"axes[{i}] ({a.key})" for i, a in enumerate(spec.axes) if a.steps is not None and a.steps > MAX_TASKS]
+        if wide:
+            how += f"; {', '.join(wide)} alone has more steps than a sweep may have tasks"
+    if n_points * k <= MAX_TASKS:
+        return None
+    return (f"the sweep expands to {how} x {k} seeds = {n_points * k} tasks, more than the limit of "
+            f"{MAX_TASKS} (harness.sweep.spec.MAX_TASKS); reduce the axes, steps, n or seeds_per_point")
+
+
 def _build(mapping: dict, assignments: list[tuple[str, Any]]) -> tuple[Experiment | None, list[str]]:
     data = copy.deepcopy(mapping)
     try:
@@ -497,7 +530,11 @@ def expand(spec: SweepSpec, *, base_dir: str | Path = ".") -> Sweep:
     """Sample the points, attach the seeds, build and validate every task's experiment.
 
     Raises ScenarioError with every problem found (nothing is run or written by this function).
+    A sweep of more than :data:`MAX_TASKS` tasks is refused first, before any value is made.
     """
+    too_many = task_count_problem(spec)
+    if too_many:  # before any value exists: a typo in `steps` must not fill the memory
+        raise ScenarioError([too_many], source=spec.source)
     base = _resolve_base(spec, Path(base_dir))
     fixed = list(spec.set)
     base_exp, base_problems = _build(base, fixed)
@@ -514,11 +551,6 @@ def expand(spec: SweepSpec, *, base_dir: str | Path = ".") -> Sweep:
             what = "value" if axis.values is not None else "range value"
             problems.extend(f"axes[{i}] ({axis.key}) {what} {v!r}: {p}" for p in new)
     k = spec.sampler.seeds_per_point
-    n_points = (math.prod(len(_values_to_check(a, spec.sampler)) for a in spec.axes)
-                if spec.sampler.kind == "grid" else spec.sampler.n)
-    if n_points * k > MAX_TASKS:  # checked before sampling: a typo must not fill the memory
-        problems.append(f"the sweep expands to {n_points} points x {k} seeds = {n_points * k} tasks, "
-                        f"more than {MAX_TASKS}; reduce the axes, steps or n")
     if problems:  # combinations would only repeat these
         raise ScenarioError(problems, source=spec.source)
     points = SAMPLERS[spec.sampler.kind](spec.axes, spec.sampler)
@@ -578,6 +610,6 @@ def load_sweep(path: str | Path, *, overrides: list[str] = ()) -> Sweep:
                               overrides=overrides)
 
 
-__all__ = ["AxisSpec", "SamplerSpec", "SweepSpec", "Task", "Sweep", "SAMPLERS", "MAX_TASKS",
+__all__ = ["AxisSpec", "SamplerSpec", "SweepSpec", "Task", "Sweep", "SAMPLERS", "MAX_TASKS", "task_count_problem",
            "grid_points", "random_points", "lhs_points", "parse_sweep", "expand", "set_path", "spec_hash",
            "sweep_from_mapping", "load_sweep"]

@@ -214,3 +214,34 @@ def test_bad_toml_and_missing_sweep_file(tmp_path):
         load_sweep(tmp_path / "bad.toml")
     with pytest.raises(ScenarioError, match="file not found"):
         load_sweep(tmp_path / "none.toml")
+
+
+#: What refusing an oversized sweep may cost: it is arithmetic on the axes, before any value exists.
+REFUSE_WITHIN_S = 1.0
+REFUSE_WITHIN_BYTES = 20 * 2**20
+
+
+@pytest.mark.parametrize("axes, sampler, named", [
+    ([{"key": "render.spp", "range": [4, 64], "steps": 10**9}], None, "axes[0] (render.spp): 1000000000 steps"),
+    ([{"key": "stereo_sensor.read_noise_e", "range": [1.0, 30.0], "steps": 100_000}],
+     {"seeds_per_point": 10_000}, "x 10000 seeds = 1000000000 tasks"),
+    ([{"key": "render.spp", "range": [4, 64], "integer": True}], {"kind": "random", "n": 10**9},
+     "1000000000 points (sampler.n)"),
+])
+def test_an_oversized_sweep_is_refused_at_once_without_memory(axes, sampler, named):
+    """Issue 17: steps = 1e9 grew past 3 GB in 16 s, 100 000 steps x 10 000 seeds validated for
+    minutes: the task count is arithmetic on the axes and must come before any value is made."""
+    import time
+    import tracemalloc
+    data = {"base": "paper-lab", "set": dict(FAKE), "axes": axes}
+    if sampler is not None:
+        data["sampler"] = sampler
+    tracemalloc.start()
+    t0 = time.perf_counter()
+    problems = _problems(data)
+    elapsed_s = time.perf_counter() - t0
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    assert elapsed_s < REFUSE_WITHIN_S and peak < REFUSE_WITHIN_BYTES, (elapsed_s, peak)
+    text = "\n".join(problems)
+    assert named in text and f"more than the limit of {MAX_TASKS}" in text, text
