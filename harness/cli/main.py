@@ -28,7 +28,7 @@ def main(argv: list[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except HarnessError as exc:
         print(f"craneval {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+        return int(getattr(exc, "exit_code", 2))  # 2: usage; 3: infrastructure lost (InfrastructureError)
     except KeyboardInterrupt:
         print("craneval: interrupted", file=sys.stderr)
         return 130

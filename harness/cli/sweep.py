@@ -7,6 +7,7 @@ created, so a failed start leaves nothing behind (exit 2, one message listing ev
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -47,11 +48,15 @@ def cmd_sweep(args) -> int:
     overrides = list(args.set) + [parse_module_option(m) for m in args.module]
     sweep = load_sweep(args.sweep, overrides=overrides)  # every task validated; nothing written yet
     task_fn = load_task_function(args.task_fn) if args.task_fn else default_task
+    timeout_s = args.task_timeout_s
+    if timeout_s is not None and not (math.isfinite(timeout_s) and timeout_s > 0):
+        raise UsageError(f"--task-timeout-s must be a positive number of seconds, got {timeout_s}")
     if args.cache_size_gib is not None and args.cache_size_gib <= 0:
         raise UsageError(f"--cache-size-gib must be positive, got {args.cache_size_gib}")
     max_bytes = int(args.cache_size_gib * 2**30) if args.cache_size_gib is not None else DEFAULT_MAX_BYTES
     cache = RenderCache(args.cache or default_cache_dir(), max_bytes=max_bytes)
-    executor = DaskExecutor(args.scheduler) if args.scheduler else LocalExecutor(args.workers)
+    executor = (DaskExecutor(args.scheduler, worker_wait_s=args.worker_wait_s) if args.scheduler
+                else LocalExecutor(args.workers))
     if args.dry_run:
         from harness.experiment.modules import check_modules
         check_modules(t.experiment.modules for t in sweep.tasks)
@@ -64,7 +69,8 @@ def cmd_sweep(args) -> int:
     update, close = _progress(f"sweep {sweep.spec.name}")
     try:
         report = run_sweep(sweep, Path(args.out), executor=executor, cache=cache, task_fn=task_fn,
-                           resume=args.resume, retry_failed=args.retry_failed, progress=update)
+                           resume=args.resume, retry_failed=args.retry_failed, task_timeout_s=timeout_s,
+                           progress=update)
     finally:
         close()
     print(f"craneval sweep: {report.line()}; results in {report.out_dir}")
@@ -110,6 +116,9 @@ def add_parsers(sub) -> None:
                        help="local worker processes (default: one per core; renderer threads = cores / workers)")
     where.add_argument("--scheduler", metavar="ADDRESS", default=None,
                        help="run on a Dask cluster, e.g. tcp://scheduler:8786")
+    s.add_argument("--worker-wait-s", type=float, default=60.0, metavar="S",
+                   help="with --scheduler: how long to wait for a first worker before giving up with exit 3 "
+                        "(default: %(default)s)")
     s.add_argument("--resume", action="store_true",
                    help="continue the sweep in --out: run only the tasks without a result")
     s.add_argument("--retry-failed", action="store_true", help="with --resume: run failed tasks again too")
@@ -123,6 +132,9 @@ def add_parsers(sub) -> None:
     s.add_argument("--task-fn", default=None, metavar="MODULE:NAME",
                    help="task function fn(experiment, *, cache) (default: render, sense, score; "
                         "harness.benchmarks.engine:fake_task exercises the engine without Mitsuba)")
+    s.add_argument("--task-timeout-s", type=float, default=None, metavar="S",
+                   help="a task still running after S seconds is recorded as failed and its worker replaced "
+                        "(default: the sweep file's task_timeout_s, else 1800; not with the inline executor)")
     s.add_argument("--dry-run", action="store_true", help="validate and list the tasks; run and write nothing")
     s.add_argument("--dry-run-list", type=int, default=20, help=argparse.SUPPRESS)
     s.set_defaults(func=cmd_sweep)

@@ -22,9 +22,12 @@ from __future__ import annotations
 import collections
 import fcntl
 import importlib
+import math
 import multiprocessing
 import os
 import pickle
+import queue as queue_module
+import signal
 import threading
 import time
 import traceback
@@ -34,7 +37,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterable, Iterator, Protocol
 
-from harness.errors import RenderError, UsageError
+from harness.errors import InfrastructureError, RenderError, UsageError
 from harness.experiment.spec import Experiment, render_key
 from harness.io.cache import RenderCache
 from harness.provenance import (
@@ -56,6 +59,8 @@ MAX_CRASHES = 2
 QUEUE_PER_WORKER = 2
 #: How often [s] an orphaned local worker checks whether its parent is still alive.
 _PARENT_POLL_S = 0.5
+#: How often [s] the parent looks for tasks past their timeout (when one is set).
+_TIMEOUT_POLL_S = 0.5
 
 
 class TaskFunction(Protocol):
@@ -154,6 +159,12 @@ def run_task(task: Task, *, cache: RenderCache, task_fn: Callable = default_task
                       **common)
 
 
+def _timed_out(task: Task, timeout_s: float, worker: str = "") -> TaskResult:
+    return TaskResult(task_id=task.task_id, status="failed", attempts=1, error=f"timed out after {timeout_s:g} s",
+                      wall_ms=timeout_s * 1e3, started_at=now_iso(), finished_at=now_iso(), worker=worker,
+                      versions=software_versions())
+
+
 def _crashed(task: Task, why: str, crashes: int) -> TaskResult:
     return TaskResult(task_id=task.task_id, status="failed", attempts=crashes,
                       error=f"worker process died: {why}", started_at=now_iso(), finished_at=now_iso(),
@@ -190,10 +201,23 @@ def _watch_parent(ppid: int) -> None:
             os._exit(1)
 
 
-def _init_worker(threads: int, uses_renderer: bool, ppid: int, ready) -> None:
+#: In a local worker: the queue on which it announces (task id, pid, monotonic start) of each task.
+_STARTS: dict = {}
+
+
+def _pool_task(task: Task, *, cache: RenderCache, task_fn: Callable) -> TaskResult:
+    """run_task in a local worker, after telling the parent that it started (for the timeout)."""
+    queue = _STARTS.get("queue")
+    if queue is not None:
+        queue.put((task.task_id, os.getpid(), time.monotonic()))
+    return run_task(task, cache=cache, task_fn=task_fn)
+
+
+def _init_worker(threads: int, uses_renderer: bool, ppid: int, ready, starts=None) -> None:
     """Worker initialiser: thread share of every pool a task may use, renderer started early;
     counts itself in the shared ``ready`` counter when done, so that a pool that breaks is known
     to have broken in a task (not in start-up)."""
+    _STARTS["queue"] = starts
     os.environ["CRANEVAL_THREADS"] = str(threads)
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = str(threads)
@@ -232,45 +256,84 @@ class LocalExecutor:
     def close(self) -> None:
         pass
 
-    def _pool(self, uses_renderer: bool, ready) -> ProcessPoolExecutor:
+    def _pool(self, uses_renderer: bool, ready, starts) -> ProcessPoolExecutor:
         ctx = multiprocessing.get_context(self.start_method)
         return ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx, initializer=_init_worker,
-                                   initargs=(self.threads_per_worker, uses_renderer, os.getpid(), ready))
+                                   initargs=(self.threads_per_worker, uses_renderer, os.getpid(), ready, starts))
 
     def run(self, tasks: Iterable[Task], *, cache: RenderCache, task_fn: Callable,
-            start_renderer: bool | None = None) -> Iterator[TaskResult]:
+            start_renderer: bool | None = None, timeout_s: float | None = None) -> Iterator[TaskResult]:
         """Results in completion order. ``start_renderer`` (default: the task function's
         ``uses_renderer``) starts Mitsuba in each worker's initialiser.
 
         A worker that dies takes the pool with it; which of the tasks in flight killed it is
         unknown, so each of them counts one crash and is re-run alone in a fresh pool: the one
         that crashes alone too is recorded as failed, the others finish normally.
+
+        ``timeout_s``: a task still running that long after it started in its worker is recorded
+        as failed ("timed out after N s") and its worker is killed; that breaks the pool, so the
+        other tasks in flight are re-run in a fresh one (not counted as crashes).
         """
         if start_renderer is None:
             start_renderer = bool(getattr(task_fn, "uses_renderer", False))
         ready = multiprocessing.get_context(self.start_method).Value("i", 0)
-        yield from self._run(collections.deque(tasks), cache, task_fn, ready, start_renderer)
+        yield from self._run(collections.deque(tasks), cache, task_fn, ready, start_renderer, timeout_s)
+
+    def _overdue(self, inflight: dict, starts, started: dict, timeout_s: float | None) -> tuple[dict, float | None]:
+        """Drain the workers' start notices; kill the worker of each task past ``timeout_s``.
+        Returns the killed tasks (task id -> Task) and how long to wait for the next deadline."""
+        while True:
+            try:
+                tid, pid, t0 = starts.get_nowait()
+            except queue_module.Empty:
+                break
+            started[tid] = (pid, t0)
+        if timeout_s is None:
+            return {}, None
+        now = time.monotonic()
+        killed, next_s = {}, _TIMEOUT_POLL_S
+        for t in inflight.values():
+            if t.task_id not in started:
+                continue
+            pid, t0 = started[t.task_id]
+            left = t0 + timeout_s - now
+            if left <= 0:
+                try:
+                    os.kill(pid, signal.SIGKILL)
+                except ProcessLookupError:  # it ended just now: the pool reports how
+                    pass
+                killed[t.task_id] = t
+            else:
+                next_s = min(next_s, left)
+        return killed, next_s
 
     def _run(self, queue: collections.deque, cache: RenderCache, task_fn: Callable,
-             ready, uses_renderer: bool) -> Iterator[TaskResult]:
+             ready, uses_renderer: bool, timeout_s: float | None) -> Iterator[TaskResult]:
         suspects: collections.deque = collections.deque()
         crashes: collections.Counter = collections.Counter()
         window = self.workers * QUEUE_PER_WORKER
+        ctx = multiprocessing.get_context(self.start_method)
         while queue or suspects:
-            pool = self._pool(uses_renderer, ready)
+            starts = ctx.Queue()
+            pool = self._pool(uses_renderer, ready, starts)
             inflight: dict = {}
+            started: dict = {}
+            timed_out: dict = {}
             broken = None
+            poll_s = _TIMEOUT_POLL_S if timeout_s is not None else None
             try:
                 while (queue or suspects or inflight) and broken is None:
                     if suspects:
                         if not inflight:
                             t = suspects.popleft()
-                            inflight[pool.submit(run_task, t, cache=cache, task_fn=task_fn)] = t
-                    else:
+                            inflight[pool.submit(_pool_task, t, cache=cache, task_fn=task_fn)] = t
+                    elif not timed_out:  # a killed worker breaks the pool: submit nothing more to it
                         while queue and len(inflight) < window:
                             t = queue.popleft()
-                            inflight[pool.submit(run_task, t, cache=cache, task_fn=task_fn)] = t
-                    done, _ = wait(inflight, return_when=FIRST_COMPLETED)
+                            inflight[pool.submit(_pool_task, t, cache=cache, task_fn=task_fn)] = t
+                    done, _ = wait(inflight, timeout=poll_s, return_when=FIRST_COMPLETED)
+                    killed, poll_s = self._overdue(inflight, starts, started, timeout_s)
+                    timed_out.update(killed)
                     for fut in done:
                         try:
                             result = fut.result()
@@ -282,7 +345,14 @@ class LocalExecutor:
                             result.error = f"the task's result could not be returned: {_error_text(exc)}"
                         del inflight[fut]
                         yield result
-                if broken is not None:
+                if broken is not None and timed_out:
+                    # We broke the pool: the overdue tasks failed, the others go again, untouched.
+                    for fut, t in inflight.items():
+                        if t.task_id in timed_out:
+                            yield _timed_out(t, timeout_s)
+                        else:
+                            queue.appendleft(t)
+                elif broken is not None:
                     if ready.value == 0:
                         # No worker ever got through start-up: no task is to blame, and every
                         # task would "fail" the same way. Stop the sweep instead.
@@ -299,11 +369,14 @@ class LocalExecutor:
                             suspects.append(t)
             finally:
                 pool.shutdown(wait=True, cancel_futures=True)
+                starts.close()
 
 
 class InlineExecutor:
     """Tasks one after another in the calling process: for debuggers, profilers and small tests.
-    No crash isolation, and the renderer keeps the process's thread setting."""
+    No crash isolation, and the renderer keeps the process's thread setting. No task timeout
+    either: a task in the calling process cannot be stopped from outside, so ``timeout_s`` is
+    ignored (use :class:`LocalExecutor` for untrusted or possibly hanging modules)."""
 
     kind = "inline"
     address = "this process"
@@ -315,7 +388,7 @@ class InlineExecutor:
         pass
 
     def run(self, tasks: Iterable[Task], *, cache: RenderCache, task_fn: Callable,
-            start_renderer: bool | None = None) -> Iterator[TaskResult]:
+            start_renderer: bool | None = None, timeout_s: float | None = None) -> Iterator[TaskResult]:
         for t in tasks:
             yield run_task(t, cache=cache, task_fn=task_fn)
 
@@ -324,15 +397,21 @@ class InlineExecutor:
 # Dask
 
 _CONFIGURED: dict = {}
+#: The Dask event topic on which a worker announces that a task started (for the task timeout).
+_START_TOPIC = "craneval-task-start"
+#: How long [s] a Dask sweep waits for its first worker by default (``--worker-wait-s``).
+DEFAULT_WORKER_WAIT_S = 60.0
+#: How often [s] a Dask sweep with nothing finishing checks that it still has workers.
+_WORKER_CHECK_S = 5.0
 
 
 def _dask_task(task: Task, *, cache: RenderCache, task_fn: Callable, processes_by_host: dict[str, int],
                start_renderer: bool):
     """run_task on a Dask worker, after giving its process its share of the host's cores (once;
     in the task rather than a worker plugin so that workers joining later get it too)."""
+    from distributed import get_worker
+    worker = get_worker()
     if "threads" not in _CONFIGURED:
-        from distributed import get_worker
-        worker = get_worker()
         procs = processes_by_host.get(worker.address.split("://")[-1].rsplit(":", 1)[0], 1)
         threads = max(1, available_cores() // max(1, procs * worker.state.nthreads))
         os.environ["CRANEVAL_THREADS"] = str(threads)
@@ -340,34 +419,68 @@ def _dask_task(task: Task, *, cache: RenderCache, task_fn: Callable, processes_b
             from harness.render import backend
             backend.mitsuba(threads=threads)
         _CONFIGURED["threads"] = threads
+    worker.log_event(_START_TOPIC, [task.task_id, worker.address])
     return run_task(task, cache=cache, task_fn=task_fn)
+
+
+async def _exit_worker() -> None:
+    """Run on a Dask worker whose task thread is stuck: end the process (the nanny replaces it).
+    A coroutine, because Dask runs only those without waiting for an answer."""
+    os._exit(1)
+
+
+def _connection_lost(client, exc: BaseException | None = None) -> bool:
+    """Whether the client lost its scheduler (as opposed to a task or worker failing)."""
+    if client.status not in ("running", "newly-created"):
+        return True
+    text = f"{type(exc).__name__}: {exc}" if exc is not None else ""
+    return "scheduler-connection-lost" in text or "CommClosedError" in text
 
 
 class DaskExecutor:
     """Tasks on a ``dask.distributed`` cluster: ``DaskExecutor("tcp://scheduler:8786")``, or an
     existing ``Client``. The render cache directory must be one every worker can reach (a shared
-    file system), or each machine keeps its own."""
+    file system), or each machine keeps its own.
+
+    Infrastructure is not a task's fault: no worker joining within ``worker_wait_s`` and a
+    scheduler lost mid-sweep raise :class:`harness.errors.InfrastructureError` (exit 3) and record
+    nothing for the unfinished tasks, so that ``--resume`` runs them. A task past its timeout is
+    recorded as failed and its future cancelled; Dask cannot stop a running thread, so the worker
+    process is ended and its nanny starts a fresh one (the tasks it held are rescheduled by Dask);
+    a worker started without a nanny is gone then.
+    """
 
     kind = "dask"
 
-    def __init__(self, address: str | None = None, *, client=None, connect_timeout_s: float = 30.0):
+    def __init__(self, address: str | None = None, *, client=None, connect_timeout_s: float = 30.0,
+                 worker_wait_s: float = DEFAULT_WORKER_WAIT_S):
         if address is None and client is None:
             raise UsageError("the Dask executor needs a scheduler address")
+        if not (math.isfinite(worker_wait_s) and worker_wait_s > 0):
+            raise UsageError(f"--worker-wait-s must be a positive number of seconds, got {worker_wait_s}")
         self.address = address or client.scheduler.address
         self._client = client
         self._own_client = client is None
         self.connect_timeout_s = connect_timeout_s
+        self.worker_wait_s = worker_wait_s
 
     def start(self) -> None:
-        """Connect (before the sweep writes anything: an unreachable scheduler is a usage error)."""
-        if self._client is not None:
-            return
-        from distributed import Client
+        """Connect and wait for a worker (before the sweep writes anything: an unreachable
+        scheduler is a usage error, one without workers an infrastructure error)."""
+        if self._client is None:
+            from distributed import Client
+            try:
+                self._client = Client(self.address, timeout=f"{self.connect_timeout_s}s")
+            except (OSError, TimeoutError, ValueError) as exc:
+                raise UsageError(f"--scheduler {self.address}: cannot reach the Dask scheduler "
+                                 f"({type(exc).__name__}: {exc})") from None
         try:
-            self._client = Client(self.address, timeout=f"{self.connect_timeout_s}s")
-        except (OSError, TimeoutError, ValueError) as exc:
-            raise UsageError(f"--scheduler {self.address}: cannot reach the Dask scheduler "
-                             f"({type(exc).__name__}: {exc})") from None
+            self._client.wait_for_workers(1, timeout=self.worker_wait_s)
+        except TimeoutError:
+            self.close()
+            raise InfrastructureError(
+                f"--scheduler {self.address}: no Dask worker joined within {self.worker_wait_s:g} s; start "
+                f"workers (`dask worker {self.address}`) or wait longer (--worker-wait-s)") from None
 
     def close(self) -> None:
         if self._client is not None and self._own_client:
@@ -375,7 +488,7 @@ class DaskExecutor:
             self._client = None
 
     def run(self, tasks: Iterable[Task], *, cache: RenderCache, task_fn: Callable,
-            start_renderer: bool | None = None) -> Iterator[TaskResult]:
+            start_renderer: bool | None = None, timeout_s: float | None = None) -> Iterator[TaskResult]:
         from distributed import as_completed
         self.start()
         client = self._client
@@ -387,19 +500,73 @@ class DaskExecutor:
         by_host = dict(collections.Counter(w["host"] for w in workers))
         if start_renderer is None:
             start_renderer = bool(getattr(task_fn, "uses_renderer", False))
+        started: dict[str, float] = {}
+        client.subscribe_topic(_START_TOPIC,
+                               lambda event: started.setdefault(event[1][0], (time.monotonic(), event[1][1])))
         futures = {}
         for t in tasks:
             fut = client.submit(_dask_task, t, cache=cache, task_fn=task_fn, processes_by_host=by_host,
                                 start_renderer=start_renderer, key=f"craneval-task-{t.task_id}", pure=False)
             futures[fut.key] = (fut, t)
-        for fut in as_completed([f for f, _ in futures.values()]):
-            t = futures.pop(fut.key)[1]
+        try:
+            yield from self._collect(client, as_completed([f for f, _ in futures.values()]), futures, started,
+                                     timeout_s)
+        finally:
             try:
-                result = fut.result()
-            except Exception as exc:  # the worker died more often than Dask's allowed-failures
-                result = _crashed(t, _error_text(exc), MAX_CRASHES)
-            fut.release()
-            yield result
+                client.unsubscribe_topic(_START_TOPIC)
+            except Exception:  # the client may be gone with its scheduler
+                pass
+
+    def _collect(self, client, ac, futures: dict, started: dict, timeout_s: float | None) -> Iterator[TaskResult]:
+        lost = InfrastructureError(f"--scheduler {self.address}: lost the Dask scheduler mid-sweep; the "
+                                   f"unfinished tasks have no record: run again with --resume")
+        last_worker = last_check = time.monotonic()
+        while futures:
+            batch = ac.next_batch(block=False)
+            if not batch:
+                if _connection_lost(client):
+                    raise lost
+                yield from self._expire(futures, started, timeout_s)
+                time.sleep(_TIMEOUT_POLL_S)
+                now = time.monotonic()
+                if now - last_check > _WORKER_CHECK_S:
+                    last_check = now
+                    if client.nthreads():
+                        last_worker = now
+                    elif now - last_worker > self.worker_wait_s:
+                        raise InfrastructureError(
+                            f"--scheduler {self.address}: every Dask worker left and none joined within "
+                            f"{self.worker_wait_s:g} s; the unfinished tasks have no record: run again with --resume")
+                continue
+            for fut in batch:
+                if fut.key not in futures:  # cancelled after its timeout: already recorded
+                    continue
+                t = futures.pop(fut.key)[1]
+                try:
+                    result = fut.result()
+                except Exception as exc:  # the worker died more often than Dask's allowed-failures
+                    if _connection_lost(client, exc):
+                        raise lost from None
+                    result = _crashed(t, _error_text(exc), MAX_CRASHES)
+                fut.release()
+                yield result
+
+    def _expire(self, futures: dict, started: dict, timeout_s: float | None) -> Iterator[TaskResult]:
+        """Record the tasks past their timeout as failed, cancel them and restart their workers
+        (a cancelled task's thread runs on and would hold the worker's slot for ever)."""
+        if timeout_s is None:
+            return
+        now = time.monotonic()
+        stuck = set()
+        for key, (fut, t) in list(futures.items()):
+            t0, where = started.get(t.task_id, (None, None))
+            if t0 is not None and now - t0 > timeout_s:
+                del futures[key]
+                fut.cancel()
+                stuck.add(where)
+                yield _timed_out(t, timeout_s, worker=where)
+        if stuck:  # ends the worker process from its event loop; its nanny starts a fresh one
+            self._client.run(_exit_worker, workers=sorted(stuck), wait=False)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -458,14 +625,15 @@ def _lock_run(out_dir: Path):
 
 def run_sweep(sweep: Sweep, out_dir: str | Path, *, executor, cache: RenderCache,
               task_fn: Callable = default_task, resume: bool = False, retry_failed: bool = False,
-              check_modules: bool = True,
+              check_modules: bool = True, task_timeout_s: float | None = None,
               progress: Callable[[TaskResult | None, int, int], None] | None = None) -> SweepReport:
     """Run every task of ``sweep`` that has no record in ``out_dir`` yet; write each result at once.
 
     Before anything is written: the modules under test are loaded and checked, the task function
     is checked to be picklable (it travels to the workers), and the executor connects.
     ``progress(result, done, total)`` is called once with ``result=None`` at the start, then
-    after each task.
+    after each task. ``task_timeout_s`` (default: the sweep file's ``task_timeout_s``): a task
+    running longer is recorded as failed, "timed out after N s" (not by :class:`InlineExecutor`).
     """
     from harness.experiment import modules
     out_dir = Path(out_dir)
@@ -506,8 +674,9 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, *, executor, cache: RenderCache
             # Re-scoring a sweep whose renders are all cached needs no renderer in the workers.
             start_renderer = bool(getattr(task_fn, "uses_renderer", False)) and \
                 not all(cache.contains(t.render_key) for t in todo)
+            timeout_s = task_timeout_s if task_timeout_s is not None else sweep.spec.task_timeout_s
             for result in executor.run(schedule_order(todo), cache=cache, task_fn=task_fn,
-                                       start_renderer=start_renderer):
+                                       start_renderer=start_renderer, timeout_s=timeout_s):
                 store.write(result, provenance=provenance)
                 n_done += 1
                 n_ok += result.ok

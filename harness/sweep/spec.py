@@ -3,6 +3,7 @@
 A sweep file (TOML)::
 
     name = "spp-vs-noise"            # optional; default: the file's stem
+    task_timeout_s = 1800.0          # optional; a task still running after it is failed ("timed out")
     base = "paper-lab"               # a preset name, or a path to a scenario/experiment TOML
                                      # (relative to the sweep file)
     [set]                            # fixed overrides for every task (dotted keys)
@@ -59,7 +60,10 @@ MAX_TASKS = 100_000
 #: A combination problem list longer than this is cut, with the number left out.
 MAX_REPORTED_TASK_PROBLEMS = 20
 
-_TOP_KEYS = ("name", "base", "set", "sampler", "axes")
+#: A task still running after this long [s] is stopped and recorded as failed ("timed out after N s").
+DEFAULT_TASK_TIMEOUT_S = 1800.0
+
+_TOP_KEYS = ("name", "base", "set", "sampler", "axes", "task_timeout_s")
 _SAMPLER_KEYS = ("kind", "n", "seed", "seeds_per_point")
 _AXIS_KEYS = ("key", "values", "range", "steps", "log", "integer")
 _SEED_MAX = 2**31 - 1
@@ -104,9 +108,10 @@ class SweepSpec:
     sampler: SamplerSpec
     axes: tuple[AxisSpec, ...]
     source: str | None = None
+    task_timeout_s: float = DEFAULT_TASK_TIMEOUT_S
 
     def to_dict(self) -> dict:
-        return {"name": self.name, "base": self.base, "set": dict(self.set),
+        return {"name": self.name, "base": self.base, "set": dict(self.set), "task_timeout_s": self.task_timeout_s,
                 "sampler": {"kind": self.sampler.kind, "n": self.sampler.n, "seed": self.sampler.seed,
                             "seeds_per_point": self.sampler.seeds_per_point},
                 "axes": [{k: v for k, v in (("key", a.key), ("values", list(a.values) if a.values else None),
@@ -359,6 +364,10 @@ def parse_sweep(data: dict, *, source: str | None = None, name: str | None = Non
     sweep_name = data.get("name", name or "sweep")
     if not isinstance(sweep_name, str) or not sweep_name:
         problems.append(f"name: got {sweep_name!r}; expected a non-empty string")
+    timeout_s = data.get("task_timeout_s", DEFAULT_TASK_TIMEOUT_S)
+    if not (_is_number(timeout_s) and math.isfinite(timeout_s) and timeout_s > 0):
+        problems.append(f"task_timeout_s: got {timeout_s!r}; expected a positive number of seconds "
+                        f"(default {DEFAULT_TASK_TIMEOUT_S:g})")
     set_table = data.get("set", {})
     fixed: list[tuple[str, Any]] = []
     if not isinstance(set_table, dict):
@@ -395,7 +404,7 @@ def parse_sweep(data: dict, *, source: str | None = None, name: str | None = Non
     if problems:
         return None, problems
     return SweepSpec(name=sweep_name, base=base, set=tuple(fixed), sampler=sampler, axes=tuple(axes),
-                     source=source), []
+                     source=source, task_timeout_s=float(timeout_s)), []
 
 
 # ---------------------------------------------------------------------------------------------
@@ -610,6 +619,6 @@ def load_sweep(path: str | Path, *, overrides: list[str] = ()) -> Sweep:
                               overrides=overrides)
 
 
-__all__ = ["AxisSpec", "SamplerSpec", "SweepSpec", "Task", "Sweep", "SAMPLERS", "MAX_TASKS", "task_count_problem",
+__all__ = ["AxisSpec", "SamplerSpec", "SweepSpec", "Task", "Sweep", "SAMPLERS", "MAX_TASKS", "DEFAULT_TASK_TIMEOUT_S", "task_count_problem",
            "grid_points", "random_points", "lhs_points", "parse_sweep", "expand", "set_path", "spec_hash",
            "sweep_from_mapping", "load_sweep"]

@@ -10,7 +10,7 @@ import time
 
 from harness.benchmarks.engine import FakeSway, FakeTask
 
-__all__ = ["FAILING_NOISE_E", "failing_fake_task", "HangingSway", "hanging_task"]
+__all__ = ["FAILING_NOISE_E", "failing_fake_task", "HangingSway", "hanging_task", "SLOW_TASK_S", "slow_fake_task"]
 
 #: The ``stereo_sensor.read_noise_e`` [e-] for which :data:`failing_fake_task` always raises.
 FAILING_NOISE_E = 12.0
@@ -34,3 +34,15 @@ class HangingSway(FakeSway):
 def hanging_task(exp, *, cache):
     """A task function that never returns."""
     _forever()
+
+
+#: Seconds :func:`slow_fake_task` sleeps before the fake task's work.
+SLOW_TASK_S = 0.4
+
+
+def slow_fake_task(exp, *, cache):
+    """The engine's fake task after :data:`SLOW_TASK_S` of sleep: a sweep that takes long enough to
+    be interrupted in the middle."""
+    from harness.benchmarks.engine import fake_task
+    time.sleep(SLOW_TASK_S)
+    return fake_task(exp, cache=cache)

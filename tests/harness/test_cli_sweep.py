@@ -201,3 +201,17 @@ def test_a_sweep_with_failed_tasks_exits_1_and_its_report_says_so_at_the_top(tmp
     assert 'class="banner bad"' in head and "2 of 4 tasks failed" in head
     assert main(args + ["--resume"]) == 1   # still failed: the sweep has not succeeded
     assert "2 of 4 tasks failed" in capsys.readouterr().err
+
+
+def test_a_scheduler_without_workers_exits_3_and_writes_nothing(tmp_path, capsys):
+    distributed = pytest.importorskip("distributed")
+    sweep = _write(tmp_path, GOOD)
+    with distributed.LocalCluster(n_workers=0, processes=True, dashboard_address=None, host="127.0.0.1",
+                                  silence_logs=40) as cluster:
+        rc = main(["sweep", str(sweep), "--out", str(tmp_path / "out"), "--cache", str(tmp_path / "cache"),
+                   "--task-fn", "harness.benchmarks.engine:fake_task", "--scheduler", cluster.scheduler_address,
+                   "--worker-wait-s", "1"])
+    err = capsys.readouterr().err
+    assert rc == 3, err
+    assert "no Dask worker joined within 1 s" in err and "Traceback" not in err
+    assert not (tmp_path / "out").exists()

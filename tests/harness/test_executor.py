@@ -19,6 +19,7 @@ from harness.sweep.executor import (
 )
 from harness.sweep.results import ResultsStore
 from harness.sweep.spec import sweep_from_mapping
+from scenes.errors import ScenarioError
 
 #: Columns that describe what a task computed (not when, where or how fast).
 RESULT_PREFIXES = ("task_id", "spec_hash", "render_key", "point", "replicate", "seed", "param.", "status",
@@ -229,3 +230,125 @@ def test_end_to_end_with_the_real_pipeline(tmp_path):
     assert (report.renders, report.cache_hits) == (1, 1)
     assert rows[0]["backend"] != "none" and rows[0]["mitsuba_version"]
     assert any(k.startswith("metric.sway.") for k in rows[0]) and any(k.startswith("metric.stereo.") for k in rows[0])
+
+
+
+#: The task timeout in the hang tests [s]: short, and long enough for a spawned worker to start.
+HANG_TIMEOUT_S = 3.0
+
+
+def _hanging_sweep(**top):
+    """Four tasks; the two with :class:`harness.testing.faults.HangingSway` never return."""
+    return sweep_from_mapping({
+        "base": "paper-lab", "set": {"modules.stereo": FAKE_MODULES["modules.stereo"]}, **top,
+        "axes": [{"key": "modules.sway", "values": [FAKE_MODULES["modules.sway"], "harness.testing.faults:HangingSway"]},
+                 {"key": "stereo_sensor.read_noise_e", "values": [2.0, 30.0]}]})
+
+
+def test_a_task_that_never_returns_times_out_and_the_sweep_goes_on(tmp_path):
+    """Issue 17: a module whose measure() never returns hung the sweep forever. Now the worker
+    running it is replaced after the timeout, the task is recorded as failed with the reason, and
+    the other tasks finish normally."""
+    import time
+    sweep = _hanging_sweep(task_timeout_s=HANG_TIMEOUT_S)
+    assert sweep.spec.task_timeout_s == HANG_TIMEOUT_S
+    t0 = time.perf_counter()
+    report = run_sweep(sweep, tmp_path / "out", executor=LocalExecutor(2, cores=2), cache=_cache(tmp_path),
+                       task_fn=FakeTask())
+    elapsed_s = time.perf_counter() - t0
+    rows = ResultsStore(tmp_path / "out").rows()
+    hung = [r for r in rows if r["param.modules.sway"].endswith("HangingSway")]
+    assert len(rows) == 4 and len(hung) == 2
+    assert [r["status"] for r in hung] == ["failed", "failed"]
+    assert all(r["error"] == f"timed out after {HANG_TIMEOUT_S:g} s" for r in hung), hung
+    assert [r["status"] for r in rows if r not in hung] == ["ok", "ok"]
+    assert (report.n_ok, report.n_failed) == (2, 2)
+    assert elapsed_s < 60, elapsed_s
+
+
+def test_task_timeout_is_a_checked_sweep_key_with_a_default():
+    from harness.sweep.spec import DEFAULT_TASK_TIMEOUT_S
+    assert _sweep().spec.task_timeout_s == DEFAULT_TASK_TIMEOUT_S == 1800
+    assert _sweep().plan()["sweep"]["task_timeout_s"] == DEFAULT_TASK_TIMEOUT_S
+    for bad in (0, -1.0, float("inf"), "10", True):
+        with pytest.raises(ScenarioError, match="task_timeout_s: got"):
+            _hanging_sweep(task_timeout_s=bad)
+
+
+def test_the_command_line_overrides_the_timeout(tmp_path, capsys):
+    from harness.cli.main import main
+    sweep = tmp_path / "hang.toml"
+    sweep.write_text('base = "paper-lab"\n[set]\n"modules.stereo" = "harness.benchmarks.engine:FakeStereo"\n'
+                     '"modules.sway" = "harness.testing.faults:HangingSway"\n')
+    rc = main(["sweep", str(sweep), "--out", str(tmp_path / "out"), "--cache", str(tmp_path / "cache"),
+               "--workers", "1", "--task-fn", "harness.benchmarks.engine:fake_task",
+               "--task-timeout-s", f"{HANG_TIMEOUT_S:g}"])
+    assert rc == 1
+    (row,) = ResultsStore(tmp_path / "out").rows()
+    assert row["error"] == f"timed out after {HANG_TIMEOUT_S:g} s"
+    assert main(["sweep", str(sweep), "--out", str(tmp_path / "o2"), "--task-timeout-s", "0"]) == 2
+    assert "--task-timeout-s must be a positive number of seconds" in capsys.readouterr().err
+
+
+def _local_cluster(n_workers: int, **kw):
+    distributed = pytest.importorskip("distributed")
+    return distributed.LocalCluster(n_workers=n_workers, processes=True, threads_per_worker=1,
+                                    dashboard_address=None, host="127.0.0.1", silence_logs=40, **kw)
+
+
+def test_a_scheduler_without_workers_is_an_infrastructure_error_before_anything_is_written(tmp_path):
+    """Issue 17: --scheduler at a scheduler with no workers hung silently. Now it waits the
+    bounded time and says why (InfrastructureError: the command line exits 3)."""
+    import time
+
+    from harness.errors import InfrastructureError
+    from harness.sweep.executor import DaskExecutor
+    with _local_cluster(0) as cluster:
+        t0 = time.perf_counter()
+        with pytest.raises(InfrastructureError, match="no Dask worker joined within 1 s"):
+            run_sweep(_sweep(), tmp_path / "out", executor=DaskExecutor(cluster.scheduler_address, worker_wait_s=1.0),
+                      cache=_cache(tmp_path), task_fn=FakeTask())
+        assert time.perf_counter() - t0 < 15
+    assert not (tmp_path / "out").exists()
+    assert InfrastructureError("x").exit_code == 3
+
+
+def test_a_lost_scheduler_leaves_unfinished_tasks_missing_for_resume(tmp_path):
+    """Issue 17: a scheduler lost mid-sweep recorded 36 tasks as failed ('scheduler-connection-
+    lost') and exited 0; --resume then ran nothing. Now the sweep stops with InfrastructureError,
+    every record it wrote is a real result, and --resume runs exactly the rest."""
+    from harness.errors import InfrastructureError
+    from harness.sweep.executor import DaskExecutor
+    from harness.testing.faults import slow_fake_task
+    sweep = _sweep(values=(2.0, 5.0, 12.0, 20.0, 30.0), seeds=2)
+    cluster = _local_cluster(1)
+    seen = []
+
+    def progress(result, done, total):
+        if result is not None:
+            seen.append(result)
+            if len(seen) == 2:
+                cluster.close()  # the scheduler goes, with the sweep half done
+    try:
+        with pytest.raises(InfrastructureError, match="lost the Dask scheduler"):
+            run_sweep(sweep, tmp_path / "out", executor=DaskExecutor(cluster.scheduler_address),
+                      cache=_cache(tmp_path), task_fn=slow_fake_task, progress=progress)
+    finally:
+        cluster.close()
+    done = ResultsStore(tmp_path / "out").completed()
+    assert 2 <= len(done) < len(sweep.tasks) and set(done.values()) == {"ok"}
+    report = run_sweep(sweep, tmp_path / "out", executor=LocalExecutor(1), cache=_cache(tmp_path),
+                       task_fn=slow_fake_task, resume=True)
+    assert report.n_run == len(sweep.tasks) - len(done) and report.n_failed == 0
+
+
+@pytest.mark.slow  # about 25 s: the stuck worker is ended and its nanny starts a fresh one, twice
+def test_a_dask_task_past_its_timeout_is_failed_and_the_sweep_goes_on(tmp_path):
+    from harness.sweep.executor import DaskExecutor
+    with _local_cluster(1) as cluster:
+        report = run_sweep(_hanging_sweep(task_timeout_s=HANG_TIMEOUT_S), tmp_path / "out",
+                           executor=DaskExecutor(cluster.scheduler_address), cache=_cache(tmp_path),
+                           task_fn=FakeTask())
+    rows = ResultsStore(tmp_path / "out").rows()
+    assert (report.n_ok, report.n_failed) == (2, 2)
+    assert sorted(r["error"] for r in rows if r["status"] == "failed") == [f"timed out after {HANG_TIMEOUT_S:g} s"] * 2
