@@ -9,13 +9,35 @@ from contextlib import contextmanager
 from pathlib import Path
 
 
+def current_umask() -> int:
+    """The process's umask (read without changing it where Linux allows)."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except OSError:
+        pass
+    mask = os.umask(0o022)  # elsewhere: set and restore (not thread-safe, hence the above first)
+    os.umask(mask)
+    return mask
+
+
+def honour_umask(path: str | Path, *, directory: bool = False) -> None:
+    """Give a file or directory made by ``mkstemp``/``mkdtemp`` (always 0600/0700) the mode an
+    ordinary ``open``/``mkdir`` would: 0666/0777 less the umask, so that a team can share outputs."""
+    os.chmod(path, (0o777 if directory else 0o666) & ~current_umask())
+
+
 @contextmanager
 def atomic_path(path: str | Path, *, suffix: str = ""):
-    """Yield a temporary path beside ``path``; on success it replaces ``path`` in one rename."""
+    """Yield a temporary path beside ``path``; on success it replaces ``path`` in one rename.
+    The file gets the umask's mode, as one written in place would."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix or path.suffix)
     os.close(fd)
+    honour_umask(tmp)
     try:
         yield Path(tmp)
         os.replace(tmp, path)
@@ -58,6 +80,7 @@ def atomic_directory(path: str | Path, *, overwrite: bool = False):
         raise UsageError(f"{path} already exists; pass --force to replace it")
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.partial-"))
+    honour_umask(tmp, directory=True)
     try:
         yield tmp
     except BaseException:

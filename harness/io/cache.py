@@ -4,12 +4,17 @@ address, so that a sweep re-senses and re-scores them as often as it likes.
 Keys come from :func:`harness.experiment.spec.render_key` (the render-relevant part of the
 specification, the renderer and scene-code versions). One entry is one file, ``<key>.renders``::
 
-    b"CRANEVAL-RENDERS 1\\n" + <64 hex: sha256 of the body> + b"\\n" + <body: an .npz archive>
+    b"CRANEVAL-RENDERS 2\\n" + <64 hex: sha256 of the body> + b"\\n" + <body: an .npz archive>
 
-The body holds every array plus the truth as UTF-8 JSON (``__truth__``). A single file is written
+The body holds every array plus the truth as UTF-8 JSON (``__truth__``) and the entry's own key
+(``__key__``), so the hash binds the entry to its key: an entry copied or linked under another key
+is corrupt, not another experiment's renders used silently. Entries of format 1 (without the key)
+are re-rendered as misses. A single file is written
 with one rename (a killed writer leaves no half entry) and evicted with one unlink (a reader never
-sees half an entry). Every read checks the hash; an entry that does not match is deleted,
-re-rendered and reported with a :class:`CacheCorruptionWarning`.
+sees half an entry). Every read checks the hash and the key; an entry that does not match (or a
+directory in its place) is deleted, re-rendered and reported with a :class:`CacheCorruptionWarning`.
+Temporaries of writers killed before their rename are removed when a cache is opened, once older
+than :data:`STALE_TEMPORARY_S`. Entries get the umask's file mode (shareable with ``umask 002``).
 
 Least-recently-used eviction keeps the total under ``max_bytes``: a hit touches its file's mtime,
 and after each write the oldest entries go until the rest fit (the entry just written stays even
@@ -31,6 +36,8 @@ import io
 import json
 import os
 import re
+import shutil
+import time
 import warnings
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -42,9 +49,14 @@ import numpy as np
 from harness.errors import UsageError
 from harness.io.atomic import _json_default, atomic_path
 
-MAGIC = b"CRANEVAL-RENDERS 1\n"
+MAGIC = b"CRANEVAL-RENDERS 2\n"
+#: The header of entries written before the key was stored in them (read as misses).
+_OLD_MAGIC = b"CRANEVAL-RENDERS 1\n"
 SUFFIX = ".renders"
 _TRUTH = "__truth__"
+_KEY = "__key__"
+#: A writer's temporary older than this [s] belongs to a killed writer and is removed on open.
+STALE_TEMPORARY_S = 3600.0
 _KEY_RE = re.compile(r"^[0-9a-zA-Z_-]{8,128}$")
 #: Default size limit: a few hundred small renders or a few dozen full sequences.
 DEFAULT_MAX_BYTES = 20 * 2**30
@@ -95,15 +107,17 @@ def _default_renders_type():
     return Renders
 
 
-def encode(arrays: dict[str, np.ndarray], truth: dict) -> bytes:
-    """One cache entry's bytes: header with the body's hash, then the npz body."""
-    if _TRUTH in arrays:
-        raise ValueError(f"array name {_TRUTH!r} is reserved by the render cache")
+def encode(arrays: dict[str, np.ndarray], truth: dict, *, key: str = "") -> bytes:
+    """One cache entry's bytes: header with the body's hash, then the npz body (with ``key``)."""
+    for reserved in (_TRUTH, _KEY):
+        if reserved in arrays:
+            raise ValueError(f"array name {reserved!r} is reserved by the render cache")
     buf = io.BytesIO()
     truth_bytes = json.dumps(truth, default=_json_default, allow_nan=True).encode()
     # Uncompressed: radiance is float noise that deflate barely shrinks, and reads stay fast.
     np.savez(buf, **{k: np.asarray(v) for k, v in arrays.items()},
-             **{_TRUTH: np.frombuffer(truth_bytes, dtype=np.uint8)})
+             **{_TRUTH: np.frombuffer(truth_bytes, dtype=np.uint8),
+                _KEY: np.frombuffer(key.encode("ascii"), dtype=np.uint8)})
     body = buf.getvalue()
     return MAGIC + hashlib.sha256(body).hexdigest().encode() + b"\n" + body
 
@@ -112,8 +126,15 @@ class CorruptEntry(ValueError):
     """The bytes are not a valid entry (bad header, hash mismatch, unreadable body)."""
 
 
-def decode(blob: bytes) -> tuple[dict[str, np.ndarray], dict]:
-    """Arrays and truth of an entry, or CorruptEntry if its hash or structure is wrong."""
+class StaleEntry(CorruptEntry):
+    """An entry of an earlier format (no key inside): not damaged, just not trusted any more."""
+
+
+def decode(blob: bytes, *, key: str | None = None) -> tuple[dict[str, np.ndarray], dict]:
+    """Arrays and truth of an entry, or CorruptEntry if its hash or structure is wrong or (with
+    ``key``) it was stored under another key."""
+    if blob.startswith(_OLD_MAGIC):
+        raise StaleEntry("format 1, without its key")
     head = len(MAGIC) + 65
     if len(blob) < head or not blob.startswith(MAGIC) or blob[head - 1:head] != b"\n":
         raise CorruptEntry("bad header")
@@ -123,12 +144,15 @@ def decode(blob: bytes) -> tuple[dict[str, np.ndarray], dict]:
         raise CorruptEntry("hash mismatch")
     try:
         with np.load(io.BytesIO(body), allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files if k != _TRUTH}
+            arrays = {k: z[k] for k in z.files if k not in (_TRUTH, _KEY)}
             truth = json.loads(z[_TRUTH].tobytes().decode()) if _TRUTH in z.files else None
+            stored = z[_KEY].tobytes().decode("ascii", "replace") if _KEY in z.files else None
     except Exception as exc:  # a body that hashes right but does not parse: written by a bug
         raise CorruptEntry(f"unreadable body ({type(exc).__name__}: {exc})") from None
     if not isinstance(truth, dict):
         raise CorruptEntry("no truth record")
+    if key is not None and stored != key:
+        raise CorruptEntry(f"stored under another key ({stored!r}), copied or linked here")
     return arrays, truth
 
 
@@ -155,6 +179,22 @@ class RenderCache:
         self.max_bytes = max_bytes
         self._renders_type = renders_type
         self.stats = CacheStats()
+        self.remove_stale_temporaries()
+
+    def remove_stale_temporaries(self, *, older_than_s: float = STALE_TEMPORARY_S) -> int:
+        """Remove writers' temporaries (``.<key>.renders.*.tmp``) older than ``older_than_s``: their
+        writer was killed before its rename (a live one renames within seconds). Returns how many."""
+        if not self.root.is_dir():
+            return 0
+        removed, cutoff = 0, time.time() - older_than_s
+        for p in self.root.glob(f".*{SUFFIX}.*.tmp"):
+            try:
+                if p.lstat().st_mtime < cutoff:
+                    p.unlink()
+                    removed += 1
+            except FileNotFoundError:  # another process removed it first
+                continue
+        return removed
 
     def __getstate__(self):
         return {"root": str(self.root), "max_bytes": self.max_bytes, "renders_type": self._renders_type}
@@ -196,19 +236,29 @@ class RenderCache:
             blob = path.read_bytes()
         except FileNotFoundError:
             return None
+        except IsADirectoryError:
+            self._corrupt(path, "is a directory")
+            shutil.rmtree(path, ignore_errors=True)
+            return None
         try:
-            arrays, truth = decode(blob)
+            arrays, truth = decode(blob, key=key)
+        except StaleEntry:
+            path.unlink(missing_ok=True)  # an older craneval's entry: a plain miss
+            return None
         except CorruptEntry as exc:
-            self.stats.corrupt += 1
-            warnings.warn(f"render cache entry {path} is corrupt ({exc}); re-rendering it",
-                          CacheCorruptionWarning, stacklevel=3)
-            path.unlink(missing_ok=True)
+            self._corrupt(path, str(exc))
+            path.unlink(missing_ok=True)  # a link goes, not what it points to
             return None
         try:  # LRU order is mtime order; an entry evicted meanwhile is still ours to use
             os.utime(path)
         except FileNotFoundError:
             pass
         return self.renders_type(arrays=arrays, truth=truth)
+
+    def _corrupt(self, path: Path, why: str) -> None:
+        self.stats.corrupt += 1
+        warnings.warn(f"render cache entry {path} is corrupt ({why}); re-rendering it",
+                      CacheCorruptionWarning, stacklevel=4)
 
     def contains(self, key: str) -> bool:
         """Whether an entry exists (not checked: :meth:`get` checks)."""
@@ -225,12 +275,12 @@ class RenderCache:
 
     def put(self, key: str, renders) -> object:
         """Store renders (anything with ``arrays`` and ``truth``); returns them as read back."""
-        blob = encode(dict(renders.arrays), dict(renders.truth))
+        blob = encode(dict(renders.arrays), dict(renders.truth), key=key)
         with atomic_path(self.path(key), suffix=".tmp") as tmp:
             tmp.write_bytes(blob)
         self.stats.bytes_written += len(blob)
         self.evict(keep=key)
-        arrays, truth = decode(blob)
+        arrays, truth = decode(blob, key=key)
         return self.renders_type(arrays=arrays, truth=truth)
 
     def get_or_render(self, key: str, render: Callable[[], object]):
@@ -303,5 +353,6 @@ def default_cache_dir() -> Path:
     return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "craneval" / "renders"
 
 
-__all__ = ["RenderCache", "CacheStats", "CachedRenders", "CacheCorruptionWarning", "CorruptEntry",
+__all__ = ["RenderCache", "CacheStats", "CachedRenders", "CacheCorruptionWarning", "CorruptEntry", "StaleEntry",
+           "STALE_TEMPORARY_S",
            "encode", "decode", "default_cache_dir", "DEFAULT_MAX_BYTES"]

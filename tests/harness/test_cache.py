@@ -165,3 +165,66 @@ def test_two_processes_render_a_key_once(tmp_path):
         p.join(60)
         assert p.exitcode == 0
     assert len(list(marks.iterdir())) == 1
+
+
+@pytest.mark.parametrize("how", ["copy", "symlink"])
+def test_an_entry_under_another_key_is_corrupt_and_rerendered(tmp_path, how):
+    """Issue 17: a valid entry copied or linked under another key was used silently (another
+    experiment's renders, cache_corrupt = 0). The key is inside the hashed content now."""
+    cache = RenderCache(tmp_path, renders_type=CachedRenders)
+    cache.get_or_render(KEY_A, Counter(seed=1))
+    if how == "copy":
+        cache.path(KEY_B).write_bytes(cache.path(KEY_A).read_bytes())
+    else:
+        cache.path(KEY_B).symlink_to(cache.path(KEY_A))
+    fn = Counter(seed=2)
+    with pytest.warns(CacheCorruptionWarning, match="stored under another key"):
+        r = cache.get_or_render(KEY_B, fn)
+    assert fn.calls == 1 and cache.stats.corrupt == 1
+    assert np.array_equal(r.arrays["radiance"], _renders(2).arrays["radiance"])
+    assert not cache.path(KEY_B).is_symlink()
+    assert cache.get(KEY_A).truth["seed"] == 1  # the original is untouched
+
+
+def test_a_directory_in_place_of_an_entry_is_treated_as_corrupt(tmp_path):
+    cache = RenderCache(tmp_path, renders_type=CachedRenders)
+    cache.path(KEY_A).mkdir(parents=True)
+    (cache.path(KEY_A) / "junk").write_text("x")
+    fn = Counter()
+    with pytest.warns(CacheCorruptionWarning, match="is a directory"):
+        cache.get_or_render(KEY_A, fn)
+    assert fn.calls == 1 and cache.stats.corrupt == 1 and cache.path(KEY_A).is_file()
+
+
+def test_temporaries_of_killed_writers_are_removed_when_old(tmp_path):
+    """A writer killed between its temporary and the rename leaves ``.<key>.renders.*.tmp``;
+    opening the cache removes those older than ``STALE_TEMPORARY_S`` and leaves fresh ones (a
+    writer still at work)."""
+    from harness.io.cache import STALE_TEMPORARY_S
+    tmp_path.joinpath("sub").mkdir()
+    old, fresh = tmp_path / f".{KEY_A}.renders.x1.tmp", tmp_path / f".{KEY_B}.renders.x2.tmp"
+    for p in (old, fresh):
+        p.write_bytes(b"half an entry")
+    t = time.time() - STALE_TEMPORARY_S - 60
+    os.utime(old, (t, t))
+    RenderCache(tmp_path)
+    assert not old.exists() and fresh.exists()
+
+
+@pytest.mark.parametrize("umask, file_mode, dir_mode", [(0o022, 0o644, 0o755), (0o077, 0o600, 0o700)])
+def test_entries_and_outputs_honour_the_umask(tmp_path, umask, file_mode, dir_mode):
+    """Issue 17: entries and outputs were 0600/0700 whatever the umask (mkstemp/mkdtemp), so a
+    team could not share a cache or serve a report."""
+    from harness.io.atomic import atomic_directory, write_json
+    old = os.umask(umask)
+    try:
+        cache = RenderCache(tmp_path / "cache", renders_type=CachedRenders)
+        cache.get_or_render(KEY_A, Counter())
+        write_json(tmp_path / "out" / "plan.json", {"a": 1})
+        with atomic_directory(tmp_path / "dataset") as d:
+            (d / "x").write_text("x")
+    finally:
+        os.umask(old)
+    assert cache.path(KEY_A).stat().st_mode & 0o777 == file_mode
+    assert (tmp_path / "out" / "plan.json").stat().st_mode & 0o777 == file_mode
+    assert (tmp_path / "dataset").stat().st_mode & 0o777 == dir_mode
