@@ -24,6 +24,7 @@ from harness.gate.suite import (
     samples_from_records,
     sweep_of_results,
 )
+from harness.errors import HarnessError
 from harness.provenance import commit_text, software_versions
 
 
@@ -47,6 +48,8 @@ def cmd_gate(args) -> int:
     from harness.gate.outputs import render_markdown, write_junit, write_markdown
     from harness.io.cache import RenderCache, default_cache_dir
     baseline_path = Path(args.baseline)
+    if args.from_results:
+        check_plan_trusted(args.from_results)  # before anything reads or imports what it names
     if not args.update_baseline:
         baseline = read_baseline(baseline_path)  # a bad baseline fails before anything runs
     for opt, p in (("--junit", args.junit), ("--markdown", args.markdown)):
@@ -61,6 +64,8 @@ def cmd_gate(args) -> int:
         where = f"the sweep in {args.from_results}"
     else:
         sweep = load_suite(args.suite, baseline=args.update_baseline)  # validated before anything runs
+        from harness.cli.sweep import check_tasks_trusted
+        check_tasks_trusted(sweep.tasks)
         from harness.experiment.modules import check_modules
         check_modules(t.experiment.modules for t in sweep.tasks)
         if args.out:
@@ -113,9 +118,36 @@ def cmd_gate(args) -> int:
     return result.exit_code
 
 
+#: The experiment keys whose values are import paths of modules under test.
+_MODULE_KEYS = ("modules.stereo", "modules.sway")
+
+
+def check_plan_trusted(out_dir) -> None:
+    """Refuse (exit 2) a results directory whose ``plan.json`` names modules the trust policy does
+    not allow, before anything re-senses with them (the report's gallery would import them)."""
+    from harness.experiment.modules import module_paths
+    from harness.experiment.trust import check_all_trusted
+    from harness.sweep.results import ResultsStore
+    plan = ResultsStore.open(out_dir).plan
+    sw = plan.get("sweep", {}) or {}
+    named = [(f"sweep.set.{k}", v) for k, v in (sw.get("set", {}) or {}).items() if k in _MODULE_KEYS]
+    named += [(f"axis {a['key']}", v) for a in sw.get("axes", []) or []
+              if isinstance(a, dict) and a.get("key") in _MODULE_KEYS for v in a.get("values") or []]
+    named += [(f"task {t.get('task_id')} {k}", v) for t in plan.get("tasks", []) or []
+              for k, v in (t.get("params", {}) or {}).items() if k in _MODULE_KEYS]
+    try:  # the base's own modules too (a base file may name them)
+        sweep, _ = sweep_of_results(out_dir)
+        named += [(f"task {t.task_id} modules.{role}", path) for t in sweep.tasks
+                  for role, path in module_paths(t.experiment.modules).items()]
+    except HarnessError:  # a plan that no longer expands: the gallery then re-senses nothing
+        pass
+    check_all_trusted((f"{out_dir}/plan.json: {where}", v) for where, v in named if isinstance(v, str))
+
+
 def cmd_report(args) -> int:
     from harness.io.cache import RenderCache, default_cache_dir
     from harness.report.sweep_page import write_report
+    check_plan_trusted(args.dir)
     path = write_report(args.dir, cache=RenderCache(args.cache or default_cache_dir()))
     print(f"craneval report: wrote {path}")
     return 0
@@ -123,6 +155,7 @@ def cmd_report(args) -> int:
 
 def add_parsers(sub) -> None:
     """Register ``gate`` and ``report`` on the ``craneval`` subparsers."""
+    from harness.experiment.trust import add_allow_option
     g = sub.add_parser("gate", help="regression gate: the fixed suite (or a finished sweep) against a baseline",
                        epilog=GATE_EXIT_CODES, formatter_class=argparse.RawDescriptionHelpFormatter)
     g.add_argument("--baseline", required=True, metavar="FILE", help="baseline JSON, e.g. reports/baseline.json")
@@ -142,6 +175,7 @@ def add_parsers(sub) -> None:
     g.add_argument("--timing", action="store_true",
                    help="also compare wall-clock metrics (" + ", ".join(RELATIVE_TOLERANCES) + ") with a baseline "
                         "from this host; only meaningful on a quiet machine")
+    add_allow_option(g)
     g.add_argument("--task-fn", default=None, metavar="MODULE:NAME", help=argparse.SUPPRESS)  # tests
     g.set_defaults(func=cmd_gate)
 
@@ -149,6 +183,7 @@ def add_parsers(sub) -> None:
     r.add_argument("dir", help="a sweep's output directory")
     r.add_argument("--cache", default=None, metavar="DIR",
                    help="render cache to re-sense the failure gallery from (default: as craneval sweep)")
+    add_allow_option(r)
     r.set_defaults(func=cmd_report)
 
 

@@ -9,6 +9,7 @@ from harness.cli.gate import add_parsers as add_gate_parsers
 from harness.cli.paper import add_parser as add_paper_parser
 from harness.cli.render import add_parsers as add_render_parsers
 from harness.cli.sweep import add_parsers as add_sweep_parsers
+from harness.experiment.trust import trust_policy
 from scenes.errors import HarnessError
 
 
@@ -21,11 +22,19 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _trusted_by_command_line(args) -> list[str]:
+    """``--allow-module`` patterns, plus the modules the command line names itself (``--module``)."""
+    from harness.experiment.trust import module_of
+    named = [module_of(m.partition("=")[2]) for m in getattr(args, "module", None) or []]
+    return list(getattr(args, "allow_module", None) or []) + [m for m in named if m]
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args.func(args) or 0)
+        with trust_policy(_trusted_by_command_line(args)):
+            return int(args.func(args) or 0)
     except HarnessError as exc:
         print(f"craneval {args.command}: error: {exc}", file=sys.stderr)
         return int(getattr(exc, "exit_code", 2))  # 2: usage; 3: infrastructure lost (InfrastructureError)

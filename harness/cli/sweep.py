@@ -33,6 +33,14 @@ def _progress(total_hint: str):
     return update, close
 
 
+def check_tasks_trusted(tasks) -> None:
+    """Refuse (exit 2) a sweep whose tasks name modules the trust policy does not allow."""
+    from harness.experiment.modules import module_paths
+    from harness.experiment.trust import check_all_trusted
+    check_all_trusted((f"{t.describe()}: modules.{role}", path) for t in tasks
+                      for role, path in module_paths(t.experiment.modules).items())
+
+
 def cmd_sweep(args) -> int:
     from harness.errors import UsageError
     from harness.experiment.modules import parse_module_option
@@ -47,6 +55,7 @@ def cmd_sweep(args) -> int:
     from harness.sweep.spec import load_sweep
     overrides = list(args.set) + [parse_module_option(m) for m in args.module]
     sweep = load_sweep(args.sweep, overrides=overrides)  # every task validated; nothing written yet
+    check_tasks_trusted(sweep.tasks)  # before any module is imported, --dry-run too
     task_fn = load_task_function(args.task_fn) if args.task_fn else default_task
     timeout_s = args.task_timeout_s
     if timeout_s is not None and not (math.isfinite(timeout_s) and timeout_s > 0):
@@ -108,6 +117,7 @@ def cmd_results(args) -> int:
 
 def add_parsers(sub) -> None:
     """Register ``sweep`` and ``results`` on the ``craneval`` subparsers."""
+    from harness.experiment.trust import add_allow_option
     s = sub.add_parser("sweep", help="run a sweep file: expand, validate, render (cached), score, store")
     s.add_argument("sweep", help="sweep TOML file (base, [set], [sampler], [[axes]])")
     s.add_argument("--out", required=True, help="output directory (plan.json, tasks/, results.parquet)")
@@ -126,6 +136,7 @@ def add_parsers(sub) -> None:
                    help="override an experiment key in every task, e.g. -s render.spp=16 (repeatable)")
     s.add_argument("--module", action="append", default=[], metavar="ROLE=PKG.MOD:FACTORY",
                    help="module under test, e.g. --module sway=mycompany.sway:Sensor (repeatable)")
+    add_allow_option(s)
     s.add_argument("--cache", default=None, metavar="DIR",
                    help="render cache directory (default: $CRANEVAL_CACHE or ~/.cache/craneval/renders)")
     s.add_argument("--cache-size-gib", type=float, default=None, help="render cache size limit (default 20)")

@@ -9,7 +9,8 @@ callable, it accepts ``(calibration, mode=...)``, and a class factory defines ``
 the right number of frames. :func:`build_module` checks the built object.
 
 The command line names modules as ``ROLE=PATH`` (``--module sway=mycompany.sway:Sensor``), which
-is the experiment key ``modules.ROLE``.
+is the experiment key ``modules.ROLE``. Under the command line's trust policy
+(:mod:`harness.experiment.trust`) a module named only in a data file is imported only when allowed.
 """
 from __future__ import annotations
 
@@ -20,6 +21,7 @@ from typing import Callable, Iterable
 
 from harness.errors import ContractError
 from harness.experiment.spec import ModulesSpec
+from harness.experiment.trust import check_all_trusted, check_trusted
 
 #: role -> number of frames its ``measure`` takes.
 ROLES: dict[str, int] = {"stereo": 2, "sway": 1}
@@ -40,6 +42,7 @@ def load_factory(path: str, *, role: str) -> Callable:
     mod_name, sep, attr = path.partition(":") if isinstance(path, str) else ("", "", "")
     if not sep or not mod_name or not attr:
         raise ContractError(f"{where}: not an import path 'package.module:Factory'")
+    check_trusted(path, where=where)  # importing runs the module's code: only what is allowed
     try:
         mod = importlib.import_module(mod_name)
     except ModuleNotFoundError as exc:
@@ -116,19 +119,17 @@ def module_paths(modules: ModulesSpec) -> dict[str, str]:
 
 
 def check_modules(specs: Iterable[ModulesSpec]) -> dict[tuple[str, str], Callable]:
-    """Load every distinct (role, path) once; ContractError lists every module that fails."""
+    """Load every distinct (role, path) once; ContractError lists every module that fails.
+    Under a trust policy, every module that is not allowed is refused first, before any import."""
+    named = list(dict.fromkeys((role, path) for spec in specs for role, path in module_paths(spec).items()))
+    check_all_trusted((_where(role, path), path) for role, path in named)
     factories: dict[tuple[str, str], Callable] = {}
     problems: list[str] = []
-    seen: set[tuple[str, str]] = set()
-    for spec in specs:
-        for role, path in module_paths(spec).items():
-            if (role, path) in seen:
-                continue
-            seen.add((role, path))
-            try:
-                factories[(role, path)] = load_factory(path, role=role)
-            except ContractError as exc:
-                problems.append(str(exc))
+    for role, path in named:
+        try:
+            factories[(role, path)] = load_factory(path, role=role)
+        except ContractError as exc:
+            problems.append(str(exc))
     if problems:
         raise ContractError(problems[0] if len(problems) == 1 else
                             f"{len(problems)} modules under test fail the contract:\n  " + "\n  ".join(problems))
