@@ -45,8 +45,8 @@ def cmd_sweep(args) -> int:
     from harness.errors import UsageError
     from harness.experiment.modules import parse_module_option
     from harness.io.cache import DEFAULT_MAX_BYTES, RenderCache, default_cache_dir
+    from harness.sweep.dask_executor import DaskExecutor
     from harness.sweep.executor import (
-        DaskExecutor,
         LocalExecutor,
         default_task,
         load_task_function,

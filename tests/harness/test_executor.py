@@ -193,7 +193,7 @@ def test_schedule_order_renders_distinct_scenes_first():
 def test_dask_and_local_give_identical_results(tmp_path):
     """The same sweep through the local pool and a local Dask cluster (2 worker processes)."""
     distributed = pytest.importorskip("distributed")
-    from harness.sweep.executor import DaskExecutor
+    from harness.sweep.dask_executor import DaskExecutor
     fn = FakeTask(fail_if=("stereo_sensor.read_noise_e", 30.0))
     run_sweep(_sweep(), tmp_path / "local", executor=LocalExecutor(2), cache=_cache(tmp_path, "c1"), task_fn=fn)
     with distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1, dashboard_address=None,
@@ -208,7 +208,7 @@ def test_dask_and_local_give_identical_results(tmp_path):
 
 def test_unreachable_scheduler_is_a_usage_error_before_anything_is_written(tmp_path):
     pytest.importorskip("distributed")
-    from harness.sweep.executor import DaskExecutor
+    from harness.sweep.dask_executor import DaskExecutor
     with pytest.raises(UsageError, match="cannot reach the Dask scheduler"):
         run_sweep(_sweep(), tmp_path / "out", executor=DaskExecutor("tcp://127.0.0.1:9", connect_timeout_s=1),
                   cache=_cache(tmp_path), task_fn=FakeTask())
@@ -302,7 +302,7 @@ def test_a_scheduler_without_workers_is_an_infrastructure_error_before_anything_
     import time
 
     from harness.errors import InfrastructureError
-    from harness.sweep.executor import DaskExecutor
+    from harness.sweep.dask_executor import DaskExecutor
     with _local_cluster(0) as cluster:
         t0 = time.perf_counter()
         with pytest.raises(InfrastructureError, match="no Dask worker joined within 1 s"):
@@ -318,7 +318,7 @@ def test_a_lost_scheduler_leaves_unfinished_tasks_missing_for_resume(tmp_path):
     lost') and exited 0; --resume then ran nothing. Now the sweep stops with InfrastructureError,
     every record it wrote is a real result, and --resume runs exactly the rest."""
     from harness.errors import InfrastructureError
-    from harness.sweep.executor import DaskExecutor
+    from harness.sweep.dask_executor import DaskExecutor
     from harness.testing.faults import slow_fake_task
     sweep = _sweep(values=(2.0, 5.0, 12.0, 20.0, 30.0), seeds=2)
     cluster = _local_cluster(1)
@@ -344,7 +344,7 @@ def test_a_lost_scheduler_leaves_unfinished_tasks_missing_for_resume(tmp_path):
 
 @pytest.mark.slow  # about 25 s: the stuck worker is ended and its nanny starts a fresh one, twice
 def test_a_dask_task_past_its_timeout_is_failed_and_the_sweep_goes_on(tmp_path):
-    from harness.sweep.executor import DaskExecutor
+    from harness.sweep.dask_executor import DaskExecutor
     with _local_cluster(1) as cluster:
         report = run_sweep(_hanging_sweep(task_timeout_s=HANG_TIMEOUT_S), tmp_path / "out",
                            executor=DaskExecutor(cluster.scheduler_address), cache=_cache(tmp_path),
