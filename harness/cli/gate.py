@@ -1,6 +1,6 @@
 """``craneval gate`` and ``craneval report``: argparse and printing over :mod:`harness.gate`.
 
-Exit codes of ``craneval gate``: 0 no comparison worse, 1 worse or newly failing, 2 usage error.
+Exit codes of ``craneval gate``: :data:`GATE_EXIT_CODES`.
 """
 from __future__ import annotations
 
@@ -24,7 +24,18 @@ from harness.gate.suite import (
     samples_from_records,
     sweep_of_results,
 )
+from harness.errors import HarnessError
 from harness.provenance import commit_text, software_versions
+
+
+#: The ``craneval gate --help`` epilog (also the README's table).
+GATE_EXIT_CODES = """exit codes:
+  0  every comparison of the suite was made, none worse or newly failing
+  1  a comparison is worse or newly failing (a regression)
+  2  usage error (bad baseline, suite or option), or not everything was compared: a condition,
+     metric, module, scenario or render code that does not match the baseline makes a comparison
+     "not comparable", and a gate that did not compare its whole suite does not pass; the summary
+     says "compared k of n" (metrics that neither side measured are left out of n)"""
 
 
 def _software() -> str:
@@ -38,6 +49,8 @@ def cmd_gate(args) -> int:
     from harness.io.cache import RenderCache, default_cache_dir
     from harness.cli.checks import writable_output_dir, writable_output_file
     baseline_path = Path(args.baseline)
+    if args.from_results:
+        check_plan_trusted(args.from_results)  # before anything reads or imports what it names
     for opt, p in (("--junit", args.junit), ("--markdown", args.markdown)):
         if p:
             writable_output_file(p, opt)
@@ -58,6 +71,8 @@ def cmd_gate(args) -> int:
         where = f"the sweep in {args.from_results}"
     else:
         sweep = load_suite(args.suite, baseline=args.update_baseline)  # validated before anything runs
+        from harness.cli.sweep import check_tasks_trusted
+        check_tasks_trusted(sweep.tasks)
         from harness.experiment.modules import check_modules
         check_modules(t.experiment.modules for t in sweep.tasks)
         from harness.render.memory import check_renderable
@@ -103,14 +118,45 @@ def cmd_gate(args) -> int:
         write_junit(args.junit, result)
     print(render_markdown(result, all_rows=False), end="")
     counts = ", ".join(f"{n} {s}" for s, n in result.counts.items() if n)
-    verdict = "FAIL" if result.exit_code else "PASS"
-    print(f"craneval gate: {verdict} ({counts}; {len(records)} tasks of {where}, {failed} failed)")
+    print(f"craneval gate: {result.verdict} ({result.compared_text}: {counts}; {len(records)} tasks of {where}, "
+          f"{failed} failed)")
+    if result.exit_code == 2:
+        print(f"craneval gate: error: {result.compared_text} comparisons; a gate that did not compare its whole "
+              f"suite does not pass (regenerate the baseline with --update-baseline, or gate the suite it was "
+              f"made from)", file=sys.stderr)
     return result.exit_code
+
+
+#: The experiment keys whose values are import paths of modules under test.
+_MODULE_KEYS = ("modules.stereo", "modules.sway")
+
+
+def check_plan_trusted(out_dir) -> None:
+    """Refuse (exit 2) a results directory whose ``plan.json`` names modules the trust policy does
+    not allow, before anything re-senses with them (the report's gallery would import them)."""
+    from harness.experiment.modules import module_paths
+    from harness.experiment.trust import check_all_trusted
+    from harness.sweep.results import ResultsStore
+    plan = ResultsStore.open(out_dir).plan
+    sw = plan.get("sweep", {}) or {}
+    named = [(f"sweep.set.{k}", v) for k, v in (sw.get("set", {}) or {}).items() if k in _MODULE_KEYS]
+    named += [(f"axis {a['key']}", v) for a in sw.get("axes", []) or []
+              if isinstance(a, dict) and a.get("key") in _MODULE_KEYS for v in a.get("values") or []]
+    named += [(f"task {t.get('task_id')} {k}", v) for t in plan.get("tasks", []) or []
+              for k, v in (t.get("params", {}) or {}).items() if k in _MODULE_KEYS]
+    try:  # the base's own modules too (a base file may name them)
+        sweep, _ = sweep_of_results(out_dir)
+        named += [(f"task {t.task_id} modules.{role}", path) for t in sweep.tasks
+                  for role, path in module_paths(t.experiment.modules).items()]
+    except HarnessError:  # a plan that no longer expands: the gallery then re-senses nothing
+        pass
+    check_all_trusted((f"{out_dir}/plan.json: {where}", v) for where, v in named if isinstance(v, str))
 
 
 def cmd_report(args) -> int:
     from harness.io.cache import RenderCache, default_cache_dir
     from harness.report.sweep_page import write_report
+    check_plan_trusted(args.dir)
     path = write_report(args.dir, cache=RenderCache(args.cache or default_cache_dir()), progress="craneval report")
     print(f"craneval report: wrote {path}")
     return 0
@@ -118,7 +164,9 @@ def cmd_report(args) -> int:
 
 def add_parsers(sub) -> None:
     """Register ``gate`` and ``report`` on the ``craneval`` subparsers."""
-    g = sub.add_parser("gate", help="regression gate: the fixed suite (or a finished sweep) against a baseline")
+    from harness.experiment.trust import add_allow_option
+    g = sub.add_parser("gate", help="regression gate: the fixed suite (or a finished sweep) against a baseline",
+                       epilog=GATE_EXIT_CODES, formatter_class=argparse.RawDescriptionHelpFormatter)
     g.add_argument("--baseline", required=True, metavar="FILE", help="baseline JSON, e.g. reports/baseline.json")
     g.add_argument("--junit", default=None, metavar="FILE", help="also write JUnit XML (one test case per comparison)")
     g.add_argument("--markdown", default=None, metavar="FILE", help="also write the full Markdown summary")
@@ -136,6 +184,7 @@ def add_parsers(sub) -> None:
     g.add_argument("--timing", action="store_true",
                    help="also compare wall-clock metrics (" + ", ".join(RELATIVE_TOLERANCES) + ") with a baseline "
                         "from this host; only meaningful on a quiet machine")
+    add_allow_option(g)
     g.add_argument("--task-fn", default=None, metavar="MODULE:NAME", help=argparse.SUPPRESS)  # tests
     g.set_defaults(func=cmd_gate)
 
@@ -143,6 +192,7 @@ def add_parsers(sub) -> None:
     r.add_argument("dir", help="a sweep's output directory")
     r.add_argument("--cache", default=None, metavar="DIR",
                    help="render cache to re-sense the failure gallery from (default: as craneval sweep)")
+    add_allow_option(r)
     r.set_defaults(func=cmd_report)
 
 

@@ -6,9 +6,9 @@
 * :class:`LocalExecutor`: a process pool sized to the machine; each worker's renderer threads are
   set so that workers x threads = cores (the worker initialiser calls
   ``harness.render.backend.mitsuba(threads=n)``).
-* :class:`DaskExecutor`: the same task function on a ``dask.distributed`` cluster
-  (``--scheduler ADDRESS``); each worker process gives itself its share of its host's cores the
-  same way before its first task.
+* :class:`harness.sweep.dask_executor.DaskExecutor`: the same task function on a
+  ``dask.distributed`` cluster (``--scheduler ADDRESS``); each worker process gives itself its
+  share of its host's cores the same way before its first task.
 * :func:`run_sweep`: validates modules and connects the executor before anything is written, then
   writes each result the moment it arrives (:class:`harness.sweep.results.ResultsStore`). A sweep killed
   with SIGKILL and run again with ``resume=True`` runs exactly the tasks without a record: nothing
@@ -25,6 +25,8 @@ import importlib
 import multiprocessing
 import os
 import pickle
+import queue as queue_module
+import signal
 import threading
 import time
 import traceback
@@ -50,6 +52,8 @@ MAX_CRASHES = 2
 QUEUE_PER_WORKER = 2
 #: How often [s] an orphaned local worker checks whether its parent is still alive.
 _PARENT_POLL_S = 0.5
+#: How often [s] the parent looks for tasks past their timeout (when one is set).
+_TIMEOUT_POLL_S = 0.5
 
 
 class TaskFunction(Protocol):
@@ -151,6 +155,12 @@ def run_task(task: Task, *, cache: RenderCache, task_fn: Callable = default_task
                       **common)
 
 
+def _timed_out(task: Task, timeout_s: float, worker: str = "") -> TaskResult:
+    return TaskResult(task_id=task.task_id, status="failed", attempts=1, error=f"timed out after {timeout_s:g} s",
+                      wall_ms=timeout_s * 1e3, started_at=now_iso(), finished_at=now_iso(), worker=worker,
+                      versions=software_versions())
+
+
 def _crashed(task: Task, why: str, crashes: int) -> TaskResult:
     return TaskResult(task_id=task.task_id, status="failed", attempts=crashes,
                       error=f"worker process died: {why}", started_at=now_iso(), finished_at=now_iso(),
@@ -187,10 +197,23 @@ def _watch_parent(ppid: int) -> None:
             os._exit(1)
 
 
-def _init_worker(threads: int, uses_renderer: bool, ppid: int, ready) -> None:
+#: In a local worker: the queue on which it announces (task id, pid, monotonic start) of each task.
+_STARTS: dict = {}
+
+
+def _pool_task(task: Task, *, cache: RenderCache, task_fn: Callable) -> TaskResult:
+    """run_task in a local worker, after telling the parent that it started (for the timeout)."""
+    queue = _STARTS.get("queue")
+    if queue is not None:
+        queue.put((task.task_id, os.getpid(), time.monotonic()))
+    return run_task(task, cache=cache, task_fn=task_fn)
+
+
+def _init_worker(threads: int, uses_renderer: bool, ppid: int, ready, starts=None) -> None:
     """Worker initialiser: thread share of every pool a task may use, renderer started early;
     counts itself in the shared ``ready`` counter when done, so that a pool that breaks is known
     to have broken in a task (not in start-up)."""
+    _STARTS["queue"] = starts
     os.environ["CRANEVAL_THREADS"] = str(threads)
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = str(threads)
@@ -229,45 +252,84 @@ class LocalExecutor:
     def close(self) -> None:
         pass
 
-    def _pool(self, uses_renderer: bool, ready) -> ProcessPoolExecutor:
+    def _pool(self, uses_renderer: bool, ready, starts) -> ProcessPoolExecutor:
         ctx = multiprocessing.get_context(self.start_method)
         return ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx, initializer=_init_worker,
-                                   initargs=(self.threads_per_worker, uses_renderer, os.getpid(), ready))
+                                   initargs=(self.threads_per_worker, uses_renderer, os.getpid(), ready, starts))
 
     def run(self, tasks: Iterable[Task], *, cache: RenderCache, task_fn: Callable,
-            start_renderer: bool | None = None) -> Iterator[TaskResult]:
+            start_renderer: bool | None = None, timeout_s: float | None = None) -> Iterator[TaskResult]:
         """Results in completion order. ``start_renderer`` (default: the task function's
         ``uses_renderer``) starts Mitsuba in each worker's initialiser.
 
         A worker that dies takes the pool with it; which of the tasks in flight killed it is
         unknown, so each of them counts one crash and is re-run alone in a fresh pool: the one
         that crashes alone too is recorded as failed, the others finish normally.
+
+        ``timeout_s``: a task still running that long after it started in its worker is recorded
+        as failed ("timed out after N s") and its worker is killed; that breaks the pool, so the
+        other tasks in flight are re-run in a fresh one (not counted as crashes).
         """
         if start_renderer is None:
             start_renderer = bool(getattr(task_fn, "uses_renderer", False))
         ready = multiprocessing.get_context(self.start_method).Value("i", 0)
-        yield from self._run(collections.deque(tasks), cache, task_fn, ready, start_renderer)
+        yield from self._run(collections.deque(tasks), cache, task_fn, ready, start_renderer, timeout_s)
+
+    def _overdue(self, inflight: dict, starts, started: dict, timeout_s: float | None) -> tuple[dict, float | None]:
+        """Drain the workers' start notices; kill the worker of each task past ``timeout_s``.
+        Returns the killed tasks (task id -> Task) and how long to wait for the next deadline."""
+        while True:
+            try:
+                tid, pid, t0 = starts.get_nowait()
+            except queue_module.Empty:
+                break
+            started[tid] = (pid, t0)
+        if timeout_s is None:
+            return {}, None
+        now = time.monotonic()
+        killed, next_s = {}, _TIMEOUT_POLL_S
+        for t in inflight.values():
+            if t.task_id not in started:
+                continue
+            pid, t0 = started[t.task_id]
+            left = t0 + timeout_s - now
+            if left <= 0:
+                try:
+                    os.kill(pid, signal.SIGKILL)
+                except ProcessLookupError:  # it ended just now: the pool reports how
+                    pass
+                killed[t.task_id] = t
+            else:
+                next_s = min(next_s, left)
+        return killed, next_s
 
     def _run(self, queue: collections.deque, cache: RenderCache, task_fn: Callable,
-             ready, uses_renderer: bool) -> Iterator[TaskResult]:
+             ready, uses_renderer: bool, timeout_s: float | None) -> Iterator[TaskResult]:
         suspects: collections.deque = collections.deque()
         crashes: collections.Counter = collections.Counter()
         window = self.workers * QUEUE_PER_WORKER
+        ctx = multiprocessing.get_context(self.start_method)
         while queue or suspects:
-            pool = self._pool(uses_renderer, ready)
+            starts = ctx.Queue()
+            pool = self._pool(uses_renderer, ready, starts)
             inflight: dict = {}
+            started: dict = {}
+            timed_out: dict = {}
             broken = None
+            poll_s = _TIMEOUT_POLL_S if timeout_s is not None else None
             try:
                 while (queue or suspects or inflight) and broken is None:
                     if suspects:
                         if not inflight:
                             t = suspects.popleft()
-                            inflight[pool.submit(run_task, t, cache=cache, task_fn=task_fn)] = t
-                    else:
+                            inflight[pool.submit(_pool_task, t, cache=cache, task_fn=task_fn)] = t
+                    elif not timed_out:  # a killed worker breaks the pool: submit nothing more to it
                         while queue and len(inflight) < window:
                             t = queue.popleft()
-                            inflight[pool.submit(run_task, t, cache=cache, task_fn=task_fn)] = t
-                    done, _ = wait(inflight, return_when=FIRST_COMPLETED)
+                            inflight[pool.submit(_pool_task, t, cache=cache, task_fn=task_fn)] = t
+                    done, _ = wait(inflight, timeout=poll_s, return_when=FIRST_COMPLETED)
+                    killed, poll_s = self._overdue(inflight, starts, started, timeout_s)
+                    timed_out.update(killed)
                     for fut in done:
                         try:
                             result = fut.result()
@@ -279,7 +341,14 @@ class LocalExecutor:
                             result.error = f"the task's result could not be returned: {_error_text(exc)}"
                         del inflight[fut]
                         yield result
-                if broken is not None:
+                if broken is not None and timed_out:
+                    # We broke the pool: the overdue tasks failed, the others go again, untouched.
+                    for fut, t in inflight.items():
+                        if t.task_id in timed_out:
+                            yield _timed_out(t, timeout_s)
+                        else:
+                            queue.appendleft(t)
+                elif broken is not None:
                     if ready.value == 0:
                         # No worker ever got through start-up: no task is to blame, and every
                         # task would "fail" the same way. Stop the sweep instead.
@@ -296,11 +365,14 @@ class LocalExecutor:
                             suspects.append(t)
             finally:
                 pool.shutdown(wait=True, cancel_futures=True)
+                starts.close()
 
 
 class InlineExecutor:
     """Tasks one after another in the calling process: for debuggers, profilers and small tests.
-    No crash isolation, and the renderer keeps the process's thread setting."""
+    No crash isolation, and the renderer keeps the process's thread setting. No task timeout
+    either: a task in the calling process cannot be stopped from outside, so ``timeout_s`` is
+    ignored (use :class:`LocalExecutor` for untrusted or possibly hanging modules)."""
 
     kind = "inline"
     address = "this process"
@@ -312,95 +384,9 @@ class InlineExecutor:
         pass
 
     def run(self, tasks: Iterable[Task], *, cache: RenderCache, task_fn: Callable,
-            start_renderer: bool | None = None) -> Iterator[TaskResult]:
+            start_renderer: bool | None = None, timeout_s: float | None = None) -> Iterator[TaskResult]:
         for t in tasks:
             yield run_task(t, cache=cache, task_fn=task_fn)
-
-
-# ---------------------------------------------------------------------------------------------
-# Dask
-
-_CONFIGURED: dict = {}
-
-
-def _dask_task(task: Task, *, cache: RenderCache, task_fn: Callable, processes_by_host: dict[str, int],
-               start_renderer: bool):
-    """run_task on a Dask worker, after giving its process its share of the host's cores (once;
-    in the task rather than a worker plugin so that workers joining later get it too)."""
-    if "threads" not in _CONFIGURED:
-        from distributed import get_worker
-        worker = get_worker()
-        procs = processes_by_host.get(worker.address.split("://")[-1].rsplit(":", 1)[0], 1)
-        threads = max(1, available_cores() // max(1, procs * worker.state.nthreads))
-        os.environ["CRANEVAL_THREADS"] = str(threads)
-        if start_renderer:
-            from harness.render import backend
-            backend.mitsuba(threads=threads)
-        _CONFIGURED["threads"] = threads
-    return run_task(task, cache=cache, task_fn=task_fn)
-
-
-class DaskExecutor:
-    """Tasks on a ``dask.distributed`` cluster: ``DaskExecutor("tcp://scheduler:8786")``, or an
-    existing ``Client``. The render cache directory must be one every worker can reach (a shared
-    file system), or each machine keeps its own."""
-
-    kind = "dask"
-
-    def __init__(self, address: str | None = None, *, client=None, connect_timeout_s: float = 30.0):
-        if address is None and client is None:
-            raise UsageError("the Dask executor needs a scheduler address")
-        self.address = address or client.scheduler.address
-        self._client = client
-        self._own_client = client is None
-        self.connect_timeout_s = connect_timeout_s
-
-    def start(self) -> None:
-        """Connect (before the sweep writes anything: an unreachable scheduler is a usage error)."""
-        if self._client is not None:
-            return
-        from distributed import Client
-        try:
-            self._client = Client(self.address, timeout=f"{self.connect_timeout_s}s")
-        except (OSError, TimeoutError, ValueError) as exc:
-            raise UsageError(f"--scheduler {self.address}: cannot reach the Dask scheduler "
-                             f"({type(exc).__name__}: {exc})") from None
-        except MemoryError:  # another TCP service: its first bytes read as a frame length of exabytes
-            raise UsageError(f"--scheduler {self.address}: not a Dask scheduler (the service there does not "
-                             f"speak Dask's protocol); give the scheduler's address, e.g. "
-                             f"tcp://scheduler:8786") from None
-
-    def close(self) -> None:
-        if self._client is not None and self._own_client:
-            self._client.close()
-            self._client = None
-
-    def run(self, tasks: Iterable[Task], *, cache: RenderCache, task_fn: Callable,
-            start_renderer: bool | None = None) -> Iterator[TaskResult]:
-        from distributed import as_completed
-        self.start()
-        client = self._client
-        try:
-            info = client.scheduler_info(n_workers=-1)
-        except TypeError:  # distributed before 2025 lists every worker without being asked
-            info = client.scheduler_info()
-        workers = info["workers"].values()
-        by_host = dict(collections.Counter(w["host"] for w in workers))
-        if start_renderer is None:
-            start_renderer = bool(getattr(task_fn, "uses_renderer", False))
-        futures = {}
-        for t in tasks:
-            fut = client.submit(_dask_task, t, cache=cache, task_fn=task_fn, processes_by_host=by_host,
-                                start_renderer=start_renderer, key=f"craneval-task-{t.task_id}", pure=False)
-            futures[fut.key] = (fut, t)
-        for fut in as_completed([f for f, _ in futures.values()]):
-            t = futures.pop(fut.key)[1]
-            try:
-                result = fut.result()
-            except Exception as exc:  # the worker died more often than Dask's allowed-failures
-                result = _crashed(t, _error_text(exc), MAX_CRASHES)
-            fut.release()
-            yield result
 
 
 # ---------------------------------------------------------------------------------------------
@@ -459,14 +445,15 @@ def _lock_run(out_dir: Path):
 
 def run_sweep(sweep: Sweep, out_dir: str | Path, *, executor, cache: RenderCache,
               task_fn: Callable = default_task, resume: bool = False, retry_failed: bool = False,
-              check_modules: bool = True,
+              check_modules: bool = True, task_timeout_s: float | None = None,
               progress: Callable[[TaskResult | None, int, int], None] | None = None) -> SweepReport:
     """Run every task of ``sweep`` that has no record in ``out_dir`` yet; write each result at once.
 
     Before anything is written: the modules under test are loaded and checked, the task function
     is checked to be picklable (it travels to the workers), and the executor connects.
     ``progress(result, done, total)`` is called once with ``result=None`` at the start, then
-    after each task.
+    after each task. ``task_timeout_s`` (default: the sweep file's ``task_timeout_s``): a task
+    running longer is recorded as failed, "timed out after N s" (not by :class:`InlineExecutor`).
     """
     from harness.experiment import modules
     out_dir = Path(out_dir)
@@ -507,8 +494,9 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, *, executor, cache: RenderCache
             # Re-scoring a sweep whose renders are all cached needs no renderer in the workers.
             start_renderer = bool(getattr(task_fn, "uses_renderer", False)) and \
                 not all(cache.contains(t.render_key) for t in todo)
+            timeout_s = task_timeout_s if task_timeout_s is not None else sweep.spec.task_timeout_s
             for result in executor.run(schedule_order(todo), cache=cache, task_fn=task_fn,
-                                       start_renderer=start_renderer):
+                                       start_renderer=start_renderer, timeout_s=timeout_s):
                 store.write(result, provenance=provenance)
                 n_done += 1
                 n_ok += result.ok
@@ -529,6 +517,6 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, *, executor, cache: RenderCache
         executor.close()
 
 
-__all__ = ["run_task", "default_task", "LocalExecutor", "InlineExecutor", "DaskExecutor", "run_sweep", "SweepReport",
+__all__ = ["run_task", "default_task", "LocalExecutor", "InlineExecutor", "run_sweep", "SweepReport",
            "schedule_order", "available_cores", "load_task_function", "callable_path", "TaskFunction",
            "MAX_ATTEMPTS"]
