@@ -1,6 +1,6 @@
 """``craneval gate`` and ``craneval report``: argparse and printing over :mod:`harness.gate`.
 
-Exit codes of ``craneval gate``: :data:`GATE_EXIT_CODES`.
+Exit codes of ``craneval gate``: :data:`harness.cli.help.EXIT_CODES` (its ``--help`` lists them).
 """
 from __future__ import annotations
 
@@ -29,13 +29,7 @@ from harness.provenance import commit_text, software_versions
 
 
 #: The ``craneval gate --help`` epilog (also the README's table).
-GATE_EXIT_CODES = """exit codes:
-  0  every comparison of the suite was made, none worse or newly failing
-  1  a comparison is worse or newly failing (a regression)
-  2  usage error (bad baseline, suite or option), or not everything was compared: a condition,
-     metric, module, scenario or render code that does not match the baseline makes a comparison
-     "not comparable", and a gate that did not compare its whole suite does not pass; the summary
-     says "compared k of n" (metrics that neither side measured are left out of n)"""
+
 
 
 def _software() -> str:
@@ -165,8 +159,7 @@ def cmd_report(args) -> int:
 def add_parsers(sub) -> None:
     """Register ``gate`` and ``report`` on the ``craneval`` subparsers."""
     from harness.experiment.trust import add_allow_option
-    g = sub.add_parser("gate", help="regression gate: the fixed suite (or a finished sweep) against a baseline",
-                       epilog=GATE_EXIT_CODES, formatter_class=argparse.RawDescriptionHelpFormatter)
+    g = sub.add_parser("gate", help="regression gate: the fixed suite (or a finished sweep) against a baseline")
     g.add_argument("--baseline", required=True, metavar="FILE", help="baseline JSON, e.g. reports/baseline.json")
     g.add_argument("--junit", default=None, metavar="FILE", help="also write JUnit XML (one test case per comparison)")
     g.add_argument("--markdown", default=None, metavar="FILE", help="also write the full Markdown summary")

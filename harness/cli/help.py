@@ -30,6 +30,10 @@ DESCRIPTIONS: dict[str, str] = {
     "gate": "Regression gate: run the fixed suite (or judge a finished sweep with --from-results) and "
             "compare its headline metrics with a baseline, seed distribution against seed distribution "
             "(significance and effect size). --update-baseline writes the baseline instead.",
+    "loop": "One closed-loop anti-sway move: the sway camera's view of the current crane state rendered at "
+            "each sensor frame, read by the module under test, handed to the controller after its latency; "
+            "beside it the perfect sensor and the shaper alone. Writes DIR/summary.json, CSVs and "
+            "DIR/index.html; the move's pass or fail against the spec is in summary.json, not the exit code.",
     "report": "(Re)write a sweep's report, DIR/index.html with its figures in DIR/report/, from the "
               "results on disk (the failure gallery re-senses cached renders).",
 }
@@ -48,7 +52,9 @@ EXIT_CODES: dict[str, dict[int, str]] = {
                  "have no record, so --resume runs them"},
     "gate": {0: "every comparison of the suite was made, none worse or newly failing",
              1: "a comparison is worse or newly failing (a regression)",
-             2: "usage error, or not everything was compared (the summary says \"compared k of n\")"},
+             2: "usage error (bad baseline, suite or option), or not everything was compared: a condition, "
+                "module or metric definition changed, or the baseline lacks a condition (the summary says "
+                "\"compared k of n\"; metrics that neither side measured are left out of n)"},
 }
 _DEFAULT_EXIT_CODES = {0: "success"}
 
