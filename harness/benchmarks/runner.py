@@ -23,6 +23,7 @@ BENCHMARKS: dict[str, tuple[str, int]] = {
     "sequence": ("harness.benchmarks.sequence", 20),
     "engine": ("harness.benchmarks.engine", 5),
     "stereo-real": ("harness.benchmarks.stereo_real", 3),
+    "mapping": ("harness.benchmarks.mapping", 30),
 }
 
 

@@ -1,0 +1,55 @@
+"""Mapping benchmark: fusing one 640x480 pair into a whole-hall map (6 m x 10 m, 5 cm cells), against
+the one-pair height map (:func:`sensors.stereo.workspace.height_map`) in the same run. Budget (issue
+13): fusion <= 10 ms per pair on one core; quote it as the ratio to the one-pair map too.
+
+The pairs are drawn in code: a down-looking camera 2.85 m over a floor with one box, depth noise of
+the dense matcher's size (0.03 m) and 2 % wild mismatches, at a raster of stops that overlap.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from harness.benchmarks import one_opencv_thread
+from sensors.stereo.contract import BaselineEstimate, StereoCalibration, StereoResult
+from sensors.stereo.mapping import MapFusion, MapGrid
+from sensors.stereo.workspace import height_map
+
+_CAL = StereoCalibration(fx_px=1081.081, fy_px=1081.081, cx_px=320.0, cy_px=240.0,
+                         camera_origin_crane_m=(0.0, 0.0, 2.85))
+
+
+def _pair(centre_m, rng: np.random.Generator) -> StereoResult:
+    v, u = np.mgrid[0:480, 0:640]
+    x = (u + 0.5 - 320.0) / 1081.081
+    y = (v + 0.5 - 240.0) / 1081.081
+    cx, cy, cz = centre_m
+    on_box = (np.abs(cx + x * (cz - 0.3) - 3.0) < 0.2) & (np.abs(cy - y * (cz - 0.3) - 5.0) < 0.2)
+    depth = np.where(on_box, cz - 0.3, cz) + rng.normal(0.0, 0.03, x.shape)
+    wild = rng.random(x.shape) < 0.02
+    depth[wild] = rng.uniform(0.5, 4.0, int(wild.sum()))
+    d = depth.astype(np.float32)
+    be = BaselineEstimate(0.03, 1e-5, "encoders", 0.03, 1e-5)
+    return StereoResult("refined", be, (0.0, 0.0, 0.0), (), (), np.full_like(d, np.nan), d,
+                        np.full_like(d, 0.03), {}, tuple(float(c) for c in centre_m))
+
+
+def run(*, repeats: int) -> dict[str, list[float]]:
+    rng = np.random.default_rng(13)
+    stops = [(2.4 + 0.6 * (k % 3), 4.4 + 0.6 * (k // 3 % 3), 2.85) for k in range(9)]
+    pairs = [_pair(c, rng) for c in stops]
+    out: dict[str, list[float]] = {"mapping.fuse_pair_640x480": [], "mapping.one_pair_height_map_640x480": []}
+    with one_opencv_thread():
+        for i in range(repeats):
+            fusion = MapFusion(MapGrid.covering((0.0, 6.0), (0.0, 10.0), 0.05), _CAL)
+            fusion.add_pair(pairs[0])  # the map already holds a pair: every timed one is checked
+            p = pairs[1 + i % (len(pairs) - 1)]
+            t0 = time.perf_counter()
+            fusion.add_pair(p)
+            t1 = time.perf_counter()
+            height_map(p, _CAL, cell_m=0.05, statistic="median")
+            t2 = time.perf_counter()
+            out["mapping.fuse_pair_640x480"].append((t1 - t0) * 1e3)
+            out["mapping.one_pair_height_map_640x480"].append((t2 - t1) * 1e3)
+    return out

@@ -1,0 +1,459 @@
+"""Workspace mapping: many motion-stereo pairs fused, one at a time, into a height and obstacle map.
+
+Grid: crane axes (x = trolley, y = bridge, z = up, floor at z = 0); cell ``[j, i]`` covers
+x in ``[x0_m + i cell_m, x0_m + (i + 1) cell_m)`` and likewise y (as :class:`.workspace.HeightMap`).
+
+Per pair (:meth:`MapFusion.add_pair`): every ``stride``-th valid depth pixel is placed in the crane
+frame from the first camera's centre (encoder counts) and orientation (calibration; the depth lies
+on the first image's grid, so the self-rectification's rotation of the second shot is already in
+it); each cell the pair sees with at least ``min_points`` points gets the pair's *cell median*
+(robust to outlier disparities inside the cell) and a 1-sigma.
+
+Consistency between overlapping pairs: in the cells that the map already knows, the pair's
+heights are compared with the map's. A pair is rejected, with the reason in its :class:`PairReport`,
+when (a) its median height offset exceeds ``k_sigma`` of the combined sigma (a wrong baseline
+scale), or (b) the map agrees much better with the pair shifted by whole cells (a wrong encoder
+count: slip). The first pair, or a pair without enough overlap, is accepted unchecked and says so.
+
+Bounded memory: per cell a ring buffer of the last ``reservoir`` accepted pair medians and their
+sigmas, a pair count and the largest accepted median. The map height is the median over the
+buffer, its sigma combines the pairs' own sigmas with their scatter (:meth:`MapFusion.sigma_m`).
+Cells that no pair saw are unknown (NaN, ``valid`` False): never guessed.
+"""
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import asdict, dataclass
+
+import cv2
+import numpy as np
+
+from sensors.stereo.contract import StereoCalibration, StereoResult
+from sensors.stereo.workspace import export_ply
+
+#: Height quantum of the per-pair sort key [m] (0.1 mm, far below any disparity's resolution).
+_KEY_QUANTUM_M = 1e-4
+#: Bits of the sort key that hold the height (2^24 quanta = 1.6 km of height range).
+_KEY_HEIGHT_BITS = 24
+#: Robust sigma of a normal sample from its interquartile range.
+_IQR_TO_SIGMA = 1.0 / 1.349
+#: Robust sigma of a normal sample from its median absolute deviation.
+_MAD_TO_SIGMA = 1.4826
+#: Reason codes of rejected (or unchecked) pairs.
+PAIR_REASONS = {
+    "no_overlap": "too few cells shared with the map to check the pair (accepted unchecked)",
+    "height_inconsistent": "the pair's heights are offset from the map's beyond k sigma (baseline scale?)",
+    "pose_inconsistent": "the map agrees better with the pair shifted by whole cells (encoder slip?)",
+    "outside_grid": "no point of the pair falls on the grid",
+}
+
+
+@dataclass(frozen=True)
+class MapGrid:
+    """Origin [m] of cell (0, 0)'s corner, cell size [m] and cell counts along x (nx) and y (ny)."""
+
+    x0_m: float
+    y0_m: float
+    cell_m: float
+    nx: int
+    ny: int
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.cell_m) and self.cell_m > 0):
+            raise ValueError(f"MapGrid: cell_m must be a positive size in m, got {self.cell_m!r}")
+        if not (np.isfinite(self.x0_m) and np.isfinite(self.y0_m)):
+            raise ValueError(f"MapGrid: x0_m, y0_m must be finite, got {self.x0_m!r}, {self.y0_m!r}")
+        for name in ("nx", "ny"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, np.integer)) and 1 <= v <= 20_000):
+                raise ValueError(f"MapGrid: {name} must be an integer in [1, 20000] cells, got {v!r}")
+
+    @classmethod
+    def covering(cls, x_range_m: tuple[float, float], y_range_m: tuple[float, float], cell_m: float) -> "MapGrid":
+        """The grid of ``cell_m`` cells that starts at the ranges' low ends and covers them."""
+        (xa, xb), (ya, yb) = x_range_m, y_range_m
+        if not (xb > xa and yb > ya):
+            raise ValueError(f"MapGrid.covering: ranges must be (low, high), got {x_range_m!r}, {y_range_m!r}")
+        return cls(float(xa), float(ya), float(cell_m), int(np.ceil((xb - xa) / cell_m - 1e-9)),
+                   int(np.ceil((yb - ya) / cell_m - 1e-9)))
+
+    def centres_m(self) -> tuple[np.ndarray, np.ndarray]:
+        """Cell-centre x (nx,) and y (ny,) [m]."""
+        return (self.x0_m + (np.arange(self.nx) + 0.5) * self.cell_m,
+                self.y0_m + (np.arange(self.ny) + 0.5) * self.cell_m)
+
+
+@dataclass(frozen=True)
+class FusionConfig:
+    """How pairs are fused (see the module docstring).
+
+    ==========================  ==========================================================  ======
+    field                       meaning                                                     unit
+    ==========================  ==========================================================  ======
+    ``stride``                  use every stride-th depth pixel along rows and columns      px
+    ``min_points``              points a pair needs in a cell to give it a height           1
+    ``min_fill``                share of the pixels a surface at the cell's median height   1
+                                would project to that the cell must hold (stray far or
+                                near mismatches scatter thinly: they fill no cell)
+    ``speckle_k``               a pixel whose depth is off its 3x3 median by more than     1
+                                this many of its own depth sigmas is a mismatch (dropped)
+    ``reservoir``               pair medians kept per cell (ring buffer)                    1
+    ``sigma_floor_m``           least 1-sigma of one pair's cell height                     m
+    ``k_sigma``                 consistency bound on a residual, in combined sigmas          1
+    ``min_overlap_cells``       overlap cells needed to check a pair                        1
+    ``max_shift_cells``         largest horizontal slip searched, each way                  cells
+    ``shift_gain``              disagreement share at zero shift over the best shift's      1
+                                that counts as slip (with ``min_disagreement``)
+    ``min_disagreement``        least share of disagreeing overlap cells to call slip       1
+    ==========================  ==========================================================  ======
+    """
+
+    stride: int = 2
+    min_points: int = 4
+    min_fill: float = 0.25
+    speckle_k: float = 4.0
+    reservoir: int = 8
+    sigma_floor_m: float = 0.002
+    k_sigma: float = 4.0
+    min_overlap_cells: int = 50
+    max_shift_cells: int = 3
+    shift_gain: float = 2.0
+    min_disagreement: float = 0.02
+
+    def __post_init__(self) -> None:
+        problems = []
+        for name in ("stride", "min_points", "reservoir", "min_overlap_cells"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, np.integer)) and v >= 1):
+                problems.append(f"{name} must be an integer >= 1, got {v!r}")
+        if not (isinstance(self.max_shift_cells, (int, np.integer)) and self.max_shift_cells >= 0):
+            problems.append(f"max_shift_cells must be an integer >= 0, got {self.max_shift_cells!r}")
+        for name in ("sigma_floor_m", "k_sigma", "shift_gain", "min_disagreement", "min_fill", "speckle_k"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                problems.append(f"{name} must be positive, got {v!r}")
+        if problems:
+            raise ValueError("FusionConfig: " + "; ".join(problems))
+
+
+@dataclass(frozen=True)
+class PairReport:
+    """What one pair did to the map. ``accepted`` False: its heights were not fused; ``reason`` (a
+    key of :data:`PAIR_REASONS`) says why, or, accepted, why it went unchecked (None: checked, fine).
+    ``offset_m`` is the median height residual against the map, ``disagreement`` the share of
+    overlap cells beyond k sigma at zero shift, ``best_shift_cells`` (dx, dy) the shift that agrees best."""
+
+    pair_id: int
+    accepted: bool
+    reason: str | None
+    n_cells: int
+    n_overlap: int
+    offset_m: float = float("nan")
+    disagreement: float = float("nan")
+    best_shift_cells: tuple[int, int] = (0, 0)
+    best_disagreement: float = float("nan")
+
+
+@dataclass(frozen=True)
+class PairCells:
+    """One pair's cell heights: flat cell indices, median height [m], 1-sigma [m], point counts."""
+
+    cell: np.ndarray
+    height_m: np.ndarray
+    sigma_m: np.ndarray
+    n_points: np.ndarray
+
+
+def pixel_rays(cal: StereoCalibration, stride: int) -> np.ndarray:
+    """(3, H', W') float32 crane-frame direction per ``stride``-th pixel, scaled so that
+    ``X_crane = C + depth * ray`` (``X_crane = R^T X_cam + C``, ``X_cam = depth (x, y, 1)``)."""
+    x = ((np.arange(0, cal.width_px, stride) + 0.5 - cal.cx_px) / cal.fx_px)[None, :]
+    y = ((np.arange(0, cal.height_px, stride) + 0.5 - cal.cy_px) / cal.fy_px)[:, None]
+    R = cal.R
+    return np.stack([R[0, k] * x + R[1, k] * y + R[2, k] for k in range(3)]).astype(np.float32)
+
+
+def pair_cells(result: StereoResult, cal: StereoCalibration, grid: MapGrid, config: FusionConfig,
+               rays: np.ndarray | None = None) -> PairCells:
+    """Cell medians of one pair's points (crane frame) on ``grid`` (see the module docstring).
+
+    A cell's sigma is the larger of the sensor's own depth sigma (mean over the cell: its
+    correlated part, e.g. the baseline, does not average down) and the cell's robust spread (IQR)
+    over sqrt(points), floored at ``sigma_floor_m``. ``rays``: :func:`pixel_rays` (computed if None).
+    A pixel with no depth sigma is no measurement.
+    """
+    s = config.stride
+    rays = pixel_rays(cal, s) if rays is None else rays
+    depth = np.ascontiguousarray(result.depth_m[::s, ::s], np.float32)
+    sig = result.depth_sigma_m[::s, ::s]
+    ok = np.isfinite(depth)
+    # speckle filter: an isolated mismatch differs from its neighbours' median (holes count as 0,
+    # so a pixel among holes goes too: unknown, not guessed)
+    med3 = cv2.medianBlur(np.where(ok, depth, np.float32(0)), 3)
+    with np.errstate(invalid="ignore"):
+        ok &= np.abs(depth - med3) <= np.float32(config.speckle_k) * sig  # False where sig is NaN
+    z, sig = depth[ok], sig[ok]
+    c = np.asarray(result.camera_centre_crane_m, np.float32)
+    fx = (z * rays[0][ok] + np.float32(c[0] - grid.x0_m)) * np.float32(1.0 / grid.cell_m)
+    fy = (z * rays[1][ok] + np.float32(c[1] - grid.y0_m)) * np.float32(1.0 / grid.cell_m)
+    h = z * rays[2][ok] + np.float32(c[2])
+    inside = (fx >= 0) & (fx < grid.nx) & (fy >= 0) & (fy < grid.ny)
+    cell = fy[inside].astype(np.int64) * grid.nx + fx[inside].astype(np.int64)
+    h, sig = h[inside], sig[inside]
+    if not len(cell):
+        e = np.zeros(0)
+        return PairCells(e.astype(np.int64), e, e, e.astype(np.int64))
+    hmin = float(h.min())
+    q = np.minimum(np.rint((h - hmin) / _KEY_QUANTUM_M).astype(np.int64), (1 << _KEY_HEIGHT_BITS) - 1)
+    key = np.sort((cell << _KEY_HEIGHT_BITS) | q)
+    cs = key >> _KEY_HEIGHT_BITS
+    hs = (key & ((1 << _KEY_HEIGHT_BITS) - 1)) * _KEY_QUANTUM_M + hmin
+    starts = np.flatnonzero(np.r_[True, cs[1:] != cs[:-1]])
+    n = np.diff(np.r_[starts, len(cs)])
+    med = 0.5 * (hs[starts + (n - 1) // 2] + hs[starts + n // 2])
+    # pixels that a surface at the median height fills in one cell (the camera looks about straight down)
+    range_m = np.maximum(float(c[2]) - med, 1e-3)
+    expected = (grid.cell_m * cal.fx_px / (range_m * s)) * (grid.cell_m * cal.fy_px / (range_m * s))
+    keep = (n >= config.min_points) & (n >= config.min_fill * expected)
+    starts, n, med = starts[keep], n[keep], med[keep]
+    iqr = hs[starts + (3 * (n - 1)) // 4] - hs[starts + (n - 1) // 4]
+    cells = cs[starts]
+    # the sensor's sigma: mean over the cell by bincount on the unsorted points (cheap, and it is smooth)
+    sig_sum = np.bincount(cell, weights=sig, minlength=grid.nx * grid.ny)
+    cnt = np.bincount(cell, minlength=grid.nx * grid.ny)
+    sensor_sigma = sig_sum[cells] / np.maximum(cnt[cells], 1)
+    sigma = np.maximum(np.maximum(sensor_sigma, iqr * _IQR_TO_SIGMA / np.sqrt(n)), config.sigma_floor_m)
+    return PairCells(cells, med, sigma, n)
+
+
+def _disagreement(map_h, map_s, pair_h, pair_s, k_sigma, *, with_offset=False) -> tuple[float, float, int]:
+    """(share beyond k sigma, median residual [m] if ``with_offset`` else NaN, overlap cells) of two
+    aligned height arrays."""
+    both = np.isfinite(map_h) & np.isfinite(pair_h)
+    n = int(both.sum())
+    if not n:
+        return float("nan"), float("nan"), 0
+    r = pair_h[both] - map_h[both]
+    s2 = map_s[both] ** 2 + pair_s[both] ** 2
+    share = float(np.count_nonzero(r * r > (k_sigma * k_sigma) * s2)) / n
+    return share, float(np.median(r)) if with_offset else float("nan"), n
+
+
+def _row_median(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Median over each row's finite entries (NaN where none) and their count; rows are short (the
+    reservoir), so one sort beats ``nanmedian``."""
+    srt = np.sort(a, axis=1)  # NaN sort last
+    m = np.isfinite(a).sum(axis=1)
+    i = np.arange(len(a))
+    lo, hi = srt[i, np.maximum(m - 1, 0) // 2], srt[i, m // 2]
+    return np.where(m > 0, 0.5 * (lo + hi), np.nan).astype(np.float32), m
+
+
+class MapFusion:
+    """The incremental map (module docstring): ``add_pair`` per pair, then read the arrays."""
+
+    def __init__(self, grid: MapGrid, cal: StereoCalibration, config: FusionConfig | None = None):
+        self.grid, self.cal, self.config = grid, cal, config or FusionConfig()
+        k, n = self.config.reservoir, grid.nx * grid.ny
+        self._h = np.full((n, k), np.nan, np.float32)
+        self._s = np.full((n, k), np.nan, np.float32)
+        self._n = np.zeros(n, np.int32)
+        self._max = np.full(n, np.nan, np.float32)
+        # the fused estimate, kept current for the cells each pair touches
+        self._fused_h = np.full(n, np.nan, np.float32)
+        self._fused_s = np.full(n, np.nan, np.float32)
+        self.reports: list[PairReport] = []
+        self._rays = pixel_rays(cal, self.config.stride)
+
+    # --- reading -------------------------------------------------------------------------------
+    def _estimate(self, cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Height and sigma [m] of ``cells`` from their reservoirs (see :attr:`sigma_m`)."""
+        h, s = self._h[cells], self._s[cells]
+        med, m = _row_median(h)
+        mad, _ = _row_median(np.abs(h - med[:, None]))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            own2 = np.nansum(s * s, axis=1) / (m * m)
+            scatter = np.where(m >= 3, _MAD_TO_SIGMA * mad / np.sqrt(np.maximum(m - 1, 1)), 0.0)
+            sigma = np.where(m > 0, np.sqrt(own2 + scatter * scatter), np.nan).astype(np.float32)
+        return med, sigma
+
+    def _height_flat(self, cells=None) -> np.ndarray:
+        return self._fused_h if cells is None else self._fused_h[cells]
+
+    def _sigma_flat(self, cells=None) -> np.ndarray:
+        return self._fused_s if cells is None else self._fused_s[cells]
+
+    @property
+    def height_m(self) -> np.ndarray:
+        """(ny, nx) float32 fused height [m]; NaN = unknown."""
+        return self._height_flat().reshape(self.grid.ny, self.grid.nx)
+
+    @property
+    def sigma_m(self) -> np.ndarray:
+        """(ny, nx) float32 1-sigma [m]: sqrt(mean own sigma^2 / m + (1.4826 MAD / sqrt(m - 1))^2), the
+        second term from m >= 3 pair medians on."""
+        return self._sigma_flat().reshape(self.grid.ny, self.grid.nx)
+
+    @property
+    def n_obs(self) -> np.ndarray:
+        """(ny, nx) int32 accepted pairs that saw each cell (all of them, not only the kept ones)."""
+        return self._n.reshape(self.grid.ny, self.grid.nx).copy()
+
+    @property
+    def max_m(self) -> np.ndarray:
+        """(ny, nx) float32 largest accepted pair median [m] (the planner's conservative height)."""
+        return self._max.reshape(self.grid.ny, self.grid.nx).copy()
+
+    @property
+    def valid(self) -> np.ndarray:
+        return self.n_obs > 0
+
+    # --- fusing --------------------------------------------------------------------------------
+    def add_pair(self, result: StereoResult, *, pair_id: int | None = None) -> PairReport:
+        """Check one pair against the map and fuse it if consistent; the report is also kept."""
+        pid = len(self.reports) if pair_id is None else int(pair_id)
+        if result.depth_m.shape != (self.cal.height_px, self.cal.width_px):
+            raise ValueError(f"depth map {result.depth_m.shape} does not match the calibration's "
+                             f"{self.cal.height_px} x {self.cal.width_px} image")
+        pc = pair_cells(result, self.cal, self.grid, self.config, self._rays)
+        if not len(pc.cell):
+            rep = PairReport(pid, False, "outside_grid", 0, 0)
+        else:
+            rep = self._check(pid, pc)
+            if rep.accepted:
+                self._fuse(pc)
+        self.reports.append(rep)
+        return rep
+
+    def _check(self, pid: int, pc: PairCells) -> PairReport:
+        cfg, g = self.config, self.grid
+        known = self._n[pc.cell] > 0
+        n_overlap = int(known.sum())
+        if n_overlap < cfg.min_overlap_cells:
+            return PairReport(pid, True, "no_overlap", len(pc.cell), n_overlap)
+        # the pair's window of the grid, widened by the searched shift
+        jy, ix = np.divmod(pc.cell, g.nx)
+        m = cfg.max_shift_cells
+        j0, j1 = max(int(jy.min()) - m, 0), min(int(jy.max()) + m + 1, g.ny)
+        i0, i1 = max(int(ix.min()) - m, 0), min(int(ix.max()) + m + 1, g.nx)
+        win = (np.arange(j0, j1)[:, None] * g.nx + np.arange(i0, i1)[None, :]).ravel()
+        shape = (j1 - j0, i1 - i0)
+        map_h = self._height_flat(win).reshape(shape)
+        map_s = self._sigma_flat(win).reshape(shape)
+        ph = np.full(shape, np.nan, np.float32)
+        ps = np.full(shape, np.nan, np.float32)
+        ph[jy - j0, ix - i0], ps[jy - j0, ix - i0] = pc.height_m, pc.sigma_m
+        d0, offset, _ = _disagreement(map_h, map_s, ph, ps, cfg.k_sigma, with_offset=True)
+        best, best_d = (0, 0), d0
+        shifts = [(dx, dy) for dy in range(-m, m + 1) for dx in range(-m, m + 1) if (dx, dy) != (0, 0)]
+        for dx, dy in shifts if d0 >= cfg.min_disagreement else ():
+            d, _, n = _disagreement(map_h, map_s, _shifted(ph, dx, dy), _shifted(ps, dx, dy), cfg.k_sigma)
+            if n >= cfg.min_overlap_cells and d < best_d:
+                best, best_d = (dx, dy), d
+        base = dict(pair_id=pid, n_cells=len(pc.cell), n_overlap=n_overlap, offset_m=offset, disagreement=d0,
+                    best_shift_cells=best, best_disagreement=best_d)
+        both = np.isfinite(map_h) & np.isfinite(ph)
+        s_med = float(np.median(np.sqrt(map_s[both] ** 2 + ps[both] ** 2)))
+        if abs(offset) > cfg.k_sigma * s_med:
+            return PairReport(accepted=False, reason="height_inconsistent", **base)
+        if best != (0, 0) and d0 >= cfg.min_disagreement and d0 >= cfg.shift_gain * best_d:
+            return PairReport(accepted=False, reason="pose_inconsistent", **base)
+        return PairReport(accepted=True, reason=None, **base)
+
+    def _fuse(self, pc: PairCells) -> None:
+        slot = self._n[pc.cell] % self.config.reservoir
+        self._h[pc.cell, slot] = pc.height_m
+        self._s[pc.cell, slot] = pc.sigma_m
+        self._n[pc.cell] += 1
+        self._max[pc.cell] = np.fmax(self._max[pc.cell], pc.height_m)
+        self._fused_h[pc.cell], self._fused_s[pc.cell] = self._estimate(pc.cell)
+
+
+def _shifted(a: np.ndarray, dx: int, dy: int) -> np.ndarray:
+    """``a`` moved by (dx, dy) cells (x = columns), NaN where nothing moved in."""
+    out = np.full_like(a, np.nan)
+    H, W = a.shape
+    out[max(dy, 0):H + min(dy, 0), max(dx, 0):W + min(dx, 0)] = a[max(-dy, 0):H - max(dy, 0), max(-dx, 0):W - max(dx, 0)]
+    return out
+
+
+# --- obstacles and export ----------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A connected group of cells above the floor: footprint bbox [m] (x0, y0, x1, y1), area [m^2],
+    top height [m] (largest cell height) and cells."""
+
+    label: int
+    bbox_m: tuple[float, float, float, float]
+    area_m2: float
+    height_m: float
+    n_cells: int
+
+
+def obstacle_map(height_m: np.ndarray, grid: MapGrid, *, threshold_m: float = 0.03, min_cells: int = 1,
+                 floor_m: float = 0.0) -> tuple[np.ndarray, list[Obstacle]]:
+    """Label image (ny, nx) int32 (0 = free or unknown) and the obstacles: known cells more than
+    ``threshold_m`` above ``floor_m``, 8-connected, groups of at least ``min_cells`` cells."""
+    if not threshold_m > 0:
+        raise ValueError(f"threshold_m must be a positive height in m, got {threshold_m!r}")
+    with np.errstate(invalid="ignore"):
+        occ = (np.nan_to_num(height_m, nan=-np.inf) - floor_m > threshold_m).astype(np.uint8)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(occ, connectivity=8)
+    out = np.zeros_like(labels)
+    obstacles = []
+    c = grid.cell_m
+    for lab in range(1, n):
+        x, y, w, h, area = (int(v) for v in stats[lab])
+        if area < min_cells:
+            continue
+        k = len(obstacles) + 1
+        mask = labels == lab
+        out[mask] = k
+        obstacles.append(Obstacle(k, (grid.x0_m + x * c, grid.y0_m + y * c, grid.x0_m + (x + w) * c,
+                                      grid.y0_m + (y + h) * c), area * c * c, float(np.nanmax(height_m[mask])), area))
+    return out, obstacles
+
+
+def _atomic_write(path, data: bytes) -> None:
+    path = os.fspath(path)
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", dir=os.path.dirname(path) or ".")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def save_height_png(path, height_m: np.ndarray, grid: MapGrid, *, scale_m: float = 1e-4,
+                    offset_m: float = -1.0) -> dict:
+    """16-bit PNG of ``height = offset_m + scale_m * value`` (value 0 = unknown) and its JSON sidecar
+    (``path`` + ``.json``); returns the sidecar. Defaults: 0.1 mm steps from -1 m to 5.55 m."""
+    h = np.asarray(height_m, np.float64)
+    v = np.rint((h - offset_m) / scale_m)
+    known = np.isfinite(v)
+    if known.any() and (v[known].min() < 1 or v[known].max() > 65535):
+        raise ValueError(f"heights {np.nanmin(h):.3f}..{np.nanmax(h):.3f} m do not fit 16 bits at scale "
+                         f"{scale_m} m and offset {offset_m} m")
+    img = np.where(known, v, 0).astype(np.uint16)[::-1]  # image row 0 = largest y (north up)
+    ok, buf = cv2.imencode(".png", img)
+    if not ok:
+        raise ValueError("cv2 could not encode the height PNG")
+    _atomic_write(path, buf.tobytes())
+    side = {"height_m": "offset_m + scale_m * value", "scale_m": scale_m, "offset_m": offset_m, "unknown_value": 0,
+            "row0": "largest y (image flipped so that +y is up)", "grid": asdict(grid)}
+    _atomic_write(os.fspath(path) + ".json", (json.dumps(side, indent=2) + "\n").encode())
+    return side
+
+
+def export_map_ply(path, height_m: np.ndarray, grid: MapGrid) -> int:
+    """The known cells as points (cell centre x, y, height) in a binary PLY; returns the count."""
+    xs, ys = grid.centres_m()
+    X, Y = np.meshgrid(xs, ys)
+    ok = np.isfinite(height_m)
+    return export_ply(path, np.column_stack([X[ok], Y[ok], height_m[ok]]))

@@ -1,0 +1,136 @@
+"""Fusion of many pairs into one height / obstacle map, on exact synthetic depth."""
+from __future__ import annotations
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from sensors.stereo.mapping import FusionConfig, MapFusion, MapGrid, obstacle_map, save_height_png, export_map_ply
+from tests.sensors.map_synth import CAMERA_Z_M, calibration, depth_over_boxes, result, with_outliers
+
+#: A box (x0, y0, x1, y1, top) and a low slab on the floor [m].
+BOXES = [(1.0, 1.0, 1.4, 1.3, 0.25), (2.2, 0.6, 2.5, 0.9, 0.06)]
+#: Camera stops (centre x, y) of a 3 x 2 raster with overlap.
+STOPS = [(x, y) for y in (0.8, 1.5) for x in (1.0, 1.8, 2.6)]
+#: Exact depth: fused heights agree with the planes to the height quantum and the median's choice.
+EXACT_TOL_M = 1e-3
+
+
+def _grid():
+    return MapGrid.covering((0.0, 3.5), (0.0, 2.5), 0.05)
+
+
+def _fuse(cal, *, outliers=0.0, extra=()):
+    fusion = MapFusion(_grid(), cal)
+    for k, (x, y) in enumerate(STOPS):
+        c = (x, y, CAMERA_Z_M)
+        d = depth_over_boxes(cal, c, BOXES)
+        if outliers:
+            d = with_outliers(d, outliers, seed=k)
+        fusion.add_pair(result(d, c))
+    for c_true, c_told, scale in extra:
+        fusion.add_pair(result(depth_over_boxes(cal, c_true, BOXES) * scale, c_told))
+    return fusion
+
+
+def _interior(grid, box, margin_cells=1):
+    xs, ys = grid.centres_m()
+    x0, y0, x1, y1 = box[:4]
+    m = margin_cells * grid.cell_m
+    return ((xs[None, :] > x0 + m) & (xs[None, :] < x1 - m) & (ys[:, None] > y0 + m) & (ys[:, None] < y1 - m))
+
+
+def _floor_cells(grid, margin_cells=2):
+    free = np.ones((grid.ny, grid.nx), bool)
+    for b in BOXES:
+        free &= ~_interior(grid, (b[0] - 2 * margin_cells * grid.cell_m, b[1] - 2 * margin_cells * grid.cell_m,
+                                  b[2] + 2 * margin_cells * grid.cell_m, b[3] + 2 * margin_cells * grid.cell_m), 0)
+    return free
+
+
+@pytest.mark.parametrize("outliers", [0.0, 0.05])
+def test_fused_heights_are_the_planes_even_with_outlier_disparities(outliers):
+    cal = calibration(scale=0.5)
+    f = _fuse(cal, outliers=outliers)
+    h, g = f.height_m, f.grid
+    assert all(r.accepted for r in f.reports), f.reports
+    floor = _floor_cells(g) & f.valid
+    assert floor.sum() > 1000
+    assert np.nanmax(np.abs(h[floor])) < EXACT_TOL_M
+    for b in BOXES:
+        top = _interior(g, b)
+        assert top.sum() >= 8 and f.valid[top].all()
+        assert np.max(np.abs(h[top] - b[4])) < EXACT_TOL_M
+    # unknown stays unknown: the grid's far corner is outside every view
+    assert not f.valid[-1, -1] and np.isnan(h[-1, -1])
+
+
+def test_sigma_and_counts():
+    f = _fuse(calibration(scale=0.5))
+    s, n = f.sigma_m, f.n_obs
+    assert n.max() >= 2 and (n[f.valid] >= 1).all()
+    assert np.all(np.isfinite(s[f.valid])) and np.all(np.isnan(s[~f.valid]))
+    # sigma 2 mm per pair from the sensor; a cell seen twice averages it (scatter of exact data is 0)
+    twice = n == 2
+    assert np.allclose(s[twice & _floor_cells(f.grid)], 0.002 / np.sqrt(2), rtol=0.05)
+
+
+def test_a_slipped_pair_is_rejected_with_its_reason():
+    cal = calibration(scale=0.5)
+    # the counts say the camera stood 0.15 m (3 cells) west of where it rendered from
+    slip = ((1.4, 1.1, CAMERA_Z_M), (1.25, 1.1, CAMERA_Z_M), 1.0)
+    f = _fuse(cal, extra=[slip])
+    rep = f.reports[-1]
+    assert not rep.accepted and rep.reason == "pose_inconsistent", rep
+    assert rep.best_shift_cells == (3, 0)
+    # and the map is untouched by it: the big box's edges still sit where they are
+    assert np.max(np.abs(f.height_m[_interior(f.grid, BOXES[0])] - BOXES[0][4])) < EXACT_TOL_M
+    # the same pair with the right counts is accepted (the test can fail both ways)
+    ok = _fuse(cal, extra=[((1.4, 1.1, CAMERA_Z_M), (1.4, 1.1, CAMERA_Z_M), 1.0)]).reports[-1]
+    assert ok.accepted and ok.reason is None, ok
+
+
+def test_a_pair_with_a_wrong_baseline_scale_is_rejected():
+    # 2 % too long a baseline: every depth 2 % long, the floor 57 mm low
+    f = _fuse(calibration(scale=0.5), extra=[((1.4, 1.1, CAMERA_Z_M), (1.4, 1.1, CAMERA_Z_M), 1.02)])
+    rep = f.reports[-1]
+    assert not rep.accepted and rep.reason == "height_inconsistent", rep
+    assert rep.offset_m == pytest.approx(-0.02 * CAMERA_Z_M, abs=0.01)
+
+
+def test_first_pair_is_unchecked_and_says_so():
+    f = _fuse(calibration(scale=0.5))
+    assert f.reports[0].reason == "no_overlap" and f.reports[0].accepted
+
+
+def test_obstacles_have_their_footprint_and_height():
+    f = _fuse(calibration(scale=0.5))
+    labels, obs = obstacle_map(f.height_m, f.grid, threshold_m=0.03)
+    assert len(obs) == 2
+    obs = sorted(obs, key=lambda o: -o.height_m)
+    for o, b in zip(obs, BOXES):
+        assert o.height_m == pytest.approx(b[4], abs=EXACT_TOL_M)
+        assert o.bbox_m == pytest.approx(b[:4], abs=f.grid.cell_m + 1e-9)
+        assert o.area_m2 == pytest.approx((b[2] - b[0]) * (b[3] - b[1]), rel=0.25)
+    assert labels.max() == 2
+
+
+def test_png_round_trip_and_ply(tmp_path):
+    f = _fuse(calibration(scale=0.5))
+    side = save_height_png(tmp_path / "h.png", f.height_m, f.grid)
+    img = cv2.imread(str(tmp_path / "h.png"), cv2.IMREAD_UNCHANGED)[::-1]
+    assert img.dtype == np.uint16
+    back = np.where(img == 0, np.nan, side["offset_m"] + side["scale_m"] * img.astype(float))
+    assert np.array_equal(np.isnan(back), ~f.valid)
+    assert np.nanmax(np.abs(back - f.height_m)) <= side["scale_m"] / 2 + 1e-7
+    assert json.loads((tmp_path / "h.png.json").read_text())["grid"]["nx"] == f.grid.nx
+    assert export_map_ply(tmp_path / "h.ply", f.height_m, f.grid) == int(f.valid.sum())
+
+
+def test_bad_config_and_grid_name_the_value():
+    with pytest.raises(ValueError, match="cell_m"):
+        MapGrid(0.0, 0.0, -0.05, 10, 10)
+    with pytest.raises(ValueError, match="k_sigma"):
+        FusionConfig(k_sigma=0)
