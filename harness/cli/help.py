@@ -30,6 +30,10 @@ DESCRIPTIONS: dict[str, str] = {
     "gate": "Regression gate: run the fixed suite (or judge a finished sweep with --from-results) and "
             "compare its headline metrics with a baseline, seed distribution against seed distribution "
             "(significance and effect size). --update-baseline writes the baseline instead.",
+    "map": "Map the hall floor as a crane would: a raster (or list) of stops from the scenario's [map] "
+           "section, a stereo pair at each with the encoder counts, fused into one height and obstacle map "
+           "and scored against the exact truth map (ray cast down); writes DIR/index.html, DIR/summary.json "
+           "and the maps. The directory appears only when complete.",
     "report": "(Re)write a sweep's report, DIR/index.html with its figures in DIR/report/, from the "
               "results on disk (the failure gallery re-senses cached renders).",
 }

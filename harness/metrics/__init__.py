@@ -11,6 +11,7 @@ family          function                          source                      mo
 ``depth``       :func:`depth_errors`              AbsRel/RMSE/δ1 (Eigen 2014) stereo
 ``heightmap``   :func:`heightmap_errors`          RMSE vs truth height map    stereo
 ``sway``        :func:`score_sway`                metrics.md, paper §2        sway
+``map``         :func:`score_map`                 workspace map vs truth map  mapping
 ==============  ================================  ==========================  ========
 
 Names are ``family.quantity_unit``; a bracketed qualifier picks one instance of a metric without
@@ -40,6 +41,7 @@ from harness.metrics.disparity import (
     score_disparity,
 )
 from harness.metrics.heightmap import HeightMapErrors, heightmap_errors
+from harness.metrics.mapping import MapScores, score_map
 from harness.metrics.stereo import MarkerErrors, marker_range_errors
 from harness.metrics.sway import (
     Lag,
@@ -59,12 +61,12 @@ __all__ = ["Metric", "METRICS", "HEADLINE_METRICS", "FAMILY_MODULE", "BETTER_DIR
            "get_metric", "metric_names", "metric_versions", "split_metric_name",
            "marker_range_errors", "MarkerErrors", "score_disparity", "middlebury", "eth3d", "kitti_d1",
            "DisparityScores", "MaskScores", "MiddleburyScores", "Eth3dScores", "depth_errors", "DepthErrors",
-           "heightmap_errors", "HeightMapErrors", "score_sway", "sway_errors", "latency_stats", "lag_by_xcorr",
+           "heightmap_errors", "HeightMapErrors", "score_map", "MapScores", "score_sway", "sway_errors", "latency_stats", "lag_by_xcorr",
            "phase_lag_deg", "pendulum_frequency_hz", "SwayScores", "SwayErrors", "LatencyStats", "Lag", "NoLag"]
 
 #: The module under test whose output each family scores (the gate's "module identity" key).
 FAMILY_MODULE = {"marker": "stereo", "disparity": "stereo", "depth": "stereo", "heightmap": "stereo",
-                 "sway": "sway"}
+                 "map": "stereo", "sway": "sway"}
 BETTER_DIRECTIONS = ("lower", "higher", "zero")
 
 
@@ -181,6 +183,22 @@ _ENTRIES: list[Metric] = [
     Metric("heightmap.rmse_m", "m", "lower", "RMSE of h - h_gt over cells defined in both height maps", 0.01),
     Metric("heightmap.max_abs_error_m", "m", "lower", "max |h - h_gt| over cells defined in both maps", 0.05),
     Metric("heightmap.coverage", "1", "higher", "share of defined truth cells that the map defines", 0.02),
+    # workspace map (harness.metrics.mapping): qualifier [all] / [smooth] (without step cells)
+    Metric("map.height_rmse_m", "m", "lower", "RMSE of h - h_gt over scored map cells", 0.002, qualifier="cells"),
+    Metric("map.height_p95_m", "m", "lower", "95th percentile of |h - h_gt| (the error a 95 % share of scored cells stays within)", 0.004,
+           qualifier="cells"),
+    Metric("map.height_max_abs_m", "m", "lower", "max |h - h_gt| over scored map cells", 0.05, qualifier="cells"),
+    Metric("map.coverage", "1", "higher", "share of known truth cells inside the scan's footprints that the map knows",
+           0.01),
+    Metric("map.outlier_share", "1", "lower", "share of scored cells with |h - h_gt| > 3 sigma stated", 0.01),
+    Metric("map.coverage_2sigma", "1", "higher", "share of scored cells with |h - h_gt| <= 2 sigma (Gaussian: 0.95)",
+           0.03),
+    Metric("map.obstacle_recall", "1", "higher", "share of true obstacles of a size class touched by an estimate",
+           0.01, qualifier="size class"),
+    Metric("map.obstacle_precision", "1", "higher", "share of estimated obstacles touching a true one of the class",
+           0.01, qualifier="size class"),
+    Metric("map.free_space_false_alarm", "1", "lower", "share of truly free seen cells the map marks occupied", 0.002),
+    Metric("map.time_per_pair_ms", "ms", "lower", "median fusion time per pair over the scan (its max: summary.json)", 2.0),
     Metric("sway.rmse_deg", "deg", "lower", "metrics.md: RMS of measured - true angle over measured frames", 0.05),
     Metric("sway.bias_deg", "deg", "zero", "metrics.md: mean of measured - true angle over measured frames", 0.05),
     Metric("sway.max_abs_deg", "deg", "lower", "metrics.md: max |measured - true| over measured frames", 0.2),

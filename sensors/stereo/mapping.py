@@ -25,7 +25,7 @@ from __future__ import annotations
 import json
 import os
 import tempfile
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import cv2
 import numpy as np
@@ -107,6 +107,11 @@ class FusionConfig:
     ``shift_gain``              disagreement share at zero shift over the best shift's      1
                                 that counts as slip (with ``min_disagreement``)
     ``min_disagreement``        least share of disagreeing overlap cells to call slip       1
+    ``floor_datum``             take the floor (z = 0, the calibrated camera height) as     -
+                                the pair's range reference (:func:`floor_datum`)
+    ``min_floor_share``         least share of a pair's points on the floor for the datum   1
+    ``pixel_correlation``       pixels per independent disparity (the matcher's window      1
+                                correlates neighbours; divides the points of a cell)
     ==========================  ==========================================================  ======
     """
 
@@ -121,6 +126,9 @@ class FusionConfig:
     max_shift_cells: int = 3
     shift_gain: float = 2.0
     min_disagreement: float = 0.02
+    floor_datum: bool = True
+    min_floor_share: float = 0.05
+    pixel_correlation: float = 4.0
 
     def __post_init__(self) -> None:
         problems = []
@@ -130,7 +138,7 @@ class FusionConfig:
                 problems.append(f"{name} must be an integer >= 1, got {v!r}")
         if not (isinstance(self.max_shift_cells, (int, np.integer)) and self.max_shift_cells >= 0):
             problems.append(f"max_shift_cells must be an integer >= 0, got {self.max_shift_cells!r}")
-        for name in ("sigma_floor_m", "k_sigma", "shift_gain", "min_disagreement", "min_fill", "speckle_k"):
+        for name in ("sigma_floor_m", "k_sigma", "shift_gain", "min_disagreement", "min_fill", "speckle_k", "min_floor_share", "pixel_correlation"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 problems.append(f"{name} must be positive, got {v!r}")
@@ -143,7 +151,9 @@ class PairReport:
     """What one pair did to the map. ``accepted`` False: its heights were not fused; ``reason`` (a
     key of :data:`PAIR_REASONS`) says why, or, accepted, why it went unchecked (None: checked, fine).
     ``offset_m`` is the median height residual against the map, ``disagreement`` the share of
-    overlap cells beyond k sigma at zero shift, ``best_shift_cells`` (dx, dy) the shift that agrees best."""
+    overlap cells beyond k sigma at zero shift, ``best_shift_cells`` (dx, dy) the shift that agrees best;
+    ``datum_offset_px`` the floor datum's disparity offset (NaN: not applied, ``datum_reason`` says why:
+    ``"off"`` or ``"no_floor"``) and ``floor_share`` the share of the pair's points on the floor."""
 
     pair_id: int
     accepted: bool
@@ -154,16 +164,62 @@ class PairReport:
     disagreement: float = float("nan")
     best_shift_cells: tuple[int, int] = (0, 0)
     best_disagreement: float = float("nan")
+    datum_offset_px: float = float("nan")
+    floor_share: float = float("nan")
+    datum_reason: str | None = None
 
 
 @dataclass(frozen=True)
 class PairCells:
-    """One pair's cell heights: flat cell indices, median height [m], 1-sigma [m], point counts."""
+    """One pair's cell heights: flat cell indices, median height [m], 1-sigma [m], point counts;
+    the floor datum's disparity offset [px] and floor share (NaN: not applied; ``datum_reason``)."""
 
     cell: np.ndarray
     height_m: np.ndarray
     sigma_m: np.ndarray
     n_points: np.ndarray
+    datum_offset_px: float = float("nan")
+    floor_share: float = float("nan")
+    datum_reason: str | None = None
+
+
+#: Height histogram bin of the floor search [m], and the least half-width of its window [m].
+_FLOOR_BIN_M = 0.01
+_FLOOR_WINDOW_MIN_M = 0.1
+#: The floor is the lowest histogram peak holding at least this share of the highest one.
+_FLOOR_PEAK_SHARE = 0.5
+
+
+def floor_datum(h_m: np.ndarray, z_m: np.ndarray, ray_z: np.ndarray, disp_px: np.ndarray, gain: np.ndarray,
+                c_z_m: float, sigma_m: float, min_share: float) -> tuple[float, float, str | None]:
+    """Disparity offset ``eps`` [px] that puts this pair's floor at z = 0, its floor share, and why not.
+
+    A residual rotation about the camera's y axis (which a flat floor cannot separate from the
+    baseline) shifts every disparity by ``eps (1 + x^2)`` (:mod:`.sensor`'s offset model). The floor
+    is the lowest height-histogram peak (1 cm bins within 4 sigma of z = 0) holding at least half
+    the highest peak's points; its points' exact floor depths ``z* = -c_z / ray_z`` give one
+    ``eps_i = d_i (1 - z_i / z*_i) / g_i`` each, and ``eps`` is their median.
+    """
+    w = max(4.0 * sigma_m, _FLOOR_WINDOW_MIN_M)
+    near = np.abs(h_m) < w
+    if near.sum() < min_share * len(h_m):
+        return float("nan"), float(near.mean()) if len(h_m) else 0.0, "no_floor"
+    counts = np.bincount(((h_m[near] + w) / _FLOOR_BIN_M).astype(np.int64), minlength=int(2 * w / _FLOOR_BIN_M) + 1)
+    smooth = np.convolve(counts, np.ones(3), mode="same")
+    peak = int(np.flatnonzero(smooth >= _FLOOR_PEAK_SHARE * smooth.max())[0])
+    # the peak may rise over several bins: climb to its top
+    while peak + 1 < len(smooth) and smooth[peak + 1] > smooth[peak]:
+        peak += 1
+    mode = (peak + 0.5) * _FLOOR_BIN_M - w
+    band = np.abs(h_m - mode) < 0.05
+    spread = _MAD_TO_SIGMA * float(np.median(np.abs(h_m[band] - mode))) if band.any() else 0.0
+    on = np.abs(h_m - mode) < max(3.0 * spread, _FLOOR_BIN_M)
+    share = float(on.mean())
+    if share < min_share:
+        return float("nan"), share, "no_floor"
+    z_star = -c_z_m / ray_z[on]
+    eps = disp_px[on] * (1.0 - z_m[on] / z_star) / gain[on]
+    return float(np.median(eps)), share, None
 
 
 def pixel_rays(cal: StereoCalibration, stride: int) -> np.ndarray:
@@ -196,15 +252,30 @@ def pair_cells(result: StereoResult, cal: StereoCalibration, grid: MapGrid, conf
         ok &= np.abs(depth - med3) <= np.float32(config.speckle_k) * sig  # False where sig is NaN
     z, sig = depth[ok], sig[ok]
     c = np.asarray(result.camera_centre_crane_m, np.float32)
+    eps, share, why = float("nan"), float("nan"), "off"
+    if config.floor_datum:
+        d = result.disparity_px[::s, ::s][ok]
+        xg = ((np.arange(0, cal.width_px, s, dtype=np.float32) + 0.5 - cal.cx_px) / cal.fx_px)
+        g = (1.0 + xg * xg)[None, :].repeat(depth.shape[0], axis=0)[ok]
+        rz = rays[2][ok]
+        fin = np.isfinite(d)
+        z, sig, d, g, rz = z[fin], sig[fin], d[fin], g[fin], rz[fin]
+        ok[ok] = fin
+        eps, share, why = floor_datum(z * rz + c[2], z, rz, d, g, float(c[2]), float(np.median(sig)) if len(sig) else 0.0,
+                                      config.min_floor_share)
+        if why is None:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                dd = d - np.float32(eps) * g
+                z = np.where(dd > 0, z * d / dd, np.nan).astype(np.float32)
     fx = (z * rays[0][ok] + np.float32(c[0] - grid.x0_m)) * np.float32(1.0 / grid.cell_m)
     fy = (z * rays[1][ok] + np.float32(c[1] - grid.y0_m)) * np.float32(1.0 / grid.cell_m)
     h = z * rays[2][ok] + np.float32(c[2])
-    inside = (fx >= 0) & (fx < grid.nx) & (fy >= 0) & (fy < grid.ny)
+    inside = (fx >= 0) & (fx < grid.nx) & (fy >= 0) & (fy < grid.ny) & np.isfinite(h)
     cell = fy[inside].astype(np.int64) * grid.nx + fx[inside].astype(np.int64)
     h, sig = h[inside], sig[inside]
     if not len(cell):
         e = np.zeros(0)
-        return PairCells(e.astype(np.int64), e, e, e.astype(np.int64))
+        return PairCells(e.astype(np.int64), e, e, e.astype(np.int64), eps, share, why)
     hmin = float(h.min())
     q = np.minimum(np.rint((h - hmin) / _KEY_QUANTUM_M).astype(np.int64), (1 << _KEY_HEIGHT_BITS) - 1)
     key = np.sort((cell << _KEY_HEIGHT_BITS) | q)
@@ -224,8 +295,11 @@ def pair_cells(result: StereoResult, cal: StereoCalibration, grid: MapGrid, conf
     sig_sum = np.bincount(cell, weights=sig, minlength=grid.nx * grid.ny)
     cnt = np.bincount(cell, minlength=grid.nx * grid.ny)
     sensor_sigma = sig_sum[cells] / np.maximum(cnt[cells], 1)
-    sigma = np.maximum(np.maximum(sensor_sigma, iqr * _IQR_TO_SIGMA / np.sqrt(n)), config.sigma_floor_m)
-    return PairCells(cells, med, sigma, n)
+    spread = iqr * _IQR_TO_SIGMA / np.sqrt(np.maximum(n / config.pixel_correlation, 1.0))
+    # with the floor as the range reference the sensor's own sigma (its baseline / offset part) no longer applies
+    own = spread if why is None else np.maximum(sensor_sigma, spread)
+    sigma = np.maximum(own, config.sigma_floor_m)
+    return PairCells(cells, med, sigma, n, eps, share, why)
 
 
 def _disagreement(map_h, map_s, pair_h, pair_s, k_sigma, *, with_offset=False) -> tuple[float, float, int]:
@@ -324,6 +398,7 @@ class MapFusion:
             rep = self._check(pid, pc)
             if rep.accepted:
                 self._fuse(pc)
+        rep = replace(rep, datum_offset_px=pc.datum_offset_px, floor_share=pc.floor_share, datum_reason=pc.datum_reason)
         self.reports.append(rep)
         return rep
 

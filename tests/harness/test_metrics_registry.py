@@ -57,6 +57,8 @@ def test_every_result_name_is_registered():
         M.score_disparity(gt, gt + rng.normal(0, 1, gt.shape), nonocc=gt > 10),
         M.depth_errors(gt, gt * 1.01),
         M.heightmap_errors(gt, gt + 0.01),
+        M.score_map(gt, gt + 0.01, np.full(gt.shape, 0.01), seen=gt > 0, step_cells=gt > 25, cell_m=0.05,
+                    threshold_m=20.0),
         M.score_sway(t, sway, np.roll(sway, 1), latency_ms=np.full(t.size, 20.0), frequency_hz=0.5),
     ]
     seen = set()

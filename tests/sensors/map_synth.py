@@ -34,10 +34,22 @@ def depth_over_boxes(cal: StereoCalibration, centre_m, boxes) -> np.ndarray:
     return depth.astype(np.float32)
 
 
-def result(depth_m: np.ndarray, centre_m, *, sigma_m: float = 0.002) -> StereoResult:
-    be = BaselineEstimate(0.03, 1e-5, "encoders", 0.03, 1e-5)
+#: Baseline of the drawn pairs [m].
+BASELINE_M = 0.15
+
+
+def result(depth_m: np.ndarray, centre_m, *, cal: StereoCalibration, sigma_m: float = 0.002,
+           offset_px: float = 0.0) -> StereoResult:
+    """A result with the depth given, or, with ``offset_px``, every disparity shifted by
+    ``offset_px (1 + x^2)`` (a residual rotation about the camera y axis) and the depth to match."""
+    fB = cal.fx_px * BASELINE_M
+    x = (np.arange(depth_m.shape[1]) + 0.5 - cal.cx_px) / cal.fx_px
+    disp = (fB / depth_m + offset_px * (1 + x * x)[None, :]).astype(np.float32)
+    if offset_px:
+        depth_m = (fB / disp).astype(np.float32)
+    be = BaselineEstimate(BASELINE_M, 1e-5, "encoders", BASELINE_M, 1e-5)
     return StereoResult(mode="refined", baseline=be, rotation_rad=(0.0, 0.0, 0.0), markers=(), missing_markers=(),
-                        disparity_px=np.full_like(depth_m, np.nan), depth_m=depth_m,
+                        disparity_px=disp, depth_m=depth_m,
                         depth_sigma_m=np.full_like(depth_m, sigma_m), timings_ms={},
                         camera_centre_crane_m=tuple(float(c) for c in centre_m))
 

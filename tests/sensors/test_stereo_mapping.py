@@ -22,16 +22,16 @@ def _grid():
     return MapGrid.covering((0.0, 3.5), (0.0, 2.5), 0.05)
 
 
-def _fuse(cal, *, outliers=0.0, extra=()):
-    fusion = MapFusion(_grid(), cal)
+def _fuse(cal, *, outliers=0.0, extra=(), offsets_px=(0.0,) * len(STOPS), config=None):
+    fusion = MapFusion(_grid(), cal, config)
     for k, (x, y) in enumerate(STOPS):
         c = (x, y, CAMERA_Z_M)
         d = depth_over_boxes(cal, c, BOXES)
         if outliers:
             d = with_outliers(d, outliers, seed=k)
-        fusion.add_pair(result(d, c))
+        fusion.add_pair(result(d, c, cal=cal, offset_px=offsets_px[k]))
     for c_true, c_told, scale in extra:
-        fusion.add_pair(result(depth_over_boxes(cal, c_true, BOXES) * scale, c_told))
+        fusion.add_pair(result(depth_over_boxes(cal, c_true, BOXES) * scale, c_told, cal=cal))
     return fusion
 
 
@@ -67,14 +67,32 @@ def test_fused_heights_are_the_planes_even_with_outlier_disparities(outliers):
     assert not f.valid[-1, -1] and np.isnan(h[-1, -1])
 
 
+def test_floor_datum_removes_a_residual_rotation_offset():
+    # up to 1 px of disparity offset per pair (a few mrad of unobserved rotation about the camera y
+    # axis): up to 0.18 m of height error without the datum
+    offsets = (0.8, -0.5, 0.3, -1.0, 0.6, 0.2)
+    cal = calibration(scale=0.5)
+    f = _fuse(cal, offsets_px=offsets)
+    off = _fuse(cal, offsets_px=offsets, config=FusionConfig(floor_datum=False, k_sigma=1e3))
+    floor = _floor_cells(f.grid) & f.valid
+    top = _interior(f.grid, BOXES[0])
+    assert np.nanmax(np.abs(off.height_m[floor])) > 0.05  # the test has something to remove
+    assert np.nanmax(np.abs(f.height_m[floor])) < EXACT_TOL_M
+    assert np.max(np.abs(f.height_m[top] - BOXES[0][4])) < 2 * EXACT_TOL_M
+
+
 def test_sigma_and_counts():
     f = _fuse(calibration(scale=0.5))
     s, n = f.sigma_m, f.n_obs
     assert n.max() >= 2 and (n[f.valid] >= 1).all()
     assert np.all(np.isfinite(s[f.valid])) and np.all(np.isnan(s[~f.valid]))
-    # sigma 2 mm per pair from the sensor; a cell seen twice averages it (scatter of exact data is 0)
+    # exact data on the floor datum: no spread, each pair at the sigma floor; two pairs average it
     twice = n == 2
-    assert np.allclose(s[twice & _floor_cells(f.grid)], 0.002 / np.sqrt(2), rtol=0.05)
+    floor = FusionConfig().sigma_floor_m
+    assert np.allclose(s[twice & _floor_cells(f.grid)], floor / np.sqrt(2), rtol=0.05)
+    # without the datum, the sensor's own 2 mm per pair stands
+    s_own = _fuse(calibration(scale=0.5), config=FusionConfig(floor_datum=False)).sigma_m
+    assert np.allclose(s_own[twice & _floor_cells(f.grid)], 0.002 / np.sqrt(2), rtol=0.05)
 
 
 def test_a_slipped_pair_is_rejected_with_its_reason():
@@ -90,14 +108,18 @@ def test_a_slipped_pair_is_rejected_with_its_reason():
     # the same pair with the right counts is accepted (the test can fail both ways)
     ok = _fuse(cal, extra=[((1.4, 1.1, CAMERA_Z_M), (1.4, 1.1, CAMERA_Z_M), 1.0)]).reports[-1]
     assert ok.accepted and ok.reason is None, ok
+    assert ok.datum_reason is None and abs(ok.datum_offset_px) < 1e-3 and ok.floor_share > 0.5
 
 
 def test_a_pair_with_a_wrong_baseline_scale_is_rejected():
-    # 2 % too long a baseline: every depth 2 % long, the floor 57 mm low
-    f = _fuse(calibration(scale=0.5), extra=[((1.4, 1.1, CAMERA_Z_M), (1.4, 1.1, CAMERA_Z_M), 1.02)])
+    # 2 % too long a baseline: every depth 2 % long, the floor 57 mm low (no floor datum: as where
+    # no floor is in view, the overlap check is the only guard)
+    f = _fuse(calibration(scale=0.5), extra=[((1.4, 1.1, CAMERA_Z_M), (1.4, 1.1, CAMERA_Z_M), 1.02)],
+              config=FusionConfig(floor_datum=False))
     rep = f.reports[-1]
     assert not rep.accepted and rep.reason == "height_inconsistent", rep
     assert rep.offset_m == pytest.approx(-0.02 * CAMERA_Z_M, abs=0.01)
+
 
 
 def test_first_pair_is_unchecked_and_says_so():
