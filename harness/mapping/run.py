@@ -135,7 +135,8 @@ def capture_stop(exp: Experiment, renderer: HallRenderer, stop: tuple[float, flo
 
 
 def seen_mask(exp: Experiment, plan: MapPlan) -> np.ndarray:
-    """Cells whose centre lies in some stop's first-camera floor footprint (the floor the scan sees)."""
+    """Cells whose centre lies in both floor footprints of some stop (the floor the scan sees in stereo:
+    the first camera's footprint less the strip the second shot, ``baseline`` further, misses)."""
     hx, hy, _ = footprint_half_m(exp)
     off = exp.scenario.stereo_camera.offset_m
     xs, ys = plan.grid.centres_m()
@@ -143,7 +144,8 @@ def seen_mask(exp: Experiment, plan: MapPlan) -> np.ndarray:
     seen = np.zeros(X.shape, bool)
     for x, y in plan.stops:
         cx, cy = x + off[0], y + off[1]
-        seen |= (np.abs(X - cx) <= hx) & (np.abs(Y - cy) <= hy)
+        b = exp.scenario.stereo.baseline_m
+        seen |= (X >= cx - hx + b) & (X <= cx + hx) & (np.abs(Y - cy) <= hy)
     return seen
 
 

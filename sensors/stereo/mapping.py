@@ -6,8 +6,17 @@ x in ``[x0_m + i cell_m, x0_m + (i + 1) cell_m)`` and likewise y (as :class:`.wo
 Per pair (:meth:`MapFusion.add_pair`): every ``stride``-th valid depth pixel is placed in the crane
 frame from the first camera's centre (encoder counts) and orientation (calibration; the depth lies
 on the first image's grid, so the self-rectification's rotation of the second shot is already in
-it); each cell the pair sees with at least ``min_points`` points gets the pair's *cell median*
-(robust to outlier disparities inside the cell) and a 1-sigma.
+it); isolated mismatches go first (3x3 median test against the pixel's own depth sigma); each cell
+the pair sees with at least ``min_points`` points, and at least ``min_fill`` of the pixels a surface
+there would fill, gets the pair's *cell median* (robust to outlier disparities inside the cell) and
+a 1-sigma.
+
+Floor datum (``floor_datum``, on by default): a residual rotation about the camera's y axis shifts
+every disparity alike, and on a mostly flat floor the pair's own rotation fit cannot tell it from
+the baseline (rendered paper-lab pairs at a 0.15 m baseline: offsets of -1 to +7 px). The floor at
+z = 0 (the calibrated camera height) is then the range reference: the offset that puts the pair's
+floor points at 0 is taken out of every disparity (:func:`floor_datum`). Where no floor is in view
+the pair keeps the sensor's own depth and sigma, and only the overlap check guards it.
 
 Consistency between overlapping pairs: in the cells that the map already knows, the pair's
 heights are compared with the map's. A pair is rejected, with the reason in its :class:`PairReport`,
@@ -152,7 +161,7 @@ class PairReport:
     key of :data:`PAIR_REASONS`) says why, or, accepted, why it went unchecked (None: checked, fine).
     ``offset_m`` is the median height residual against the map, ``disagreement`` the share of
     overlap cells beyond k sigma at zero shift, ``best_shift_cells`` (dx, dy) the shift that agrees best;
-    ``datum_offset_px`` the floor datum's disparity offset (NaN: not applied, ``datum_reason`` says why:
+    ``datum_offset_px`` the floor datum's disparity offset at the image centre (its (1 + x^2) term; NaN: not applied, ``datum_reason`` says why:
     ``"off"`` or ``"no_floor"``) and ``floor_share`` the share of the pair's points on the floor."""
 
     pair_id: int
@@ -188,22 +197,29 @@ _FLOOR_BIN_M = 0.01
 _FLOOR_WINDOW_MIN_M = 0.1
 #: The floor is the lowest histogram peak holding at least this share of the highest one.
 _FLOOR_PEAK_SHARE = 0.5
+#: At most this many floor points go into the datum's least-squares fit (evenly picked).
+_FLOOR_FIT_POINTS = 8000
 
 
-def floor_datum(h_m: np.ndarray, z_m: np.ndarray, ray_z: np.ndarray, disp_px: np.ndarray, gain: np.ndarray,
-                c_z_m: float, sigma_m: float, min_share: float) -> tuple[float, float, str | None]:
-    """Disparity offset ``eps`` [px] that puts this pair's floor at z = 0, its floor share, and why not.
+def floor_datum(h_m: np.ndarray, z_m: np.ndarray, ray_z: np.ndarray, disp_px: np.ndarray, basis: np.ndarray,
+                c_z_m: float, sigma_m: float, min_share: float) -> tuple[np.ndarray, float, str | None, float]:
+    """Disparity-offset coefficients [px] that put this pair's floor at z = 0, its floor share, why
+    not (None: applied), and the half-width [m] of the height band taken as floor.
 
-    A residual rotation about the camera's y axis (which a flat floor cannot separate from the
-    baseline) shifts every disparity by ``eps (1 + x^2)`` (:mod:`.sensor`'s offset model). The floor
-    is the lowest height-histogram peak (1 cm bins within 4 sigma of z = 0) holding at least half
-    the highest peak's points; its points' exact floor depths ``z* = -c_z / ray_z`` give one
-    ``eps_i = d_i (1 - z_i / z*_i) / g_i`` each, and ``eps`` is their median.
+    A residual rotation (wx, wy, wz) of the second shot adds the rotational part of the horizontal
+    flow to every disparity, ``f (-wy (1 + x^2) + wx x y + wz y)`` in normalised image coordinates;
+    on a mostly flat floor the pair's own rotation fit cannot tell its wy part from the baseline
+    (:mod:`.sensor`'s offset ``eps (1 + x^2)``). ``basis`` holds (1 + x^2, x y, y) per point. The
+    floor is the lowest height-histogram peak (1 cm bins within 4 sigma of z = 0) holding at least
+    half the highest peak's points; its points' exact floor depths ``z* = -c_z / ray_z`` give their
+    disparity excess ``d (1 - z / z*)``, fitted by least squares on the basis, once more without the
+    residuals beyond 3 robust sigmas.
     """
+    nan3 = np.full(3, np.nan)
     w = max(4.0 * sigma_m, _FLOOR_WINDOW_MIN_M)
     near = np.abs(h_m) < w
     if near.sum() < min_share * len(h_m):
-        return float("nan"), float(near.mean()) if len(h_m) else 0.0, "no_floor"
+        return nan3, float(near.mean()) if len(h_m) else 0.0, "no_floor", 0.0
     counts = np.bincount(((h_m[near] + w) / _FLOOR_BIN_M).astype(np.int64), minlength=int(2 * w / _FLOOR_BIN_M) + 1)
     smooth = np.convolve(counts, np.ones(3), mode="same")
     peak = int(np.flatnonzero(smooth >= _FLOOR_PEAK_SHARE * smooth.max())[0])
@@ -213,13 +229,21 @@ def floor_datum(h_m: np.ndarray, z_m: np.ndarray, ray_z: np.ndarray, disp_px: np
     mode = (peak + 0.5) * _FLOOR_BIN_M - w
     band = np.abs(h_m - mode) < 0.05
     spread = _MAD_TO_SIGMA * float(np.median(np.abs(h_m[band] - mode))) if band.any() else 0.0
-    on = np.abs(h_m - mode) < max(3.0 * spread, _FLOOR_BIN_M)
+    half = max(3.0 * spread, _FLOOR_BIN_M)
+    on = np.abs(h_m - mode) < half
     share = float(on.mean())
     if share < min_share:
-        return float("nan"), share, "no_floor"
-    z_star = -c_z_m / ray_z[on]
-    eps = disp_px[on] * (1.0 - z_m[on] / z_star) / gain[on]
-    return float(np.median(eps)), share, None
+        return nan3, share, "no_floor", half
+    step = max(1, int(on.sum()) // _FLOOR_FIT_POINTS)
+    idx = np.flatnonzero(on)[::step]
+    excess = (disp_px[idx] * (1.0 - z_m[idx] * ray_z[idx] / -c_z_m)).astype(np.float64)
+    A = basis[idx].astype(np.float64)
+    coef = np.linalg.lstsq(A, excess, rcond=None)[0]
+    r = excess - A @ coef
+    keep = np.abs(r) <= 3.0 * _MAD_TO_SIGMA * np.median(np.abs(r)) + 1e-9
+    if keep.sum() >= 3:
+        coef = np.linalg.lstsq(A[keep], excess[keep], rcond=None)[0]
+    return coef, share, None, half
 
 
 def pixel_rays(cal: StereoCalibration, stride: int) -> np.ndarray:
@@ -255,17 +279,20 @@ def pair_cells(result: StereoResult, cal: StereoCalibration, grid: MapGrid, conf
     eps, share, why = float("nan"), float("nan"), "off"
     if config.floor_datum:
         d = result.disparity_px[::s, ::s][ok]
-        xg = ((np.arange(0, cal.width_px, s, dtype=np.float32) + 0.5 - cal.cx_px) / cal.fx_px)
-        g = (1.0 + xg * xg)[None, :].repeat(depth.shape[0], axis=0)[ok]
+        xg = ((np.arange(0, cal.width_px, s, dtype=np.float32) + 0.5 - cal.cx_px) / cal.fx_px)[None, :]
+        yg = ((np.arange(0, cal.height_px, s, dtype=np.float32) + 0.5 - cal.cy_px) / cal.fy_px)[:, None]
+        basis = np.stack([np.broadcast_to(1.0 + xg * xg, depth.shape)[ok], (xg * yg)[ok],
+                          np.broadcast_to(yg, depth.shape)[ok]], axis=1)
         rz = rays[2][ok]
         fin = np.isfinite(d)
-        z, sig, d, g, rz = z[fin], sig[fin], d[fin], g[fin], rz[fin]
+        z, sig, d, basis, rz = z[fin], sig[fin], d[fin], basis[fin], rz[fin]
         ok[ok] = fin
-        eps, share, why = floor_datum(z * rz + c[2], z, rz, d, g, float(c[2]), float(np.median(sig)) if len(sig) else 0.0,
-                                      config.min_floor_share)
+        coef, share, why, band_m = floor_datum(z * rz + c[2], z, rz, d, basis, float(c[2]),
+                                               float(np.median(sig)) if len(sig) else 0.0, config.min_floor_share)
+        eps = float(coef[0])
         if why is None:
             with np.errstate(divide="ignore", invalid="ignore"):
-                dd = d - np.float32(eps) * g
+                dd = d - (basis @ coef.astype(np.float32))
                 z = np.where(dd > 0, z * d / dd, np.nan).astype(np.float32)
     fx = (z * rays[0][ok] + np.float32(c[0] - grid.x0_m)) * np.float32(1.0 / grid.cell_m)
     fy = (z * rays[1][ok] + np.float32(c[1] - grid.y0_m)) * np.float32(1.0 / grid.cell_m)
@@ -296,8 +323,15 @@ def pair_cells(result: StereoResult, cal: StereoCalibration, grid: MapGrid, conf
     cnt = np.bincount(cell, minlength=grid.nx * grid.ny)
     sensor_sigma = sig_sum[cells] / np.maximum(cnt[cells], 1)
     spread = iqr * _IQR_TO_SIGMA / np.sqrt(np.maximum(n / config.pixel_correlation, 1.0))
-    # with the floor as the range reference the sensor's own sigma (its baseline / offset part) no longer applies
-    own = spread if why is None else np.maximum(sensor_sigma, spread)
+    if why is None:
+        # With the floor as the range reference the sensor's own sigma (its baseline / offset part)
+        # no longer applies; what the pair's errors share across cells (sub-pixel bias, a residual
+        # tilt) shows as the scatter of its floor cells about z = 0.
+        fl = np.abs(med) < band_m
+        sys_m = _MAD_TO_SIGMA * float(np.median(np.abs(med[fl]))) if fl.any() else 0.0
+        own = np.sqrt(spread * spread + sys_m * sys_m)
+    else:
+        own = np.maximum(sensor_sigma, spread)
     sigma = np.maximum(own, config.sigma_floor_m)
     return PairCells(cells, med, sigma, n, eps, share, why)
 

@@ -39,13 +39,15 @@ BASELINE_M = 0.15
 
 
 def result(depth_m: np.ndarray, centre_m, *, cal: StereoCalibration, sigma_m: float = 0.002,
-           offset_px: float = 0.0) -> StereoResult:
-    """A result with the depth given, or, with ``offset_px``, every disparity shifted by
-    ``offset_px (1 + x^2)`` (a residual rotation about the camera y axis) and the depth to match."""
+           offset_px: float = 0.0, roll_px: float = 0.0) -> StereoResult:
+    """A result with the depth given, or, with ``offset_px`` / ``roll_px``, every disparity shifted by
+    ``offset_px (1 + x^2) + roll_px y`` (a residual rotation about the camera y / z axis, normalised
+    image coordinates) and the depth to match."""
     fB = cal.fx_px * BASELINE_M
     x = (np.arange(depth_m.shape[1]) + 0.5 - cal.cx_px) / cal.fx_px
-    disp = (fB / depth_m + offset_px * (1 + x * x)[None, :]).astype(np.float32)
-    if offset_px:
+    y = (np.arange(depth_m.shape[0]) + 0.5 - cal.cy_px) / cal.fy_px
+    disp = (fB / depth_m + offset_px * (1 + x * x)[None, :] + roll_px * y[:, None]).astype(np.float32)
+    if offset_px or roll_px:
         depth_m = (fB / disp).astype(np.float32)
     be = BaselineEstimate(BASELINE_M, 1e-5, "encoders", BASELINE_M, 1e-5)
     return StereoResult(mode="refined", baseline=be, rotation_rad=(0.0, 0.0, 0.0), markers=(), missing_markers=(),

@@ -22,14 +22,14 @@ def _grid():
     return MapGrid.covering((0.0, 3.5), (0.0, 2.5), 0.05)
 
 
-def _fuse(cal, *, outliers=0.0, extra=(), offsets_px=(0.0,) * len(STOPS), config=None):
+def _fuse(cal, *, outliers=0.0, extra=(), offsets_px=(0.0,) * len(STOPS), roll_px=0.0, config=None):
     fusion = MapFusion(_grid(), cal, config)
     for k, (x, y) in enumerate(STOPS):
         c = (x, y, CAMERA_Z_M)
         d = depth_over_boxes(cal, c, BOXES)
         if outliers:
             d = with_outliers(d, outliers, seed=k)
-        fusion.add_pair(result(d, c, cal=cal, offset_px=offsets_px[k]))
+        fusion.add_pair(result(d, c, cal=cal, offset_px=offsets_px[k], roll_px=roll_px * (-1) ** k))
     for c_true, c_told, scale in extra:
         fusion.add_pair(result(depth_over_boxes(cal, c_true, BOXES) * scale, c_told, cal=cal))
     return fusion
@@ -69,11 +69,11 @@ def test_fused_heights_are_the_planes_even_with_outlier_disparities(outliers):
 
 def test_floor_datum_removes_a_residual_rotation_offset():
     # up to 1 px of disparity offset per pair (a few mrad of unobserved rotation about the camera y
-    # axis): up to 0.18 m of height error without the datum
+    # axis, and a roll's 2 px per unit of normalised y): up to 0.2 m of height error without the datum
     offsets = (0.8, -0.5, 0.3, -1.0, 0.6, 0.2)
     cal = calibration(scale=0.5)
-    f = _fuse(cal, offsets_px=offsets)
-    off = _fuse(cal, offsets_px=offsets, config=FusionConfig(floor_datum=False, k_sigma=1e3))
+    f = _fuse(cal, offsets_px=offsets, roll_px=2.0)
+    off = _fuse(cal, offsets_px=offsets, roll_px=2.0, config=FusionConfig(floor_datum=False, k_sigma=1e3))
     floor = _floor_cells(f.grid) & f.valid
     top = _interior(f.grid, BOXES[0])
     assert np.nanmax(np.abs(off.height_m[floor])) > 0.05  # the test has something to remove
