@@ -3,7 +3,7 @@ the one-pair height map (:func:`sensors.stereo.workspace.height_map`) in the sam
 13): fusion <= 10 ms per pair on one core; quote it as the ratio to the one-pair map too.
 
 The pairs are drawn in code: a down-looking camera 2.85 m over a floor with one box, depth noise of
-the dense matcher's size (0.03 m) and 2 % wild mismatches, at a raster of stops that overlap.
+the dense matcher's size (0.03 m), the mapping scan's 0.15 m baseline, 2 % wild mismatches, at a raster of stops that overlap.
 """
 from __future__ import annotations
 
@@ -16,6 +16,7 @@ from sensors.stereo.contract import BaselineEstimate, StereoCalibration, StereoR
 from sensors.stereo.mapping import MapFusion, MapGrid
 from sensors.stereo.workspace import height_map
 
+_BASELINE_M = 0.15
 _CAL = StereoCalibration(fx_px=1081.081, fy_px=1081.081, cx_px=320.0, cy_px=240.0,
                          camera_origin_crane_m=(0.0, 0.0, 2.85))
 
@@ -30,8 +31,8 @@ def _pair(centre_m, rng: np.random.Generator) -> StereoResult:
     wild = rng.random(x.shape) < 0.02
     depth[wild] = rng.uniform(0.5, 4.0, int(wild.sum()))
     d = depth.astype(np.float32)
-    be = BaselineEstimate(0.03, 1e-5, "encoders", 0.03, 1e-5)
-    return StereoResult("refined", be, (0.0, 0.0, 0.0), (), (), np.full_like(d, np.nan), d,
+    be = BaselineEstimate(_BASELINE_M, 1e-5, "encoders", _BASELINE_M, 1e-5)
+    return StereoResult("refined", be, (0.0, 0.0, 0.0), (), (), (1081.081 * _BASELINE_M / d).astype(np.float32), d,
                         np.full_like(d, 0.03), {}, tuple(float(c) for c in centre_m))
 
 

@@ -162,7 +162,7 @@ class PairReport:
     ``offset_m`` is the median height residual against the map, ``disagreement`` the share of
     overlap cells beyond k sigma at zero shift, ``best_shift_cells`` (dx, dy) the shift that agrees best;
     ``datum_offset_px`` the floor datum's disparity offset at the image centre (its (1 + x^2) term; NaN: not applied, ``datum_reason`` says why:
-    ``"off"`` or ``"no_floor"``) and ``floor_share`` the share of the pair's points on the floor."""
+    ``"off"``, ``"no_floor"`` or ``"no_disparity"``) and ``floor_share`` the share of the pair's points on the floor."""
 
     pair_id: int
     accepted: bool
@@ -199,6 +199,8 @@ _FLOOR_WINDOW_MIN_M = 0.1
 _FLOOR_PEAK_SHARE = 0.5
 #: At most this many floor points go into the datum's least-squares fit (evenly picked).
 _FLOOR_FIT_POINTS = 8000
+#: Every this-many-th point estimates the floor band's spread.
+_SPREAD_STEP = 8
 
 
 def floor_datum(h_m: np.ndarray, z_m: np.ndarray, ray_z: np.ndarray, disp_px: np.ndarray, basis: np.ndarray,
@@ -209,13 +211,15 @@ def floor_datum(h_m: np.ndarray, z_m: np.ndarray, ray_z: np.ndarray, disp_px: np
     A residual rotation (wx, wy, wz) of the second shot adds the rotational part of the horizontal
     flow to every disparity, ``f (-wy (1 + x^2) + wx x y + wz y)`` in normalised image coordinates;
     on a mostly flat floor the pair's own rotation fit cannot tell its wy part from the baseline
-    (:mod:`.sensor`'s offset ``eps (1 + x^2)``). ``basis`` holds (1 + x^2, x y, y) per point. The
+    (:mod:`.sensor`'s offset ``eps (1 + x^2)``). ``basis`` (3, N) holds (1 + x^2, x y, y) per point. The
     floor is the lowest height-histogram peak (1 cm bins within 4 sigma of z = 0) holding at least
     half the highest peak's points; its points' exact floor depths ``z* = -c_z / ray_z`` give their
     disparity excess ``d (1 - z / z*)``, fitted by least squares on the basis, once more without the
     residuals beyond 3 robust sigmas.
     """
     nan3 = np.full(3, np.nan)
+    if not len(h_m):
+        return nan3, 0.0, "no_floor", 0.0
     w = max(4.0 * sigma_m, _FLOOR_WINDOW_MIN_M)
     near = np.abs(h_m) < w
     if near.sum() < min_share * len(h_m):
@@ -227,17 +231,18 @@ def floor_datum(h_m: np.ndarray, z_m: np.ndarray, ray_z: np.ndarray, disp_px: np
     while peak + 1 < len(smooth) and smooth[peak + 1] > smooth[peak]:
         peak += 1
     mode = (peak + 0.5) * _FLOOR_BIN_M - w
-    band = np.abs(h_m - mode) < 0.05
-    spread = _MAD_TO_SIGMA * float(np.median(np.abs(h_m[band] - mode))) if band.any() else 0.0
+    dev = np.abs(h_m - mode)
+    band = dev[::_SPREAD_STEP][dev[::_SPREAD_STEP] < 0.05]
+    spread = _MAD_TO_SIGMA * float(np.median(band)) if len(band) else 0.0
     half = max(3.0 * spread, _FLOOR_BIN_M)
-    on = np.abs(h_m - mode) < half
+    on = dev < half
     share = float(on.mean())
     if share < min_share:
         return nan3, share, "no_floor", half
     step = max(1, int(on.sum()) // _FLOOR_FIT_POINTS)
     idx = np.flatnonzero(on)[::step]
     excess = (disp_px[idx] * (1.0 - z_m[idx] * ray_z[idx] / -c_z_m)).astype(np.float64)
-    A = basis[idx].astype(np.float64)
+    A = basis[:, idx].T.astype(np.float64)
     coef = np.linalg.lstsq(A, excess, rcond=None)[0]
     r = excess - A @ coef
     keep = np.abs(r) <= 3.0 * _MAD_TO_SIGMA * np.median(np.abs(r)) + 1e-9
@@ -255,64 +260,107 @@ def pixel_rays(cal: StereoCalibration, stride: int) -> np.ndarray:
     return np.stack([R[0, k] * x + R[1, k] * y + R[2, k] for k in range(3)]).astype(np.float32)
 
 
-def pair_cells(result: StereoResult, cal: StereoCalibration, grid: MapGrid, config: FusionConfig,
-               rays: np.ndarray | None = None) -> PairCells:
-    """Cell medians of one pair's points (crane frame) on ``grid`` (see the module docstring).
+def rotation_basis(cal: StereoCalibration, stride: int) -> np.ndarray:
+    """(3, H' W') float32 (1 + x^2, x y, y) per ``stride``-th pixel, flat (see :func:`floor_datum`)."""
+    x = ((np.arange(0, cal.width_px, stride) + 0.5 - cal.cx_px) / cal.fx_px)[None, :]
+    y = ((np.arange(0, cal.height_px, stride) + 0.5 - cal.cy_px) / cal.fy_px)[:, None]
+    shape = (len(y), x.shape[1])
+    return np.stack([np.broadcast_to(1.0 + x * x, shape), x * y, np.broadcast_to(y, shape)]).reshape(3, -1).astype(np.float32)
 
-    A cell's sigma is the larger of the sensor's own depth sigma (mean over the cell: its
-    correlated part, e.g. the baseline, does not average down) and the cell's robust spread (IQR)
-    over sqrt(points), floored at ``sigma_floor_m``. ``rays``: :func:`pixel_rays` (computed if None).
-    A pixel with no depth sigma is no measurement.
-    """
+
+def _valid_pixels(result: StereoResult, config: FusionConfig, with_disparity: bool):
+    """Flat indices of the ``stride``-th pixels kept (finite, not speckle) and their depth, sigma and
+    (``with_disparity``) disparity (None where the result has none at all)."""
     s = config.stride
-    rays = pixel_rays(cal, s) if rays is None else rays
     depth = np.ascontiguousarray(result.depth_m[::s, ::s], np.float32)
-    sig = result.depth_sigma_m[::s, ::s]
+    sig = np.ascontiguousarray(result.depth_sigma_m[::s, ::s], np.float32)
     ok = np.isfinite(depth)
     # speckle filter: an isolated mismatch differs from its neighbours' median (holes count as 0,
     # so a pixel among holes goes too: unknown, not guessed)
     med3 = cv2.medianBlur(np.where(ok, depth, np.float32(0)), 3)
     with np.errstate(invalid="ignore"):
         ok &= np.abs(depth - med3) <= np.float32(config.speckle_k) * sig  # False where sig is NaN
-    z, sig = depth[ok], sig[ok]
+    d = None
+    if with_disparity:
+        disp = np.ascontiguousarray(result.disparity_px[::s, ::s], np.float32)
+        fin = np.isfinite(disp)
+        if (ok & fin).any():
+            ok &= fin
+            d = disp.ravel()
+    pix = np.flatnonzero(ok)
+    return pix, depth.ravel()[pix], sig.ravel()[pix], (None if d is None else d[pix])
+
+
+def pair_cells(result: StereoResult, cal: StereoCalibration, grid: MapGrid, config: FusionConfig,
+               rays: np.ndarray | None = None, basis: np.ndarray | None = None) -> PairCells:
+    """Cell medians of one pair's points (crane frame) on ``grid`` (see the module docstring).
+
+    A cell's 1-sigma: with the floor datum, its robust spread (IQR over the square root of its
+    independent points, ``pixel_correlation``) and the pair's floor-cell scatter in quadrature;
+    without, the larger of that spread and the sensor's own depth sigma (mean over the cell: its
+    correlated part, e.g. the baseline, does not average down); floored at ``sigma_floor_m``.
+    ``rays`` (:func:`pixel_rays`) and ``basis`` (:func:`rotation_basis`) are computed if None.
+    """
+    s = config.stride
+    rays = (pixel_rays(cal, s) if rays is None else rays).reshape(3, -1)
+    pix, z, sig, d = _valid_pixels(result, config, config.floor_datum)
     c = np.asarray(result.camera_centre_crane_m, np.float32)
-    eps, share, why = float("nan"), float("nan"), "off"
-    if config.floor_datum:
-        d = result.disparity_px[::s, ::s][ok]
-        xg = ((np.arange(0, cal.width_px, s, dtype=np.float32) + 0.5 - cal.cx_px) / cal.fx_px)[None, :]
-        yg = ((np.arange(0, cal.height_px, s, dtype=np.float32) + 0.5 - cal.cy_px) / cal.fy_px)[:, None]
-        basis = np.stack([np.broadcast_to(1.0 + xg * xg, depth.shape)[ok], (xg * yg)[ok],
-                          np.broadcast_to(yg, depth.shape)[ok]], axis=1)
-        rz = rays[2][ok]
-        fin = np.isfinite(d)
-        z, sig, d, basis, rz = z[fin], sig[fin], d[fin], basis[fin], rz[fin]
-        ok[ok] = fin
-        coef, share, why, band_m = floor_datum(z * rz + c[2], z, rz, d, basis, float(c[2]),
-                                               float(np.median(sig)) if len(sig) else 0.0, config.min_floor_share)
+    rz = rays[2][pix]
+    h = z * rz + c[2]
+    eps, share, why, band_m = float("nan"), float("nan"), "off", 0.0
+    if config.floor_datum and d is None:
+        why = "no_disparity"  # depth without disparity: nothing to correct, the sensor's depth stands
+    elif config.floor_datum:
+        basis = rotation_basis(cal, s) if basis is None else basis
+        b = basis[:, pix]
+        coef, share, why, band_m = floor_datum(h, z, rz, d, b, float(c[2]), float(np.median(sig)) if len(sig) else 0.0,
+                                               config.min_floor_share)
         eps = float(coef[0])
         if why is None:
             with np.errstate(divide="ignore", invalid="ignore"):
-                dd = d - (basis @ coef.astype(np.float32))
+                dd = d - (coef.astype(np.float32) @ b)
                 z = np.where(dd > 0, z * d / dd, np.nan).astype(np.float32)
-    fx = (z * rays[0][ok] + np.float32(c[0] - grid.x0_m)) * np.float32(1.0 / grid.cell_m)
-    fy = (z * rays[1][ok] + np.float32(c[1] - grid.y0_m)) * np.float32(1.0 / grid.cell_m)
-    h = z * rays[2][ok] + np.float32(c[2])
+            h = z * rz + c[2]
+    fx = (z * rays[0][pix] + np.float32(c[0] - grid.x0_m)) * np.float32(1.0 / grid.cell_m)
+    fy = (z * rays[1][pix] + np.float32(c[1] - grid.y0_m)) * np.float32(1.0 / grid.cell_m)
     inside = (fx >= 0) & (fx < grid.nx) & (fy >= 0) & (fy < grid.ny) & np.isfinite(h)
     cell = fy[inside].astype(np.int64) * grid.nx + fx[inside].astype(np.int64)
     h, sig = h[inside], sig[inside]
     if not len(cell):
         e = np.zeros(0)
         return PairCells(e.astype(np.int64), e, e, e.astype(np.int64), eps, share, why)
-    hmin = float(h.min())
-    q = np.minimum(np.rint((h - hmin) / _KEY_QUANTUM_M).astype(np.int64), (1 << _KEY_HEIGHT_BITS) - 1)
-    key = np.sort((cell << _KEY_HEIGHT_BITS) | q)
-    cs = key >> _KEY_HEIGHT_BITS
-    hs = (key & ((1 << _KEY_HEIGHT_BITS) - 1)) * _KEY_QUANTUM_M + hmin
+    return _cell_medians(cell, h, sig, float(c[2]), cal, grid, config, (eps, share, why, band_m))
+
+
+def _sorted_by_cell(cell: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Cells and heights sorted by (cell, height), by one sort of packed integer keys: 32-bit where
+    the pair's cell range leaves at least 16 bits of height (heights then exact to range / 2^16 or
+    better, 0.05 mm over 3 m), else 64-bit at :data:`_KEY_QUANTUM_M`."""
+    c0 = int(cell.min())
+    local = cell - c0
+    cell_bits = max(int(local.max()).bit_length(), 1)
+    hmin, span = float(h.min()), float(h.max()) - float(h.min())
+    if cell_bits <= 16:
+        hbits, dtype = 32 - cell_bits, np.uint32
+    else:
+        hbits, dtype = _KEY_HEIGHT_BITS, np.int64
+    top = (1 << hbits) - 1
+    quantum = max(span / top, 1e-9) if dtype is np.uint32 else _KEY_QUANTUM_M
+    q = np.minimum(np.rint((h - hmin) / quantum), top).astype(dtype)
+    key = np.sort((local.astype(dtype) << dtype(hbits)) | q)
+    return (key >> dtype(hbits)).astype(np.int64) + c0, (key & dtype(top)) * quantum + hmin
+
+
+def _cell_medians(cell, h, sig, c_z_m, cal, grid, config, datum) -> PairCells:
+    """Per-cell median, 1-sigma and count of one pair's points (see :func:`pair_cells`)."""
+    eps, share, why, band_m = datum
+    s = config.stride
+    cs, hs = _sorted_by_cell(cell, h)
     starts = np.flatnonzero(np.r_[True, cs[1:] != cs[:-1]])
     n = np.diff(np.r_[starts, len(cs)])
     med = 0.5 * (hs[starts + (n - 1) // 2] + hs[starts + n // 2])
     # pixels that a surface at the median height fills in one cell (the camera looks about straight down)
-    range_m = np.maximum(float(c[2]) - med, 1e-3)
+    range_m = np.maximum(c_z_m - med, 1e-3)
     expected = (grid.cell_m * cal.fx_px / (range_m * s)) * (grid.cell_m * cal.fy_px / (range_m * s))
     keep = (n >= config.min_points) & (n >= config.min_fill * expected)
     starts, n, med = starts[keep], n[keep], med[keep]
@@ -374,6 +422,7 @@ class MapFusion:
         self._fused_s = np.full(n, np.nan, np.float32)
         self.reports: list[PairReport] = []
         self._rays = pixel_rays(cal, self.config.stride)
+        self._basis = rotation_basis(cal, self.config.stride)
 
     # --- reading -------------------------------------------------------------------------------
     def _estimate(self, cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -425,7 +474,7 @@ class MapFusion:
         if result.depth_m.shape != (self.cal.height_px, self.cal.width_px):
             raise ValueError(f"depth map {result.depth_m.shape} does not match the calibration's "
                              f"{self.cal.height_px} x {self.cal.width_px} image")
-        pc = pair_cells(result, self.cal, self.grid, self.config, self._rays)
+        pc = pair_cells(result, self.cal, self.grid, self.config, self._rays, self._basis)
         if not len(pc.cell):
             rep = PairReport(pid, False, "outside_grid", 0, 0)
         else:
