@@ -162,8 +162,13 @@ class MapRun:
     render_s: float = 0.0
 
 
-def run_map(exp: Experiment, plan: MapPlan, *, config: FusionConfig | None = None, progress=None) -> MapRun:
-    """Scan, sense, fuse, score (module docstring). ``progress(k, n)`` after each stop."""
+def run_map(exp: Experiment, plan: MapPlan, *, config: FusionConfig | None = None, progress=None,
+            count_faults: dict[int, tuple[int, int]] | None = None) -> MapRun:
+    """Scan, sense, fuse, score (module docstring). ``progress(k, n)`` after each stop.
+
+    ``count_faults`` (tests): stop index -> (trolley, bridge) counts added to both shots' reports, a
+    slipped encoder that the overlap check must catch.
+    """
     scn = exp.scenario
     extra = objects_mod.shapes(list(plan.objects))
     renderer = HallRenderer(scn, extra_shapes=extra)
@@ -175,6 +180,10 @@ def run_map(exp: Experiment, plan: MapPlan, *, config: FusionConfig | None = Non
     for k, stop in enumerate(plan.stops):
         t0 = time.perf_counter()
         f1, f2 = capture_stop(exp, renderer, stop, k)
+        if count_faults and k in count_faults:
+            dt, db = count_faults[k]
+            f1, f2 = (replace(f, counts=replace(f.counts, trolley=f.counts.trolley + dt, bridge=f.counts.bridge + db))
+                      for f in (f1, f2))
         t1 = time.perf_counter()
         result = module.measure(f1, f2)
         t2 = time.perf_counter()

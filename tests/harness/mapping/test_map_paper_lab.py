@@ -2,23 +2,61 @@
 
 Bounds: height RMSE <= 10 mm, p95 <= 20 mm, coverage >= 98 % of the floor the scan sees,
 obstacles >= 5 cm tall and >= 10 cm wide found with recall and precision >= 99 %, 2-sigma
-coverage in [0.9, 0.99]. Nine stops over 3.2 m x 2.8 m at 16 spp: about 1.5 minutes here.
+coverage in [0.9, 0.99]. Nine stops over 3.2 m x 2.8 m at 16 spp, and a tenth that repeats the
+centre stop with its trolley encoder 478 counts (0.15 m) off: the overlap check must reject it, and
+the bounds hold with it in the scan. About 1.5 minutes here.
 """
 from __future__ import annotations
 
 import pytest
 
-from harness.mapping.run import load_map_scenario, plan_from_mapping, run_map
+from dataclasses import replace
+
+from harness.mapping.run import load_map_scenario, plan_from_mapping, run_map, with_quick
 
 SCENARIO = "scenes/mapping/paper-lab-objects.toml"
 
 
+#: The slipped stop's fault: 0.15 m of trolley travel at 3.14e-4 m per count.
+SLIP_COUNTS = 478
+
+
 @pytest.fixture(scope="module")
-def scores():
+def run():
     exp, section = load_map_scenario(SCENARIO)
-    run = run_map(exp, plan_from_mapping(section, exp))
-    assert not run.no_measurement, run.no_measurement
+    plan = plan_from_mapping(section, exp)
+    plan = replace(plan, stops=plan.stops + (plan.stops[4],))
+    r = run_map(exp, plan, count_faults={len(plan.stops) - 1: (SLIP_COUNTS, 0)})
+    assert not r.no_measurement, r.no_measurement
+    return r
+
+
+@pytest.fixture(scope="module")
+def scores(run):
     return run.scores
+
+
+@pytest.mark.slow
+def test_the_slipped_pair_is_rejected_with_its_reason(run):
+    rep = run.fusion.reports[-1]
+    # At this stop's render seed the sensor's own dense map is degenerate (its rotation fit leaves
+    # 2-8 % of the pixels: 60 cells), so the check sees a height offset first; both reasons reject.
+    assert not rep.accepted and rep.reason in ("pose_inconsistent", "height_inconsistent"), rep
+    assert all(r.accepted for r in run.fusion.reports[:-1]), run.fusion.reports
+
+
+@pytest.mark.slow
+def test_a_slipped_repeat_of_a_healthy_pair_is_caught_as_slip():
+    """Half resolution: the centre stop, a far stop, the centre stop again with the slipped count."""
+    exp, section = load_map_scenario(SCENARIO)
+    exp = with_quick(exp)
+    plan = plan_from_mapping(section, exp)
+    plan = replace(plan, stops=(plan.stops[4], plan.stops[8], plan.stops[4]))
+    r = run_map(exp, plan, count_faults={2: (SLIP_COUNTS, 0)})
+    rep = r.fusion.reports[-1]
+    assert rep.n_cells > 500, rep  # a healthy pair
+    assert not rep.accepted and rep.reason == "pose_inconsistent", rep
+    assert rep.best_shift_cells == (-3, 0)  # the counts put it 0.15 m (3 cells) too far along +x
 
 
 @pytest.mark.slow
