@@ -26,7 +26,7 @@ import numpy as np
 from harness.io.atomic import atomic_directory, write_json
 from harness.mapping.run import MapRun
 from harness.report.html import CSS, escape, num, pyplot
-from sensors.stereo.mapping import export_map_ply, obstacle_map, save_height_png
+from sensors.stereo.map_output import export_map_ply, obstacle_map, save_height_png
 
 #: Colour range of the error image [m] (symmetric).
 ERROR_RANGE_M = 0.05

@@ -7,7 +7,8 @@ import cv2
 import numpy as np
 import pytest
 
-from sensors.stereo.mapping import FusionConfig, MapFusion, MapGrid, obstacle_map, save_height_png, export_map_ply
+from sensors.stereo.map_output import export_map_ply, obstacle_map, save_height_png
+from sensors.stereo.mapping import FusionConfig, MapFusion, MapGrid
 from tests.sensors.map_synth import CAMERA_Z_M, calibration, depth_over_boxes, result, with_outliers
 
 #: A box (x0, y0, x1, y1, top) and a low slab on the floor [m].
