@@ -1,6 +1,7 @@
 """Mapping benchmark: fusing one 640x480 pair into a whole-hall map (6 m x 10 m, 5 cm cells), against
 the one-pair height map (:func:`sensors.stereo.workspace.height_map`) in the same run. Budget (issue
-13): fusion <= 10 ms per pair on one core; quote it as the ratio to the one-pair map too.
+13): fusion <= 10 ms per pair on one core; quote it as the ratio to the one-pair map too. The
+default stride (2) and stride 3 (every third pixel each way) are timed.
 
 The pairs are drawn in code: a down-looking camera 2.85 m over a floor with one box, depth noise of
 the dense matcher's size (0.03 m), the mapping scan's 0.15 m baseline, 2 % wild mismatches, at a raster of stops that overlap.
@@ -13,7 +14,7 @@ import numpy as np
 
 from harness.benchmarks import one_opencv_thread
 from sensors.stereo.contract import BaselineEstimate, StereoCalibration, StereoResult
-from sensors.stereo.mapping import MapFusion, MapGrid
+from sensors.stereo.mapping import FusionConfig, MapFusion, MapGrid
 from sensors.stereo.workspace import height_map
 
 _BASELINE_M = 0.15
@@ -40,17 +41,19 @@ def run(*, repeats: int) -> dict[str, list[float]]:
     rng = np.random.default_rng(13)
     stops = [(2.4 + 0.6 * (k % 3), 4.4 + 0.6 * (k // 3 % 3), 2.85) for k in range(9)]
     pairs = [_pair(c, rng) for c in stops]
-    out: dict[str, list[float]] = {"mapping.fuse_pair_640x480": [], "mapping.one_pair_height_map_640x480": []}
+    names = {2: "mapping.fuse_pair_640x480", 3: "mapping.fuse_pair_640x480_stride3"}
+    out: dict[str, list[float]] = {n: [] for n in names.values()}
+    out["mapping.one_pair_height_map_640x480"] = []
     with one_opencv_thread():
         for i in range(repeats):
-            fusion = MapFusion(MapGrid.covering((0.0, 6.0), (0.0, 10.0), 0.05), _CAL)
-            fusion.add_pair(pairs[0])  # the map already holds a pair: every timed one is checked
             p = pairs[1 + i % (len(pairs) - 1)]
-            t0 = time.perf_counter()
-            fusion.add_pair(p)
+            for stride, name in names.items():
+                fusion = MapFusion(MapGrid.covering((0.0, 6.0), (0.0, 10.0), 0.05), _CAL, FusionConfig(stride=stride))
+                fusion.add_pair(pairs[0])  # the map already holds a pair: every timed one is checked
+                t0 = time.perf_counter()
+                fusion.add_pair(p)
+                out[name].append((time.perf_counter() - t0) * 1e3)
             t1 = time.perf_counter()
             height_map(p, _CAL, cell_m=0.05, statistic="median")
-            t2 = time.perf_counter()
-            out["mapping.fuse_pair_640x480"].append((t1 - t0) * 1e3)
-            out["mapping.one_pair_height_map_640x480"].append((t2 - t1) * 1e3)
+            out["mapping.one_pair_height_map_640x480"].append((time.perf_counter() - t1) * 1e3)
     return out
