@@ -26,6 +26,7 @@ BENCHMARKS: dict[str, tuple[str, int]] = {
     "engine": ("harness.benchmarks.engine", 5),
     "stereo-real": ("harness.benchmarks.stereo_real", 3),
     "loop": ("harness.benchmarks.loop", 40),
+    "mapping": ("harness.benchmarks.mapping", 30),
 }
 
 

@@ -34,6 +34,10 @@ DESCRIPTIONS: dict[str, str] = {
             "each sensor frame, read by the module under test, handed to the controller after its latency; "
             "beside it the perfect sensor and the shaper alone. Writes DIR/summary.json, CSVs and "
             "DIR/index.html; the move's pass or fail against the spec is in summary.json, not the exit code.",
+    "map": "Map the hall floor as a crane would: a raster (or list) of stops from the scenario's [map] "
+           "section, a stereo pair at each with the encoder counts, fused into one height and obstacle map "
+           "and scored against the exact truth map (ray cast down); writes DIR/index.html, DIR/summary.json "
+           "and the maps. The directory appears only when complete.",
     "report": "(Re)write a sweep's report, DIR/index.html with its figures in DIR/report/, from the "
               "results on disk (the failure gallery re-senses cached renders).",
 }

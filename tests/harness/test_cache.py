@@ -214,7 +214,7 @@ def test_two_processes_render_a_key_once(tmp_path):
 
 @pytest.mark.parametrize("how", ["copy", "symlink"])
 def test_an_entry_under_another_key_is_corrupt_and_rerendered(tmp_path, how):
-    """Issue 17: a valid entry copied or linked under another key was used silently (another
+    """Before: a valid entry copied or linked under another key was used silently (another
     experiment's renders, cache_corrupt = 0). The key is inside the hashed content now."""
     cache = RenderCache(tmp_path, renders_type=CachedRenders)
     cache.get_or_render(KEY_A, Counter(seed=1))
@@ -258,7 +258,7 @@ def test_temporaries_of_killed_writers_are_removed_when_old(tmp_path):
 
 @pytest.mark.parametrize("umask, file_mode, dir_mode", [(0o022, 0o644, 0o755), (0o077, 0o600, 0o700)])
 def test_entries_and_outputs_honour_the_umask(tmp_path, umask, file_mode, dir_mode):
-    """Issue 17: entries and outputs were 0600/0700 whatever the umask (mkstemp/mkdtemp), so a
+    """Before: entries and outputs were 0600/0700 whatever the umask (mkstemp/mkdtemp), so a
     team could not share a cache or serve a report."""
     from harness.io.atomic import atomic_directory, write_json
     old = os.umask(umask)

@@ -98,7 +98,7 @@ def test_from_results_judges_a_finished_sweep(with_baseline, tmp_path, capsys):
 
 
 def test_a_changed_condition_is_not_comparable_and_the_gate_does_not_pass(with_baseline, tmp_path, capsys):
-    """Nothing compared is no pass (issue 17): exit 2, the summary says 0 of N compared, and the
+    """Nothing compared is no pass: exit 2, the summary says 0 of N compared, and the
     JUnit report carries an error instead of an all-skipped (green) suite."""
     import xml.etree.ElementTree as ET
     changed = SUITE.replace('"render.spp" = 4', '"render.spp" = 8')

@@ -188,7 +188,7 @@ def test_sigkill_then_resume_equals_an_uninterrupted_run(tmp_path):
 
 
 def test_a_sweep_with_failed_tasks_exits_1_and_its_report_says_so_at_the_top(tmp_path, capsys):
-    """Failed tasks are recorded, the rest run, and the command exits 1 (issue 17: it exited 0);
+    """Failed tasks are recorded, the rest run, and the command exits 1 (before: it exited 0);
     the report's first lines carry a banner with the count."""
     sweep = _write(tmp_path, GOOD)
     args = ["sweep", str(sweep), "--out", str(tmp_path / "out"), "--cache", str(tmp_path / "cache"),

@@ -248,7 +248,7 @@ def _hanging_sweep(**top):
 
 
 def test_a_task_that_never_returns_times_out_and_the_sweep_goes_on(tmp_path):
-    """Issue 17: a module whose measure() never returns hung the sweep forever. Now the worker
+    """Before: a module whose measure() never returns hung the sweep forever. Now the worker
     running it is replaced after the timeout, the task is recorded as failed with the reason, and
     the other tasks finish normally."""
     import time
@@ -299,7 +299,7 @@ def _local_cluster(n_workers: int, **kw):
 
 
 def test_a_scheduler_without_workers_is_an_infrastructure_error_before_anything_is_written(tmp_path):
-    """Issue 17: --scheduler at a scheduler with no workers hung silently. Now it waits the
+    """Before: --scheduler at a scheduler with no workers hung silently. Now it waits the
     bounded time and says why (InfrastructureError: the command line exits 3)."""
     import time
 
@@ -316,7 +316,7 @@ def test_a_scheduler_without_workers_is_an_infrastructure_error_before_anything_
 
 
 def test_a_lost_scheduler_leaves_unfinished_tasks_missing_for_resume(tmp_path):
-    """Issue 17: a scheduler lost mid-sweep recorded 36 tasks as failed ('scheduler-connection-
+    """Before: a scheduler lost mid-sweep recorded 36 tasks as failed ('scheduler-connection-
     lost') and exited 0; --resume then ran nothing. Now the sweep stops with InfrastructureError,
     every record it wrote is a real result, and --resume runs exactly the rest."""
     from harness.errors import InfrastructureError

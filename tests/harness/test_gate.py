@@ -258,7 +258,7 @@ def test_not_comparable_when_provenance_changes(change, reason):
     pv = G.Provenance(**{**dict(modules={"sway": "m"}, scenarios={"c": "h"}), **change})
     res = G.compare(G.RunSamples(b.samples, b.no_measurement, pv), c)
     row = _status(res)
-    # nothing else to compare: the gate does not pass on it (issue 17), it says "not comparable"
+    # nothing else to compare: the gate does not pass on it, it says "not comparable"
     assert row.status == "not comparable" and reason in row.reason and res.exit_code == 2
     assert res.verdict == "NOT COMPARABLE" and res.compared_text.startswith("compared ")
 

@@ -231,7 +231,7 @@ REFUSE_WITHIN_BYTES = 20 * 2**20
      "1000000000 points (sampler.n)"),
 ])
 def test_an_oversized_sweep_is_refused_at_once_without_memory(axes, sampler, named):
-    """Issue 17: steps = 1e9 grew past 3 GB in 16 s, 100 000 steps x 10 000 seeds validated for
+    """Before: steps = 1e9 grew past 3 GB in 16 s, 100 000 steps x 10 000 seeds validated for
     minutes: the task count is arithmetic on the axes and must come before any value is made."""
     import time
     import tracemalloc

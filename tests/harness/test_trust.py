@@ -1,5 +1,5 @@
 """Trust: a module named only in a data file (sweep file, plan.json) is imported only when allowed
-(issue 17: a sweep file, even with --dry-run, or a results directory's plan.json made craneval
+(before: a sweep file, even with --dry-run, or a results directory's plan.json made craneval
 import any installed module and run its top-level code)."""
 from __future__ import annotations
 
