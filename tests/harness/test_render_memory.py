@@ -14,15 +14,22 @@ from harness.render import memory
 from scenes.errors import ScenarioError
 
 PRESET = Path(__file__).resolve().parents[2] / "scenes/presets/paper-lab.toml"
+#: A preset whose markers are placed by image fractions, so that a bigger sensor (same field of
+#: view: the pitch shrinks with the pixel count) is still a feasible scene and only its size is refused.
+BAY = Path(__file__).resolve().parents[2] / "scenes/presets/industrial-bay.toml"
 #: A laptop's free memory, so that the refusal does not depend on this machine's [bytes].
 LAPTOP_BYTES = 16 * 2**30
 #: How long a refusal may take: arithmetic on the scenario, no scene load [s].
 REFUSAL_S = 2.0
 
 
-def _huge(side_px: int = 16384, scale: float = 1.0) -> list[str]:
-    return [f"stereo_camera.camera.width_px={side_px}", f"stereo_camera.camera.height_px={side_px}",
-            f"stereo_sensor.width_px={side_px}", f"stereo_sensor.height_px={side_px}",
+def _huge(width_px: int = 16384, scale: float = 1.0, square: bool = False) -> list[str]:
+    """industrial-bay's 1920x1200, 5.86 um stereo camera as ``width_px`` wide, the same width on the
+    sensor (``square``: as many rows as columns, a taller view)."""
+    height_px, pitch_um = (width_px if square else width_px * 1200 // 1920), 5.86 * 1920 / width_px
+    return [f"stereo_camera.camera.width_px={width_px}", f"stereo_camera.camera.height_px={height_px}",
+            f"stereo_camera.camera.pixel_pitch_um={pitch_um}", f"stereo_sensor.width_px={width_px}",
+            f"stereo_sensor.height_px={height_px}", f"stereo_sensor.pitch_um={pitch_um}",
             f"render.resolution_scale={scale}"]
 
 
@@ -38,20 +45,20 @@ def no_render(monkeypatch):
 def test_a_16384_square_camera_is_refused_fast_with_the_estimate(tmp_path, capsys, monkeypatch, no_render):
     monkeypatch.setattr(memory, "available_memory_bytes", lambda: LAPTOP_BYTES)
     t0 = time.perf_counter()
-    rc = main(["render", str(PRESET), "--out", str(tmp_path / "o"), *sum((["-s", o] for o in _huge()), [])])
+    rc = main(["render", str(BAY), "--out", str(tmp_path / "o"), *sum((["-s", o] for o in _huge()), [])])
     elapsed_s = time.perf_counter() - t0
     err = capsys.readouterr().err
-    need = memory.render_memory_bytes(load_experiment(PRESET, overrides=_huge()).scenario)
+    need = memory.render_memory_bytes(load_experiment(BAY, overrides=_huge()).scenario)
     assert rc == 2 and elapsed_s < REFUSAL_S
     assert f"at least {need / 2**30:.1f} GiB" in err and "16.0 GiB of memory available" in err
-    assert "stereo_camera 16384x16384 px" in err and "Traceback" not in err
+    assert "stereo_camera 16384x10240 px" in err and "Traceback" not in err
     assert not (tmp_path / "o").exists()
 
 
 def test_beyond_drjits_wavefront_is_refused_whatever_the_memory(capsys, tmp_path, monkeypatch, no_render):
     monkeypatch.setattr(memory, "available_memory_bytes", lambda: 2**60)
-    rc = main(["render", str(PRESET), "--out", str(tmp_path / "o"),
-               *sum((["-s", o] for o in _huge(scale=4.0)), [])])
+    rc = main(["render", str(BAY), "--out", str(tmp_path / "o"),
+               *sum((["-s", o] for o in _huge(scale=4.0, square=True)), [])])
     err = capsys.readouterr().err
     assert rc == 2 and "65536x65536 px" in err and "2^32 - 1" in err
 
@@ -84,7 +91,7 @@ def test_available_memory_is_read_and_plausible():
 
 def test_check_renderable_lists_every_refused_scenario():
     ok = load_experiment(PRESET).scenario
-    huge = load_experiment(PRESET, overrides=_huge(scale=4.0)).scenario
+    huge = load_experiment(BAY, overrides=_huge(scale=4.0, square=True)).scenario
     with pytest.raises(ScenarioError) as exc:
         memory.check_renderable([ok, huge, huge], memory=False)
     assert len(exc.value.problems) == 1 and "Dr.Jit" in exc.value.problems[0]
