@@ -9,6 +9,9 @@ Conventions (the one place they are written down):
 * Mitsuba's ``principal_point_offset_x/y`` are fractions of the film: ``cx = W (0.5 - offset_x)``,
   ``cy = H (0.5 - offset_y)`` (measured, tests/scenes/test_camera.py checks it by ray casting).
 * Crane world: x along the trolley travel, y along the bridge travel, z up, metres.
+* Lens distortion (``distortion``): OpenCV's Brown–Conrady ``(k1, k2, p1, p2, k3)`` on normalized
+  coordinates (:mod:`scenes.lens`); :func:`project` and :func:`pixel_ray` apply it, so every truth
+  pixel follows the distorted grid. All zero = the pinhole, computed exactly as without the key.
 """
 from __future__ import annotations
 
@@ -17,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from scenes import lens
 from scenes.spec import param
 
 
@@ -30,6 +34,9 @@ class CameraSpec:
     height_px: int = param(480, unit="px", range=(8, 16384), doc="image height")
     principal_point_px: tuple[float, float] | None = param(
         None, unit="px", doc="(cx, cy) in pixel coordinates (pixel centres at i + 0.5); absent = image centre")
+    distortion: tuple[float, float, float, float, float] = param(
+        (0.0, 0.0, 0.0, 0.0, 0.0), unit="1", range=(-10.0, 10.0),
+        doc="Brown-Conrady lens distortion, OpenCV's order and signs: [k1, k2, p1, p2, k3]")
 
     def __post_init__(self):
         if self.principal_point_px is not None:
@@ -37,6 +44,15 @@ class CameraSpec:
             if not (0 < cx < self.width_px and 0 < cy < self.height_px):
                 raise ValueError(f"principal_point_px {self.principal_point_px} lies outside the "
                                  f"{self.width_px}x{self.height_px} image")
+        if self.has_distortion:
+            problem = lens.invertibility_problem(self.distortion, self.width_px, self.height_px, self.fx_px,
+                                                 self.cx_px, self.cy_px)
+            if problem:
+                raise ValueError(f"distortion: {problem}")
+
+    @property
+    def has_distortion(self) -> bool:
+        return any(c != 0 for c in self.distortion)
 
     @property
     def fx_px(self) -> float:
@@ -64,7 +80,8 @@ class CameraSpec:
         w, h = max(8, round(self.width_px * factor)), max(8, round(self.height_px * factor))
         pp = None if self.principal_point_px is None else (self.cx_px * w / self.width_px,
                                                            self.cy_px * h / self.height_px)
-        return CameraSpec(self.focal_length_mm, self.pixel_pitch_um * self.width_px / w, w, h, pp)
+        # Distortion acts on normalized coordinates: the same lens keeps its coefficients.
+        return CameraSpec(self.focal_length_mm, self.pixel_pitch_um * self.width_px / w, w, h, pp, self.distortion)
 
 
 def rotation_look(forward, down) -> np.ndarray:
@@ -118,15 +135,21 @@ class CameraPose:
 
 
 def project(spec: CameraSpec, pose: CameraPose, points_world) -> np.ndarray:
-    """Pixel coordinates (u, v) of world points through K[R|t]; the one projection we use."""
+    """Pixel coordinates (u, v) of world points through K[R|t] and the lens distortion; the one
+    projection we use."""
     Pc = pose.to_camera(points_world)
     uv = Pc[..., :2] / Pc[..., 2:3]
+    if spec.has_distortion:
+        uv = np.stack(lens.distort(uv[..., 0], uv[..., 1], spec.distortion), axis=-1)
     return uv * spec.fx_px + np.array([spec.cx_px, spec.cy_px])
 
 
 def pixel_ray(spec: CameraSpec, pose: CameraPose, u, v) -> np.ndarray:
-    """Unit ray direction (world) through pixel coordinate (u, v)."""
-    d_cv = np.array([(u - spec.cx_px) / spec.fx_px, (v - spec.cy_px) / spec.fx_px, 1.0])
+    """Unit ray direction (world) through pixel coordinate (u, v) (through the lens distortion)."""
+    x, y = (u - spec.cx_px) / spec.fx_px, (v - spec.cy_px) / spec.fx_px
+    if spec.has_distortion:
+        x, y = lens.undistort(x, y, spec.distortion)
+    d_cv = np.array([x, y, 1.0])
     d = pose.R_world_from_cv @ d_cv
     return d / np.linalg.norm(d)
 

@@ -30,7 +30,7 @@ def stereo_calibration(scn: Scenario) -> StereoCalibration:
     n_levels = int(np.ceil(spec.fx_px * scn.stereo.baseline_m / MIN_MAPPING_DEPTH_M / 16.0) * 16)
     return StereoCalibration(
         fx_px=spec.fx_px, fy_px=spec.fx_px, cx_px=spec.cx_px, cy_px=spec.cy_px,
-        width_px=spec.width_px, height_px=spec.height_px,
+        width_px=spec.width_px, height_px=spec.height_px, dist_coeffs=tuple(spec.distortion),
         trolley_m_per_count=scn.encoders.trolley_m_per_count, bridge_m_per_count=scn.encoders.bridge_m_per_count,
         hoist_m_per_count=scn.encoders.hoist_m_per_count,
         R_cam_from_crane=tuple(map(tuple, R_world_from_cv.T.tolist())),

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from harness.errors import RenderError
-from harness.render import backend, integrators
+from harness.render import backend, distortion, integrators
 from harness.render.adapter import load_scene, render, to_mitsuba_dict
 from harness.render.luxmeter import apply_target_illuminance
 from scenes import lighting
@@ -108,21 +108,33 @@ class HallRenderer:
         self.params.update()
 
     def radiance(self, which: str, *, spp: int, seed: int) -> np.ndarray:
-        """Linear radiance (H, W, 3) float32 of one camera."""
+        """Linear radiance (H, W, 3) float32 of one camera (through its lens distortion, if any)."""
+        spec = camera_spec(self.scn, which)
+        if spec.has_distortion:
+            medium = self.scene.sensors()[self._sensor_index[which]].get_medium()
+            return distortion.render(self.scene, self.integrator, spec, self._pose[which], spp=spp, seed=seed,
+                                     medium=medium)
         return render(self.scene, spp=spp, seed=seed, sensor=self._sensor_index[which],
                       integrator=self.integrator)
 
     def truth(self, which: str) -> tuple[np.ndarray, np.ndarray]:
-        """(world position [m] (H, W, 3) float64, object id (H, W) int32, 0 = nothing hit)."""
+        """(world position [m] (H, W, 3) float64, object id (H, W) int32, 0 = nothing hit), at the
+        pixel centres (of the distorted grid, for a camera with lens distortion)."""
+        spec = camera_spec(self.scn, which)
+        if spec.has_distortion:
+            pos, rid = distortion.truth(self.scene, spec, self._pose[which])
+            return pos, self._object_ids(rid)
         mi = backend.mitsuba()
         dr = backend.drjit()
         img = mi.render(self.scene, sensor=self._truth_sensor[which], integrator=self._aov, spp=1, seed=0)
         a = np.array(img, dtype=np.float64)
         dr.sync_thread()
-        rid = np.rint(a[..., 3]).astype(np.int64)
+        return a[..., :3], self._object_ids(np.rint(a[..., 3]).astype(np.int64))
+
+    def _object_ids(self, rid: np.ndarray) -> np.ndarray:
+        """Shape registry ids -> object ids (1-based index in ``object_names``; 0 = nothing hit)."""
         lut_keys = np.array(sorted(self._registry_to_object), dtype=np.int64)
         lut_vals = np.array([self._registry_to_object[k] for k in lut_keys], dtype=np.int32)
         pos = np.searchsorted(lut_keys, rid)
         pos = np.clip(pos, 0, len(lut_keys) - 1)
-        oid = np.where(lut_keys[pos] == rid, lut_vals[pos], 0).astype(np.int32)
-        return a[..., :3], oid
+        return np.where(lut_keys[pos] == rid, lut_vals[pos], 0).astype(np.int32)
