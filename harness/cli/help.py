@@ -27,6 +27,10 @@ DESCRIPTIONS: dict[str, str] = {
                "metric, optionally per value of a swept key) and export every row as CSV.",
     "paper": "Reproduce Tab. 2, Fig. 4/5, Fig. 7 and Tab. 3 of the paper in the synthetic hall, in both "
              "the paper's and the refined mode; writes DIR/index.html, DIR/summary.json and the rendered inputs.",
+    "evaluate": "Score the modules under test on any scenario: render its stereo pairs (several trolley "
+                "offsets and seeds) and a sway sequence, run the modules on the DN images, score markers, "
+                "dense depth, height map and sway against the truth; writes DIR/summary.json, DIR/index.html, "
+                "the error plots and the images the modules saw. The directory appears only when complete.",
     "gate": "Regression gate: run the fixed suite (or judge a finished sweep with --from-results) and "
             "compare its headline metrics with a baseline, seed distribution against seed distribution "
             "(significance and effect size). --update-baseline writes the baseline instead.",

@@ -114,6 +114,11 @@ def sense_sway(exp: Experiment, renders: Renders):
 
 def evaluate_stereo(exp: Experiment, renders: Renders) -> Outcome:
     _, result, wall_ms = sense_stereo(exp, renders)
+    return score_stereo(exp, renders, result, wall_ms)
+
+
+def score_stereo(exp: Experiment, renders: Renders, result, wall_ms: float) -> Outcome:
+    """Score one stereo module result (``sense_stereo``'s) against the renders' truth."""
     markers = []
     if not result:
         return Outcome({"stereo.markers_found": 0.0}, {"stereo.no_measurement": 1},
