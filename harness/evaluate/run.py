@@ -78,7 +78,10 @@ def _run_stereo(exps: list, bar) -> tuple[list[dict], list[dict]]:
         pairs.append({"pair": k, "seed": exp.scenario.seed,
                       "trolley_start_offset_m": exp.scenario.stereo.trolley_start_offset_m,
                       "no_measurement_reason": out.details.get("stereo.reason"),
-                      "markers": out.details.get("markers", []), "stereo_ms": wall_ms,
+                      # a pair without any measurement still lists its markers, as not found
+                      "markers": out.details.get("markers") or [
+                          {"id": m["id"], "range_true_m": m["range_m"]} for m in renders.truth["stereo"]["markers"]],
+                      "stereo_ms": wall_ms,
                       "metrics": {k_: finite(v) for k_, v in out.metrics.items() if not k_.startswith("marker.")
                                   or "[" not in k_},
                       "baseline": out.details.get("baseline")})
@@ -222,7 +225,8 @@ def run_evaluate(scenario_path: str | Path, out_dir: str | Path, *, plan: Evalua
     stereo_exps, sway_exp, used = plan_experiments(plan, _read_toml(scenario_path), str(scenario_path), overrides)
     check_renderable([e.scenario for e in stereo_exps] + [sway_exp.scenario])
     backend.mitsuba(threads=threads)
-    with Progress(4 * len(stereo_exps) + plan.sway_frames + 1, "craneval evaluate", unit="pass") as bar:
+    n_passes = 4 * len(stereo_exps) + sway_exp.scenario.sway_sequence.timing.n_frames + 1
+    with Progress(n_passes, "craneval evaluate", unit="pass") as bar:
         t_r = time.perf_counter()
         pairs, stereo_inputs = _run_stereo(stereo_exps, bar)
         stereo_s = time.perf_counter() - t_r
