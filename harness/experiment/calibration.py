@@ -5,6 +5,8 @@ staff's graduation), never per-frame truth: the same calibration serves every fr
 """
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from scenes.camera import project, rotation_look
@@ -40,7 +42,11 @@ def stereo_calibration(scn: Scenario) -> StereoCalibration:
 
 
 def sway_calibration(scn: Scenario) -> SwayCalibration:
+    """The sway camera's calibration; with lens distortion every pixel quantity (pivot, ROI, rope
+    width) is on the undistorted pinhole grid the sensor remaps its ROI onto."""
     spec = camera_spec(scn, "sway_camera")
+    lens = (spec.fx_px, spec.fx_px, spec.cx_px, spec.cy_px)
+    spec = replace(spec, distortion=(0.0, 0.0, 0.0, 0.0, 0.0))
     pose = reference_pose(scn)
     pivot = project(spec, camera_pose(scn, "sway_camera", pose), rope_pivot(scn, pose))
     h = spec.height_px
@@ -49,4 +55,5 @@ def sway_calibration(scn: Scenario) -> SwayCalibration:
     dist_m = abs(float(np.asarray(scn.sway_camera.forward) @ (rope_pivot(scn, pose) - camera_pose(scn, "sway_camera", pose).centre_m)))
     width_px = scn.rope.diameter_m * spec.fx_px / max(dist_m, 1e-6)
     return SwayCalibration(roi_rows=(h // 2 - half, h // 2 + half), pivot_px=(float(pivot[0]), float(pivot[1])),
-                           rope_width_px=(max(2.0, 0.4 * width_px), 2.5 * width_px + 3.0))
+                           rope_width_px=(max(2.0, 0.4 * width_px), 2.5 * width_px + 3.0),
+                           intrinsics_px=lens, dist_coeffs=tuple(camera_spec(scn, "sway_camera").distortion))

@@ -53,6 +53,10 @@ class SwayCalibration:
     pivot_tolerance_px  px      a line passing further than this beside the pivot is not the
                                 rope; None = no such test
     black_level_dn      DN      the camera's black offset (dark-frame mean)
+    intrinsics_px       px      ``(fx, fy, cx, cy)``, pixel centres at i+0.5; needed with distortion
+    dist_coeffs         1       OpenCV ``(k1, k2, p1, p2, k3)``; non-zero: the sensor undistorts
+                                the ROI (``cv2.remap`` onto the pinhole grid of ``intrinsics_px``)
+                                first, and every pixel quantity above is on that undistorted grid
     ==================  ======  =================================================================
     """
 
@@ -67,9 +71,23 @@ class SwayCalibration:
     pivot_sigma_px: float | None = 0.1
     pivot_tolerance_px: float | None = 25.0
     black_level_dn: float = 0.0
+    intrinsics_px: tuple[float, float, float, float] | None = None
+    dist_coeffs: tuple[float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0)
+
+    @property
+    def has_distortion(self) -> bool:
+        return any(c != 0 for c in self.dist_coeffs)
 
     def __post_init__(self) -> None:
         problems = []
+        if len(self.dist_coeffs) != 5 or not all(math.isfinite(c) for c in self.dist_coeffs):
+            problems.append(f"dist_coeffs must be 5 finite numbers (k1, k2, p1, p2, k3), got {self.dist_coeffs!r}")
+        if self.intrinsics_px is not None and (len(self.intrinsics_px) != 4 or not all(
+                math.isfinite(c) for c in self.intrinsics_px) or min(self.intrinsics_px[:2]) <= 0):
+            problems.append(f"intrinsics_px must be (fx, fy, cx, cy) with positive focal lengths, got "
+                            f"{self.intrinsics_px!r}")
+        elif self.intrinsics_px is None and self.has_distortion:
+            problems.append("dist_coeffs are set but intrinsics_px is None: undistorting needs (fx, fy, cx, cy)")
         top, bottom = _pair(self.roi_rows, "roi_rows", int)
         if not (0 <= top and bottom - top >= 8):
             problems.append(f"roi_rows {self.roi_rows}: need 0 <= top and at least 8 rows (top < bottom)")

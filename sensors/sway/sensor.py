@@ -14,6 +14,7 @@ from dataclasses import replace
 from time import perf_counter_ns
 from typing import Callable
 
+import cv2
 import numpy as np
 
 from sensors.common import REC709_LUMINANCE_WEIGHTS, Frame, NoMeasurement, SensorInputError, check_dn_range
@@ -68,6 +69,8 @@ class RopeSwaySensor:
         self.filter = PendulumKalman(temporal) if temporal is not None else None
         self._detector = RefinedDetector(calibration, refined)
         self._geo: RoiGeometry | None = None
+        self._undistort_key: tuple | None = None
+        self._undistort_maps: tuple[np.ndarray, np.ndarray] | None = None
         self._run: Callable = METHODS[mode].__get__(self)
 
     def with_calibration(self, calibration: SwayCalibration) -> "RopeSwaySensor":
@@ -90,7 +93,10 @@ class RopeSwaySensor:
             raise SensorInputError(f"measure() takes a sensors.common.Frame, got {type(frame).__name__}")
         img = frame.image
         geo = self._geometry(img.shape[0], img.shape[1])
-        raw = img[geo.top:geo.bottom, geo.left:geo.right]
+        if self.calibration.has_distortion:
+            raw = self._undistorted_roi(img, geo)
+        else:
+            raw = img[geo.top:geo.bottom, geo.left:geo.right]
         check_dn_range(raw, frame.bit_depth, "the frame's region of interest")
         roi = raw.astype(np.float32) if raw.ndim == 2 else (raw @ _REC709).astype(np.float32)
         sat = float(frame.saturation_dn)
@@ -108,6 +114,22 @@ class RopeSwaySensor:
             clock.mark("handover")
         clock.total()
         return result
+
+    def _undistorted_roi(self, img: np.ndarray, geo: RoiGeometry) -> np.ndarray:
+        """The ROI of the undistorted (pinhole) image, resampled from the frame (bilinear): only
+        the ROI's pixels are remapped, from wherever the lens put them."""
+        key = (img.shape[0], img.shape[1], geo.top, geo.bottom, geo.left, geo.right)
+        if self._undistort_key != key:
+            cal = self.calibration
+            fx, fy, cx, cy = cal.intrinsics_px
+            K = np.array([[fx, 0.0, cx - 0.5], [0.0, fy, cy - 0.5], [0.0, 0.0, 1.0]])  # OpenCV: centres at i
+            mx, my = cv2.initUndistortRectifyMap(K, np.asarray(cal.dist_coeffs, float), None, K,
+                                                 (img.shape[1], img.shape[0]), cv2.CV_32FC1)
+            self._undistort_maps = (np.ascontiguousarray(mx[geo.top:geo.bottom, geo.left:geo.right]),
+                                    np.ascontiguousarray(my[geo.top:geo.bottom, geo.left:geo.right]))
+            self._undistort_key = key
+        mx, my = self._undistort_maps
+        return cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
 
     def _reading(self, frame: Frame, geo: RoiGeometry, a: float, b: float, v_mid: float, sigma_b: float,
                  rows_used: int, clock: _Clock, **kw) -> SwayReading:
