@@ -10,7 +10,7 @@ from harness.experiment.calibration import stereo_calibration
 from harness.render import distortion
 from harness.render.adapter import load_scene
 from harness.render.hall import HallRenderer
-from scenes.camera import CameraPose
+from scenes.camera import CameraPose, CameraSpec, project
 from scenes.rig import camera_spec
 from scenes.scenario import load_preset
 
@@ -23,6 +23,8 @@ DIST = [-0.3, 0.1, 0.004, -0.006, 0.0]
 EDGE_Z_M = 1.5     # the occluder's edge, in front of the camera
 EDGE_X = 0.2       # its normalized image x (where a pinhole would see it)
 EDGE_SPP = 64
+#: cv2 corners in a rendered image against the truth (test_truth's bound for the pinhole).
+OPENCV_CORNER_TOL_PX = 0.15
 
 
 def _lens_scenario(scale: float):
@@ -126,3 +128,41 @@ def test_ray_generator_agrees_with_mitsubas_pinhole_at_zero_distortion(lens_rend
     ours = distortion.render(r.scene, r.integrator, spec, pose, spp=64, seed=5)
     ref = r.radiance("sway_camera", spp=64, seed=5)
     assert ours.mean() == pytest.approx(ref.mean(), rel=0.02)
+
+
+@pytest.mark.slow  # full resolution, 64 spp
+def test_opencv_finds_the_distorted_render_corners_where_truth_says():
+    """The paper-lab markers through a barrel lens: cv2 corners in the rendered image against the
+    truth's distorted corner pixels, under the one quiet downlight of test_truth's pinhole check
+    (which reaches 0.08-0.12 px there; measured here through the lens: 0.08-0.12 px too)."""
+    import dataclasses
+
+    from harness.render.truth import marker_truth
+    from scenes.lighting import LightingSpec, Luminaire
+    from scenes.rig import marker_geometry
+    scn = load_preset("paper-lab", overrides=[f"stereo_camera.camera.distortion={DIST}"])
+    lamp = Luminaire(kind="spot", position_m=(3.0, 5.9, 3.9), intensity_cd=2500.0, cutoff_deg=75.0, beam_deg=55.0)
+    scn = dataclasses.replace(scn, lighting=LightingSpec(lamps=(lamp,)),
+                              render=dataclasses.replace(scn.render, max_depth=2))
+    r = HallRenderer(scn)
+    img = r.radiance("stereo_camera", spp=64, seed=3).mean(axis=2)
+    img8 = np.clip(img / np.percentile(img, 99.5) * 230, 0, 255).astype(np.uint8)
+    spec = camera_spec(scn, "stereo_camera")
+    pinhole = CameraSpec(spec.focal_length_mm, spec.pixel_pitch_um, spec.width_px, spec.height_px)
+    nx, ny = scn.markers.squares
+    moved = []
+    for m in marker_truth(marker_geometry(scn), spec, r.camera_pose("stereo_camera")):
+        truth = np.array(m["corners_px"])
+        (u0, v0), (u1, v1) = np.maximum(truth.min(0) - 40, 0).astype(int), (truth.max(0) + 40).astype(int)
+        crop = img8[v0:v1, u0:u1]
+        ok, corners = cv2.findChessboardCorners(crop, (nx - 1, ny - 1))
+        assert ok, f"marker {m['id']} not found"
+        corners = cv2.cornerSubPix(crop, corners, (5, 5), (-1, -1),
+                                   (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 50, 1e-4))
+        found = corners.reshape(-1, 2) + [u0 + 0.5, v0 + 0.5]
+        err = np.linalg.norm(found[:, None, :] - truth[None, :, :], axis=2).min(axis=1)
+        assert err.max() < OPENCV_CORNER_TOL_PX, (m["id"], err.max())
+        # where a pinhole would put the same corners (the outer boards: pixels away)
+        pin = project(pinhole, r.camera_pose("stereo_camera"), marker_geometry(scn)[m["id"] - 1].corners_m)
+        moved.append(np.linalg.norm(found[:, None, :] - pin[None, :, :], axis=2).min(axis=1).max())
+    assert max(moved) > 1.0   # the lens really is in the image
