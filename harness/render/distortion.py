@@ -26,6 +26,8 @@ from scenes.camera import CameraPose, CameraSpec
 
 #: Where rays start, along the optical axis [m]: ``scenes.camera.mitsuba_sensor``'s default.
 NEAR_CLIP_M = 0.01
+#: Samples traced at once (one pass) by :func:`render`: bounds the memory of a pass at any resolution.
+MAX_SAMPLES_PER_PASS = 1 << 22
 
 
 def _world_rays(mi, pose: CameraPose, x, y):
@@ -42,26 +44,44 @@ def _world_rays(mi, pose: CameraPose, x, y):
 
 def render(scene, integrator, spec: CameraSpec, pose: CameraPose, *, spp: int, seed: int, medium=None) -> np.ndarray:
     """Linear radiance (H, W, C) float32 through the distorted lens, ``stratified_spp(spp)`` per pixel;
-    ``medium`` is the one the camera sits in (haze), None in clear air."""
+    ``medium`` is the one the camera sits in (haze), None in clear air.
+
+    Rendered in passes of whole pixel rows with at most :data:`MAX_SAMPLES_PER_PASS` samples, so
+    memory stays bounded whatever the resolution; pass ``k > 0`` seeds its sampler from
+    ``(seed, k)`` (distinct random sequences per pass, deterministic)."""
     mi = backend.mitsuba()
-    dr = backend.drjit()
     n = stratified_spp(spp)
     W, H = spec.width_px, spec.height_px
     integrator = integrator if integrator is not None else scene.integrator()
+    rows = max(1, MAX_SAMPLES_PER_PASS // (W * n))
+    out = np.empty((H, W, 3), np.float32)
+    for k, r0 in enumerate(range(0, H, rows)):
+        r1 = min(H, r0 + rows)
+        pass_seed = int(seed) if k == 0 else int(np.random.SeedSequence([int(seed), k]).generate_state(1)[0])
+        out[r0:r1] = _render_rows(mi, scene, integrator, spec, pose, n, r0, r1, pass_seed, medium)
+    return out
+
+
+def _render_rows(mi, scene, integrator, spec: CameraSpec, pose: CameraPose, n: int, r0: int, r1: int,
+                 seed: int, medium) -> np.ndarray:
+    """Pixel rows ``[r0, r1)``: ``n`` stratified samples per pixel, averaged (a box-filtered film)."""
+    dr = backend.drjit()
+    W = spec.width_px
+    size = (r1 - r0) * W * n
     sampler = mi.load_dict({"type": "multijitter", "sample_count": n})
     sampler.set_samples_per_wavefront(n)   # as mi.render does: stratify within each pixel, not across the film
-    sampler.seed(int(seed), W * H * n)
-    pixel = dr.arange(mi.UInt32, W * H * n) // n      # the sensor's order: a pixel's samples are adjacent
+    sampler.seed(seed, size)
+    pixel = dr.arange(mi.UInt32, size) // n      # the sensor's order: a pixel's samples are adjacent
     jitter = sampler.next_2d()
     u = mi.Float(pixel % W) + jitter.x
-    v = mi.Float(pixel // W) + jitter.y
+    v = mi.Float(pixel // W + dr.opaque(mi.UInt32, r0)) + jitter.y   # opaque: one kernel for every pass
     x, y = lens.undistort((u - spec.cx_px) / spec.fx_px, (v - spec.cy_px) / spec.fx_px, spec.distortion)
     ray = _world_rays(mi, pose, x, y)
     L, _, _ = integrator.sample(scene, sampler, ray, medium, True)
     dr.eval(L)   # one kernel for all channels (converting them one by one would trace it three times)
-    rgb = np.stack([np.array(L[i], dtype=np.float64) for i in range(3)], axis=-1)
+    rgb = np.stack([np.array(L[i], dtype=np.float32) for i in range(3)], axis=-1)
     dr.sync_thread()
-    return rgb.reshape(H * W, n, 3).mean(axis=1).reshape(H, W, 3).astype(np.float32)
+    return rgb.reshape(-1, n, 3).mean(axis=1, dtype=np.float64).reshape(r1 - r0, W, 3)
 
 
 def pixel_centre_rays(spec: CameraSpec) -> tuple[np.ndarray, np.ndarray]:

@@ -90,6 +90,17 @@ def test_undistorting_with_the_calibration_straightens_the_edge(edge):
     assert np.ptp(measured) > 0.5
 
 
+def test_passes_of_rows_join_without_a_seam(edge, monkeypatch):
+    """A render split into passes of 7 rows: the first pass is the one-pass render's rows bit for bit,
+    and the edge still holds across every pass boundary."""
+    spec, _, model, one_pass = edge
+    n = 64
+    monkeypatch.setattr(distortion, "MAX_SAMPLES_PER_PASS", 7 * spec.width_px * n)
+    img = distortion.render(_edge_scene(), None, spec, CameraPose(np.zeros(3), np.eye(3)), spp=n, seed=3)[..., 0]
+    assert np.array_equal(img[:7], one_pass[:7])
+    assert np.abs(spec.width_px - img.sum(axis=1) - model).max() < EDGE_TOL_PX
+
+
 @pytest.fixture(scope="module")
 def lens_renderer():
     scn = _lens_scenario(0.1)
