@@ -37,7 +37,7 @@ def add_parser(sub) -> None:
     p = sub.add_parser("evaluate", help="score the modules under test on any scenario (HTML + summary.json)")
     p.add_argument("scenario", type=Path, metavar="SCENARIO", help="experiment TOML file (a preset or your own)")
     p.add_argument("--out", required=True, help="output directory (appears only when complete)")
-    p.add_argument("--quick", action="store_true", help="the small plan (3 pairs, 12 half-resolution sway frames)")
+    p.add_argument("--quick", action="store_true", help="the small plan (3 pairs at 4 spp, 12 half-resolution sway frames)")
     p.add_argument("--force", action="store_true", help="replace an existing output directory")
     p.add_argument("-s", "--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario key in every experiment, after the plan's own (repeatable)")

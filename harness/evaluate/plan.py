@@ -62,10 +62,13 @@ class EvaluatePlan:
 
 # Frame rates stay >= 10 Hz: the sway lag metric needs two frame periods in its 0.25 s window.
 # The sway frames keep >= 32 spp (render noise: harness.paper.plan's note); the stereo pairs stay
-# at the scenario's resolution (marker ranging needs the pixels).
+# at the scenario's resolution (marker ranging needs the pixels). --quick renders the pairs at 4 spp
+# (measured, refined modules, 3 pairs: paper-lab marker RMS 0.092 % at 4 spp vs 0.056 % at 16,
+# industrial-bay 0.026 % vs 0.019 %, every estimate inside its ±2σ at both; the 1920x1200
+# industrial-bay run took 133 s instead of 283 s on the loaded 2-core machine).
 PLANS: dict[str, EvaluatePlan] = {
     "default": EvaluatePlan(name="default", stereo_pairs=10, stereo_spp=64, sway_frames=30, sway_spp=36),
-    "quick": EvaluatePlan(name="quick", stereo_pairs=3, stereo_spp=16, sway_frames=12, sway_spp=36,
+    "quick": EvaluatePlan(name="quick", stereo_pairs=3, stereo_spp=4, sway_frames=12, sway_spp=36,
                           sway_resolution_scale=0.5),
 }
 
