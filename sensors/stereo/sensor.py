@@ -25,7 +25,7 @@ Refined pipeline, one pair:
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -383,6 +383,16 @@ class MotionStereo:
             p1r = p1 if rect.first_identity else rect_mod.to_rectified(p1, cal, rect.R_rect)
             p2r = rect_mod.to_rectified(p2, cal, rect.R_second)
         fitted_d = {n: float(p1r[k, 0] - p2r[k, 0]) for k, n in enumerate(both)}
+        if both and cal.has_distortion:
+            # The column step is measured on the original (distorted) grid: the lens scales a square
+            # there by its local magnification (k1 = -0.25 at the paper-lab corners: ~7 %), so each
+            # fit's step is carried into the rectified frame like its centre.
+            for k, n in enumerate(both):
+                for j, (p, R_param) in enumerate(((p1[k], None if rect.first_identity else rect.R_rect),
+                                                  (p2[k], rect.R_second))):
+                    f = fits[2 * n + j]
+                    m = _rectified_magnification(p, f.step_px, cal, R_param)
+                    fits[2 * n + j] = replace(f, step_px=f.step_px * m, sigma_step_px=f.sigma_step_px * m)
         out = []
         for n, (i, c1o, c2o, c1r, c2r) in enumerate(matched):
             d = c1r[:, 0] - c2r[:, 0]
@@ -638,3 +648,11 @@ class MotionStereo:
 
 #: Mode name -> pipeline.
 MODES = {"refined": MotionStereo._refined, "paper": MotionStereo._paper}
+
+
+def _rectified_magnification(p_px: np.ndarray, step_px: float, cal: StereoCalibration, R_param) -> float:
+    """How much the rectification (undistortion, rotation) stretches a row step ``step_px`` at the
+    original-image point ``p_px`` (array coordinates): rectified length / original length."""
+    ends = np.array([[p_px[0] - 0.5 * step_px, p_px[1]], [p_px[0] + 0.5 * step_px, p_px[1]]])
+    r = rect_mod.to_rectified(ends, cal, np.eye(3) if R_param is None else R_param)
+    return float(np.hypot(*(r[1] - r[0])) / step_px)

@@ -177,3 +177,25 @@ def test_opencv_finds_the_distorted_render_corners_where_truth_says():
         pin = project(pinhole, r.camera_pose("stereo_camera"), marker_geometry(scn)[m["id"] - 1].corners_m)
         moved.append(np.linalg.norm(found[:, None, :] - pin[None, :, :], axis=2).min(axis=1).max())
     assert max(moved) > 1.0   # the lens really is in the image
+
+
+#: The refined stereo module through the barrel lens, paper-lab seeds 0 and 1 (measured: RMS 0.23 %,
+#: max 0.46 %; pinhole 0.064 % / 0.13 %). Before the column fit's step was carried into the rectified
+#: frame the lens read 2.3 % RMS, 3.4 % max: the square's size was taken on the distorted grid.
+LENS_MARKER_MAX_ERROR_PCT = 0.6
+
+
+@pytest.mark.slow  # full-resolution pair
+def test_stereo_module_ranges_markers_through_the_lens():
+    from harness.experiment.pipeline import evaluate_stereo
+    from harness.experiment.spec import experiment_from_mapping
+    from harness.render.capture import capture_stereo
+    from harness.render.renders import stereo_renders
+    exp = experiment_from_mapping({"preset": "paper-lab"}, overrides=[
+        "render.spp=16", "seed=1", "stereo_camera.camera.distortion=[-0.25, 0.08, 0.001, -0.0015, 0.0]"])
+    r = HallRenderer(exp.scenario)
+    cap = capture_stereo(exp.scenario, r, exposure_s=exp.stereo_sensor.exposure_s)
+    out = evaluate_stereo(exp, stereo_renders(exp, r, cap))
+    errs = [abs(m["error_pct"]) for m in out.details["markers"] if "error_pct" in m]
+    assert len(errs) == len(exp.scenario.markers.markers)
+    assert max(errs) < LENS_MARKER_MAX_ERROR_PCT
