@@ -44,8 +44,7 @@ def plot_depth_error(depth_error_m: np.ndarray, path: Path) -> None:
     fig, ax = plt.subplots(figsize=(7, 5), layout="constrained")
     finite = np.isfinite(depth_error_m)
     lim = float(np.percentile(np.abs(depth_error_m[finite]), 95)) if finite.any() else 1.0
-    cmap = plt.get_cmap("RdBu_r").copy()
-    cmap.set_bad("#bbbbbb")
+    cmap = plt.get_cmap("RdBu_r").with_extremes(bad="#bbbbbb")
     im = ax.imshow(np.ma.masked_invalid(depth_error_m), cmap=cmap, vmin=-lim, vmax=lim, interpolation="nearest")
     fig.colorbar(im, ax=ax, label="z-depth error [m] (grey: no estimate)")
     ax.set_title("pair 0: depth estimate − truth, first image grid")

@@ -120,6 +120,18 @@ def test_any_number_of_markers(two_marker_run):
     assert sorted((r["pair"], r["marker"]) for r in rows) == [("0", "1"), ("0", "2"), ("1", "1"), ("1", "2")]
 
 
+@pytest.mark.parametrize("preset", ["industrial-bay", "coil-store"])
+def test_other_halls_evaluate_with_the_documented_keys(preset, tmp_path):
+    path = ROOT / f"scenes/presets/{preset}.toml"
+    if not path.is_file():
+        pytest.skip(f"{preset} preset not on this branch yet")
+    out = _run(tmp_path, path, preset)
+    s = _strict_json(out / "summary.json")
+    for k in documented_keys():
+        _lookup(s, k)
+    assert s["scenario"]["name"] == preset or s["scenario"]["file"].endswith(f"{preset}.toml")
+
+
 def test_a_bad_scenario_key_exits_2_and_writes_nothing(tmp_path, capsys):
     scn = tmp_path / "bad.toml"
     scn.write_text('preset = "paper-lab"\n[render]\nspp = 0\n')
