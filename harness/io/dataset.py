@@ -102,7 +102,7 @@ def write_dataset(out_dir: str | Path, scn: Scenario, stereo: StereoCapture, swa
         write_json(tmp / "stereo/truth.json", {
             "intrinsics": {"K": spec.K.tolist(), "width_px": spec.width_px, "height_px": spec.height_px,
                            "fx_px": spec.fx_px, "pixel_pitch_um": spec.pixel_pitch_um,
-                           "focal_length_mm": spec.focal_length_mm, "dist_coeffs": [0, 0, 0, 0, 0]},
+                           "focal_length_mm": spec.focal_length_mm, "dist_coeffs": list(spec.distortion)},
             "poses": [_pose_json(p) for p in stereo.poses],
             "trolley_x_m": [p.trolley_x_m for p in stereo.crane_poses],
             "bridge_y_m": [p.bridge_y_m for p in stereo.crane_poses],

@@ -199,3 +199,16 @@ def test_stereo_module_ranges_markers_through_the_lens():
     errs = [abs(m["error_pct"]) for m in out.details["markers"] if "error_pct" in m]
     assert len(errs) == len(exp.scenario.markers.markers)
     assert max(errs) < LENS_MARKER_MAX_ERROR_PCT
+
+
+def test_render_dataset_states_the_lens(tmp_path):
+    """``craneval render``'s truth.json gives the coefficients the images were rendered with (it
+    used to state zeros whatever the lens)."""
+    import json
+
+    from harness.cli.main import main
+    out = tmp_path / "ds"
+    assert main(["render", "scenes/presets/paper-lab.toml", "--out", str(out), "-s", "render.resolution_scale=0.1",
+                 "-s", "render.spp=1", "-s", f"stereo_camera.camera.distortion={DIST}"]) == 0
+    truth = json.loads((out / "stereo/truth.json").read_text())
+    assert truth["intrinsics"]["dist_coeffs"] == DIST
