@@ -5,6 +5,7 @@ import argparse
 import sys
 
 from harness.cli.bench import add_parser as add_bench_parser
+from harness.cli.evaluate import add_parser as add_evaluate_parser
 from harness.cli.gate import add_parsers as add_gate_parsers
 from harness.cli.help import document
 from harness.cli.loop import add_parser as add_loop_parser
@@ -22,8 +23,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"craneval {_version()}")
     sub = p.add_subparsers(dest="command", required=True)
 
-    for add in (add_render_parsers, add_bench_parser, add_sweep_parsers, add_paper_parser, add_gate_parsers,
-                add_loop_parser, add_map_parser):
+    for add in (add_render_parsers, add_bench_parser, add_sweep_parsers, add_paper_parser, add_evaluate_parser,
+                add_gate_parsers, add_loop_parser, add_map_parser):
         add(sub)
     document(sub)
     return p
