@@ -18,6 +18,7 @@ from typing import Literal
 
 from scenes.camera import CameraSpec
 from scenes.errors import ScenarioError
+from scenes.downlook import DownlookSpec
 from scenes.haze import HazeSpec
 from scenes.lighting import LightingSpec
 from scenes.motion import FrameTimingSpec, TrapezoidalMoveSpec
@@ -239,6 +240,7 @@ class Scenario:
     stereo: StereoCaptureSpec = param(doc="stereo capture plan")
     sway_sequence: SwaySequenceSpec = param(SwaySequenceSpec(), doc="sway camera frame sequence")
     render: RenderSpec = param(RenderSpec(), doc="rendering")
+    downlook: DownlookSpec = param(DownlookSpec(), doc="2-axis sway rig: down-looking camera, retro target, IR lamp (off)")
 
 
 # ---------------------------------------------------------------------------------------------

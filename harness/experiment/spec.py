@@ -150,6 +150,7 @@ def render_relevant(exp: Experiment) -> dict:
     scn = exp.scenario
     d = to_dict(scn)
     d.pop("name", None)
+    d.pop("downlook", None)  # the 2-axis rig renders in its own scene (harness.render.downlook)
     flicker = scn.lighting.flicker.modulation_depth > 0
     out = {"scenario": d}
     if flicker or scn.sway_sequence.timing.blur_samples > 1:

@@ -1,0 +1,125 @@
+"""The down-looking sway camera's view: the hall in the illuminator's band, the retroreflective target
+and the infrared lamp beside the lens (:mod:`scenes.downlook` describes the rig).
+
+Band treatment (a documented simplification, issue 15 asks for more): the render stays RGB and
+the camera is monochrome, so the image it takes is the render's Rec. 709 luminance channel through
+:class:`harness.camera.sensor.CameraSensor` with ``input_unit="W/(m2 sr)"``, its
+``wavelength_nm`` (850) and ``quantum_efficiency`` in that band. Every value is a band radiance
+[W m^-2 sr^-1]: the illuminator emits ``radiant_intensity_w_sr`` on every channel (grey); the
+hall's lamps and daylight, rendered in photometric units, are scaled by
+``downlook.ambient_in_band_w_per_lm`` (what passes the camera's filter per lumen), so 0 leaves a
+hall lit by the illuminator alone. The hall materials' band reflectance is their visible RGB
+reflectance (no separate NIR albedo keys yet); the target is grey.
+
+One scene per renderer: the crane's moving shapes and the target move by parameter updates, so a
+frame sequence compiles once (as :class:`harness.render.hall.HallRenderer`).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from harness.errors import RenderError
+from harness.render import backend, integrators, retroreflector
+from harness.render.adapter import load_scene, render
+from harness.render.luxmeter import apply_target_illuminance
+from scenes import downlook, lighting
+from scenes.camera import CameraSpec, mitsuba_sensor
+from scenes.hall import moving_transforms, scene_dict
+from scenes.rig import CranePose, reference_pose, rope_direction, rope_length, rope_pivot
+
+#: Hall entries the down-looking view leaves out: the other cameras, and the rope (module docstring of
+#: scenes.downlook: on a real block the falls run beside the reflector).
+_DROPPED = ("stereo_camera", "sway_camera", "rope")
+
+
+def camera_spec(scn) -> CameraSpec:
+    cam = scn.downlook.camera.camera
+    s = scn.render.resolution_scale
+    return cam if s == 1.0 else cam.scaled(s)
+
+
+def _scaled_rgb(entry, k: float):
+    """``entry`` with every ``{"type": "rgb", "value": ...}`` inside it multiplied by ``k``."""
+    if isinstance(entry, dict):
+        if entry.get("type") == "rgb":
+            return {**entry, "value": [float(v) * k for v in entry["value"]]}
+        return {key: _scaled_rgb(v, k) for key, v in entry.items()}
+    return entry
+
+
+def _pose_parts(scn, pose: CranePose) -> tuple[np.ndarray, np.ndarray, float]:
+    return rope_pivot(scn, pose), rope_direction(pose.sway_x_deg, pose.sway_y_deg), rope_length(scn, pose)
+
+
+def downlook_scene_dict(scn, pose: CranePose, *, spp: int) -> dict:
+    """The hall seen by the down-looking camera, in band radiance (module docstring)."""
+    if not scn.downlook.enabled:
+        raise RenderError("the scenario's downlook rig is off: set downlook.enabled = true")
+    d = scene_dict(scn, pose)
+    # The lux meter solves the lamps' scale in the visible hall first; the band leak scales it after.
+    d, _ = apply_target_illuminance(d, scn.lighting, seed=0)
+    leak = scn.downlook.ambient_in_band_w_per_lm
+    for key in lighting.emitter_keys(scn.lighting):
+        if key in d:
+            d[key] = _scaled_rgb(d[key], leak)
+    for key in _DROPPED:
+        d.pop(key, None)
+    pivot, rope_dir, length = _pose_parts(scn, pose)
+    cam = downlook.camera_pose(scn.downlook, pivot)
+    d[downlook.DOWNLOOK_SENSOR_KEY] = mitsuba_sensor(camera_spec(scn), cam, spp=spp)
+    d.update(downlook.target_shapes(scn.downlook, pivot, rope_dir, length))
+    d[downlook.ILLUMINATOR_KEY] = downlook.illuminator_emitter(scn.downlook, cam)
+    return d
+
+
+class DownlookRenderer:
+    """One loaded down-looking scene; the hook and target move with :meth:`set_crane_pose`."""
+
+    def __init__(self, scn, pose: CranePose | None = None):
+        mi = backend.mitsuba()
+        retroreflector.register()
+        self.scn = scn
+        self.pose = pose or reference_pose(scn)
+        d = downlook_scene_dict(scn, self.pose, spp=scn.render.spp)
+        self._initial_to_world = {k: np.asarray(v["to_world"]) for k, v in d.items()
+                                  if isinstance(v, dict) and v.get("type") == "cube"}
+        self._local_vertices: dict[str, np.ndarray] = {}
+        self.scene = load_scene(d)
+        self.integrator = integrators.for_scene(self.scene, d.get("integrator", {}))
+        self.params = mi.traverse(self.scene)
+
+    def set_crane_pose(self, pose: CranePose) -> None:
+        """Move the hook, payload and target to ``pose`` (the trolley and bridge must stay put: the
+        camera and lamp are not moved)."""
+        if (pose.trolley_x_m, pose.bridge_y_m) != (self.pose.trolley_x_m, self.pose.bridge_y_m):
+            raise RenderError("DownlookRenderer moves the hook only; build a new one for another trolley position")
+        moving = {k: v for k, v in moving_transforms(self.scn, pose).items() if k in ("hook", "payload")}
+        moving.update(downlook.target_transforms(self.scn.downlook, *_pose_parts(self.scn, pose)))
+        mi = backend.mitsuba()
+        for name, M in moving.items():
+            key = f"{name}.to_world"
+            if key in self.params:
+                self.params[key] = mi.Transform4f(np.asarray(M, float).tolist())
+                continue
+            vkey = f"{name}.vertex_positions"
+            if name not in self._local_vertices:
+                v = np.array(self.params[vkey], dtype=np.float64).reshape(-1, 3)
+                M0inv = np.linalg.inv(self._initial_to_world[name])
+                self._local_vertices[name] = v @ M0inv[:3, :3].T + M0inv[:3, 3]
+            vl = self._local_vertices[name]
+            self.params[vkey] = mi.Float((vl @ M[:3, :3].T + M[:3, 3]).astype(np.float32).ravel())
+        self.params.update()
+        self.pose = pose
+
+    def radiance(self, *, spp: int, seed: int) -> np.ndarray:
+        """Band radiance (H, W, 3) float32 [W m^-2 sr^-1] of the down-looking camera."""
+        return render(self.scene, spp=spp, seed=seed, sensor=0, integrator=self.integrator)
+
+
+def target_truth(scn, pose: CranePose) -> dict:
+    """What the 2-axis sensor should report for ``pose``: the sway, and the rope length in its
+    convention (pivot to the target's centre)."""
+    pivot, rope_dir, length = _pose_parts(scn, pose)
+    c = downlook.target_centre_m(scn.downlook, pivot, rope_dir, length)
+    return {"sway_x_deg": pose.sway_x_deg, "sway_y_deg": pose.sway_y_deg,
+            "rope_length_m": float(np.linalg.norm(c - pivot)), "target_centre_m": c.tolist()}
