@@ -1,14 +1,19 @@
 """The 2-axis sway sensor's calibration from the down-looking rig's design values (issue 15)."""
 from __future__ import annotations
 
-from harness.render.downlook import camera_spec
+from harness import seeds
+from harness.camera.sensor import CameraSensor, CameraSensorSpec, LensSpec
+from harness.render.downlook import DownlookRenderer, camera_spec, target_truth
 from scenes import downlook
-from scenes.rig import reference_pose, rope_pivot
+from scenes.rig import reference_pose, rope_length, rope_pivot
+from sensors.common import EncoderCounts, Frame
 from sensors.sway import DownlookCalibration, TargetPattern
 
 
 def nominal_calibration(scn, *, black_level_dn: float = 0.0) -> DownlookCalibration:
-    """The 2-axis sensor's calibration from the rig's design values (no rest-frame fit)."""
+    """The 2-axis sensor's calibration from the rig's design values (no rest-frame fit); the hoist
+    encoder as the scenario's, zero where the target's centre is at the pivot (rope length minus
+    the target's standoff)."""
     spec = camera_spec(scn)
     dl = scn.downlook
     pivot = rope_pivot(scn, reference_pose(scn))
@@ -19,4 +24,42 @@ def nominal_calibration(scn, *, black_level_dn: float = 0.0) -> DownlookCalibrat
                                cam_to_trolley=tuple(map(tuple, cam.R_world_from_cv)),
                                pivot_m=tuple(float(v) for v in pivot - cam.centre_m),
                                pattern=TargetPattern(t.radius_m, t.marker_radius_m, t.marker_offset_m),
-                               black_level_dn=black_level_dn)
+                               black_level_dn=black_level_dn,
+                               hoist_m_per_count=scn.encoders.hoist_m_per_count,
+                               hoist_zero_m=-t.standoff_m)
+
+
+def downlook_camera_sensor_spec(scn, **overrides) -> CameraSensorSpec:
+    """A monochrome NIR camera matching the rig's render size: 850 nm, QE 0.15 in that band (a
+    typical CMOS at 850 nm), 12 bit with the full well at full scale; keys override."""
+    spec = camera_spec(scn)
+    base = dict(model="downlook-nir", width_px=spec.width_px, height_px=spec.height_px,
+                pitch_um=spec.pixel_pitch_um, bit_depth=12, wavelength_nm=850.0, quantum_efficiency=0.15,
+                full_well_e=20_000.0, gain_dn_per_e=4095 / 20_000.0,
+                lens=LensSpec(f_number=8.0, focal_length_mm=spec.focal_length_mm))
+    return CameraSensorSpec(**{**base, **overrides})
+
+
+def render_downlook_frames(scn, poses, camera: CameraSensor, *, spp: int, seed: int,
+                           frame_period_s: float = 0.05) -> tuple[list[Frame], list[dict]]:
+    """Render the down-looking camera at each crane pose, then :func:`capture_downlook_frames`."""
+    renderer = DownlookRenderer(scn, poses[0])
+    images = []
+    for i, pose in enumerate(poses):
+        renderer.set_crane_pose(pose)
+        images.append(renderer.radiance(spp=spp, seed=seeds.render_seed(seed, "downlook.frame", i)))
+    return capture_downlook_frames(scn, poses, images, camera, seed=seed, frame_period_s=frame_period_s)
+
+
+def capture_downlook_frames(scn, poses, images, camera: CameraSensor, *, seed: int,
+                            frame_period_s: float = 0.05) -> tuple[list[Frame], list[dict]]:
+    """Frames (DN, through the EMVA model) of band-radiance renders at ``poses``, with the hoist
+    count of the scenario's encoder and the truth (:func:`target_truth`)."""
+    m_per_count = scn.encoders.hoist_m_per_count
+    frames, truth = [], []
+    for i, (pose, img) in enumerate(zip(poses, images, strict=True)):
+        cap = camera.capture(img, seed=seeds.render_seed(seed, "downlook.noise", i), input_unit="W/(m2 sr)")
+        counts = EncoderCounts(0, 0, round(rope_length(scn, pose) / m_per_count))
+        frames.append(Frame(cap.image_dn, i * frame_period_s, bit_depth=cap.bit_depth, counts=counts))
+        truth.append(target_truth(scn, pose))
+    return frames, truth

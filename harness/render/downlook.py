@@ -56,12 +56,18 @@ def downlook_scene_dict(scn, pose: CranePose, *, spp: int) -> dict:
     if not scn.downlook.enabled:
         raise RenderError("the scenario's downlook rig is off: set downlook.enabled = true")
     d = scene_dict(scn, pose)
-    # The lux meter solves the lamps' scale in the visible hall first; the band leak scales it after.
-    d, _ = apply_target_illuminance(d, scn.lighting, seed=0)
     leak = scn.downlook.ambient_in_band_w_per_lm
+    if leak > 0:
+        # The lux meter solves the lamps' scale in the visible hall first; the band leak scales it after.
+        d, _ = apply_target_illuminance(d, scn.lighting, seed=0)
     for key in lighting.emitter_keys(scn.lighting):
         if key in d:
-            d[key] = _scaled_rgb(d[key], leak)
+            # Without a leak the hall's lights are dropped, not zeroed: the path tracer picks one
+            # emitter per vertex uniformly, so dark ones would cost the illuminator its samples.
+            if leak > 0:
+                d[key] = _scaled_rgb(d[key], leak)
+            else:
+                del d[key]
     for key in _DROPPED:
         d.pop(key, None)
     pivot, rope_dir, length = _pose_parts(scn, pose)
