@@ -36,7 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scenes.camera import CameraPose, CameraSpec
+from scenes.camera import CameraPose, CameraSpec, project
 from scenes.geometry import diffuse, rot_from_to, scale, translate
 from scenes.objects import euler_xyz_matrix
 from scenes.spec import param
@@ -63,7 +63,7 @@ class DownlookCameraSpec:
     """The down-looking sway camera on the trolley."""
 
     camera: CameraSpec = param(CameraSpec(), doc="intrinsics (scaled by render.resolution_scale)")
-    offset_m: Vec3 = param((0.1, 0.0, -0.02), unit="m", range=(-2.0, 2.0),
+    offset_m: Vec3 = param((0.05, 0.0, -0.02), unit="m", range=(-2.0, 2.0),
                            doc="camera centre relative to the rope's suspension point (crane axes)")
     tilt_deg: Vec3 = param((0.0, 0.0, 0.0), unit="deg", range=(-30.0, 30.0),
                            doc="mount tilt about the camera's own x, y, z, in that order")
@@ -195,3 +195,52 @@ def illuminator_emitter(spec: DownlookSpec, camera: CameraPose) -> dict:
     value = il.radiant_intensity_w_sr if il.enabled else 0.0
     return {"type": "spot", "to_world": M, "cutoff_angle": il.cutoff_deg, "beam_width": il.beam_deg,
             "intensity": {"type": "rgb", "value": [value] * 3}}
+
+
+def _angle_deg(a, b) -> float:
+    c = float(np.dot(a, b) / (np.linalg.norm(a) * np.linalg.norm(b)))
+    return math.degrees(math.acos(max(-1.0, min(1.0, c))))
+
+
+def _pattern_points(spec: DownlookSpec, pivot_m, rope_dir, length_m: float) -> np.ndarray:
+    """The discs' outermost points along the target's in-plane axes."""
+    t = spec.target
+    R = target_frame(rope_dir)
+    c = target_centre_m(spec, pivot_m, rope_dir, length_m)
+    m = c + R[:, 0] * t.marker_offset_m
+    return np.array([c + s * R[:, i] * t.radius_m for i in (0, 1) for s in (-1, 1)]
+                    + [m + R[:, 0] * t.marker_radius_m])
+
+
+def rig_problems(spec: DownlookSpec, pivot_m, poses: list[tuple[np.ndarray, float]]) -> list[str]:
+    """Why the rig cannot see its target at some ``(rope_dir, rope_length_m)`` pose (empty: it can).
+
+    The illuminator must lie inside the retro lobe seen from the target (else the target is black),
+    its light must arrive within the sheeting's entrance angle and inside the beam's full-intensity
+    core, and the whole pattern must be inside the image."""
+    if not spec.enabled:
+        return []
+    cam = camera_pose(spec, pivot_m)
+    lamp = cam.centre_m + np.asarray(spec.illuminator.offset_m)
+    cs, t, il = spec.camera.camera, spec.target, spec.illuminator
+    worst = {"obs": (0.0, None), "entr": (0.0, None), "beam": (0.0, None)}
+    problems = []
+    for d, length in poses:
+        c = target_centre_m(spec, pivot_m, d, length)
+        for key, value in (("obs", _angle_deg(lamp - c, cam.centre_m - c)), ("entr", _angle_deg(lamp - c, -d)),
+                           ("beam", _angle_deg(c - lamp, cam.R_world_from_cv[:, 2]))):
+            if value > worst[key][0]:
+                worst[key] = (value, length)
+        uv = project(cs, cam, _pattern_points(spec, pivot_m, d, length))
+        if not np.all((uv >= 0) & (uv < [cs.width_px, cs.height_px])):
+            problems.append(f"downlook.camera: the target leaves the {cs.width_px}x{cs.height_px} image at a rope "
+                            f"length of {length:.3f} m and a sway of {_angle_deg(d, [0, 0, -1]):.2f} deg")
+            break
+    for key, limit, path, what in (("obs", t.lobe_half_angle_deg, "downlook.illuminator.offset_m", "observation angle"),
+                                   ("entr", t.max_entrance_deg, "downlook.target.max_entrance_deg", "entrance angle"),
+                                   ("beam", il.beam_deg, "downlook.illuminator.beam_deg", "angle off the beam axis")):
+        value, length = worst[key]
+        if value > limit:
+            problems.append(f"{path}: the target sees the illuminator at an {what} of {value:.2f} deg (rope "
+                            f"{length:.3f} m); it must stay within {limit} deg")
+    return problems

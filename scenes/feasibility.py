@@ -13,7 +13,8 @@ of a file at once (``ScenarioError``, exit 2, nothing written). What is checked:
   pose and the sway sequence;
 * objects: inside the hall; mesh files readable; seeded goods all placed; names unique;
 * stereo: every marker's and the staff's disparity inside the matcher's search ``[0, N)``;
-* lighting: the lux meter's point is lit by every lamp whose beam reaches it (no solid shadows it).
+* lighting: the lux meter's point is lit by every lamp whose beam reaches it (no solid shadows it);
+* the 2-axis rig (when on): illuminator inside the retro lobe and beam, target inside the image.
 """
 from __future__ import annotations
 
@@ -21,7 +22,7 @@ import math
 
 import numpy as np
 
-from scenes import hall
+from scenes import downlook, hall
 from scenes.camera import CameraSpec, project
 from scenes.constants import STANDARD_GRAVITY_M_S2
 from scenes.geometry import rot_down_to
@@ -55,7 +56,17 @@ def feasibility_problems(scn: Scenario) -> list[str]:
     problems += object_problems(scn, objects)
     problems += disparity_problems(scn)
     problems += lux_point_problems(scn, solids)
+    problems += downlook_problems(scn)
     return problems
+
+
+def downlook_problems(scn: Scenario) -> list[str]:
+    """The 2-axis rig at the still pose and the sway sequence's extremes (:func:`scenes.downlook.rig_problems`)."""
+    if not scn.downlook.enabled:
+        return []
+    poses = [(rope_direction(p.sway_x_deg, p.sway_y_deg), scn.rope.length_m if p.rope_length_m is None
+              else p.rope_length_m) for p in _sway_poses(scn)]
+    return downlook.rig_problems(scn.downlook, rope_pivot(scn, reference_pose(scn)), poses)
 
 
 def camera_frame_problems(scn: Scenario) -> list[str]:

@@ -91,3 +91,19 @@ def test_illuminator_is_a_spot_beside_the_lens_along_the_optical_axis(paper_lab)
     assert em["intensity"]["value"] == [1.0] * 3
     off = load_preset("paper-lab", overrides=[*ON, "downlook.illuminator.enabled=false"])
     assert downlook.illuminator_emitter(off.downlook, cam)["intensity"]["value"] == [0.0] * 3
+
+
+@pytest.mark.parametrize("overrides, words", [
+    # 5 cm beside the lens at 1 m: 2.9 deg observation angle, beyond the 1.5 deg lobe (a black target)
+    (["downlook.illuminator.offset_m=[0.05, 0, 0]"], r"observation angle of 2\.\d\d deg"),
+    # a 25 deg sway takes the target out of the 33 deg-wide view and the lamp's 20 deg core
+    (["sway_sequence.initial_sway_x_deg=25"], "leaves the 640x480 image"),
+    (["sway_sequence.initial_sway_x_deg=25"], "off the beam axis"),
+])
+def test_a_rig_that_cannot_see_its_target_is_infeasible(overrides, words):
+    with pytest.raises(ScenarioError, match=words):
+        load_preset("paper-lab", overrides=[*ON, *overrides])
+
+
+def test_the_default_rig_sees_its_target_over_an_8_deg_sway_at_the_paper_lab_1_m_rope():
+    load_preset("paper-lab", overrides=[*ON, "sway_sequence.initial_sway_x_deg=8"])
