@@ -31,6 +31,7 @@ rope would cross the disc's centre (a documented simplification of the harness's
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -119,6 +120,19 @@ class IlluminatorSpec:
 
 
 @dataclass(frozen=True, kw_only=True)
+class NirReflectanceSpec:
+    """Diffuse reflectance of the hall's materials in the camera's band; absent = their visible RGB
+    reflectance. A textured material keeps its texture's relative pattern (grey) at the given mean."""
+
+    floor: float | None = param(None, unit="1", range=(0.0, 1.0), doc="concrete floor")
+    wall: float | None = param(None, unit="1", range=(0.0, 1.0), doc="painted walls")
+    ceiling: float | None = param(None, unit="1", range=(0.0, 1.0), doc="ceiling")
+    steel: float | None = param(None, unit="1", range=(0.0, 1.0), doc="painted crane steel")
+    hook: float | None = param(None, unit="1", range=(0.0, 1.0), doc="hook block")
+    payload: float | None = param(None, unit="1", range=(0.0, 1.0), doc="payload")
+
+
+@dataclass(frozen=True, kw_only=True)
 class DownlookSpec:
     """The two-axis sway rig (module docstring); ``enabled = false`` leaves the hall as it was."""
 
@@ -126,6 +140,7 @@ class DownlookSpec:
     camera: DownlookCameraSpec = param(DownlookCameraSpec(), doc="the down-looking camera")
     target: RetroTargetSpec = param(RetroTargetSpec(), doc="the retroreflective target")
     illuminator: IlluminatorSpec = param(IlluminatorSpec(), doc="the infrared illuminator")
+    nir_reflectance: NirReflectanceSpec = param(NirReflectanceSpec(), doc="hall materials in the camera's band")
     ambient_in_band_w_per_lm: float = param(0.0, unit="W/lm", range=(0.0, 1.0),
                                             doc="band radiance per unit luminance of the hall's light that "
                                                 "passes the camera's filter (white LEDs ~1e-6, daylight "
@@ -244,3 +259,22 @@ def rig_problems(spec: DownlookSpec, pivot_m, poses: list[tuple[np.ndarray, floa
             problems.append(f"{path}: the target sees the illuminator at an {what} of {value:.2f} deg (rope "
                             f"{length:.3f} m); it must stay within {limit} deg")
     return problems
+
+
+def band_materials(spec: NirReflectanceSpec, scene: dict) -> dict:
+    """The scene's hall materials (``mat_<name>``) replaced by their band reflectance where given."""
+    out = dict(scene)
+    for f in dataclasses.fields(spec):
+        value = getattr(spec, f.name)
+        key = f"mat_{f.name}"
+        if value is None or key not in out:
+            continue
+        refl = out[key]["reflectance"]
+        if refl.get("type") == "bitmap":
+            grey = np.asarray(refl["data"], float).mean(axis=2, keepdims=True)
+            data = np.clip(grey * (value / max(float(grey.mean()), 1e-12)), 0.0, 1.0)
+            out[key] = diffuse({**refl, "data": np.repeat(data, 3, axis=2)})
+        else:
+            out[key] = diffuse(value)
+    return out
+

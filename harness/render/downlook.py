@@ -8,8 +8,8 @@ the camera is monochrome, so the image it takes is the render's Rec. 709 luminan
 [W m^-2 sr^-1]: the illuminator emits ``radiant_intensity_w_sr`` on every channel (grey); the
 hall's lamps and daylight, rendered in photometric units, are scaled by
 ``downlook.ambient_in_band_w_per_lm`` (what passes the camera's filter per lumen), so 0 leaves a
-hall lit by the illuminator alone. The hall materials' band reflectance is their visible RGB
-reflectance (no separate NIR albedo keys yet); the target is grey.
+hall lit by the illuminator alone. The hall materials' band reflectance is ``downlook.nir_reflectance``
+where given (textures kept, grey), else their visible RGB reflectance; the target is grey.
 
 One scene per renderer: the crane's moving shapes and the target move by parameter updates, so a
 frame sequence compiles once (as :class:`harness.render.hall.HallRenderer`).
@@ -70,6 +70,7 @@ def downlook_scene_dict(scn, pose: CranePose, *, spp: int) -> dict:
                 del d[key]
     for key in _DROPPED:
         d.pop(key, None)
+    d = downlook.band_materials(scn.downlook.nir_reflectance, d)
     pivot, rope_dir, length = _pose_parts(scn, pose)
     cam = downlook.camera_pose(scn.downlook, pivot)
     d[downlook.DOWNLOOK_SENSOR_KEY] = mitsuba_sensor(camera_spec(scn), cam, spp=spp)

@@ -107,3 +107,17 @@ def test_a_rig_that_cannot_see_its_target_is_infeasible(overrides, words):
 
 def test_the_default_rig_sees_its_target_over_an_8_deg_sway_at_the_paper_lab_1_m_rope():
     load_preset("paper-lab", overrides=[*ON, "sway_sequence.initial_sway_x_deg=8"])
+
+
+def test_band_reflectance_replaces_the_visible_one_keeping_the_texture(paper_lab):
+    scn = load_preset("paper-lab", overrides=[*ON, "downlook.nir_reflectance.floor=0.5",
+                                              "downlook.nir_reflectance.hook=0.2"])
+    d = scene_dict(scn, reference_pose(scn))
+    out = downlook.band_materials(scn.downlook.nir_reflectance, d)
+    floor = out["mat_floor"]["reflectance"]["data"]
+    assert floor.mean() == pytest.approx(0.5, rel=1e-6)
+    np.testing.assert_allclose(floor[..., 0], floor[..., 2])                # grey in the band
+    vis = np.asarray(d["mat_floor"]["reflectance"]["data"]).mean(axis=2)
+    np.testing.assert_allclose(floor[..., 0] / 0.5, vis / vis.mean(), rtol=1e-6)  # same pattern
+    assert out["mat_hook"]["reflectance"]["value"] == [0.2] * 3
+    assert out["mat_wall"] is d["mat_wall"]                                 # not given: visible
