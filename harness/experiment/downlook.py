@@ -1,9 +1,13 @@
-"""The 2-axis sway sensor's calibration from the down-looking rig's design values (issue 15)."""
+"""The down-looking 2-axis rig in experiments (issue 15): the sensor's calibration from the rig's design
+values, the NIR camera, frames at given poses and along the scenario's sway sequence."""
 from __future__ import annotations
+
+import numpy as np
 
 from harness import seeds
 from harness.camera.sensor import CameraSensor, CameraSensorSpec, LensSpec
 from harness.render.downlook import DownlookRenderer, camera_spec, target_truth
+from harness.render.sequence import crane_pose_at, plan
 from scenes import downlook
 from scenes.rig import reference_pose, rope_length, rope_pivot
 from sensors.common import EncoderCounts, Frame
@@ -61,5 +65,29 @@ def capture_downlook_frames(scn, poses, images, camera: CameraSensor, *, seed: i
         cap = camera.capture(img, seed=seeds.render_seed(seed, "downlook.noise", i), input_unit="W/(m2 sr)")
         counts = EncoderCounts(0, 0, round(rope_length(scn, pose) / m_per_count))
         frames.append(Frame(cap.image_dn, i * frame_period_s, bit_depth=cap.bit_depth, counts=counts))
+        truth.append(target_truth(scn, pose))
+    return frames, truth
+
+
+def render_downlook_sequence(scn, camera: CameraSensor, *, seed: int) -> tuple[list[Frame], list[dict]]:
+    """The scenario's sway sequence (the pendulum of :mod:`scenes.pendulum`, free 2-axis sway) seen
+    by the down-looking camera: each frame the mean of ``timing.blur_samples`` sub-frame renders
+    across its exposure (motion blur), ``render.spp`` split among them; truth at mid-exposure."""
+    sched, sub, mid = plan(scn, exposure_s=camera.spec.exposure_s)
+    n, n_sub = sched.subframe_times_s.shape
+    spp_sub = max(1, scn.render.spp // n_sub)
+    renderer = DownlookRenderer(scn, crane_pose_at(sub, (0, 0)))
+    m_per_count = scn.encoders.hoist_m_per_count
+    frames, truth = [], []
+    for i in range(n):
+        acc = None
+        for s in range(n_sub):
+            renderer.set_crane_pose(crane_pose_at(sub, (i, s)))
+            img = renderer.radiance(spp=spp_sub, seed=seeds.render_seed(seed, "downlook.sequence", i, s))
+            acc = img.astype(np.float64) if acc is None else acc + img
+        cap = camera.capture(acc / n_sub, seed=seeds.render_seed(seed, "downlook.noise", i), input_unit="W/(m2 sr)")
+        pose = crane_pose_at(mid, i)
+        counts = EncoderCounts(0, 0, round(rope_length(scn, pose) / m_per_count))
+        frames.append(Frame(cap.image_dn, float(sched.timestamp_s[i]), bit_depth=cap.bit_depth, counts=counts))
         truth.append(target_truth(scn, pose))
     return frames, truth

@@ -75,3 +75,28 @@ def test_vignetting_is_what_limits_a_real_lens(rendered):
     flat = _errors(*rendered, LensSpec(f_number=8.0, focal_length_mm=8.0, cos4_falloff=False))
     real = _errors(*rendered, LensSpec(f_number=8.0, focal_length_mm=8.0, cos4_falloff=True))
     assert real["rmse_deg"].max() > 3 * flat["rmse_deg"].max()
+
+
+def test_tracking_a_motion_blurred_elliptical_sway():
+    """The sensor as a stream (one instance, tracking) on a free elliptical 2-axis sway of the
+    pendulum (6 deg in x, about 3 deg in y at 2 m), 8 frames at 20 Hz, 2 ms exposures, each the mean
+    of 4 sub-frame renders; flat-field lens; truth at mid-exposure. Bounded by the issue's figures."""
+    from harness.experiment.downlook import render_downlook_sequence
+    scn = load_preset("paper-lab", overrides=[
+        *SCENE, "sway_sequence.initial_sway_x_deg=6.0", "sway_sequence.initial_rate_y_deg_s=6.6",
+        "sway_sequence.timing.frame_rate_hz=20.0", "sway_sequence.timing.n_frames=8",
+        "sway_sequence.timing.blur_samples=4", "downlook.illuminator.radiant_intensity_w_sr=0.01"])
+    cam = CameraSensor(downlook_camera_sensor_spec(scn, exposure_s=2e-3, lens=LensSpec(
+        f_number=8.0, focal_length_mm=8.0, cos4_falloff=False)))
+    frames, truth = render_downlook_sequence(scn, cam, seed=1)
+    sensor = DownlookSwaySensor(nominal_calibration(scn, black_level_dn=cam.spec.black_level_dn))
+    err = []
+    for f, t in zip(frames, truth):
+        r = sensor.measure(f)
+        assert r, f"no measurement: {r.reason}: {r.detail}"
+        err.append((r.sway_x_deg - t["sway_x_deg"], r.sway_y_deg - t["sway_y_deg"]))
+    e = np.array(err)
+    assert np.ptp([t["sway_y_deg"] for t in truth]) > 1.0          # it does sway in both axes
+    stats = {"rmse_deg": np.sqrt((e ** 2).mean(axis=0)), "bias_deg": e.mean(axis=0), "max_deg": np.abs(e).max(axis=0)}
+    print("\nsequence: " + ", ".join(f"{k} (x, y) = ({v[0]:.4f}, {v[1]:.4f})" for k, v in stats.items()))
+    assert _within_issue_bounds(stats)
