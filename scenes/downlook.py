@@ -1,5 +1,5 @@
 """The two-axis sway rig: a down-looking camera at the suspension point, a retroreflective target on
-the hook block and an infrared illuminator beside the lens (issue 15). Off by default.
+the hook block and an infrared illuminator beside the lens. Off by default.
 
 Geometry (crane world: x along the trolley travel, y along the bridge, z up; metres):
 

@@ -1,4 +1,4 @@
-"""The down-looking 2-axis rig in experiments (issue 15): the sensor's calibration from the rig's design
+"""The down-looking 2-axis rig in experiments: the sensor's calibration from the rig's design
 values, the NIR camera, frames at given poses and along the scenario's sway sequence."""
 from __future__ import annotations
 

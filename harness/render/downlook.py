@@ -1,7 +1,7 @@
 """The down-looking sway camera's view: the hall in the illuminator's band, the retroreflective target
 and the infrared lamp beside the lens (:mod:`scenes.downlook` describes the rig).
 
-Band treatment (a documented simplification, issue 15 asks for more): the render stays RGB and
+Band treatment (a documented simplification, the requirement asks for more): the render stays RGB and
 the camera is monochrome, so the image it takes is the render's Rec. 709 luminance channel through
 :class:`harness.camera.sensor.CameraSensor` with ``input_unit="W/(m2 sr)"``, its
 ``wavelength_nm`` (850) and ``quantum_efficiency`` in that band. Every value is a band radiance

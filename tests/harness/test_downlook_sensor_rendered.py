@@ -1,4 +1,4 @@
-"""The production 2-axis sensor on rendered down-looking frames of the paper-lab hall (issue 15).
+"""The production 2-axis sensor on rendered down-looking frames of the paper-lab hall.
 
 Tiny frames (160 x 120, 16 spp; the target's radius about 11 px at 2 m), the rig's design values as
 the calibration (:func:`harness.experiment.downlook.nominal_calibration`), twelve sways drawn from a
@@ -17,7 +17,7 @@ from scenes.rig import reference_pose
 from scenes.scenario import load_preset
 from sensors.sway import DownlookSwaySensor
 
-#: The issue's bounds per axis [deg].
+#: The required bounds per axis [deg].
 RMSE_DEG, BIAS_DEG, MAX_DEG = 0.01, 0.005, 0.03
 SCENE = ["downlook.enabled=true", "render.resolution_scale=0.25", "render.spp=16", "rope.length_m=2.0",
          "downlook.target.radius_m=0.08", "downlook.target.marker_radius_m=0.02",
