@@ -17,7 +17,7 @@ from harness.render.adapter import load_scene, render
 from harness.render.downlook import DownlookRenderer
 from scenes.camera import CameraPose, CameraSpec, mitsuba_sensor, rotation_look
 
-#: The issue's bound on the rendered target's radiance against the formula.
+#: The required bound on the rendered target's radiance against the formula.
 RADIANCE_RTOL = 0.03
 R_A = 250.0           # cd lx^-1 m^-2 (= sr^-1 in any band)
 LAMP_W_SR = 2.0

@@ -67,7 +67,7 @@ def test_flat_field_camera_meets_the_issue_bounds(rendered):
 
 
 def test_vignetting_is_what_limits_a_real_lens(rendered):
-    """With cos^4 fall-off (a real lens) the figures are reported, not bounded by the issue's: the
+    """With cos^4 fall-off (a real lens) the figures are reported, not bounded by the required ones: the
     sensor takes the disc's plateau as uniform, the fall-off tilts it and the coverage centroid moves
     toward the image centre. The claim checked: that, not render noise, is the error (the same
     renders through a flat-field lens are several times better). Missing in the sensor: a
@@ -80,7 +80,7 @@ def test_vignetting_is_what_limits_a_real_lens(rendered):
 def test_tracking_a_motion_blurred_elliptical_sway():
     """The sensor as a stream (one instance, tracking) on a free elliptical 2-axis sway of the
     pendulum (6 deg in x, about 3 deg in y at 2 m), 8 frames at 20 Hz, 2 ms exposures, each the mean
-    of 4 sub-frame renders; flat-field lens; truth at mid-exposure. Bounded by the issue's figures."""
+    of 4 sub-frame renders; flat-field lens; truth at mid-exposure. Bounded by the required figures."""
     from harness.experiment.downlook import render_downlook_sequence
     scn = load_preset("paper-lab", overrides=[
         *SCENE, "sway_sequence.initial_sway_x_deg=6.0", "sway_sequence.initial_rate_y_deg_s=6.6",

@@ -1,4 +1,4 @@
-"""The side camera's sway sensor under a two-axis sway: the cross-axis effect (issue 15).
+"""The side camera's sway sensor under a two-axis sway: the cross-axis effect.
 
 The paper-lab side camera looks along +y at the rope from ``D = 0.8`` m, its centre ``h = 0.6`` m
 below the pivot. A rope leaving the pivot along ``(tan tx, tan ty, -1)`` is a straight image line
