@@ -36,13 +36,11 @@ def _software() -> str:
     return ", ".join(f"{k} {v}" for k, v in software_versions().items() if v)
 
 
-def cmd_gate(args) -> int:
-    from harness.errors import UsageError
-    from harness.gate.baseline import read_baseline, write_baseline
-    from harness.gate.outputs import render_markdown, write_junit, write_markdown
-    from harness.io.cache import RenderCache, default_cache_dir
+def _check_inputs_and_outputs(args, baseline_path: Path):
+    """Before any work: the plan is trusted, every output is writable; returns the cache directory
+    (None with --from-results, which renders nothing)."""
     from harness.cli.checks import writable_output_dir, writable_output_file
-    baseline_path = Path(args.baseline)
+    from harness.io.cache import default_cache_dir
     if args.from_results:
         check_plan_trusted(args.from_results)  # before anything reads or imports what it names
     for opt, p in (("--junit", args.junit), ("--markdown", args.markdown)):
@@ -53,7 +51,17 @@ def cmd_gate(args) -> int:
     if args.out:
         writable_output_dir(args.out)
     if not args.from_results:
-        cache_dir = writable_output_dir(args.cache or default_cache_dir(), "--cache")
+        return writable_output_dir(args.cache or default_cache_dir(), "--cache")
+    return None
+
+
+def cmd_gate(args) -> int:
+    from harness.errors import UsageError
+    from harness.gate.baseline import read_baseline, write_baseline
+    from harness.gate.outputs import render_markdown, write_junit, write_markdown
+    from harness.io.cache import RenderCache
+    baseline_path = Path(args.baseline)
+    cache_dir = _check_inputs_and_outputs(args, baseline_path)
     if not args.update_baseline:
         baseline = read_baseline(baseline_path)  # a bad baseline fails before anything runs
     tmp = None

@@ -40,23 +40,29 @@ from __future__ import annotations
 import copy
 import difflib
 import hashlib
-import itertools
 import json
 import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
 from harness.experiment.spec import Experiment, experiment_from_mapping, render_key
-from harness.seeds import rng
+from harness.sweep.samplers import (
+    SAMPLERS,
+    AxisSpec,
+    SamplerSpec,
+    from_unit,
+    range_values_grid,
+)
 from scenes.errors import ScenarioError
 from scenes.scenario import _read_toml, parse_override, preset_names, resolve_mapping
 
 #: The largest sweep this expands; beyond it a typo in `steps` is likelier than intent.
 MAX_TASKS = 100_000
+
 #: A combination problem list longer than this is cut, with the number left out.
 MAX_REPORTED_TASK_PROBLEMS = 20
 
@@ -64,38 +70,12 @@ MAX_REPORTED_TASK_PROBLEMS = 20
 DEFAULT_TASK_TIMEOUT_S = 1800.0
 
 _TOP_KEYS = ("name", "base", "set", "sampler", "axes", "task_timeout_s")
+
 _SAMPLER_KEYS = ("kind", "n", "seed", "seeds_per_point")
+
 _AXIS_KEYS = ("key", "values", "range", "steps", "log", "integer")
+
 _SEED_MAX = 2**31 - 1
-
-
-# ---------------------------------------------------------------------------------------------
-# Specifications
-
-@dataclass(frozen=True, kw_only=True)
-class AxisSpec:
-    """One swept key: an explicit list of values, or a range [lo, hi] (inclusive)."""
-
-    key: str
-    values: tuple | None = None
-    range: tuple[float, float] | None = None
-    steps: int | None = None       # grid points on a range axis
-    log: bool = False              # geometric spacing / log-uniform draws
-    integer: bool = False          # round drawn or spaced values to integers
-
-    @property
-    def path(self) -> list[str]:
-        return self.key.split(".")
-
-
-@dataclass(frozen=True, kw_only=True)
-class SamplerSpec:
-    """How points are drawn from the axes, and how many scenario seeds each point runs with."""
-
-    kind: str = "grid"
-    n: int | None = None
-    seed: int = 0
-    seeds_per_point: int = 1
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -163,72 +143,6 @@ class Sweep:
         return {"format": RESULTS_FORMAT, "sweep": self.spec.to_dict(), "n_points": self.n_points,
                 "n_duplicates": self.n_duplicates, "tasks": [t.plan_entry() for t in self.tasks]}
 
-
-# ---------------------------------------------------------------------------------------------
-# Samplers: axes + sampler spec -> list of points (each a tuple of values, one per axis)
-
-def _range_values_grid(axis: AxisSpec) -> list:
-    lo, hi = axis.range
-    vals = np.geomspace(lo, hi, axis.steps) if axis.log else np.linspace(lo, hi, axis.steps)
-    if axis.integer:
-        out: list = []
-        for v in vals:  # rounding may merge neighbours: keep the first
-            iv = int(round(float(v)))
-            if iv not in out:
-                out.append(iv)
-        return out
-    return [float(v) for v in vals]
-
-
-def _from_unit(axis: AxisSpec, u: np.ndarray) -> list:
-    """Map draws u in [0, 1) onto an axis: an index into its values, or a point of its range."""
-    if axis.values is not None:
-        idx = np.minimum((u * len(axis.values)).astype(int), len(axis.values) - 1)
-        return [axis.values[i] for i in idx]
-    lo, hi = axis.range
-    if axis.log:
-        x = np.exp(math.log(lo) + u * (math.log(hi) - math.log(lo)))
-        return [int(round(float(v))) for v in x] if axis.integer else [float(v) for v in x]
-    if axis.integer:
-        # Every integer lo..hi equally likely (rounding would give the ends half a share).
-        ilo, ihi = math.ceil(lo), math.floor(hi)
-        return [int(min(ilo + math.floor(v * (ihi - ilo + 1)), ihi)) for v in u]
-    return [float(v) for v in lo + u * (hi - lo)]
-
-
-def grid_points(axes: tuple[AxisSpec, ...], sampler: SamplerSpec) -> list[tuple]:
-    """Every combination, the last axis varying fastest."""
-    lists = [list(a.values) if a.values is not None else _range_values_grid(a) for a in axes]
-    return list(itertools.product(*lists))
-
-
-def random_points(axes: tuple[AxisSpec, ...], sampler: SamplerSpec) -> list[tuple]:
-    """n independent uniform (or log-uniform) draws; each axis draws from its own stream, keyed by
-    its key, so adding an axis leaves the other axes' values unchanged."""
-    cols = [_from_unit(a, rng(sampler.seed, f"sweep.random:{a.key}").random(sampler.n)) for a in axes]
-    return list(zip(*cols)) if axes else [()] * sampler.n
-
-
-def lhs_points(axes: tuple[AxisSpec, ...], sampler: SamplerSpec) -> list[tuple]:
-    """Latin hypercube (McKay, Beckman & Conover 1979): each axis split into n equal strata, one
-    draw per stratum, strata shuffled independently per axis (own stream per axis key)."""
-    n = sampler.n
-    cols = []
-    for a in axes:
-        g = rng(sampler.seed, f"sweep.lhs:{a.key}")
-        u = (g.permutation(n) + g.random(n)) / n
-        cols.append(_from_unit(a, u))
-    return list(zip(*cols)) if axes else [()] * n
-
-
-#: Sampler registry: kind -> function(axes, sampler) -> points.
-SAMPLERS: dict[str, Callable[[tuple[AxisSpec, ...], SamplerSpec], list[tuple]]] = {
-    "grid": grid_points, "random": random_points, "lhs": lhs_points,
-}
-
-
-# ---------------------------------------------------------------------------------------------
-# Parsing the sweep file's structure
 
 def _unknown_keys(table: dict, known: tuple[str, ...], where: str, problems: list[str]) -> None:
     for k in table:
@@ -407,9 +321,6 @@ def parse_sweep(data: dict, *, source: str | None = None, name: str | None = Non
                      source=source, task_timeout_s=float(timeout_s)), []
 
 
-# ---------------------------------------------------------------------------------------------
-# Resolving and validating the experiments
-
 class _KeyPathError(ValueError):
     pass
 
@@ -485,8 +396,8 @@ def _values_to_check(axis: AxisSpec, sampler: SamplerSpec) -> list:
     if axis.values is not None:
         return list(axis.values)
     if sampler.kind == "grid":
-        return _range_values_grid(axis)
-    return _from_unit(axis, np.array([0.0, 1.0 - 1e-12]))
+        return range_values_grid(axis)
+    return from_unit(axis, np.array([0.0, 1.0 - 1e-12]))
 
 
 def _axis_count(axis: AxisSpec) -> int:
@@ -617,8 +528,3 @@ def load_sweep(path: str | Path, *, overrides: list[str] = ()) -> Sweep:
     path = Path(path)
     return sweep_from_mapping(_read_toml(path), source=str(path), base_dir=path.parent, name=path.stem,
                               overrides=overrides)
-
-
-__all__ = ["AxisSpec", "SamplerSpec", "SweepSpec", "Task", "Sweep", "SAMPLERS", "MAX_TASKS", "DEFAULT_TASK_TIMEOUT_S", "task_count_problem",
-           "grid_points", "random_points", "lhs_points", "parse_sweep", "expand", "set_path", "spec_hash",
-           "sweep_from_mapping", "load_sweep"]

@@ -4,17 +4,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from harness.sweep.spec import (
-    MAX_TASKS,
-    AxisSpec,
-    SamplerSpec,
-    lhs_points,
-    load_sweep,
-    random_points,
-    set_path,
-    spec_hash,
-    sweep_from_mapping,
-)
+from harness.sweep.spec import MAX_TASKS, load_sweep, set_path, spec_hash, sweep_from_mapping
+from harness.sweep.samplers import AxisSpec, SamplerSpec, lhs_points, random_points
 from scenes.errors import ScenarioError
 
 FAKE = {"modules.stereo": "harness.benchmarks.engine:FakeStereo",
