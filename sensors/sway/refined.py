@@ -76,6 +76,12 @@ class RefinedParams:
                                         disagreement adds to the reported standard error
     robust_interp_contamination -       above this median contamination the 3-point sub-pixel
                                         fit replaces the 5-point one for the frame
+    slope_floor_px              px      systematic centre error between the top and the bottom
+                                        of the used rows that no residual shows (sub-pixel
+                                        locking, wall texture along the edges): it adds
+                                        ``slope_floor_px / row span`` to the free line's slope
+                                        error in the pivot gate, so that the gate's width
+                                        scales with the pivot's lever arm at any resolution
     ==========================  ======  ========================================================
     """
 
@@ -89,10 +95,11 @@ class RefinedParams:
     search_px: int = 8
     max_sigma_deg: float = 0.25
     confidence_ref_deg: float = 0.05
-    pivot_gate: float = 6.0
+    pivot_gate: float = 3.0
     max_contamination: float = 0.25
     robust_interp_contamination: float = 0.15
     max_candidates: int = 4
+    slope_floor_px: float = 0.1
 
 
 @dataclass

@@ -188,7 +188,11 @@ class RopeSwaySensor:
                                  f"{0 if fit is None else fit.n_used} of {geo.n_rows} rows")
         dx = geo.v_p - fit.v_mid
         miss = geo.u_p - (fit.a + fit.b * dx)
-        sigma_miss = math.hypot(fit.sigma_a, dx * fit.sigma_b)
+        # The free slope's error in the gate: the fit's, and the systematic tilt that its residuals
+        # cannot show (over the pivot's lever arm it is what the miss scatters by at high resolution).
+        span_px = float(v_ok[fit.inliers].max() - v_ok[fit.inliers].min())
+        sigma_b_gate = math.hypot(fit.sigma_b, p.slope_floor_px / max(span_px, 1.0))
+        sigma_miss = math.hypot(fit.sigma_a, dx * sigma_b_gate)
         if cal.pivot_tolerance_px is not None and abs(miss) > cal.pivot_tolerance_px:
             return NoMeasurement("rope_off_pivot", f"the rope line passes {miss:+.1f} px beside the pivot "
                                  f"(tolerance {cal.pivot_tolerance_px} px)")
