@@ -88,6 +88,10 @@ BOARD_ANISOTROPY_MAX = 0.015
 #: this floor the marker z-scores have an rms of 0.8 and 99 % lie inside 2 sigma (0.010 gives 0.9
 #: and 97 %, 0.008 gives 1.0 and 94 %).
 COLUMN_FIT_SIGMA_FLOOR_PX = 0.012
+#: The column fit's board disparity is used while the corners' agrees with it within this many
+#: combined standard errors (measured: at most 1.3 on paper-lab and the nine-board layout's clean
+#: boards, 3.5 for a board whose margin touches the staff).
+COLUMN_FIT_CONSISTENCY = 3.0
 #: 1-sigma disparity precision assumed for the dense map in refined mode [px] (the Motorcycle A50
 #: of 0.12 px is a median absolute error, i.e. about 0.18 px sigma; synthetic floors do better).
 DENSE_SIGMA_PX = 0.15
@@ -387,16 +391,21 @@ class MotionStereo:
         for n, (i, c1o, c2o, c1r, c2r) in enumerate(matched):
             d = c1r[:, 0] - c2r[:, 0]
             f1, f2 = fits[2 * n], fits[2 * n + 1]
-            if n in fitted_d:
+            sig_corners = max(float(d.std(ddof=1)) / np.sqrt(cols), MARKER_DISPARITY_SIGMA_FLOOR_PX)
+            sig_fit = float(np.hypot(max(f1.sigma_centre_px, COLUMN_FIT_SIGMA_FLOOR_PX),
+                                     max(f2.sigma_centre_px, COLUMN_FIT_SIGMA_FLOOR_PX))) if n in fitted_d else np.inf
+            # Two readings of one disparity: a fit that the corners contradict was spoiled by
+            # structure beside the board (a staff's stripes under its margin), so the corners stand.
+            if n in fitted_d and abs(fitted_d[n] - float(d.mean())) <= \
+                    COLUMN_FIT_CONSISTENCY * float(np.hypot(sig_fit, sig_corners)):
                 d = d - d.mean() + fitted_d[n]
-                sig_d = float(np.hypot(max(f1.sigma_centre_px, COLUMN_FIT_SIGMA_FLOOR_PX),
-                                       max(f2.sigma_centre_px, COLUMN_FIT_SIGMA_FLOOR_PX)))
+                sig_d = sig_fit
                 step = 0.5 * (f1.step_px + f2.step_px)
                 sig_step = float(np.sqrt(0.5 * (f1.sigma_step_px ** 2 + f2.sigma_step_px ** 2)))
                 fitted = True
             else:
                 lat = [lattice_steps(c, cols, rows) for c in (c1r, c2r)]
-                sig_d = max(float(d.std(ddof=1)) / np.sqrt(cols), MARKER_DISPARITY_SIGMA_FLOOR_PX)
+                sig_d = sig_corners
                 step = 0.5 * (lat[0].scale_px + lat[1].scale_px)
                 # the two views' lattice errors are largely common (same rows, same pixel phase)
                 sig_step = float(np.sqrt(0.5 * (lat[0].sigma_px ** 2 + lat[1].sigma_px ** 2)))
