@@ -157,7 +157,7 @@ def _cases():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("condition, pair, bound", list(_cases()))
-def test_accurate_meets_issue_14_bounds_on_the_dev_set(dev_rows, condition, pair, bound):
+def test_accurate_meets_the_real_pair_bounds_on_the_dev_set(dev_rows, condition, pair, bound):
     """Per pair and condition against plain SGBM: total bad-2 <= 0.7 x, bad-2 over the pixels both
     estimate <= SGBM's there, A50 <= SGBM's (``harness.benchmarks.stereo_real``)."""
     r = dev_rows[(condition, pair)]
