@@ -97,17 +97,9 @@ def _run_stereo(exps: list, bar) -> tuple[list[dict], list[dict]]:
 
 
 def _run_sway(exp, bar) -> tuple[dict, dict]:
-    from harness.experiment.pipeline import evaluate_sway, sway_frames
-    from harness.render.hall import HallRenderer
-    from harness.render.renders import Renders
-    from harness.render.sequence import render_sway_sequence
+    from harness.experiment.pipeline import evaluate_sway, render_sway, sway_frames
     bar.set_description("sway frames")
-    renderer = HallRenderer(exp.scenario)
-    seq = render_sway_sequence(exp.scenario, renderer, exposure_s=exp.sway_sensor.exposure_s,
-                               progress=lambda n: bar.update(n))
-    del renderer
-    gc.collect()
-    renders = Renders({"sway/radiance": seq.radiance}, {"sway": seq.truth})
+    renders = render_sway(exp, progress=lambda n: bar.update(n))
     with one_opencv_thread():
         out = evaluate_sway(exp, renders)
     d = out.details

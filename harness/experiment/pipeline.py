@@ -89,6 +89,20 @@ def _match_markers(truth: list[dict], estimates) -> list[tuple[dict, object]]:
     return out
 
 
+def render_sway(exp: Experiment, *, progress=None) -> Renders:
+    """The sway sequence alone (no stereo pair), as the render cache would hold it; the hall's
+    renderer is released before returning, so that the next scene loads without a recompile."""
+    import gc
+
+    from harness.render.hall import HallRenderer
+    from harness.render.sequence import render_sway_sequence
+    renderer = HallRenderer(exp.scenario)
+    seq = render_sway_sequence(exp.scenario, renderer, exposure_s=exp.sway_sensor.exposure_s, progress=progress)
+    del renderer
+    gc.collect()
+    return Renders({"sway/radiance": seq.radiance}, {"sway": seq.truth})
+
+
 def sense_stereo(exp: Experiment, renders: Renders):
     """The experiment's stereo module on its pair of DN frames: ``(first frame, result, wall time [ms])``."""
     module = build_module(exp.modules.stereo, stereo_calibration(exp.scenario), mode=exp.modules.stereo_mode,

@@ -104,18 +104,11 @@ def _run_stereo(stereo_exps: dict, bar) -> tuple[list[PairResult], dict]:
 
 
 def _run_sway(exp, bar) -> tuple[dict, dict]:
-    from harness.experiment.pipeline import evaluate_sway, sway_frames
-    from harness.render.hall import HallRenderer
-    from harness.render.renders import Renders
-    from harness.render.sequence import render_sway_sequence
+    from harness.experiment.pipeline import evaluate_sway, render_sway, sway_frames
     bar.set_description("sway frames")
-    renderer = HallRenderer(exp.scenario)
-    seq = render_sway_sequence(exp.scenario, renderer, exposure_s=exp.sway_sensor.exposure_s,
-                               progress=lambda n: bar.update(n))
-    del renderer
-    gc.collect()
-    renders = Renders({"sway/radiance": seq.radiance}, {"sway": seq.truth})
-    results, series = {}, {"timestamp_s": list(seq.truth["timestamp_s"]), "true_deg": list(seq.truth["sway_x_deg"])}
+    renders = render_sway(exp, progress=lambda n: bar.update(n))
+    truth = renders.truth["sway"]
+    results, series = {}, {"timestamp_s": list(truth["timestamp_s"]), "true_deg": list(truth["sway_x_deg"])}
     with one_opencv_thread():
         for mode in MODES:
             out = evaluate_sway(_with_mode(exp, mode), renders)
@@ -126,7 +119,7 @@ def _run_sway(exp, bar) -> tuple[dict, dict]:
             results[mode] = stats
             series[f"{mode}_deg"] = list(out.details["sway_est_deg"])
     frames = [f.image for f in sway_frames(exp, renders)]
-    return results, {"series": series, "frames": frames, "radiance0": seq.radiance[0],
+    return results, {"series": series, "frames": frames, "radiance0": renders.arrays["sway/radiance"][0],
                      "bit_depth": exp.sway_sensor.bit_depth}
 
 
