@@ -6,14 +6,18 @@ of a file at once (``ScenarioError``, exit 2, nothing written). What is checked:
 
 * camera frames: ``forward`` and ``image_down`` non-zero and perpendicular;
 * cameras (stereo at both shots, sway) inside the hall and outside every solid: runway, girders,
-  trolley, pedestals, staff, hook, payload, boxes and cylinders (mesh interiors are not known);
+  trolley, pedestals, staff, hook, payload, boxes, cylinders and closed meshes
+  (:mod:`scenes.mesh_solid`: an open mesh has no inside);
+* sight lines: no object (listed, seeded or mesh) between the stereo camera and a marker board's
+  centre and corners or the staff, at either shot; none between the sway camera and the rope
+  where the rope is in its image;
 * markers: target pixel inside the image, every inner corner inside both stereo views, the board
   above the floor and inside the hall; the staff inside the hall;
 * rope: hook and payload above the floor at the longest rope and the largest sway of the still
   pose and the sway sequence;
 * objects: inside the hall; mesh files readable; seeded goods all placed; names unique;
 * stereo: every marker's and the staff's disparity inside the matcher's search ``[0, N)``;
-* lighting: the lux meter's point is lit by every lamp whose beam reaches it (no solid shadows it);
+* lighting: the lux meter's point is lit by every lamp whose beam reaches it (no solid or mesh shadows it);
 * the 2-axis rig (when on): illuminator inside the retro lobe and beam, target inside the image.
 """
 from __future__ import annotations
@@ -26,10 +30,11 @@ from scenes import downlook, hall
 from scenes.camera import CameraSpec, project
 from scenes.constants import STANDARD_GRAVITY_M_S2
 from scenes.geometry import rot_down_to
-from scenes.meshes import MeshFileError
+from scenes.mesh_solid import MeshSolid, mesh_solid
+from scenes.meshes import MeshFileError, read_mesh
 from scenes.objects import part_bounds_m
 from scenes.pendulum import simulate_pendulum
-from scenes.placement import place_goods, scene_objects
+from scenes.placement import place_goods, scene_objects, stereo_sight_lines
 from scenes.rig import (CranePose, camera_pose, camera_spec, marker_geometry, marker_target_px, reference_pose,
                         rope_direction, rope_pivot, stereo_crane_poses, sway_pendulum_spec)
 from scenes.scenario import MOUNTED_CAMERAS, Scenario
@@ -41,6 +46,10 @@ PERPENDICULAR_TOL = 1e-6
 SHELL_TOL_M = 1e-9
 #: Samples of the sway sequence's pendulum where crane moves drive it (a free sway is analytic).
 SWAY_SAMPLES = 400
+#: Sway poses (evenly spread over the still pose and the sequence's) whose rope the sway camera
+#: must see unobstructed, and points checked at each along the part of the rope in its image.
+ROPE_VIEW_POSES = 9
+ROPE_VIEW_POINTS = 8
 
 
 def feasibility_problems(scn: Scenario) -> list[str]:
@@ -49,13 +58,15 @@ def feasibility_problems(scn: Scenario) -> list[str]:
     if problems:  # poses are undefined: the other checks need them
         return problems
     solids, objects = _solids(scn)
-    problems += camera_problems(scn, solids)
+    meshes = _mesh_solids(objects)
+    problems += camera_problems(scn, solids, meshes)
     problems += marker_problems(scn)
+    problems += sight_problems(scn, objects, meshes)
     problems += staff_problems(scn)
     problems += rope_problems(scn)
     problems += object_problems(scn, objects)
     problems += disparity_problems(scn)
-    problems += lux_point_problems(scn, solids)
+    problems += lux_point_problems(scn, solids, meshes)
     problems += downlook_problems(scn)
     return problems
 
@@ -100,6 +111,20 @@ def _solids(scn: Scenario) -> tuple[list[Solid], tuple]:
     return solids, objects
 
 
+def _mesh_solids(objects) -> list[MeshSolid]:
+    """The mesh parts of the objects in world metres (unreadable files are left to :func:`object_problems`)."""
+    out = []
+    for o in objects:
+        for part in o.parts:
+            if part.kind == "mesh":
+                try:
+                    m = read_mesh(part.path)
+                except MeshFileError:
+                    continue
+                out.append(mesh_solid(part.shape_id, m.vertices, m.triangles, part.to_world))
+    return out
+
+
 def _inside_hall(scn: Scenario, lo, hi) -> bool:
     size = np.asarray(scn.hall.size_m)
     return bool(np.all(np.asarray(lo) >= -SHELL_TOL_M) and np.all(np.asarray(hi) <= size + SHELL_TOL_M))
@@ -113,7 +138,7 @@ def _fmt(v) -> str:
 _MOVING = ("girder_", "trolley", "hook", "payload")
 
 
-def camera_problems(scn: Scenario, solids: list[Solid]) -> list[str]:
+def camera_problems(scn: Scenario, solids: list[Solid], meshes: list[MeshSolid] = ()) -> list[str]:
     out = []
     ref = reference_pose(scn)
     places = [("stereo_camera", f"stereo shot {k + 1}", cp) for k, cp in enumerate(stereo_crane_poses(scn))]
@@ -127,6 +152,7 @@ def camera_problems(scn: Scenario, solids: list[Solid]) -> list[str]:
         inside_now, inside_ref = contains_matrix(solids, [c, c_ref]).T
         inside = [s.name.removeprefix("obj_") for s, a, b in zip(solids, inside_now, inside_ref)
                   if (b if s.name.startswith(_MOVING) else a)]
+        inside += [m.name.removeprefix("obj_") for m in meshes if m.contains(c)[0]]
         if inside:
             out.append(f"{which}.offset_m: the camera centre {_fmt(c)} ({when}) lies inside {', '.join(inside)}; "
                        "a camera must sit outside every solid")
@@ -179,6 +205,64 @@ def marker_problems(scn: Scenario) -> list[str]:
         elif not _inside_hall(scn, corners.min(0), corners.max(0)):
             out.append(f"{key}: the board {_fmt(corners.min(0))}..{_fmt(corners.max(0))} leaves the hall "
                        f"{_fmt(scn.hall.size_m)}")
+    return out
+
+
+def _blocking(objects, meshes: list[MeshSolid], start_m, end_m):
+    """(object, (N,) bool) for every object one of whose solids or meshes crosses a segment."""
+    solids = [(o, s) for o in objects for s in o.solids()]
+    hits = hits_matrix([s for _, s in solids], start_m, end_m) if solids else np.zeros((0, len(start_m)), bool)
+    by_shape = {s.name: h for (_, s), h in zip(solids, hits)}
+    by_shape.update({m.name: m.segment_hits(start_m, end_m) for m in meshes})
+    for o in objects:
+        hit = np.zeros(len(start_m), bool)
+        for sid in o.shape_ids:
+            if sid in by_shape:
+                hit |= by_shape[sid]
+        if hit.any():
+            yield o, hit
+
+
+def _rope_view_lines(scn: Scenario) -> tuple[np.ndarray, np.ndarray]:
+    """Sway camera centre -> ``ROPE_VIEW_POINTS`` points spread over the part of the rope in its
+    image, at up to ``ROPE_VIEW_POSES`` sway poses (the still pose first, then spread over the sequence)."""
+    poses = _sway_poses(scn)
+    pick = np.unique(np.linspace(0, len(poses) - 1, min(ROPE_VIEW_POSES, len(poses))).round().astype(int))
+    spec = camera_spec(scn, "sway_camera")
+    t = np.linspace(0.0, 1.0, 257)[1:]
+    a_pts, b_pts = [], []
+    for i in pick:
+        pose = poses[i]
+        cam = camera_pose(scn, "sway_camera", pose)
+        L = scn.rope.length_m if pose.rope_length_m is None else pose.rope_length_m
+        P = rope_pivot(scn, pose) + np.outer(t * L, rope_direction(pose.sway_x_deg, pose.sway_y_deg))
+        uv = project(spec, cam, P)
+        seen = np.flatnonzero((cam.to_camera(P)[:, 2] > 0) & np.all(uv >= 0, axis=1)
+                              & (uv[:, 0] < spec.width_px) & (uv[:, 1] < spec.height_px))
+        if len(seen):
+            keep = seen[np.unique(np.linspace(0, len(seen) - 1, ROPE_VIEW_POINTS).round().astype(int))]
+            a_pts += [cam.centre_m] * len(keep)
+            b_pts += list(P[keep])
+    return np.array(a_pts, float).reshape(-1, 3), np.array(b_pts, float).reshape(-1, 3)
+
+
+def sight_problems(scn: Scenario, objects, meshes: list[MeshSolid] = ()) -> list[str]:
+    """Objects between the stereo camera and a marker board or the staff, or between the sway
+    camera and the rope: one problem per object and camera, naming what it hides."""
+    lines = stereo_sight_lines(scn)
+    ra, rb = _rope_view_lines(scn)
+    n = len(lines.start_m)
+    out = []
+    for o, hit in _blocking(objects, meshes, np.vstack([lines.start_m, ra]), np.vstack([lines.end_m, rb])):
+        if hit[:n].any():
+            hidden = list(dict.fromkeys(k for k, h in zip(lines.target, hit) if h))
+            shots = sorted({s for s, h in zip(lines.shot, hit) if h})
+            out.append(f"{o.key}: object {o.name!r} hides {', '.join(hidden)} from the stereo camera (stereo shot "
+                       f"{', '.join(map(str, shots))}); move it off the camera's line of sight to them")
+        if hit[n:].any():
+            out.append(f"{o.key}: object {o.name!r} hides the rope from the sway camera ({int(hit[n:].sum())} of "
+                       f"{len(ra)} rope points in its image, still pose and sway extremes); move it off the "
+                       "camera's line of sight to the rope")
     return out
 
 
@@ -293,18 +377,23 @@ def disparity_problems(scn: Scenario) -> list[str]:
     return out
 
 
-def lamps_reaching(scn: Scenario, solids: list[Solid] | None = None) -> dict[str, list[int]]:
+def lamps_reaching(scn: Scenario, solids: list[Solid] | None = None,
+                   meshes: list[MeshSolid] | None = None) -> dict[str, list[int]]:
     """Which lamps light the lux meter's point: ``lit`` (in their beam, unshadowed), ``shadowed``
-    (in their beam but a solid blocks them), ``off`` (failed, dimmed to 0, or not aimed there);
-    lamp indices from 0, and the names of the solids that shadow each shadowed lamp."""
-    solids = _solids(scn)[0] if solids is None else solids
+    (in their beam but a solid or mesh blocks them), ``off`` (failed, dimmed to 0, or not aimed
+    there); lamp indices from 0, and the names of the solids that shadow each shadowed lamp."""
+    if solids is None:
+        solids, objects = _solids(scn)
+        meshes = _mesh_solids(objects)
     lt = scn.lighting
     P = np.asarray(lt.target_point_m, float)
     n = np.asarray(lt.target_normal, float) / np.linalg.norm(lt.target_normal)
     out = {"lit": [], "shadowed": [], "off": [], "blockers": {}}
     lamps = np.array([lamp.position_m for lamp in lt.lamps], float).reshape(-1, 3)
     # Lift the point off its plane so the surface it lies on (floor) does not count.
-    hits = hits_matrix(solids, np.broadcast_to(P + 1e-6 * n, lamps.shape), lamps)
+    start = np.broadcast_to(P + 1e-6 * n, lamps.shape)
+    hits = np.vstack([hits_matrix(solids, start, lamps)] + [m.segment_hits(start, lamps)[None] for m in meshes or ()])
+    solids = [*solids, *(meshes or ())]
     for i, lamp in enumerate(lt.lamps):
         L = lamps[i]
         to_p = (P - L) / np.linalg.norm(P - L)
@@ -323,10 +412,10 @@ def lamps_reaching(scn: Scenario, solids: list[Solid] | None = None) -> dict[str
     return out
 
 
-def lux_point_problems(scn: Scenario, solids: list[Solid]) -> list[str]:
+def lux_point_problems(scn: Scenario, solids: list[Solid], meshes: list[MeshSolid] = ()) -> list[str]:
     if scn.lighting.target_illuminance_lux is None or not scn.lighting.lamps:
         return []
-    reach = lamps_reaching(scn, solids)
+    reach = lamps_reaching(scn, solids, list(meshes))
     p = _fmt(scn.lighting.target_point_m)
     if reach["shadowed"]:
         who = "; ".join(f"lamp {i} by {', '.join(b.removeprefix('obj_') for b in reach['blockers'][i])}"

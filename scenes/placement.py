@@ -144,27 +144,48 @@ def _largest_sway_deg(scn: Scenario) -> float:
     return max(abs(r.sway_x_deg), abs(r.sway_y_deg), math.hypot(q.initial_sway_x_deg, q.initial_sway_y_deg))
 
 
-def _sight_lines(scn: Scenario) -> tuple[np.ndarray, np.ndarray]:
-    """Segments goods must not cross: camera -> board corners and centre, camera -> staff ends
-    (both stereo shots); lux meter point -> each lamp."""
+@dataclass(frozen=True)
+class SightLines:
+    """Segments from the stereo camera centre (at each shot) to what it must see: ``start_m``,
+    ``end_m`` (n, 3), and per segment the key path of its target (``markers.markers[i]`` or
+    ``staff.centre_m``) and the shot (1 or 2)."""
+
+    start_m: np.ndarray
+    end_m: np.ndarray
+    target: tuple[str, ...]
+    shot: tuple[int, ...]
+
+
+def stereo_sight_lines(scn: Scenario) -> SightLines:
+    """Camera -> each board's centre and outer corners, camera -> the staff's ends and middle, at
+    both stereo shots: what no solid may cross for the stereo camera to see its targets."""
     w, h = scn.markers.board_size_m
-    targets = []
+    targets: list[tuple[str, np.ndarray]] = []
     for g in marker_geometry(scn):
-        targets.append(g.centre_m)
-        targets += [g.centre_m + a * w / 2 * g.u_axis + b * h / 2 * g.v_axis for a in (-1, 1) for b in (-1, 1)]
+        key = f"markers.markers[{g.index - 1}]"
+        targets.append((key, g.centre_m))
+        targets += [(key, g.centre_m + a * w / 2 * g.u_axis + b * h / 2 * g.v_axis) for a in (-1, 1) for b in (-1, 1)]
     st = scn.staff
     for a in (-1, 0, 1):
-        targets.append(np.array([st.centre_m[0] + a * st.length_m / 2, st.centre_m[1], st.thickness_m]))
-    a_pts, b_pts = [], []
-    for cp in stereo_crane_poses(scn):
+        targets.append(("staff.centre_m", np.array([st.centre_m[0] + a * st.length_m / 2, st.centre_m[1],
+                                                    st.thickness_m])))
+    a_pts, b_pts, keys, shots = [], [], [], []
+    for k, cp in enumerate(stereo_crane_poses(scn)):
         c = camera_pose(scn, "stereo_camera", cp).centre_m
-        a_pts += [c] * len(targets)
-        b_pts += targets
+        for key, p in targets:
+            a_pts.append(c)
+            b_pts.append(p)
+            keys.append(key)
+            shots.append(k + 1)
+    return SightLines(np.array(a_pts, float), np.array(b_pts, float), tuple(keys), tuple(shots))
+
+
+def _sight_lines(scn: Scenario) -> tuple[np.ndarray, np.ndarray]:
+    """Segments goods must not cross: the stereo sight lines, and lux meter point -> each lamp."""
+    lines = stereo_sight_lines(scn)
     lux = np.asarray(scn.lighting.target_point_m, float)
-    for lamp in scn.lighting.lamps:
-        a_pts.append(lux)
-        b_pts.append(np.asarray(lamp.position_m, float))
-    return np.array(a_pts, float), np.array(b_pts, float)
+    lamps = np.array([lamp.position_m for lamp in scn.lighting.lamps], float).reshape(-1, 3)
+    return (np.vstack([lines.start_m, np.broadcast_to(lux, lamps.shape)]), np.vstack([lines.end_m, lamps]))
 
 
 # --- the goods ----------------------------------------------------------------------------------

@@ -11,6 +11,7 @@ from harness.cli.main import main
 from scenes.errors import ScenarioError
 from scenes.feasibility import feasibility_problems, lamps_reaching
 from scenes.scenario import load_preset, load_scenario, scenario_from_mapping
+from tests.scenes.test_meshes import CUBE_QUADS, cube_obj
 
 
 def refused(preset: str, *overrides: str) -> list[str]:
@@ -180,3 +181,58 @@ def test_all_problems_at_once_and_cli_exits_2_writing_nothing(tmp_path, capsys):
 def test_checks_can_be_reached_from_a_mapping():
     with pytest.raises(ScenarioError, match="rope.length_m"):
         scenario_from_mapping({"preset": "paper-lab", "rope": {"length_m": 3.0}})
+
+
+def _mesh_scenario(tmp_path, name: str, mesh_text: str, *, position_m, scale) -> list[str]:
+    """The problems of paper-lab with one OBJ mesh object (empty list: feasible)."""
+    (tmp_path / f"{name}.obj").write_text(mesh_text)
+    f = tmp_path / f"{name}.toml"
+    f.write_text(f'preset = "paper-lab"\n[[objects.meshes]]\nname = "{name}"\npath = "{name}.obj"\n'
+                 f'position_m = {list(position_m)}\nscale = {list(scale)}\n')
+    try:
+        load_scenario(f)
+    except ScenarioError as exc:
+        return exc.problems
+    return []
+
+
+def test_camera_inside_a_closed_mesh(tmp_path):
+    """A 0.4 m closed cube around paper-lab's stereo camera (3.0, 5.9, 2.9) at both shots; the same
+    cube open at the top, or wound inward (a room around the camera), has no inside to be in."""
+    where = {"position_m": (2.8, 5.7, 2.7), "scale": (0.4, 0.4, 0.4)}
+    msg = _one(_mesh_scenario(tmp_path, "hood", cube_obj(), **where), "stereo_camera.offset_m")
+    assert "(stereo shot 1) lies inside hood" in msg
+    for name, text in (("open_hood", cube_obj(CUBE_QUADS[:1] + CUBE_QUADS[2:])), ("room", cube_obj(flip=True))):
+        problems = _mesh_scenario(tmp_path, name, text, **where)
+        assert not [p for p in problems if p.startswith("stereo_camera.offset_m")], problems
+        # Either still stands between the camera and the boards: a surface hides what is behind it.
+        assert f"object '{name}' hides markers.markers[0]" in _one(problems, "objects.meshes[0]")
+
+
+def test_a_listed_box_hiding_a_marker_from_the_stereo_camera():
+    """A 0.1 m box halfway between the camera (3.0, 5.9, 2.9) and marker 1's centre
+    (2.545, 6.155, 0.500): on that sight line at both shots, clear of marker 2's (y 5.83 there)."""
+    box = "{name = 'crate', position_m = [2.77, 6.03, 1.65], size_m = [0.1, 0.1, 0.1]}"
+    msg = _one(refused("paper-lab", f"objects.boxes=[{box}]"), "objects.boxes[0]")
+    assert "object 'crate' hides markers.markers[0] from the stereo camera (stereo shot 1, 2)" in msg
+    cyl = "{name = 'pole', position_m = [2.77, 6.03, 0.0], radius_m = 0.05, length_m = 2.0}"
+    msg = _one(refused("paper-lab", f"objects.cylinders=[{cyl}]"), "objects.cylinders[0]")
+    assert "object 'pole' hides markers.markers[0]" in msg
+
+
+def test_a_mesh_plate_hiding_a_marker_and_the_lux_meter(tmp_path):
+    """An open 0.1 m plate in front of marker 1; a 0.3 m plate halfway between the lux meter
+    (2.2, 5.6, 0) and lamp 0 (1.5, 2.5, 3.8), i.e. around (1.85, 4.05, 1.9)."""
+    plate = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\n"
+    msg = _one(_mesh_scenario(tmp_path, "plate", plate, position_m=(2.72, 5.98, 1.7), scale=(0.1, 0.1, 1.0)),
+               "objects.meshes[0]")
+    assert "object 'plate' hides markers.markers[0] from the stereo camera" in msg
+    problems = _mesh_scenario(tmp_path, "shade", plate, position_m=(1.7, 3.9, 1.9), scale=(0.3, 0.3, 1.0))
+    assert "lamp 0 by shade" in _one(problems, "lighting.target_point_m")
+
+
+def test_an_object_hiding_the_rope_from_the_sway_camera():
+    """A 0.1 m box halfway between the sway camera (3.0, 4.2, 2.35) and the rope (x 3, y 5)."""
+    box = "{name = 'crate', position_m = [3.0, 4.6, 2.3], size_m = [0.1, 0.1, 0.1]}"
+    msg = _one(refused("paper-lab", f"objects.boxes=[{box}]"), "objects.boxes[0]")
+    assert "object 'crate' hides the rope from the sway camera" in msg
