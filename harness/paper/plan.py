@@ -137,22 +137,13 @@ def plan_named(name: str) -> PaperPlan:
         raise UsageError(f"unknown paper plan {name!r}; known: {', '.join(PLANS)}") from None
 
 
-def _exposure_overrides(which: str, scale: float) -> list[str]:
-    """Keep the full-resolution DN levels on a scaled render: the same lens on ``1/scale``-times
-    bigger pixels collects ``1/scale²`` the light, so the exposure shrinks by ``scale²`` (else a
-    half-resolution sway camera clips the wall white)."""
-    if scale == 1.0:
-        return []
-    from harness.experiment.spec import experiment_from_mapping
-    exposure_s = getattr(experiment_from_mapping({"preset": "paper-lab"}), f"{which}_sensor").exposure_s
-    return [f"{which}_sensor.exposure_s={exposure_s * scale ** 2!r}"]
-
-
 def plan_experiments(plan: PaperPlan, overrides: list[str]):
     """Every experiment of the plan, validated before anything renders (one error lists all).
 
     Returns the stereo experiments by ``(rail, pair)``, the sway experiment, and the overrides
-    each got (plan, exposure compensation, then the user's)."""
+    each got (the plan's, then the user's). Each experiment's exposure is then compensated for its
+    render scale (:func:`harness.experiment.exposure.exposure_compensated`), a user's exposure too."""
+    from harness.experiment.exposure import exposure_compensated
     from harness.experiment.spec import experiment_from_mapping
     from scenes.errors import ScenarioError
     from scenes.scenario import parse_override
@@ -166,15 +157,15 @@ def plan_experiments(plan: PaperPlan, overrides: list[str]):
     stereo, used, problems = {}, {}, []
     for rail in RAILS:
         for k in range(plan.stereo_pairs):
-            used[rail, k] = (plan.stereo_overrides(rail, k)
-                             + _exposure_overrides("stereo", plan.stereo_resolution_scale) + overrides)
+            used[rail, k] = plan.stereo_overrides(rail, k) + overrides
             try:
-                stereo[rail, k] = experiment_from_mapping({"preset": "paper-lab"}, overrides=used[rail, k])
+                stereo[rail, k] = exposure_compensated(
+                    experiment_from_mapping({"preset": "paper-lab"}, overrides=used[rail, k]))
             except ScenarioError as exc:
                 problems += [p for p in exc.problems if p not in problems]
-    used["sway"] = plan.sway_overrides() + _exposure_overrides("sway", plan.sway_resolution_scale) + overrides
+    used["sway"] = plan.sway_overrides() + overrides
     try:
-        sway = experiment_from_mapping({"preset": "paper-lab"}, overrides=used["sway"])
+        sway = exposure_compensated(experiment_from_mapping({"preset": "paper-lab"}, overrides=used["sway"]))
     except ScenarioError as exc:
         problems += [p for p in exc.problems if p not in problems]
     if problems:

@@ -1,5 +1,6 @@
 """Any crane, on the harness side: stereo along the bridge, encoders of a standing axis, baselines
-beyond the old 1 m cap, and the paper job's rails that a user rotation must not replace."""
+beyond the old 1 m cap, the paper job's rails that a user rotation must not replace, and its
+exposure compensation that a user exposure must not replace."""
 from __future__ import annotations
 
 import numpy as np
@@ -7,6 +8,7 @@ import pytest
 
 from harness.errors import UsageError
 from harness.experiment.calibration import stereo_calibration
+from harness.experiment.spec import experiment_from_mapping
 from harness.paper.plan import PLANS, plan_experiments
 from harness.render.capture import capture_stereo
 from scenes.rig import camera_spec
@@ -56,3 +58,17 @@ def test_paper_job_refuses_a_user_rotation_that_would_replace_its_rails():
         plan_experiments(PLANS["quick"], ["stereo.rotation_mrad=[0.0, 2.0, 0.0]"])
     stereo, _, _ = plan_experiments(PLANS["quick"], ["stereo.rotation_sigma_mrad=0.5"])
     assert stereo["rotated", 0].scenario.stereo.rotation_mrad == (0.0, 1.0, 0.0)
+
+
+def test_quick_paper_compensates_a_users_exposure_for_its_half_resolution():
+    """The quick plan's half-resolution sway frames get scale² = 1/4 the exposure; a user's
+    exposure must be quartered too (it replaced the compensation before: 4x the light, 4.9 % of
+    the pixels clipped). Without an override the value is the preset's times scale², as before."""
+    scale = PLANS["quick"].sway_resolution_scale
+    assert scale == 0.5
+    preset_s = experiment_from_mapping({"preset": "paper-lab"}).sway_sensor.exposure_s
+    _, sway, _ = plan_experiments(PLANS["quick"], [])
+    assert sway.sway_sensor.exposure_s == preset_s * scale ** 2
+    _, sway, _ = plan_experiments(PLANS["quick"], ["sway_sensor.exposure_s=0.004"])
+    assert sway.sway_sensor.exposure_s == 0.004 * scale ** 2
+
