@@ -198,3 +198,21 @@ def test_a_users_ply_mesh_renders_posed_and_named(tmp_path):
     assert len(P) > 100
     assert np.abs(P[:, 2] - 0.05).max() < SURFACE_TOL_M
     assert P[:, 0].min() >= 3.5 - SURFACE_TOL_M and P[:, 0].max() <= 3.8 + SURFACE_TOL_M
+
+
+def test_the_own_hall_geometry_example_renders_and_names_its_mesh():
+    """The example's machine plinth (12.6-13.8 x 19.8-20.6 m, 0.4 m high) is in the stereo view:
+    the exact pass hits the mesh's object id on the plinth's top and sides, nowhere else."""
+    from pathlib import Path
+    from scenes.scenario import load_scenario
+    f = Path(__file__).resolve().parents[2] / "scenes" / "examples" / "own-hall" / "hall.toml"
+    scn = load_scenario(f, overrides=["render.resolution_scale=0.08", "render.spp=1"])
+    r = HallRenderer(scn)
+    cap = capture_stereo(scn, r)
+    row, = object_table(scn, r.object_names)
+    assert row["name"] == "steelwork" and row["kind"] == "mesh" and row["key"] == "objects.meshes[0]"
+    P = cap.views[0].position_m[cap.views[0].object_id == row["object_ids"][0]]
+    assert len(P) > 10
+    assert P[:, 0].min() >= 12.6 - SURFACE_TOL_M and P[:, 0].max() <= 13.8 + SURFACE_TOL_M
+    assert P[:, 1].min() >= 19.8 - SURFACE_TOL_M and P[:, 1].max() <= 20.6 + SURFACE_TOL_M
+    assert P[:, 2].max() <= 0.4 + SURFACE_TOL_M

@@ -236,3 +236,15 @@ def test_an_object_hiding_the_rope_from_the_sway_camera():
     box = "{name = 'crate', position_m = [3.0, 4.6, 2.3], size_m = [0.1, 0.1, 0.1]}"
     msg = _one(refused("paper-lab", f"objects.boxes=[{box}]"), "objects.boxes[0]")
     assert "object 'crate' hides the rope from the sway camera" in msg
+
+
+def test_the_own_hall_geometry_example_loads_and_its_columns_have_insides():
+    """scenes/examples/own-hall: 14 columns and a plinth from one OBJ in millimetres; feasible as
+    shipped, and a stereo camera moved into the column at (0.65, 21.0), 8.0 m up, is refused by name."""
+    from pathlib import Path
+    f = Path(__file__).resolve().parents[2] / "scenes" / "examples" / "own-hall" / "hall.toml"
+    scn = load_scenario(f)
+    assert scn.objects.meshes[0].path == str(f.parent / "steelwork-mm.obj")
+    with pytest.raises(ScenarioError) as exc:
+        load_scenario(f, overrides=["stereo_camera.offset_m=[-9.35, 1.0, -2.0]"])
+    assert "lies inside steelwork" in _one(exc.value.problems, "stereo_camera.offset_m")
