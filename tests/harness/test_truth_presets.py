@@ -216,3 +216,47 @@ def test_the_own_hall_geometry_example_renders_and_names_its_mesh():
     assert P[:, 0].min() >= 12.6 - SURFACE_TOL_M and P[:, 0].max() <= 13.8 + SURFACE_TOL_M
     assert P[:, 1].min() >= 19.8 - SURFACE_TOL_M and P[:, 1].max() <= 20.6 + SURFACE_TOL_M
     assert P[:, 2].max() <= 0.4 + SURFACE_TOL_M
+
+
+#: The specified bound on the rope's image angle, exact pass against the truth [deg].
+ROPE_ANGLE_TOL_DEG = 0.01
+
+
+# coil-store's rope and sway camera are industrial-bay's; only its scene load (~20 s under load) differs.
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n == "coil-store" else n
+                                  for n in preset_names()])
+def test_rope_image_angle_from_the_exact_pass_is_the_truth(name):
+    """The rope swung 8 deg in x and 3 deg in y: a cylinder of the rope's radius fitted to the exact
+    pass's hit positions on the rope (float32, residual ~5 um) gives an axis whose projection has
+    the truth's ``image_angle_deg`` (the projection of pivot and rope end) within 0.01 deg
+    (measured: 3e-5 deg on paper-lab, 6e-5 deg on the bay, at full resolution)."""
+    from scipy.optimize import least_squares
+
+    from harness.render.truth import rope_line_truth
+    from scenes.rig import camera_pose, reference_pose, rope_direction, rope_length, rope_pivot
+    scn = load_preset(name, overrides=["rope.sway_x_deg=8.0", "rope.sway_y_deg=3.0", "render.resolution_scale=0.5"])
+    r = HallRenderer(scn)
+    pose = reference_pose(scn)
+    spec, cam = camera_spec(scn, "sway_camera"), camera_pose(scn, "sway_camera", pose)
+    r.set_camera_pose("sway_camera", cam)
+    pos, oid = r.truth("sway_camera")  # the exact pass alone (capture_sway_still adds the radiance)
+    P = pos[oid == r.object_names.index("rope") + 1].astype(float)
+    assert len(P) > 300
+    radius = scn.rope.diameter_m / 2
+    c0 = P.mean(axis=0)
+    d0 = np.linalg.eigh(np.cov((P - c0).T))[1][:, -1]
+
+    def off_surface(x):
+        d = x[3:] / np.linalg.norm(x[3:])
+        q = P - x[:3]
+        return np.linalg.norm(q - np.outer(q @ d, d), axis=1) - radius
+
+    fit = least_squares(off_surface, np.concatenate([c0, d0]), x_scale="jac", xtol=1e-15, ftol=1e-15, gtol=1e-15)
+    assert np.sqrt(np.mean(fit.fun ** 2)) < SURFACE_TOL_M
+    c, d = fit.x[:3], fit.x[3:] / np.linalg.norm(fit.x[3:])
+    a, b = project(spec, cam, np.array([c - d, c + d]))
+    du, dv = (b - a) if b[1] > a[1] else (a - b)
+    truth = rope_line_truth(rope_pivot(scn, pose), rope_direction(pose.sway_x_deg, pose.sway_y_deg),
+                            rope_length(scn, pose), spec, cam)["image_angle_deg"]
+    assert abs(truth) > 5.0
+    assert abs(np.degrees(np.arctan2(du, dv)) - truth) < ROPE_ANGLE_TOL_DEG
