@@ -71,3 +71,17 @@ def test_the_lamp_scale_does_not_move_with_markers_or_a_tilted_camera(overrides)
         scn = load_preset("paper-lab", overrides=ov)
         return solve_lamp_scale(scene_dict(scn, reference_pose(scn)), scn.lighting).lamp_scale
     assert scale(overrides) == pytest.approx(scale([]), rel=SCALE_REL_TOL)
+
+
+def test_the_stereo_truth_says_which_lamps_reach_the_meter_and_the_scale_used():
+    from harness.experiment.spec import experiment_from_mapping
+    from harness.render.capture import capture_stereo
+    from harness.render.hall import HallRenderer
+    from harness.render.renders import stereo_renders
+    exp = experiment_from_mapping({"preset": "paper-lab"}, overrides=["render.resolution_scale=0.1", "render.spp=1"])
+    r = HallRenderer(exp.scenario)
+    truth = stereo_renders(exp, r, capture_stereo(exp.scenario, r)).truth["lighting"]
+    scn = exp.scenario
+    assert truth["lamps_reaching_target"] == lamps_reaching(scn)["lit"] == list(range(len(scn.lighting.lamps)))
+    assert truth["lamp_scale"] == pytest.approx(
+        solve_lamp_scale(scene_dict(scn, reference_pose(scn)), scn.lighting).lamp_scale, rel=1e-12)
