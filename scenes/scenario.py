@@ -112,7 +112,9 @@ class MarkerBoardSpec:
     """What all markers share: the checkerboard and its pedestal."""
 
     square_m: float = param(unit="m", gt=0.0, doc="checker square edge")
-    squares: tuple[int, int] = param(doc="squares along the board's x and y")
+    # Three squares each way at least: two rows and two columns of inner corners (a single row is no
+    # checkerboard to find, OpenCV's detector needs a grid, nor a plane to fit the board's range on).
+    squares: tuple[int, int] = param(range=(3, 1000), doc="squares along the board's x and y (>= 3 each)")
     margin_squares: float = param(1.0, range=(0.0, 10.0), doc="white margin around the pattern, in squares")
     pedestal_m: Vec2 = param(unit="m", gt=0.0, doc="pedestal cross-section under each board")
     black_albedo: float = param(0.04, range=(0.0, 1.0))
@@ -120,8 +122,6 @@ class MarkerBoardSpec:
     markers: tuple[MarkerSpec, ...] = param(doc="the markers, numbered from 1 in this order")
 
     def __post_init__(self):
-        if min(self.squares) < 2:
-            raise ValueError(f"markers.squares must be at least (2, 2), got {self.squares}")
         if not self.markers:
             raise ValueError("markers.markers is empty; a scene needs at least one marker")
 

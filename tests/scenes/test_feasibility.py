@@ -248,3 +248,13 @@ def test_the_own_hall_geometry_example_loads_and_its_columns_have_insides():
     with pytest.raises(ScenarioError) as exc:
         load_scenario(f, overrides=["stereo_camera.offset_m=[-9.35, 1.0, -2.0]"])
     assert "lies inside steelwork" in _one(exc.value.problems, "stereo_camera.offset_m")
+
+
+def test_a_board_with_one_row_of_inner_corners_is_refused_before_rendering(tmp_path, capsys):
+    """markers.squares = [4, 2] passed validation and ended in a traceback (exit 1) after the first
+    stereo render, when the stereo calibration refused it; now it is a scenario error, exit 2."""
+    assert "expected >= 3" in _one(refused("paper-lab", "markers.squares=[4, 2]"), "markers.squares[1]")
+    load_preset("paper-lab", overrides=["markers.squares=[3, 3]"])
+    out = tmp_path / "out"
+    assert main(["paper", "--quick", "--out", str(out), "-s", "markers.squares=[4, 2]"]) == 2
+    assert not out.exists() and "markers.squares[1]: 2 is out of range" in capsys.readouterr().err
