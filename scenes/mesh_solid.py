@@ -2,7 +2,8 @@
 
 ``contains`` answers "is this point inside the mesh's solid?" only where the mesh has an inside:
 
-* a closed mesh (every edge shared by exactly two triangles) whose triangles are consistently
+* a closed mesh (every edge shared by exactly two triangles, once vertices at the same position
+  are welded) whose triangles are consistently
   wound: the generalised winding number (the triangles' signed solid angles over 4 pi, exact for a
   closed surface and free of the edge cases of ray casting) is > 0.5 inside. A room modelled as
   one surface with its faces turned inward winds -1 around its interior, which is free air, so a
@@ -56,7 +57,9 @@ class MeshSolid:
     @functools.cached_property
     def topology(self) -> str:
         """``"open"``, ``"closed"`` (consistently wound) or ``"closed_unoriented"``."""
-        t = self.triangles
+        # Exporters split vertices where normals or texture coordinates jump (a cube often has 24
+        # vertices): weld equal positions first, or every such seam would look like an open edge.
+        t = _welded(self.vertices_m)[self.triangles]
         a = np.concatenate([t[:, 0], t[:, 1], t[:, 2]])
         b = np.concatenate([t[:, 1], t[:, 2], t[:, 0]])
         n = np.int64(len(self.vertices_m))
@@ -148,6 +151,18 @@ class MeshSolid:
             idx = idx[(nn @ a - kk) * (nn @ b - kk) < 0]
             out[i] = len(idx) > 0 and bool(self._hits(a, b - a, idx, 1.0).any())
         return out
+
+
+def _welded(vertices: np.ndarray) -> np.ndarray:
+    """Per vertex, the index of the first vertex at the same position (a lexicographic sort; np.unique
+    over rows is ~10x slower)."""
+    order = np.lexsort(vertices.T[::-1])
+    ordered = vertices[order]
+    first = np.concatenate([[True], np.any(ordered[1:] != ordered[:-1], axis=1)])
+    group_first = order[np.flatnonzero(first)][np.cumsum(first) - 1]
+    out = np.empty(len(vertices), np.int64)
+    out[order] = group_first
+    return out
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -114,6 +114,15 @@ def test_inside_closed_outside_open_and_inward_rooms(tmp_path):
     assert mixed.topology == "closed_unoriented" and mixed.contains(pts).tolist() == [True, False, False]
 
 
+def test_split_vertices_at_the_edges_still_close_the_cube():
+    """A cube exported with its own 4 vertices per face (24, as for per-face normals) is closed."""
+    V = np.array(CUBE_V, float)[np.array(CUBE_QUADS).ravel()]
+    F = np.array([[4 * k, 4 * k + 1, 4 * k + 2] for k in range(6)] + [[4 * k, 4 * k + 2, 4 * k + 3] for k in range(6)])
+    m = mesh_solid("split", V, F, np.eye(4))
+    assert len(V) == 24 and m.topology == "closed"
+    assert m.contains([(0.5, 0.5, 0.5), (1.5, 0.5, 0.5)]).tolist() == [True, False]
+
+
 def test_segments_against_a_100k_triangle_sphere():
     """A unit sphere of 101 760 triangles at (5, 5, 2): a segment hits it iff it passes the centre
     closer than the radius (the facets lie within 1 - cos(pi/160) = 2e-4 of it); the winding
