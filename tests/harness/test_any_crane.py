@@ -72,3 +72,10 @@ def test_quick_paper_compensates_a_users_exposure_for_its_half_resolution():
     _, sway, _ = plan_experiments(PLANS["quick"], ["sway_sensor.exposure_s=0.004"])
     assert sway.sway_sensor.exposure_s == 0.004 * scale ** 2
 
+
+
+def test_paper_job_keeps_needing_the_papers_six_markers():
+    """``craneval paper`` is the replication (Tab. 2 row by row); another layout is ``evaluate``'s job."""
+    two = "markers.markers=[{range_m = 1.3, image_target_px = [200.0, 150.0]}, {range_m = 1.8, image_target_px = [440.0, 330.0]}]"
+    with pytest.raises(UsageError, match="needs the paper's 6 markers; the scenario has 2"):
+        plan_experiments(PLANS["quick"], [two])
