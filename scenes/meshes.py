@@ -33,12 +33,21 @@ class MeshData:
     triangles: np.ndarray
 
 
-@functools.lru_cache(maxsize=16)
 def read_mesh(path: str) -> MeshData:
-    """The file's vertices and triangles; raises MeshFileError saying what is wrong."""
+    """The file's vertices and triangles; raises MeshFileError saying what is wrong.
+
+    Cached by path, modification time and size: the checks and the scene builder ask several
+    times, and a file rewritten in between is read again."""
     p = Path(path)
     if not p.is_file():
         raise MeshFileError(f"mesh file not found: {path}")
+    st = p.stat()
+    return _read_mesh(str(p), st.st_mtime_ns, st.st_size)
+
+
+@functools.lru_cache(maxsize=16)
+def _read_mesh(path: str, mtime_ns: int, size: int) -> MeshData:
+    p = Path(path)
     try:
         v, f = _obj_mesh(p) if p.suffix.lower() == ".obj" else _ply_mesh(p)
     except OSError as exc:

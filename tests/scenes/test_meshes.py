@@ -143,3 +143,13 @@ def test_segments_against_a_100k_triangle_sphere():
     assert np.array_equal(m.segment_hits(A, B), dist < 1.0)
     # A segment ending on the surface does not cross it.
     assert not m.segment_hits([(5.0, 5.0, 5.0)], [(5.0, 5.0, 3.0)]).any()
+
+
+def test_a_rewritten_file_is_read_again(tmp_path):
+    """The cache key holds modification time and size (here the size changes: a coarse file-system
+    clock may give both writes one mtime)."""
+    p = tmp_path / "m.obj"
+    p.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+    assert read_mesh(str(p)).vertices[:, 0].max() == 1.0
+    p.write_text("v 0 0 0\nv 2.5 0 0\nv 0 1 0\nf 1 2 3\n")
+    assert read_mesh(str(p)).vertices[:, 0].max() == 2.5
