@@ -38,6 +38,7 @@ def stereo_calibration(scn: Scenario) -> StereoCalibration:
         width_px=spec.width_px, height_px=spec.height_px, dist_coeffs=tuple(spec.distortion),
         trolley_m_per_count=scn.encoders.trolley_m_per_count, bridge_m_per_count=scn.encoders.bridge_m_per_count,
         hoist_m_per_count=scn.encoders.hoist_m_per_count,
+        encoder_jitter_counts=scn.encoders.count_noise_sigma,
         R_cam_from_crane=tuple(map(tuple, R_world_from_cv.T.tolist())),
         camera_origin_crane_m=tuple(origin.tolist()),
         staff_graduation_m=scn.staff.graduation_m, marker_squares=scn.markers.squares,

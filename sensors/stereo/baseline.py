@@ -25,6 +25,7 @@ staff's disparity) cannot separate the two at all.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -53,6 +54,17 @@ def camera_centre_crane_m(cal: StereoCalibration, counts: EncoderCounts) -> np.n
         [counts.trolley * cal.trolley_m_per_count, counts.bridge * cal.bridge_m_per_count, 0.0])
 
 
+def rounded_jitter_variance(sigma_counts: float) -> float:
+    """Variance [count^2] of a Gaussian jitter of 1-sigma ``sigma_counts`` rounded to a whole count:
+    ``sum n^2 (Phi((n + 1/2) / s) - Phi((n - 1/2) / s))`` (about ``s^2 + 1/12`` for ``s >= 0.5``; 0 at 0)."""
+    if sigma_counts <= 0.0:
+        return 0.0
+    def cdf(x: float) -> float:
+        return 0.5 * (1.0 + math.erf(x / (sigma_counts * math.sqrt(2.0))))
+    # both signs: 2 * sum over n >= 1; beyond 10 sigma the terms are below double precision
+    return 2.0 * sum(n * n * (cdf(n + 0.5) - cdf(n - 0.5)) for n in range(1, int(10.0 * sigma_counts) + 2))
+
+
 def encoder_translation(cal: StereoCalibration, first: EncoderCounts, second: EncoderCounts
                         ) -> tuple[np.ndarray, float] | NoMeasurement:
     """Translation between the shots in crane axes [m] and the 1-sigma of its length [m].
@@ -60,11 +72,13 @@ def encoder_translation(cal: StereoCalibration, first: EncoderCounts, second: En
     The crane drives trolley and bridge one at a time, so a pair moves along one axis: the travel
     axis is the one with the larger displacement. The other axis stood still; a change of its
     count by up to :data:`MAX_CROSS_AXIS_COUNTS` is count flicker (an edge of the code disc, electrical
-    jitter), not motion: it is left out of the direction, and since the travel axis's count comes
-    from the same electronics, its size ``k`` widens the length's sigma to
-    ``resolution * sqrt(1/6 + k^2)`` (``k^2`` estimates the variance of a difference of two noisy
-    counts). A larger cross-axis change means both axes moved (or a count is wrong):
-    ``baseline_inconsistent``.
+    jitter), not motion: it is left out of the direction. The length's sigma is
+    ``resolution * sqrt(1/6 + max(2 v, k^2))``: 1/6 for flooring both positions to whole counts
+    (the mean of ``f (1 - f)`` over the count fraction ``f``), ``v`` the variance of one count's
+    rounded jitter from the calibration's ``encoder_jitter_counts`` (:func:`rounded_jitter_variance`,
+    twice: both counts jitter), and the standing axis's change ``k`` (the same electronics: ``k^2``
+    estimates the variance of a difference of two noisy counts) where it says more. A larger
+    cross-axis change means both axes moved (or a count is wrong): ``baseline_inconsistent``.
     """
     d_counts = {"trolley": second.trolley - first.trolley, "bridge": second.bridge - first.bridge}
     res = {"trolley": cal.trolley_m_per_count, "bridge": cal.bridge_m_per_count}
@@ -78,7 +92,8 @@ def encoder_translation(cal: StereoCalibration, first: EncoderCounts, second: En
                              f"{MAX_CROSS_AXIS_COUNTS} counts")
     t = np.zeros(3)
     t[0 if travel == "trolley" else 1] = d_counts[travel] * res[travel]
-    sigma = res[travel] * float(np.sqrt(1.0 / 6.0 + k * k)) if d_counts[travel] else 0.0
+    jitter_var = 2.0 * rounded_jitter_variance(cal.encoder_jitter_counts)
+    sigma = res[travel] * float(np.sqrt(1.0 / 6.0 + max(jitter_var, k * k))) if d_counts[travel] else 0.0
     return t, sigma
 
 

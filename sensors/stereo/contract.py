@@ -32,6 +32,9 @@ class StereoCalibration:
     ``width_px, height_px``    image size                                             px
     ``dist_coeffs``            OpenCV ``k1, k2, p1, p2, k3``                          1
     ``*_m_per_count``          encoder resolution of trolley, bridge, hoist           m/count
+    ``encoder_jitter_counts``  1-sigma of the Gaussian jitter on a latched count      count
+                               (data sheet, or a standing axis's spread at
+                               commissioning), before rounding to a whole count
     ``R_cam_from_crane``       rotation crane axes -> camera axes (rows)              1
     ``camera_origin_crane_m``  camera centre at all counts 0 (z = above the floor)    m
     ``staff_graduation_m``     band width of the levelling staff on the floor         m
@@ -55,6 +58,7 @@ class StereoCalibration:
     trolley_m_per_count: float = 3.14e-4
     bridge_m_per_count: float = 7.85e-4
     hoist_m_per_count: float = 4.19e-4
+    encoder_jitter_counts: float = 0.0
     R_cam_from_crane: tuple[tuple[float, float, float], ...] = ((1, 0, 0), (0, -1, 0), (0, 0, -1))
     camera_origin_crane_m: tuple[float, float, float] = (0.0, 0.0, 2.9)
     staff_graduation_m: float | None = 0.01
@@ -81,6 +85,8 @@ class StereoCalibration:
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 problems.append(f"{name} must be positive, got {v!r}")
+        if not (np.isfinite(self.encoder_jitter_counts) and self.encoder_jitter_counts >= 0):
+            problems.append(f"encoder_jitter_counts must be a finite sigma >= 0 in counts, got {self.encoder_jitter_counts!r}")
         R = np.asarray(self.R_cam_from_crane, dtype=float)
         if R.shape != (3, 3) or not np.allclose(R @ R.T, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
             problems.append(f"R_cam_from_crane must be a 3x3 rotation (orthonormal, det +1), got {self.R_cam_from_crane!r}")

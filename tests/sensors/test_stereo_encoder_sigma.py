@@ -15,7 +15,7 @@ from harness.experiment.calibration import stereo_calibration
 from scenes import encoders
 from scenes.scenario import load_preset
 from sensors.common import EncoderCounts
-from sensors.stereo.baseline import encoder_translation
+from sensors.stereo.baseline import encoder_translation, rounded_jitter_variance
 
 #: Start positions drawn (the rms of z is then known to about 1 %).
 N_STARTS = 4000
@@ -38,13 +38,15 @@ def _z_rms(jitter_counts: float) -> float:
     return float(np.sqrt(np.mean(np.square(z))))
 
 
-@pytest.mark.parametrize("jitter_counts", [
-    0.0,
-    pytest.param(0.6, marks=pytest.mark.xfail(strict=True, reason=(
-        "z rms 2.49 vs <= 1.25 (0.97 without jitter): the stated sigma resolution * sqrt(1/6 + k^2) holds the jitter only "
-        "through the standing axis's count change k, which is 0 when that axis reports a constant "
-        "count; the calibration carries no count jitter for the travel axis"))),
-])
+@pytest.mark.parametrize("jitter_counts", [0.0, 0.3, 0.6, 1.5])
 def test_encoder_sigma_matches_the_counts_scatter(jitter_counts):
     lo, hi = Z_RMS_RANGE
     assert lo <= _z_rms(jitter_counts) <= hi
+
+
+@pytest.mark.parametrize("sigma_counts", [0.0, 0.2, 0.6, 2.0])
+def test_rounded_jitter_variance_is_what_rounded_draws_scatter_by(sigma_counts):
+    draws = np.round(np.random.default_rng(7).normal(0.0, sigma_counts, 400_000)) if sigma_counts else np.zeros(10)
+    # the sample variance of 400 000 draws is known to 0.5 % (relative), so 2 % catches a wrong formula
+    # (s^2 alone is 0.36 at 0.6 where the rounded variance is 0.44)
+    assert rounded_jitter_variance(sigma_counts) == pytest.approx(float(draws.var()), rel=0.02, abs=1e-12)
