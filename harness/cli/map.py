@@ -7,7 +7,7 @@ import time
 
 def cmd_map(args) -> int:
     from harness.cli.checks import writable_output_dir
-    from harness.mapping.run import load_map_scenario, plan_from_mapping, run_map, with_quick
+    from harness.mapping.run import load_map_scenario, plan_from_mapping, run_map, stereo_footprint_m, with_quick
     exp, section = load_map_scenario(args.scenario, overrides=args.set)  # validated before anything runs
     if args.quick:
         exp = with_quick(exp)
@@ -21,7 +21,8 @@ def cmd_map(args) -> int:
     backend.mitsuba(threads=args.threads)
     t0 = time.perf_counter()
     run = run_map(exp, plan, progress=lambda k, n: print(f"map: stop {k}/{n}", file=sys.stderr))
-    s = write_output(out, run, scenario=str(args.scenario), quick=args.quick, overwrite=args.force)
+    s = write_output(out, run, scenario=str(args.scenario), quick=args.quick, footprint=stereo_footprint_m(exp),
+                     overwrite=args.force)
     m = s["metrics"]
     print(f"craneval map: wrote {out} in {time.perf_counter() - t0:.1f} s: {len(plan.stops)} stops, "
           f"height RMSE {m['map.height_rmse_m[all]']:.4f} m, coverage {m['map.coverage']:.3f}, "

@@ -11,7 +11,10 @@ file                        content
 ``height.ply``              known cells as points (cell centre x, y, height)
 ``truth.npy``               exact truth height [m] (centre ray), ``truth_steps.npy`` step cells
 ``obstacles.npy``           obstacle label image (0 = free or unknown)
-``map.png``, ``truth.png``, ``error.png``  the images of the HTML page
+``seen.npy``                cells the scan sees (both shots of a pair; occlusion included)
+``map.png``, ``truth.png``, ``error.png``, ``coverage.png``  the images of the HTML page (coverage:
+                            seen and mapped, seen and unknown, mapped but unseen; the stops'
+                            stereo footprints outlined)
 ``summary.json``            metrics, pair reports, plan, obstacles, timings
 ``index.html``              the page
 ==========================  ===============================================================
@@ -32,18 +35,54 @@ from sensors.stereo.map_output import export_map_ply, obstacle_map, save_height_
 ERROR_RANGE_M = 0.05
 
 
-def _image(path: Path, a: np.ndarray, grid, title: str, *, cmap: str, vmin: float, vmax: float) -> None:
+#: Classes of the coverage image: value, colour, legend.
+COVERAGE_CLASSES = ((1, "#4caf50", "seen, mapped"), (2, "#e53935", "seen, unknown"), (3, "#212121", "mapped, unseen"))
+
+
+def _image(path: Path, a: np.ndarray, grid, title: str, *, cmap, vmin: float, vmax: float, label: str = "m",
+           decorate=None) -> None:
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(5.5, 5.0))
     ext = (grid.x0_m, grid.x0_m + grid.nx * grid.cell_m, grid.y0_m, grid.y0_m + grid.ny * grid.cell_m)
-    im = ax.imshow(np.ma.masked_invalid(a), origin="lower", extent=ext, cmap=cmap, vmin=vmin, vmax=vmax)
+    im = ax.imshow(np.ma.masked_invalid(a), origin="lower", extent=ext, cmap=cmap, vmin=vmin, vmax=vmax,
+                   interpolation="nearest")
     ax.set_xlabel("crane x [m]")
     ax.set_ylabel("crane y [m]")
     ax.set_title(title)
-    fig.colorbar(im, ax=ax, label="m")
+    if decorate:
+        decorate(ax)
+    else:
+        fig.colorbar(im, ax=ax, label=label)
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
+
+
+def coverage_classes(seen: np.ndarray, height_m: np.ndarray) -> np.ndarray:
+    """Per cell the class of :data:`COVERAGE_CLASSES` (NaN: neither seen nor mapped)."""
+    known = np.isfinite(height_m)
+    out = np.full(seen.shape, np.nan)
+    out[seen & known], out[seen & ~known], out[~seen & known] = 1, 2, 3
+    return out
+
+
+def _coverage_image(path: Path, run: MapRun, footprint) -> None:
+    from matplotlib.colors import ListedColormap
+    from matplotlib.patches import Patch, Rectangle
+    (fx0, fx1), (fy0, fy1) = footprint
+
+    def decorate(ax):
+        for x, y in run.plan.stops:
+            ax.add_patch(Rectangle((x + fx0, y + fy0), fx1 - fx0, fy1 - fy0, fill=False, lw=0.6, ec="#1565c0"))
+        handles = [Patch(color=c, label=t) for _, c, t in COVERAGE_CLASSES]
+        ax.legend(handles=handles + [Patch(fill=False, ec="#1565c0", label="stop footprints")], fontsize=7,
+                  loc="upper right", framealpha=0.8)
+
+    cmap = ListedColormap([c for _, c, _ in COVERAGE_CLASSES])
+    cov = run.scores.coverage
+    _image(path, coverage_classes(run.seen, run.fusion.height_m), run.plan.grid,
+           f"coverage {cov:.3f} of the seen floor ({len(run.plan.stops)} stops)", cmap=cmap, vmin=0.5, vmax=3.5,
+           decorate=decorate)
 
 
 def summary(run: MapRun, *, scenario: str, quick: bool) -> dict:
@@ -53,9 +92,15 @@ def summary(run: MapRun, *, scenario: str, quick: bool) -> dict:
             "pairs": [asdict(r) for r in run.fusion.reports],
             "no_measurement": {str(k): v for k, v in run.no_measurement.items()},
             "obstacles": [asdict(o) for o in obs],
-            "true_objects": [asdict(o) for o in run.plan.objects],
+            "true_obstacles": run.true_obstacles, "objects": run.objects,
             "timings": {"fuse_ms": run.fuse_ms, "fuse_max_ms": max(run.fuse_ms, default=float("nan")),
                         "sense_ms": run.sense_ms, "render_s": run.render_s}}, labels
+
+
+#: The images of the page, in order, with their captions.
+PAGE_IMAGES = (("map", "fused height map (white: unknown)"), ("truth", "exact truth height (seen floor)"),
+               ("error", f"map - truth, +-{ERROR_RANGE_M * 1e3:.0f} mm"),
+               ("coverage", "what the scan sees and what the map knows"))
 
 
 def _page(s: dict) -> str:
@@ -63,18 +108,19 @@ def _page(s: dict) -> str:
     rej = [p for p in s["pairs"] if not p["accepted"]]
     rej_rows = "".join(f"<tr><td>{p['pair_id']}</td><td>{escape(p['reason'])}</td><td>{num(p['offset_m'])}</td>"
                        f"<td>{escape(p['best_shift_cells'])}</td></tr>" for p in rej) or "<tr><td colspan=4>none</td></tr>"
-    imgs = "".join(f'<figure><img src="{n}.png" alt="{n}"><figcaption>{n}</figcaption></figure>'
-                   for n in ("map", "truth", "error"))
+    imgs = "".join(f'<figure><img src="{n}.png" alt="{n}"><figcaption>{escape(cap)}</figcaption></figure>'
+                   for n, cap in PAGE_IMAGES)
     return (f"<!doctype html><html><head><meta charset='utf-8'><title>map {escape(s['scenario'])}</title>"
             f"<style>{CSS}</style></head><body><h1>Workspace map: {escape(s['scenario'])}</h1>"
-            f"<p>{len(s['stops'])} stops, {len(s['obstacles'])} obstacles found"
+            f"<p>{len(s['stops'])} stops, {len(s['true_obstacles'])} true obstacles, {len(s['obstacles'])} found"
             f"{' (quick)' if s['quick'] else ''}.</p>{imgs}<h2>Metrics</h2><table>{rows}</table>"
             f"<h2>Rejected pairs</h2><table><tr><th>pair</th><th>reason</th><th>offset [m]</th>"
             f"<th>best shift [cells]</th></tr>{rej_rows}</table></body></html>")
 
 
-def write_output(out: str | Path, run: MapRun, *, scenario: str, quick: bool, overwrite: bool = False) -> dict:
-    """Write the whole output directory atomically; returns the summary."""
+def write_output(out: str | Path, run: MapRun, *, scenario: str, quick: bool, footprint, overwrite: bool = False) -> dict:
+    """Write the whole output directory atomically; returns the summary. ``footprint``: a stop's
+    stereo footprint relative to it (:func:`harness.mapping.run.stereo_footprint_m`)."""
     f, g = run.fusion, run.plan.grid
     with atomic_directory(out, overwrite=overwrite) as tmp:
         h = f.height_m
@@ -83,6 +129,7 @@ def write_output(out: str | Path, run: MapRun, *, scenario: str, quick: bool, ov
         np.save(tmp / "n_obs.npy", f.n_obs)
         np.save(tmp / "truth.npy", run.truth.height_m)
         np.save(tmp / "truth_steps.npy", run.truth.step_cells(0.01))
+        np.save(tmp / "seen.npy", run.seen)
         save_height_png(tmp / "height.png", h, g)
         export_map_ply(tmp / "height.ply", h, g)
         s, labels = summary(run, scenario=scenario, quick=quick)
@@ -93,6 +140,7 @@ def write_output(out: str | Path, run: MapRun, *, scenario: str, quick: bool, ov
                cmap="viridis", vmin=0.0, vmax=top)
         _image(tmp / "error.png", np.where(run.seen, h - run.truth.height_m, np.nan), g, "map - truth",
                cmap="RdBu_r", vmin=-ERROR_RANGE_M, vmax=ERROR_RANGE_M)
+        _coverage_image(tmp / "coverage.png", run, footprint)
         write_json(tmp / "summary.json", s)
         (tmp / "index.html").write_text(_page(s))
     return s

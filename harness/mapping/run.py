@@ -10,13 +10,23 @@ key                     meaning                                                 
 ``cell_m``              map cell size                                                       m
 ``x_range_m``           map extent along crane x (default: the hall floor)                  m
 ``y_range_m``           map extent along crane y (default: the hall floor)                  m
-``scan_x_m``            floor range the raster's first-camera footprints cover along x      m
+``scan_x_m``            floor range the raster's stereo footprints cover along x            m
+                        (default: the map extent, cut to the floor the crane can reach)
 ``scan_y_m``            likewise along y                                                    m
-``overlap``             share of a footprint that neighbouring stops share                  1
+``overlap``             least share of a stereo footprint that neighbouring stops share     1
 ``stops``               explicit stops ``[[trolley_x, bridge_y], ...]`` (replace the raster) m
 ``obstacle_threshold_m``  a cell higher than this above the floor is occupied               m
-``objects``             test-only floor objects (:mod:`harness.mapping.objects`)
 ======================  ==================================================================  =====
+
+The section is optional: without it the raster covers the whole floor the crane can reach. The
+obstacles are the scenario's own ``[objects]`` (rendered and in the truth alike).
+
+Reach (:func:`crane_reach_m`): the trolley runs between the runway beams, the bridge's girders stay
+inside the hall, and the stereo camera stays over the floor; the second shot of a stop, one
+baseline further along the trolley travel, must be reachable too. A stop's stereo footprint is the
+floor both shots see: the first camera's footprint less the strip of one baseline that the second
+misses. The raster spaces the stops evenly, as few as cover the scan range with at least
+``overlap``, and moves the outermost ones back into reach (the floor past them stays unseen).
 
 At a stop the trolley stands at ``trolley_x`` for the first shot and ``trolley_x + baseline`` for
 the second (the scenario's ``stereo`` section: baseline, time between shots, rotation of the
@@ -38,12 +48,13 @@ from harness.experiment.calibration import stereo_calibration
 from harness.experiment.modules import build_module
 from harness.experiment.pipeline import sense
 from harness.experiment.spec import Experiment, camera_sensor_spec
-from harness.mapping import objects as objects_mod
-from harness.mapping.truth import TruthMap, truth_map
+from harness.mapping.truth import TruthMap, floor_scene, seen_cells, truth_map
 from harness.metrics.mapping import MapScores, score_map
 from harness.render.hall import HallRenderer
 from scenes import encoders
 from scenes.hall import moving_transforms
+from scenes.placement import scene_objects
+from scenes.camera import CameraPose
 from scenes.rig import CranePose, camera_pose, camera_spec, reference_pose, rope_length
 from sensors.common import EncoderCounts, Frame
 from sensors.stereo.mapping import FusionConfig, MapFusion, MapGrid
@@ -52,7 +63,9 @@ from sensors.stereo.mapping import FusionConfig, MapFusion, MapGrid
 TRUTH_SUPERSAMPLE = 3
 STEP_TOL_M = 0.01
 PLAN_KEYS = ("cell_m", "x_range_m", "y_range_m", "scan_x_m", "scan_y_m", "overlap", "stops",
-             "obstacle_threshold_m", "objects")
+             "obstacle_threshold_m")
+#: The stereo camera keeps this far inside the hall's walls [m] (a camera must be inside the hall).
+WALL_CLEARANCE_M = 0.05
 
 
 @dataclass(frozen=True)
@@ -60,7 +73,6 @@ class MapPlan:
     grid: MapGrid
     stops: tuple[tuple[float, float], ...]
     obstacle_threshold_m: float = 0.03
-    objects: tuple[objects_mod.FloorObject, ...] = ()
 
 
 def footprint_half_m(exp: Experiment) -> tuple[float, float, float]:
@@ -71,20 +83,58 @@ def footprint_half_m(exp: Experiment) -> tuple[float, float, float]:
     return spec.width_px / 2 / spec.fx_px * z, spec.height_px / 2 / spec.fx_px * z, float(z)  # square pixels
 
 
-def raster_stops(exp: Experiment, scan_x_m, scan_y_m, overlap: float) -> list[tuple[float, float]]:
-    """Trolley / bridge stops whose first-camera footprints cover the scan ranges with ``overlap``."""
-    if not 0.0 <= overlap < 0.9:
-        raise HarnessError(f"map.overlap must be a share in [0, 0.9), got {overlap!r}")
+def crane_reach_m(exp: Experiment) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Ranges [m] of the first shot's trolley x and bridge y a stop may take (module docstring)."""
+    scn = exp.scenario
+    sx, sy, _ = scn.hall.size_m
+    c = scn.crane
+    off = scn.stereo_camera.offset_m
+    tx = c.runway_inset_m + c.runway_beam_m[0] / 2 + c.trolley_size_m[0] / 2
+    x_lo = max(tx, WALL_CLEARANCE_M - off[0])
+    x_hi = min(sx - tx, sx - WALL_CLEARANCE_M - off[0]) - scn.stereo.baseline_m
+    gy = c.girder_spacing_m / 2 + c.girder_m[0] / 2
+    y_lo, y_hi = max(gy, WALL_CLEARANCE_M - off[1]), min(sy - gy, sy - WALL_CLEARANCE_M - off[1])
+    if x_lo > x_hi or y_lo > y_hi:
+        raise HarnessError(f"the crane reaches no stop: trolley x in [{x_lo:.3f}, {x_hi:.3f}] m, bridge y in "
+                           f"[{y_lo:.3f}, {y_hi:.3f}] m (runway, girders, baseline and camera offset leave no room)")
+    return (x_lo, x_hi), (y_lo, y_hi)
+
+
+def stereo_footprint_m(exp: Experiment) -> tuple[tuple[float, float], tuple[float, float]]:
+    """The floor both shots of a stop see, relative to the first trolley / bridge position [m]."""
     hx, hy, _ = footprint_half_m(exp)
     off = exp.scenario.stereo_camera.offset_m
-    centres = []
-    for (a, b), h in (((scan_x_m[0], scan_x_m[1]), hx), ((scan_y_m[0], scan_y_m[1]), hy)):
-        span, step = b - a, 2 * h * (1 - overlap)
-        n = max(1, math.ceil(max(span - 2 * h, 0.0) / step - 1e-9) + 1)
-        first = a + h if n > 1 else (a + b) / 2
-        last = b - h if n > 1 else first
-        centres.append(np.linspace(first, last, n))
-    return [(float(x - off[0]), float(y - off[1])) for y in centres[1] for x in centres[0]]
+    return (off[0] - hx + exp.scenario.stereo.baseline_m, off[0] + hx), (off[1] - hy, off[1] + hy)
+
+
+def _axis_stops(scan, foot, reach, overlap: float) -> np.ndarray:
+    """Evenly spaced positions whose footprints ``foot`` (lo, hi offsets) cover ``scan``, in ``reach``."""
+    width = foot[1] - foot[0]
+    span = scan[1] - scan[0]
+    n = max(1, math.ceil(max(span - width, 0.0) / (width * (1 - overlap)) - 1e-9) + 1)
+    first, last = scan[0] - foot[0], scan[1] - foot[1]
+    pos = np.linspace(first, last, n) if n > 1 else np.array([(first + last) / 2])
+    return np.unique(np.clip(pos, *reach))
+
+
+def raster_stops(exp: Experiment, scan_x_m, scan_y_m, overlap: float) -> list[tuple[float, float]]:
+    """Trolley / bridge stops whose stereo footprints cover the scan ranges (module docstring)."""
+    if not 0.0 <= overlap < 0.9:
+        raise HarnessError(f"map.overlap must be a share in [0, 0.9), got {overlap!r}")
+    fx, fy = stereo_footprint_m(exp)
+    rx, ry = crane_reach_m(exp)
+    xs = _axis_stops(scan_x_m, fx, rx, overlap)
+    ys = _axis_stops(scan_y_m, fy, ry, overlap)
+    return [(float(x), float(y)) for y in ys for x in xs]
+
+
+def reachable_floor_m(exp: Experiment) -> tuple[tuple[float, float], tuple[float, float]]:
+    """The floor [m] (x and y ranges) that some reachable stop's stereo footprint covers, in the hall."""
+    sx, sy, _ = exp.scenario.hall.size_m
+    out = []
+    for foot, reach, size in zip(stereo_footprint_m(exp), crane_reach_m(exp), (sx, sy)):
+        out.append((max(0.0, reach[0] + foot[0]), min(size, reach[1] + foot[1])))
+    return out[0], out[1]
 
 
 def plan_from_mapping(section: dict, exp: Experiment) -> MapPlan:
@@ -101,30 +151,39 @@ def plan_from_mapping(section: dict, exp: Experiment) -> MapPlan:
         if not stops or any(len(s) != 2 for s in stops):
             raise HarnessError(f"map.stops must be a non-empty list of [trolley_x_m, bridge_y_m], got {section['stops']!r}")
     else:
-        stops = raster_stops(exp, section.get("scan_x_m", xr), section.get("scan_y_m", yr),
-                             float(section.get("overlap", 0.3)))
-    objs = tuple(objects_mod.from_mapping(section.get("objects", [])))
-    return MapPlan(grid, tuple(stops), float(section.get("obstacle_threshold_m", 0.03)), objs)
+        (fx0, fx1), (fy0, fy1) = reachable_floor_m(exp)
+        scan_x = section.get("scan_x_m", (max(xr[0], fx0), min(xr[1], fx1)))
+        scan_y = section.get("scan_y_m", (max(yr[0], fy0), min(yr[1], fy1)))
+        stops = raster_stops(exp, scan_x, scan_y, float(section.get("overlap", 0.3)))
+    return MapPlan(grid, tuple(stops), float(section.get("obstacle_threshold_m", 0.03)))
+
+
+def stop_poses(exp: Experiment, stop: tuple[float, float], k: int) -> tuple[list[CranePose], list[CameraPose]]:
+    """The crane poses of stop ``k``'s two shots and the stereo camera's poses (the second turned by
+    the scenario's ``stereo`` rotation and its seeded scatter)."""
+    scn = exp.scenario
+    x, y = stop
+    crane = [CranePose(x, y), CranePose(x + scn.stereo.baseline_m, y)]
+    rot = np.asarray(scn.stereo.rotation_mrad, float) * 1e-3
+    if scn.stereo.rotation_sigma_mrad > 0:
+        rot = rot + seeds.rng(scn.seed, "map.rotation", k).normal(0.0, scn.stereo.rotation_sigma_mrad * 1e-3, 3)
+    cams = [camera_pose(scn, "stereo_camera", cp) for cp in crane]
+    return crane, [cams[0], cams[1].rotated(rot)]
 
 
 def capture_stop(exp: Experiment, renderer: HallRenderer, stop: tuple[float, float], k: int) -> list[Frame]:
     """The two DN frames of stop ``k`` with the counts the crane reports (module docstring)."""
     scn = exp.scenario
     cam = CameraSensor(camera_sensor_spec(exp, "stereo"))
-    x, y = stop
-    poses = [CranePose(x, y), CranePose(x + scn.stereo.baseline_m, y)]
-    rot = np.asarray(scn.stereo.rotation_mrad, float) * 1e-3
-    if scn.stereo.rotation_sigma_mrad > 0:
-        rot = rot + seeds.rng(scn.seed, "map.rotation", k).normal(0.0, scn.stereo.rotation_sigma_mrad * 1e-3, 3)
+    crane, cams = stop_poses(exp, stop, k)
     count_rng = seeds.rng(scn.seed, "map.encoders", k)
     ts = [0.0, scn.stereo.time_between_shots_s]
     exposure = exp.stereo_sensor.exposure_s
     frames = []
-    for j, cp in enumerate(poses):
+    for j, (cp, pose) in enumerate(zip(crane, cams)):
         renderer.set_shape_transforms({n: M for n, M in moving_transforms(scn, cp).items()
                                        if n.startswith(("girder_", "trolley"))})
-        pose = camera_pose(scn, "stereo_camera", cp)
-        renderer.set_camera_pose("stereo_camera", pose.rotated(rot) if j else pose)
+        renderer.set_camera_pose("stereo_camera", pose)
         renderer.set_exposure_window(ts[j] - exposure / 2, ts[j] + exposure / 2)
         rad = renderer.radiance("stereo_camera", spp=scn.render.spp, seed=seeds.render_seed(scn.seed, "map.view", 2 * k + j))
         dn = sense(cam, rad, seed=seeds.render_seed(scn.seed, "map.noise", 2 * k + j))
@@ -134,19 +193,13 @@ def capture_stop(exp: Experiment, renderer: HallRenderer, stop: tuple[float, flo
     return frames
 
 
-def seen_mask(exp: Experiment, plan: MapPlan) -> np.ndarray:
-    """Cells whose centre lies in both floor footprints of some stop (the floor the scan sees in stereo:
-    the first camera's footprint less the strip the second shot, ``baseline`` further, misses)."""
-    hx, hy, _ = footprint_half_m(exp)
-    off = exp.scenario.stereo_camera.offset_m
-    xs, ys = plan.grid.centres_m()
-    X, Y = np.meshgrid(xs, ys)
-    seen = np.zeros(X.shape, bool)
-    for x, y in plan.stops:
-        cx, cy = x + off[0], y + off[1]
-        b = exp.scenario.stereo.baseline_m
-        seen |= (X >= cx - hx + b) & (X <= cx + hx) & (np.abs(Y - cy) <= hy)
-    return seen
+def scan_truth(exp: Experiment, plan: MapPlan) -> tuple[TruthMap, np.ndarray]:
+    """The exact truth map of the plan's grid and the cells the scan sees (:mod:`harness.mapping.truth`)."""
+    scn = exp.scenario
+    scene = floor_scene(scn)
+    truth = truth_map(scn, plan.grid, supersample=TRUTH_SUPERSAMPLE, scene=scene)
+    pairs = [stop_poses(exp, s, k)[1] for k, s in enumerate(plan.stops)]
+    return truth, seen_cells(scene, truth, camera_spec(scn, "stereo_camera"), pairs)
 
 
 @dataclass
@@ -160,6 +213,8 @@ class MapRun:
     sense_ms: list[float]
     no_measurement: dict[int, str] = field(default_factory=dict)
     render_s: float = 0.0
+    true_obstacles: list[str] = field(default_factory=list)  # name of truth label k at k - 1
+    objects: list[dict] = field(default_factory=list)          # the scenario's objects: name, kind, key, sizes
 
 
 def run_map(exp: Experiment, plan: MapPlan, *, config: FusionConfig | None = None, progress=None,
@@ -170,8 +225,7 @@ def run_map(exp: Experiment, plan: MapPlan, *, config: FusionConfig | None = Non
     slipped encoder that the overlap check must catch.
     """
     scn = exp.scenario
-    extra = objects_mod.shapes(list(plan.objects))
-    renderer = HallRenderer(scn, extra_shapes=extra)
+    renderer = HallRenderer(scn)
     cal = stereo_calibration(scn)
     module = build_module(exp.modules.stereo, cal, mode=exp.modules.stereo_mode, role="stereo")
     fusion = MapFusion(plan.grid, cal, config)
@@ -196,13 +250,14 @@ def run_map(exp: Experiment, plan: MapPlan, *, config: FusionConfig | None = Non
             fuse_ms.append((time.perf_counter() - t2) * 1e3)
         if progress:
             progress(k + 1, len(plan.stops))
-    truth = truth_map(scn, plan.grid, extra_shapes=extra, supersample=TRUTH_SUPERSAMPLE)
-    seen = seen_mask(exp, plan)
-    scores = score_map(truth.height_m, fusion.height_m, fusion.sigma_m, seen=seen,
+    truth, seen = scan_truth(exp, plan)
+    labels, names = truth.obstacle_labels(plan.obstacle_threshold_m)
+    scores = score_map(truth.height_m, fusion.height_m, fusion.sigma_m, seen=seen, true_labels=labels,
                        step_cells=truth.step_cells(STEP_TOL_M), cell_m=plan.grid.cell_m,
                        threshold_m=plan.obstacle_threshold_m,
                        time_per_pair_ms=float(np.median(fuse_ms)) if fuse_ms else float("nan"))
-    return MapRun(plan, fusion, truth, seen, scores, fuse_ms, sense_ms, missing, render_s)
+    table = [{"name": o.name, "kind": o.kind, "key": o.key, **o.info} for o in scene_objects(scn)]
+    return MapRun(plan, fusion, truth, seen, scores, fuse_ms, sense_ms, missing, render_s, names, table)
 
 
 #: ``--quick``'s render resolution scale and samples per pixel.
@@ -219,13 +274,14 @@ def with_quick(exp: Experiment) -> Experiment:
 
 
 def load_map_scenario(path, *, overrides=()) -> tuple[Experiment, dict]:
-    """The experiment and the raw ``[map]`` section of a mapping scenario TOML."""
+    """The experiment and the raw ``[map]`` section (``{}`` if absent: the whole reachable floor) of a
+    mapping scenario TOML."""
     from pathlib import Path
 
     from harness.experiment.spec import experiment_from_mapping
     from scenes.scenario import _read_toml
     data = _read_toml(Path(path))
-    section = data.pop("map", None)
-    if section is None:
-        raise HarnessError(f"{path}: no [map] section (the scan plan); see harness.mapping.run")
+    section = data.pop("map", {})
+    if not isinstance(section, dict):
+        raise HarnessError(f"{path}: map must be a table (the scan plan), got {type(section).__name__}")
     return experiment_from_mapping(data, source=str(path), overrides=overrides), section

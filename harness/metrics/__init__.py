@@ -191,8 +191,10 @@ _ENTRIES: list[Metric] = [
     Metric("map.height_p95_m", "m", "lower", "95th percentile of |h - h_gt| (the error a 95 % share of scored cells stays within)", 0.004,
            qualifier="cells"),
     Metric("map.height_max_abs_m", "m", "lower", "max |h - h_gt| over scored map cells", 0.05, qualifier="cells"),
-    Metric("map.coverage", "1", "higher", "share of known truth cells inside the scan's footprints that the map knows",
+    Metric("map.coverage", "1", "higher", "share of known truth cells the scan sees (both shots of a pair) that the map knows",
            0.01),
+    Metric("map.unseen_known_share", "1", "lower", "share of the map's known cells more than one cell from any "
+           "seen cell (guessed where no camera looked; should be 0)", 0.001),
     Metric("map.outlier_share", "1", "lower", "share of scored cells with |h - h_gt| > 3 sigma stated", 0.01),
     Metric("map.coverage_2sigma", "1", "higher", "share of scored cells with |h - h_gt| <= 2 sigma (Gaussian: 0.95)",
            0.03),

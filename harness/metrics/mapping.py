@@ -1,7 +1,9 @@
 """Workspace-map scores (family ``map``): a fused height / obstacle map against the exact truth map.
 
-All on one grid (same shape; resampling is the caller's). ``seen`` is the floor area the scan
-looked at (the union of its camera footprints): coverage and free-space false alarms count there.
+All on one grid (same shape; resampling is the caller's). ``seen`` is the floor the scan looked at
+(cells some pair sees with both shots): coverage and free-space false alarms count there. The true
+obstacles are ``true_labels`` (an int image, 0 = none: one label per object, the caller's) or, if
+not given, the connected groups of truth cells above the threshold.
 
 =====================  =========================================================================
 quantity               definition
@@ -10,6 +12,8 @@ height error           ``h - h_gt`` over cells known in both maps and seen; ``[a
                        cell, ``[smooth]`` without step cells (a truth edge crosses the cell)
 rmse, p95, max         RMS, 95th percentile and largest ``|h - h_gt|`` [m]
 coverage               cells known in the map / cells of known truth in ``seen`` [1]
+unseen_known_share     share of the map's known cells farther than one cell from any seen cell
+                       (a map that guesses where no camera looked: should be 0) [1]
 outlier_share          share of scored cells with ``|h - h_gt| > 3 sigma`` [1]
 coverage_2sigma        share of scored cells with ``|h - h_gt| <= 2 sigma`` [1] (Gaussian: 0.95)
 obstacle recall        true obstacles (truth components above the threshold, at least half seen)
@@ -45,6 +49,7 @@ class MapScores:
     p95_m: dict[str, float]
     max_abs_m: dict[str, float]
     coverage: float
+    unseen_known_share: float
     outlier_share: float
     coverage_2sigma: float
     recall: dict[str, float]
@@ -59,7 +64,8 @@ class MapScores:
             out[f"map.height_rmse_m[{q}]"] = self.rmse_m[q]
             out[f"map.height_p95_m[{q}]"] = self.p95_m[q]
             out[f"map.height_max_abs_m[{q}]"] = self.max_abs_m[q]
-        out.update({"map.coverage": self.coverage, "map.outlier_share": self.outlier_share,
+        out.update({"map.coverage": self.coverage, "map.unseen_known_share": self.unseen_known_share,
+                    "map.outlier_share": self.outlier_share,
                     "map.coverage_2sigma": self.coverage_2sigma,
                     "map.free_space_false_alarm": self.free_space_false_alarm,
                     "map.time_per_pair_ms": self.time_per_pair_ms})
@@ -81,10 +87,14 @@ def _components(mask: np.ndarray) -> tuple[int, np.ndarray]:
     return n, lab
 
 
-def _obstacle_scores(truth, est_occ, seen, cell_m, threshold_m):
+def _obstacle_scores(truth, est_occ, seen, cell_m, threshold_m, true_labels=None):
     """Recall and precision per size class (module docstring)."""
     true_occ = np.nan_to_num(truth, nan=-np.inf) > threshold_m
-    n_t, lab_t = _components(true_occ)
+    if true_labels is None:
+        n_t, lab_t = _components(true_occ)
+    else:
+        lab_t = np.where(true_occ, true_labels, 0).astype(np.int32)
+        n_t = int(lab_t.max()) + 1
     n_e, lab_e = _components(est_occ)
     kernel = np.ones((3, 3), np.uint8)
     est_grown = cv2.dilate(est_occ.astype(np.uint8), kernel).astype(bool)
@@ -93,7 +103,7 @@ def _obstacle_scores(truth, est_occ, seen, cell_m, threshold_m):
     sizes = {}
     for k in range(1, n_t):
         m = lab_t == k
-        if seen[m].mean() < 0.5:
+        if not m.any() or seen[m].mean() < 0.5:
             continue
         ys, xs = np.nonzero(m)
         width = min(np.ptp(xs) + 1, np.ptp(ys) + 1) * cell_m
@@ -123,9 +133,18 @@ def _obstacle_scores(truth, est_occ, seen, cell_m, threshold_m):
     return recall, precision, fa, {"true_obstacles": len(sizes), "estimated_obstacles": n_e - 1}
 
 
+def _unseen_known_share(est: np.ndarray, seen: np.ndarray) -> float:
+    known = np.isfinite(est)
+    if not known.any():
+        return float("nan")
+    near = cv2.dilate(seen.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    return float(np.mean(~near[known]))
+
+
 def score_map(height_true_m, height_est_m, sigma_m, *, seen, step_cells, cell_m: float, threshold_m: float,
-              time_per_pair_ms: float = float("nan")) -> MapScores:
-    """Score a fused map (module docstring). ``seen`` and ``step_cells`` are boolean (ny, nx)."""
+              time_per_pair_ms: float = float("nan"), true_labels=None) -> MapScores:
+    """Score a fused map (module docstring). ``seen`` and ``step_cells`` are boolean (ny, nx),
+    ``true_labels`` an optional int (ny, nx) obstacle label image."""
     gt = float_array("height_true_m", height_true_m)
     est = float_array("height_est_m", height_est_m)
     sig = float_array("sigma_m", sigma_m)
@@ -134,6 +153,9 @@ def score_map(height_true_m, height_est_m, sigma_m, *, seen, step_cells, cell_m:
     seen = np.asarray(seen, bool)
     steps = np.asarray(step_cells, bool)
     same_shape("height_true_m", gt, "seen", seen)
+    if true_labels is not None:
+        true_labels = np.asarray(true_labels)
+        same_shape("height_true_m", gt, "true_labels", true_labels)
     known = np.isfinite(gt) & seen
     if not known.any():
         raise MetricInputError("height_true_m has no defined cell inside seen: nothing to evaluate")
@@ -147,6 +169,7 @@ def score_map(height_true_m, height_est_m, sigma_m, *, seen, step_cells, cell_m:
     outl = float(np.mean(e > 3 * s)) if n else float("nan")
     cov2 = float(np.mean(e <= 2 * s)) if n else float("nan")
     est_occ = np.nan_to_num(est, nan=-np.inf) > threshold_m
-    recall, precision, fa, counts = _obstacle_scores(gt, est_occ, seen, cell_m, threshold_m)
-    return MapScores(rmse, p95, mx, n / int(known.sum()), outl, cov2, recall, precision, fa, float(time_per_pair_ms),
+    recall, precision, fa, counts = _obstacle_scores(gt, est_occ, seen, cell_m, threshold_m, true_labels)
+    return MapScores(rmse, p95, mx, n / int(known.sum()), _unseen_known_share(est, seen), outl, cov2, recall,
+                     precision, fa, float(time_per_pair_ms),
                      {"n_truth": int(known.sum()), "n_scored": n, **counts})

@@ -22,15 +22,12 @@ class HallRenderer:
     un-jittered sample at each pixel centre, box filter) and the ``aov`` integrator.
     """
 
-    def __init__(self, scn, pose=None, *, extra_shapes: dict | None = None):
-        """``extra_shapes``: more Mitsuba shape dicts (with their materials) added before loading (the
-        mapping run's test objects, :mod:`harness.mapping.objects`)."""
+    def __init__(self, scn, pose=None):
         mi = backend.mitsuba()
         dr = backend.drjit()
         self.scn = scn
         pose = pose or reference_pose(scn)
         d = scene_dict(scn, pose)
-        d.update(extra_shapes or {})
         # Target-illuminance mode: a lux meter in this very scene sets the common lamp scale.
         d, self.illuminance_solution = apply_target_illuminance(d, scn.lighting, seed=0)
         self.lamp_scale = 1.0 if self.illuminance_solution is None else self.illuminance_solution.lamp_scale

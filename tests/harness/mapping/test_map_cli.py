@@ -18,7 +18,10 @@ cell_m = 0.05
 x_range_m = [1.4, 3.2]
 y_range_m = [1.8, 3.2]
 stops = [[1.9, 1.6], [2.5, 1.6]]
-objects = [{ kind = "box", centre_m = [2.4, 2.5], size_m = [0.3, 0.3, 0.2] }]
+[[objects.boxes]]
+name = "crate"
+position_m = [2.4, 2.5, 0.0]
+size_m = [0.3, 0.3, 0.2]
 """
 
 
@@ -28,7 +31,8 @@ def test_quick_map_writes_maps_truth_summary_and_page(tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["map", str(toml), "--out", str(out), "--quick"]) == 0
     for name in ("height.npy", "sigma.npy", "n_obs.npy", "height.png", "height.png.json", "height.ply",
-                 "truth.npy", "obstacles.npy", "map.png", "truth.png", "error.png", "summary.json", "index.html"):
+                 "truth.npy", "seen.npy", "obstacles.npy", "map.png", "truth.png", "error.png", "coverage.png",
+                 "summary.json", "index.html"):
         assert (out / name).is_file(), name
     s = json.loads((out / "summary.json").read_text())
     for k in s["metrics"]:
@@ -36,7 +40,13 @@ def test_quick_map_writes_maps_truth_summary_and_page(tmp_path, capsys):
     assert len(s["pairs"]) + len(s["no_measurement"]) == 2
     truth = np.load(out / "truth.npy")
     assert np.nanmax(truth) == np.float32(0.2) or abs(float(np.nanmax(truth)) - 0.2) < 1e-5
-    assert 'src="error.png"' in (out / "index.html").read_text()
+    page = (out / "index.html").read_text()
+    for name in ("map", "truth", "error", "coverage"):  # the page shows each image, and each is a real PNG
+        assert f'src="{name}.png"' in page
+        assert (out / f"{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and (out / f"{name}.png").stat().st_size > 5000
+    assert s["true_obstacles"] == ["crate"] and s["objects"][0]["name"] == "crate"
+    seen = np.load(out / "seen.npy")
+    assert seen.any() and s["metrics"]["map.unseen_known_share"] <= 0.01
     assert "craneval map: wrote" in capsys.readouterr().out
 
 

@@ -1,4 +1,5 @@
-"""Exact truth maps by ray casting down: the floor, a box of known pose, a lying cylinder's profile."""
+"""Exact truth maps by ray casting down: the floor, a box of known pose, a lying cylinder's profile,
+all given as the scenario's ``[objects]``; the true obstacles are those objects, by name."""
 from __future__ import annotations
 
 import math
@@ -6,23 +7,24 @@ import math
 import numpy as np
 import pytest
 
-from harness.mapping import objects
 from harness.mapping.truth import truth_map
-from scenes.scenario import load_preset
+from scenes.scenario import load_preset, scenario_from_mapping
 from sensors.stereo.mapping import MapGrid
 
 #: The truth is a float32 ray cast: heights exact to float32 rounding at a few metres.
 RAY_TOL_M = 1e-5
-BOX = objects.FloorObject("box", (1.0, 1.01), (0.4, 0.3, 0.25))  # no cell centre on an edge
-YAWED = objects.FloorObject("box", (2.0, 1.0), (0.4, 0.2, 0.1), yaw_deg=30.0)
-CYL = objects.FloorObject("cylinder", (1.0, 2.0), radius_m=0.1, length_m=0.6, axis="x")
+OBJECTS = {
+    "boxes": [{"name": "box", "position_m": [1.0, 1.01, 0.0], "size_m": [0.4, 0.3, 0.25]},  # no cell centre on an edge
+              {"name": "yawed", "position_m": [2.0, 1.0, 0.0], "size_m": [0.4, 0.2, 0.1], "yaw_deg": 30.0}],
+    "cylinders": [{"name": "tube", "position_m": [1.0, 2.0, 0.0], "radius_m": 0.1, "length_m": 0.6, "axis": "x"}],
+}
 
 
 @pytest.fixture(scope="module")
 def truth():
-    scn = load_preset("paper-lab")
+    scn = scenario_from_mapping({"preset": "paper-lab", "objects": OBJECTS})
     grid = MapGrid.covering((0.5, 2.5), (0.5, 2.5), 0.02)
-    return truth_map(scn, grid, extra_shapes=objects.shapes([BOX, YAWED, CYL]), supersample=2)
+    return truth_map(scn, grid, supersample=2)
 
 
 def _centres(grid):
@@ -35,7 +37,7 @@ def test_box_gives_its_height_and_footprint(truth):
     inside = (np.abs(X - 1.0) < 0.2) & (np.abs(Y - 1.01) < 0.15)
     assert inside.sum() == 20 * 15
     assert np.allclose(truth.height_m[inside], 0.25, atol=RAY_TOL_M)
-    assert set(truth.shape_name[inside]) == {"obj_1"}
+    assert set(truth.shape_name[inside]) == {"obj_box"}
     ring = ~inside & (np.abs(X - 1.0) < 0.3) & (np.abs(Y - 1.01) < 0.25)
     assert np.allclose(truth.height_m[ring], 0.0, atol=RAY_TOL_M)
 
@@ -89,3 +91,17 @@ def test_the_crane_rig_and_ceiling_do_not_hide_the_floor():
     t = truth_map(scn, grid)
     assert np.allclose(t.height_m, 0.0, atol=RAY_TOL_M)
     assert set(t.shape_name.ravel()) == {"floor"}
+
+
+def test_true_obstacles_are_the_scenario_objects_by_name(truth):
+    labels, names = truth.obstacle_labels(0.03)
+    objects = [n for n in names if not n.startswith("other_")]
+    assert objects == ["box", "tube", "yawed"]
+    X, Y = _centres(truth.grid)
+    box = labels == names.index("box") + 1
+    assert box.sum() == 20 * 15 and np.all((np.abs(X[box] - 1.0) < 0.2) & (np.abs(Y[box] - 1.01) < 0.15))
+    # the tube's cap discs are its parts: one label; only its cells above the threshold
+    tube = labels == names.index("tube") + 1
+    assert set(truth.shape_name[tube]) <= {"obj_tube", "obj_tube__cap0", "obj_tube__cap1"}
+    assert np.all(truth.height_m[tube] > 0.03)
+    assert np.all(labels[truth.height_m <= 0.03] == 0)
