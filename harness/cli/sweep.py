@@ -50,17 +50,16 @@ def cmd_sweep(args) -> int:
     from harness.sweep.dask_executor import DaskExecutor
     from harness.sweep.executor import (
         LocalExecutor,
-        default_task,
         load_task_function,
         run_sweep,
     )
-    from harness.sweep.spec import load_sweep
+    from harness.sweep.spec import TASK_FUNCTIONS, load_sweep
     overrides = list(args.set) + [parse_module_option(m) for m in args.module]
     sweep = load_sweep(args.sweep, overrides=overrides)  # every task validated; nothing written yet
     check_tasks_trusted(sweep.tasks)  # before any module is imported, --dry-run too
     from harness.render.memory import check_renderable
     check_renderable((t.experiment.scenario for t in sweep.tasks), memory=not args.scheduler)  # Dask: theirs
-    task_fn = load_task_function(args.task_fn) if args.task_fn else default_task
+    task_fn = load_task_function(args.task_fn or TASK_FUNCTIONS[sweep.spec.task])
     timeout_s = args.task_timeout_s
     if timeout_s is not None and not (math.isfinite(timeout_s) and timeout_s > 0):
         raise UsageError(f"--task-timeout-s must be a positive number of seconds, got {timeout_s}")
@@ -149,7 +148,7 @@ def add_parsers(sub) -> None:
     s.add_argument("--cache-size-gib", type=positive_finite_float, default=None,
                    help="render cache size limit (default 20)")
     s.add_argument("--task-fn", default=None, metavar="MODULE:NAME",
-                   help="task function fn(experiment, *, cache) (default: render, sense, score; "
+                   help="task function fn(experiment, *, cache) (default: the sweep file's task, else render, sense, score; "
                         "harness.benchmarks.engine:fake_task exercises the engine without Mitsuba)")
     s.add_argument("--task-timeout-s", type=float, default=None, metavar="S",
                    help="a task still running after S seconds is recorded as failed and its worker replaced "

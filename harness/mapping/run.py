@@ -14,6 +14,7 @@ key                     meaning                                                 
                         (default: the map extent, cut to the floor the crane can reach)
 ``scan_y_m``            likewise along y                                                    m
 ``overlap``             least share of a stereo footprint that neighbouring stops share     1
+                        (one number, or [along x, along y])
 ``stops``               explicit stops ``[[trolley_x, bridge_y], ...]`` (replace the raster) m
 ``obstacle_threshold_m``  a cell higher than this above the floor is occupied               m
 ======================  ==================================================================  =====
@@ -64,6 +65,8 @@ TRUTH_SUPERSAMPLE = 3
 STEP_TOL_M = 0.01
 PLAN_KEYS = ("cell_m", "x_range_m", "y_range_m", "scan_x_m", "scan_y_m", "overlap", "stops",
              "obstacle_threshold_m")
+#: Least share of a stereo footprint that neighbouring stops share (the even spacing adds to it).
+DEFAULT_OVERLAP = 0.02
 #: The stereo camera keeps this far inside the hall's walls [m] (a camera must be inside the hall).
 WALL_CLEARANCE_M = 0.05
 
@@ -117,14 +120,16 @@ def _axis_stops(scan, foot, reach, overlap: float) -> np.ndarray:
     return np.unique(np.clip(pos, *reach))
 
 
-def raster_stops(exp: Experiment, scan_x_m, scan_y_m, overlap: float) -> list[tuple[float, float]]:
-    """Trolley / bridge stops whose stereo footprints cover the scan ranges (module docstring)."""
-    if not 0.0 <= overlap < 0.9:
-        raise HarnessError(f"map.overlap must be a share in [0, 0.9), got {overlap!r}")
+def raster_stops(exp: Experiment, scan_x_m, scan_y_m, overlap) -> list[tuple[float, float]]:
+    """Trolley / bridge stops whose stereo footprints cover the scan ranges (module docstring);
+    ``overlap``: one share for both axes or (along x, along y)."""
+    ox, oy = (overlap, overlap) if isinstance(overlap, (int, float)) else tuple(overlap) if len(overlap) == 2 else (None, None)
+    if not all(isinstance(o, (int, float)) and 0.0 <= o < 0.9 for o in (ox, oy)):
+        raise HarnessError(f"map.overlap must be a share in [0, 0.9) or two of them [x, y], got {overlap!r}")
     fx, fy = stereo_footprint_m(exp)
     rx, ry = crane_reach_m(exp)
-    xs = _axis_stops(scan_x_m, fx, rx, overlap)
-    ys = _axis_stops(scan_y_m, fy, ry, overlap)
+    xs = _axis_stops(scan_x_m, fx, rx, float(ox))
+    ys = _axis_stops(scan_y_m, fy, ry, float(oy))
     return [(float(x), float(y)) for y in ys for x in xs]
 
 
@@ -154,7 +159,7 @@ def plan_from_mapping(section: dict, exp: Experiment) -> MapPlan:
         (fx0, fx1), (fy0, fy1) = reachable_floor_m(exp)
         scan_x = section.get("scan_x_m", (max(xr[0], fx0), min(xr[1], fx1)))
         scan_y = section.get("scan_y_m", (max(yr[0], fy0), min(yr[1], fy1)))
-        stops = raster_stops(exp, scan_x, scan_y, float(section.get("overlap", 0.3)))
+        stops = raster_stops(exp, scan_x, scan_y, section.get("overlap", DEFAULT_OVERLAP))
     return MapPlan(grid, tuple(stops), float(section.get("obstacle_threshold_m", 0.03)))
 
 

@@ -69,7 +69,11 @@ MAX_REPORTED_TASK_PROBLEMS = 20
 #: A task still running after this long [s] is stopped and recorded as failed ("timed out after N s").
 DEFAULT_TASK_TIMEOUT_S = 1800.0
 
-_TOP_KEYS = ("name", "base", "set", "sampler", "axes", "task_timeout_s")
+_TOP_KEYS = ("name", "base", "set", "sampler", "axes", "task_timeout_s", "task")
+
+#: What a sweep file's ``task`` may name: the task function each runs (``--task-fn`` overrides it).
+#: By name, not by import path, so that a data file never picks code to import.
+TASK_FUNCTIONS = {"default": "harness.sweep.executor:default_task", "map": "harness.mapping.sweep:map_task"}
 
 _SAMPLER_KEYS = ("kind", "n", "seed", "seeds_per_point")
 
@@ -89,9 +93,11 @@ class SweepSpec:
     axes: tuple[AxisSpec, ...]
     source: str | None = None
     task_timeout_s: float = DEFAULT_TASK_TIMEOUT_S
+    task: str = "default"
 
     def to_dict(self) -> dict:
         return {"name": self.name, "base": self.base, "set": dict(self.set), "task_timeout_s": self.task_timeout_s,
+                **({"task": self.task} if self.task != "default" else {}),
                 "sampler": {"kind": self.sampler.kind, "n": self.sampler.n, "seed": self.sampler.seed,
                             "seeds_per_point": self.sampler.seeds_per_point},
                 "axes": [{k: v for k, v in (("key", a.key), ("values", list(a.values) if a.values else None),
@@ -282,6 +288,9 @@ def parse_sweep(data: dict, *, source: str | None = None, name: str | None = Non
     if not (_is_number(timeout_s) and math.isfinite(timeout_s) and timeout_s > 0):
         problems.append(f"task_timeout_s: got {timeout_s!r}; expected a positive number of seconds "
                         f"(default {DEFAULT_TASK_TIMEOUT_S:g})")
+    task = data.get("task", "default")
+    if task not in TASK_FUNCTIONS:
+        problems.append(f"task: got {task!r}; expected one of {', '.join(map(repr, TASK_FUNCTIONS))}")
     set_table = data.get("set", {})
     fixed: list[tuple[str, Any]] = []
     if not isinstance(set_table, dict):
@@ -318,7 +327,7 @@ def parse_sweep(data: dict, *, source: str | None = None, name: str | None = Non
     if problems:
         return None, problems
     return SweepSpec(name=sweep_name, base=base, set=tuple(fixed), sampler=sampler, axes=tuple(axes),
-                     source=source, task_timeout_s=float(timeout_s)), []
+                     source=source, task_timeout_s=float(timeout_s), task=task), []
 
 
 class _KeyPathError(ValueError):
