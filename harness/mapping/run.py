@@ -269,13 +269,19 @@ def run_map(exp: Experiment, plan: MapPlan, *, config: FusionConfig | None = Non
 QUICK_SCALE, QUICK_SPP = 0.5, 4
 
 
-def with_quick(exp: Experiment) -> Experiment:
-    """``--quick``: half resolution, 4 spp, and the exposure shortened by the pixel area's growth
-    (the same lens on 4x bigger pixels would saturate); the map's geometry unchanged."""
+def at_resolution(exp: Experiment, scale: float, spp: int | None = None) -> Experiment:
+    """The stereo views rendered at ``scale`` times the resolution (and ``spp`` samples per pixel),
+    the exposure shortened by the pixel area's growth (the same lens on bigger pixels would
+    saturate); the map's geometry unchanged."""
     scn = exp.scenario
-    render = replace(scn.render, resolution_scale=QUICK_SCALE * scn.render.resolution_scale, spp=QUICK_SPP)
-    sensor = replace(exp.stereo_sensor, exposure_s=exp.stereo_sensor.exposure_s * QUICK_SCALE ** 2)
+    render = replace(scn.render, resolution_scale=scale * scn.render.resolution_scale, spp=spp or scn.render.spp)
+    sensor = replace(exp.stereo_sensor, exposure_s=exp.stereo_sensor.exposure_s * scale ** 2)
     return replace(exp, scenario=replace(scn, render=render), stereo_sensor=sensor)
+
+
+def with_quick(exp: Experiment) -> Experiment:
+    """``--quick``: half resolution, 4 spp (:func:`at_resolution`)."""
+    return at_resolution(exp, QUICK_SCALE, QUICK_SPP)
 
 
 def load_map_scenario(path, *, overrides=()) -> tuple[Experiment, dict]:
