@@ -86,8 +86,14 @@ def test_loop_metrics_carry_the_move_s_scores():
     assert M.get_metric("loop.passed").better == "higher" and M.get_metric("loop.residual_sway_mm").unit == "mm"
 
 
+#: Metrics whose definition changed since they were added, with their version.
+CHANGED_DEFINITIONS = {n: 2 for n in ("map.height_rmse_m", "map.height_p95_m", "map.height_max_abs_m", "map.coverage",
+                                      "map.outlier_share", "map.coverage_2sigma", "map.obstacle_recall",
+                                      "map.obstacle_precision", "map.free_space_false_alarm")}
+
+
 def test_metric_versions_cover_the_registry():
-    assert M.metric_versions() == {n: 1 for n in M.METRICS}
+    assert M.metric_versions() == {n: CHANGED_DEFINITIONS.get(n, 1) for n in M.METRICS}
 
 
 def test_one_headline_list_for_the_gate_and_the_report():
