@@ -7,7 +7,13 @@ import time
 
 def cmd_map(args) -> int:
     from harness.cli.checks import writable_output_dir
-    from harness.mapping.run import load_map_scenario, plan_from_mapping, run_map, stereo_footprint_m, with_quick
+    from harness.mapping.run import (
+        load_map_scenario,
+        plan_from_mapping,
+        run_map,
+        stereo_footprint_m,
+        with_quick,
+    )
     exp, section = load_map_scenario(args.scenario, overrides=args.set)  # validated before anything runs
     if args.quick:
         exp = with_quick(exp)

@@ -53,9 +53,9 @@ from harness.mapping.truth import TruthMap, floor_scene, seen_cells, truth_map
 from harness.metrics.mapping import MapScores, score_map
 from harness.render.hall import HallRenderer
 from scenes import encoders
+from scenes.camera import CameraPose
 from scenes.hall import moving_transforms
 from scenes.placement import scene_objects
-from scenes.camera import CameraPose
 from scenes.rig import CranePose, camera_pose, camera_spec, reference_pose, rope_length
 from sensors.common import EncoderCounts, Frame
 from sensors.stereo.mapping import FusionConfig, MapFusion, MapGrid

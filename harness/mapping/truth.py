@@ -18,14 +18,20 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
 import cv2
+import numpy as np
 
 from harness.render import backend
 from harness.render.adapter import load_scene
 from scenes.camera import CameraPose, CameraSpec, project
-from scenes.hall import hall_shapes, marker_shapes, materials, object_materials, object_shapes, staff_shapes
+from scenes.hall import (
+    hall_shapes,
+    marker_shapes,
+    materials,
+    object_materials,
+    object_shapes,
+    staff_shapes,
+)
 from scenes.scenario import Scenario
 from sensors.stereo.mapping import MapGrid
 

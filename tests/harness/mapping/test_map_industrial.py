@@ -9,7 +9,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from harness.mapping.run import at_resolution, footprint_half_m, load_map_scenario, plan_from_mapping, run_map
+from harness.mapping.run import (
+    at_resolution,
+    footprint_half_m,
+    load_map_scenario,
+    plan_from_mapping,
+    run_map,
+)
 
 SCENARIO = "scenes/mapping/coil-store.toml"
 #: The bound on the height RMSE, as a share of the camera's height over the floor.

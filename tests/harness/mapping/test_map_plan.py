@@ -8,8 +8,15 @@ import numpy as np
 import pytest
 
 from harness.errors import HarnessError
-from harness.mapping.run import (crane_reach_m, load_map_scenario, plan_from_mapping, reachable_floor_m,
-                                 scan_truth, stereo_footprint_m, stop_poses)
+from harness.mapping.run import (
+    crane_reach_m,
+    load_map_scenario,
+    plan_from_mapping,
+    reachable_floor_m,
+    scan_truth,
+    stereo_footprint_m,
+    stop_poses,
+)
 from harness.metrics.mapping import SIZE_CLASSES, score_map
 from scenes.scenario import scenario_from_mapping
 

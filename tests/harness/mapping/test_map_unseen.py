@@ -9,7 +9,12 @@ import cv2
 import numpy as np
 import pytest
 
-from harness.mapping.run import load_map_scenario, plan_from_mapping, run_map, with_quick
+from harness.mapping.run import (
+    load_map_scenario,
+    plan_from_mapping,
+    run_map,
+    with_quick,
+)
 
 SCENARIO = "scenes/mapping/paper-lab-objects.toml"
 #: Known gap of the stereo sensor (measured on this branch): pixels the second shot cannot see are
