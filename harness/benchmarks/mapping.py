@@ -1,6 +1,6 @@
 """Mapping benchmark: fusing one 640x480 pair into a whole-hall map (6 m x 10 m, 5 cm cells), against
-the one-pair height map (:func:`sensors.stereo.workspace.height_map`) in the same run. Budget (issue
-13): fusion <= 10 ms per pair on one core; quote it as the ratio to the one-pair map too. The
+the one-pair height map (:func:`sensors.stereo.workspace.height_map`) in the same run. Budget:
+fusion <= 10 ms per pair on one core; quote it as the ratio to the one-pair map too. The
 default stride (2) and stride 3 (every third pixel each way) are timed.
 
 The pairs are drawn in code: a down-looking camera 2.85 m over a floor with one box, depth noise of

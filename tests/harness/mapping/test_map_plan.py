@@ -21,7 +21,7 @@ from harness.metrics.mapping import SIZE_CLASSES, score_map
 from scenes.scenario import scenario_from_mapping
 
 SCENARIO = "scenes/mapping/paper-lab-objects.toml"
-#: The issue's budget of pairs for the whole paper-lab floor.
+#: The budget of pairs for the whole paper-lab floor.
 MAX_PAIRS = 40
 
 
