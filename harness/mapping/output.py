@@ -76,7 +76,7 @@ def _coverage_image(path: Path, run: MapRun, footprint) -> None:
             ax.add_patch(Rectangle((x + fx0, y + fy0), fx1 - fx0, fy1 - fy0, fill=False, lw=0.6, ec="#1565c0"))
         handles = [Patch(color=c, label=t) for _, c, t in COVERAGE_CLASSES]
         ax.legend(handles=handles + [Patch(fill=False, ec="#1565c0", label="stop footprints")], fontsize=7,
-                  loc="upper right", framealpha=0.8)
+                  loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
 
     cmap = ListedColormap([c for _, c, _ in COVERAGE_CLASSES])
     cov = run.scores.coverage
