@@ -85,10 +85,12 @@ def _coverage_image(path: Path, run: MapRun, footprint) -> None:
            decorate=decorate)
 
 
-def summary(run: MapRun, *, scenario: str, quick: bool) -> dict:
+def summary(run: MapRun, *, scenario: str, quick: bool, footprint) -> dict:
     labels, obs = obstacle_map(run.fusion.height_m, run.plan.grid, threshold_m=run.plan.obstacle_threshold_m)
     return {"format": 1, "scenario": scenario, "quick": quick, "metrics": run.scores.as_metrics(),
             "counts": run.scores.counts, "grid": asdict(run.plan.grid), "stops": [list(s) for s in run.plan.stops],
+            "scan": {"stereo_footprint_m": [list(map(float, a)) for a in footprint], "seen_cells": int(run.seen.sum()),
+                     "grid_cells": int(run.seen.size)},
             "pairs": [asdict(r) for r in run.fusion.reports],
             "no_measurement": {str(k): v for k, v in run.no_measurement.items()},
             "obstacles": [asdict(o) for o in obs],
@@ -132,7 +134,7 @@ def write_output(out: str | Path, run: MapRun, *, scenario: str, quick: bool, fo
         np.save(tmp / "seen.npy", run.seen)
         save_height_png(tmp / "height.png", h, g)
         export_map_ply(tmp / "height.ply", h, g)
-        s, labels = summary(run, scenario=scenario, quick=quick)
+        s, labels = summary(run, scenario=scenario, quick=quick, footprint=footprint)
         np.save(tmp / "obstacles.npy", labels)
         top = float(np.nanmax(run.truth.height_m)) if np.isfinite(run.truth.height_m).any() else 1.0
         _image(tmp / "map.png", h, g, "fused height", cmap="viridis", vmin=0.0, vmax=top)

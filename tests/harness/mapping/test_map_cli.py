@@ -46,7 +46,7 @@ def test_quick_map_writes_maps_truth_summary_and_page(tmp_path, capsys):
         assert (out / f"{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and (out / f"{name}.png").stat().st_size > 5000
     assert s["true_obstacles"] == ["crate"] and s["objects"][0]["name"] == "crate"
     seen = np.load(out / "seen.npy")
-    assert seen.any() and s["metrics"]["map.unseen_known_share"] <= 0.01
+    assert seen.any() and s["scan"]["seen_cells"] == int(seen.sum()) and s["metrics"]["map.unseen_known_share"] <= 0.01
     assert "craneval map: wrote" in capsys.readouterr().out
 
 
