@@ -147,3 +147,50 @@ def test_a_crane_that_reaches_nothing_is_refused():
     wide = replace(exp, scenario=replace(exp.scenario, stereo=replace(exp.scenario.stereo, baseline_m=5.0)))
     with pytest.raises(HarnessError, match="reaches no stop"):
         plan_from_mapping(section, wide)
+
+
+def test_seen_agrees_with_the_renderers_own_truth_pass(scan):
+    """Independent of the shadow rays: the cells where the rendered truth of both shots of a stop
+    (the exact per-pixel surface points of the whole hall) lands are the cells ``seen`` marks for
+    that stop, but for cells next to a step (a wall's points land beside its top)."""
+    import cv2
+
+    from harness.mapping.truth import floor_scene, seen_cells
+    from harness.render.hall import HallRenderer
+    from scenes.hall import moving_transforms
+    from scenes.rig import camera_spec
+    exp, plan, truth, _ = scan
+    crate = next(b for b in exp.scenario.objects.boxes if b.name == "tall_crate")
+    k, stop = min(enumerate(plan.stops), key=lambda s: abs(s[1][0] - crate.position_m[0])
+                  + abs(s[1][1] + exp.scenario.stereo_camera.offset_m[1] - crate.position_m[1]))
+    crane, cams = stop_poses(exp, stop, k)
+    renderer = HallRenderer(exp.scenario)
+    g = plan.grid
+    hit = []
+    for cp, pose in zip(crane, cams):
+        renderer.set_shape_transforms({n: M for n, M in moving_transforms(exp.scenario, cp).items()
+                                       if n.startswith(("girder_", "trolley"))})
+        renderer.set_camera_pose("stereo_camera", pose)
+        pos, _ = renderer.truth("stereo_camera")
+        ix = np.floor((pos[..., 0] - g.x0_m) / g.cell_m).astype(int).ravel()
+        iy = np.floor((pos[..., 1] - g.y0_m) / g.cell_m).astype(int).ravel()
+        ok = (ix >= 0) & (ix < g.nx) & (iy >= 0) & (iy < g.ny)
+        m = np.zeros((g.ny, g.nx), bool)
+        m[iy[ok], ix[ok]] = True
+        hit.append(m)
+    rendered = hit[0] & hit[1]
+    seen = seen_cells(floor_scene(exp.scenario), truth, camera_spec(exp.scenario, "stereo_camera"), [tuple(cams)])
+    edge = cv2.dilate((truth.step_cells(0.01) | (truth.height_m > plan.obstacle_threshold_m)).astype(np.uint8),
+                      np.ones((3, 3), np.uint8)).astype(bool)
+    border = cv2.dilate(seen.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool) & ~cv2.erode(
+        seen.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)  # the footprint's own edge cells
+    assert seen.sum() > 500
+    disagree = (seen ^ rendered) & ~edge & ~border
+    iy, ix = np.nonzero(disagree)
+    X, Y = _cells(plan)
+    P = np.stack([X.ravel(), Y.ravel(), np.nan_to_num(truth.height_m).ravel()], axis=1)
+    in_both = (_in_view(exp, cams[0], P) & _in_view(exp, cams[1], P)).reshape(X.shape)
+    assert (in_both & ~rendered & ~edge & ~border).sum() >= 20  # the crate's shadow is in this stop's view
+    assert disagree.sum() == 0, [(round(g.x0_m + (i + .5) * g.cell_m, 3), round(g.y0_m + (j + .5) * g.cell_m, 3),
+                                  bool(seen[j, i]), str(truth.shape_name[j, i]), float(truth.height_m[j, i]))
+                                 for j, i in zip(iy, ix)]
