@@ -133,8 +133,8 @@ def test_a_map_that_guesses_unseen_cells_is_not_credited(scan):
     _, plan, truth, seen = scan
     honest = np.where(seen, truth.height_m, np.nan)
     sig = np.full(honest.shape, 0.01)
-    kw = dict(seen=seen, step_cells=truth.step_cells(0.01), cell_m=plan.grid.cell_m,
-              threshold_m=plan.obstacle_threshold_m)
+    kw = {"seen": seen, "step_cells": truth.step_cells(0.01), "cell_m": plan.grid.cell_m,
+          "threshold_m": plan.obstacle_threshold_m}
     a = score_map(truth.height_m, honest, sig, **kw)
     guessed = np.where(np.isfinite(truth.height_m), np.nan_to_num(honest, nan=0.0), np.nan)  # unseen -> floor
     b = score_map(truth.height_m, guessed, sig, **kw)
