@@ -56,4 +56,3 @@ def test_a_dark_hazy_mapping_task_reports_map_metrics_in_results_and_report(tmp_
     assert {f"metric.{k}" for k in names} <= set(read_table(out).column_names)
     page = (out / "index.html").read_text()  # the report plots every metric against each axis
     assert "every other metric against haze" in page and list((out / "report").glob("axis-1-haze-all.png"))
-
