@@ -30,7 +30,7 @@ misses. The raster spaces the stops evenly, as few as cover the scan range with 
 ``overlap``, and moves the outermost ones back into reach (the floor past them stays unseen).
 
 At a stop the trolley stands at ``trolley_x`` for the first shot and ``trolley_x + baseline`` for
-the second (the scenario's ``stereo`` section: baseline, time between shots, rotation of the
+the second (``stereo.axis`` must be ``trolley``; the scenario's ``stereo`` section: baseline, time between shots, rotation of the
 second shot); girders and trolley move with the stop. The counts come from
 :func:`scenes.encoders.counts` (slip and count noise as the scenario's ``encoders`` say).
 """
@@ -147,6 +147,9 @@ def plan_from_mapping(section: dict, exp: Experiment) -> MapPlan:
     unknown = sorted(set(section) - set(PLAN_KEYS))
     if unknown:
         raise HarnessError(f"map: unknown keys {unknown}; known: {', '.join(PLAN_KEYS)}")
+    if exp.scenario.stereo.axis != "trolley":
+        raise HarnessError(f"stereo.axis = {exp.scenario.stereo.axis!r}: a mapping scan moves the trolley between "
+                           "the two shots of a stop; expected 'trolley'")
     sx, sy, _ = exp.scenario.hall.size_m
     xr = tuple(section.get("x_range_m", (0.0, sx)))
     yr = tuple(section.get("y_range_m", (0.0, sy)))

@@ -194,3 +194,10 @@ def test_seen_agrees_with_the_renderers_own_truth_pass(scan):
     assert disagree.sum() == 0, [(round(g.x0_m + (i + .5) * g.cell_m, 3), round(g.y0_m + (j + .5) * g.cell_m, 3),
                                   bool(seen[j, i]), str(truth.shape_name[j, i]), float(truth.height_m[j, i]))
                                  for j, i in zip(iy, ix)]
+
+
+def test_a_scan_with_the_bridge_as_stereo_axis_is_refused():
+    exp, section = load_map_scenario(SCENARIO)
+    bridge = replace(exp, scenario=replace(exp.scenario, stereo=replace(exp.scenario.stereo, axis="bridge")))
+    with pytest.raises(HarnessError, match="stereo.axis = 'bridge'"):
+        plan_from_mapping(section, bridge)
