@@ -30,8 +30,8 @@ misses. The raster spaces the stops evenly, as few as cover the scan range with 
 ``overlap``, and moves the outermost ones back into reach (the floor past them stays unseen).
 
 At a stop the trolley stands at ``trolley_x`` for the first shot and ``trolley_x + baseline`` for
-the second (``stereo.axis`` must be ``trolley``; the scenario's ``stereo`` section: baseline, time between shots, rotation of the
-second shot); girders and trolley move with the stop. The counts come from
+the second (``stereo.axis`` must be ``trolley``; the scenario's ``stereo`` section: baseline, time
+between shots, rotation of the second shot); girders and trolley move with the stop. The counts come from
 :func:`scenes.encoders.counts` (slip and count noise as the scenario's ``encoders`` say).
 """
 from __future__ import annotations
