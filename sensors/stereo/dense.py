@@ -40,6 +40,8 @@ import cv2
 import numpy as np
 
 from sensors.common import SensorInputError
+from sensors.stereo.align import align_step
+from sensors.stereo.census import census_cost_at, census_offsets_checked, census_transform
 
 #: Profiles of the matcher. "accurate" is the one for real images (clean, noisy, unequal gains; see
 #: :func:`_match_accurate`): plain SGBM's verified pixels, holes filled only where a coarse match
@@ -77,6 +79,14 @@ class DenseMatcherSpec:
     ``fill_passes``               passes of the fill (each can extend the previous one)
     ``smooth_window_px``          window of the robust sub-pixel smoothing (odd; 0 = off)
     ``smooth_tol_px``             neighbours further than this from a pixel are not averaged
+    ``align_window_px``           window of the "accurate" sub-pixel alignment step (odd; 0 = off)
+    ``coarse_factor``             the "accurate" fills' coarse SGBM averages this many columns
+                                  (and searches 1/f of the levels) ...
+    ``coarse_rows``               ... and this many rows
+    ``census_window_px``          census window of the "accurate" fills' choice (odd)
+    ``census_stride_px``          the census samples its window every this many pixels
+    ``census_margin_bits``        a row neighbour's value replaces the coarse fill only when its
+                                  census cost is lower by more than this [bits]
     ``profile``                   one of :data:`PROFILES`
     ============================  ==========================================================
     """
@@ -95,6 +105,12 @@ class DenseMatcherSpec:
     fill_passes: int = 3
     smooth_window_px: int = 5
     smooth_tol_px: float = 0.5
+    coarse_factor: int = 2
+    coarse_rows: int = 4
+    align_window_px: int = 7
+    census_window_px: int = 7
+    census_stride_px: int = 2
+    census_margin_bits: float = 3.0
     profile: str = "two_costs"
 
     def __post_init__(self) -> None:
@@ -109,6 +125,15 @@ class DenseMatcherSpec:
             problems.append(f"rank_window_px must be odd, 3..{RANK_WINDOW_MAX_PX}, got {self.rank_window_px}")
         if self.smooth_window_px and self.smooth_window_px % 2 == 0:
             problems.append(f"smooth_window_px must be odd or 0, got {self.smooth_window_px}")
+        try:
+            census_offsets_checked(self.census_window_px, self.census_stride_px)
+        except ValueError as exc:
+            problems.append(str(exc))
+        if self.coarse_factor < 2 or self.coarse_rows < 1:
+            problems.append(f"need coarse_factor >= 2 and coarse_rows >= 1, got {self.coarse_factor} and "
+                            f"{self.coarse_rows}")
+        if self.census_margin_bits < 0:
+            problems.append(f"census_margin_bits must be >= 0, got {self.census_margin_bits}")
         if self.profile not in PROFILES:
             problems.append(f"profile must be one of {', '.join(PROFILES)}, got {self.profile!r}")
         if problems:
@@ -223,6 +248,8 @@ def match(left: np.ndarray, right: np.ndarray, spec: DenseMatcherSpec = DenseMat
         return _match_row_pairs(_sgbm(spec), left, right, pad, spec)
     if spec.profile == "accurate":
         out = _match_accurate(left, right, spec)
+        if spec.align_window_px:
+            out = align_step(out, left, right, spec.align_window_px, 0.5)
     elif spec.profile == "single":
         out = _sgbm_padded(_sgbm(spec), left, right, pad)
     else:
@@ -286,8 +313,40 @@ def _match_accurate(left: np.ndarray, right: np.ndarray, spec: DenseMatcherSpec)
     hidden, farther = runs.hidden(spec.agree_tol_px)
     flat[hole[hidden]] = farther
     rest = hole[~hidden & ~runs.outside()]
-    flat[rest] = _coarse_match(left, right, spec, rest)
+    if rest.size:
+        flat[rest] = _census_choice(left, right, flat, rest, _coarse_match(left, right, spec, rest), spec)
     return d
+
+
+def _census_choice(left: np.ndarray, right: np.ndarray, flat: np.ndarray, at: np.ndarray, coarse: np.ndarray,
+                   spec: DenseMatcherSpec) -> np.ndarray:
+    """Per hole (flat indices ``at``, NaN in the row-major map ``flat``): the candidate whose census
+    matches best, among the coarse value and the nearest valid values before and after along the row.
+
+    The coarse match is kept unless a row neighbour's surface, continued into the hole, matches by
+    more than ``census_margin_bits`` better: SGBM on averaged images fattens a nearer surface over
+    the background (and misses thin structures), and the census cost (one sample per pixel of a
+    sparse window, indifferent to gain and to the texture's contrast) tells the two apart. A
+    candidate whose match falls left of the second image is not considered; NaN where none is left.
+    """
+    runs = _HoleRuns(at, left.shape[1], flat)
+    cands = np.stack([coarse, np.repeat(runs.before, runs.length), np.repeat(runs.after, runs.length)])
+    with np.errstate(invalid="ignore"):
+        cands[cands > runs.pos.astype(np.float32)] = np.nan  # the match would fall outside the image
+    usable = np.isfinite(cands)
+    out = np.where(usable[0], cands[0], np.where(usable[1], cands[1], cands[2]))  # the only one, if so
+    contest = np.flatnonzero(usable.sum(axis=0) >= 2)
+    if contest.size == 0:
+        return out
+    cl, cr = (census_transform(img, spec.census_window_px, spec.census_stride_px) for img in (left, right))
+    cost = np.full((3, contest.size), np.inf, np.float32)
+    for k in range(3):
+        ok = np.flatnonzero(usable[k, contest])
+        cost[k, ok] = census_cost_at(cl, cr, at[contest[ok]], cands[k, contest[ok]], 1)
+    cost[0] -= np.float32(spec.census_margin_bits)
+    best = np.argmin(cost, axis=0)
+    out[contest] = cands[best, contest]
+    return out
 
 
 def _sgbm_plain(matcher: cv2.StereoSGBM, left: np.ndarray, right: np.ndarray) -> np.ndarray:
@@ -299,36 +358,53 @@ def _sgbm_plain(matcher: cv2.StereoSGBM, left: np.ndarray, right: np.ndarray) ->
 
 
 def _coarse_match(left: np.ndarray, right: np.ndarray, spec: DenseMatcherSpec, at: np.ndarray) -> np.ndarray:
-    """Disparity [px] at the flat pixel indices ``at`` from SGBM on 2x2 averages of both images.
+    """Disparity [px] at the flat pixel indices ``at`` from SGBM on block averages of both images,
+    ``coarse_rows`` rows by ``coarse_factor`` columns.
 
     The coarse match is padded on the left (so that the border strip can match) and each coarse
-    pixel gives its four full-resolution pixels twice its disparity. Pixels whose match falls left
-    of the second image, and the last row / column of an odd-sized image, get NaN.
+    pixel gives the full-resolution pixels of its block ``coarse_factor`` times its disparity.
+    Pixels whose match falls left of the second image, and the last rows / columns of an image
+    that the block does not divide, get NaN.
     """
     h, w = left.shape
+    fy, fx = spec.coarse_rows, spec.coarse_factor
     out = np.full(at.size, np.nan, np.float32)
-    if h < 4 or w < 4 or at.size == 0:
+    if h < 2 * fy or w < 2 * fx or at.size == 0:
         return out
-    lo = spec.min_disparity_px // 2
-    hi = -(-(spec.min_disparity_px + spec.levels) // 2)
-    half = replace(spec, min_disparity_px=lo, num_disparities=hi - lo)
-    small = [cv2.resize(img, (w // 2, h // 2), interpolation=cv2.INTER_AREA) for img in (left, right)]
-    d = _sgbm_padded(_sgbm(half), *small, half.levels + max(lo, 0))
-    return _upsample_at(d, at, w)
+    lo = spec.min_disparity_px // fx
+    hi = -(-(spec.min_disparity_px + spec.levels) // fx)
+    coarse = replace(spec, min_disparity_px=lo, num_disparities=hi - lo)
+    small = [_block_mean(img, fy, fx) for img in (left, right)]
+    d = _sgbm_padded(_sgbm(coarse), *small, coarse.levels + max(lo, 0))
+    return _upsample_at(d, at, w, fy, fx)
 
 
-def _upsample_at(d: np.ndarray, at: np.ndarray, w: int) -> np.ndarray:
-    """Twice the half-resolution disparity ``d`` at the flat full-resolution indices ``at``.
+def _block_mean(img: np.ndarray, fy: int, fx: int) -> np.ndarray:
+    """Means of the ``fy x fx`` blocks of a uint8 image (rounded; the incomplete last blocks dropped).
 
-    Coarse pixel ``(i, j)`` covers full pixels ``2i..2i+1``, ``2j..2j+1`` (bilinear interpolation
-    inside surfaces changed no figure of the dev set by 0.01 and cost 5 % of the profile's time).
-    NaN outside the coarse grid and where the match would fall left of the second image.
+    A box sum sampled at the blocks' corners: the same values as ``cv2.resize`` with ``INTER_AREA``
+    at a third of its time for unequal factors (its general path).
+    """
+    h, w = img.shape[0] // fy * fy, img.shape[1] // fx * fx
+    s = cv2.boxFilter(img[:h, :w], cv2.CV_16U, (fx, fy), anchor=(0, 0), normalize=False)
+    n = fy * fx
+    return ((s[::fy, ::fx].astype(np.uint32) + n // 2) // n).astype(np.uint8)
+
+
+def _upsample_at(d: np.ndarray, at: np.ndarray, w: int, fy: int, fx: int) -> np.ndarray:
+    """``fx`` times the coarse disparity ``d`` (blocks of ``fy`` rows by ``fx`` columns) at the
+    flat full-resolution indices ``at``.
+
+    Coarse pixel ``(i, j)`` covers full pixels ``fy i..fy i + fy - 1`` (rows) and ``fx j..fx j + fx - 1``
+    (bilinear interpolation inside surfaces changed no figure of the dev set by 0.01 for 2 x 2 blocks
+    and cost 5 % of the profile's time). NaN outside the coarse grid and where the match would fall
+    left of the second image.
     """
     y, x = np.divmod(at, w)
     out = np.full(at.size, np.nan, np.float32)
-    inside = (y < 2 * d.shape[0]) & (x < 2 * d.shape[1])
+    inside = (y < fy * d.shape[0]) & (x < fx * d.shape[1])
     x = x[inside]
-    vals = d[y[inside] // 2, x // 2] * np.float32(2.0)
+    vals = d[y[inside] // fy, x // fx] * np.float32(fx)
     with np.errstate(invalid="ignore"):
         vals[vals > x] = np.nan
     out[inside] = vals
