@@ -9,9 +9,10 @@ image in a window around each pixel, to first order: with ``R_w`` the right imag
 
 (sampling at ``u - d - delta`` instead of ``u - d``),
 
-whose least-squares solution is ``delta = cov(G, R_w - L) / var(G)`` (the window means remove an
-offset between the views; a gain difference only scales the residual, which a symmetric window
-averages out on smooth texture). The step is taken where it is shorter than ``max_step_px`` and
+whose least-squares solution is ``delta = cov(G, R_w - L) / var(G)``. The window means remove an
+offset between the views; a gain between them would leak the left image's own texture into the
+residual, so the right image is first scaled by the ratio of the two images' standard deviations
+(one global gain: exposure and sensor gain, not vignetting). The step is taken where it is shorter than ``max_step_px`` and
 where the disparity is smooth around the pixel (its ``edge_window_px`` window spans at most
 ``edge_tol_px``): a window that straddles a depth edge aligns the other surface too.
 """
@@ -38,23 +39,31 @@ def align_step(disparity_px: np.ndarray, left: np.ndarray, right: np.ndarray, wi
     a = cv2.subtract(np.arange(w, dtype=np.float32)[None, :].repeat(h, axis=0), d)  # u - d
     b = np.arange(h, dtype=np.float32)[:, None].repeat(w, axis=1)
     r_w = cv2.remap(right, a, b, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    gain = _gain(left, right)
     # smooth surface: the disparity spans at most edge_tol_px over the edge window (a hole is 0)
     kernel = np.ones((edge_window_px, edge_window_px), np.uint8)
     cv2.subtract(cv2.dilate(d, kernel, dst=a), cv2.erode(d, kernel, dst=b), dst=a)
     take = cv2.compare(a, float(edge_tol_px), cv2.CMP_LE)
     cv2.bitwise_and(take, valid, dst=take)
-    step = _least_squares_step(left, r_w, window_px, a, b, d)
+    step = _least_squares_step(left, r_w, gain, window_px, a, b, d)
     cv2.bitwise_and(take, cv2.compare(cv2.absdiff(step, 0.0, dst=b), float(max_step_px), cv2.CMP_LT), dst=take)
     cv2.add(disparity_px, step, dst=disparity_px, mask=take)
     return disparity_px
 
 
-def _least_squares_step(left, r_w, window_px, res, grad, mean_g):
-    """``cov(G, R_w - L) / var(G)`` over the window (0 where the window has no texture); the last
-    three arguments are float32 buffers of the image's shape that it overwrites (the result is ``res``)."""
+def _gain(left: np.ndarray, right: np.ndarray) -> float:
+    """Ratio of the left image's standard deviation to the right one's (1 for a flat right image)."""
+    sd_l, sd_r = (float(cv2.meanStdDev(img)[1][0, 0]) for img in (left, right))
+    return sd_l / sd_r if sd_r > 0 else 1.0
+
+
+def _least_squares_step(left, r_w, gain, window_px, res, grad, mean_g):
+    """``cov(G, g R_w - L) / var(G)`` with ``G`` the gradient of ``g R_w``, over the window (0 where
+    the window has no texture); the last three arguments are float32 buffers of the image's shape
+    that it overwrites (the result is ``res``)."""
     k = (window_px, window_px)
-    cv2.subtract(r_w, left, dst=res, dtype=cv2.CV_32F)  # R_w - L [DN]
-    cv2.Sobel(r_w, cv2.CV_32F, 1, 0, dst=grad, ksize=1, scale=0.5)  # central difference [DN/px]
+    cv2.addWeighted(r_w, gain, left, -1.0, 0.0, dst=res, dtype=cv2.CV_32F)  # g R_w - L [DN]
+    cv2.Sobel(r_w, cv2.CV_32F, 1, 0, dst=grad, ksize=1, scale=0.5 * gain)  # central difference [DN/px]
     cv2.boxFilter(grad, -1, k, dst=mean_g)
     cov = cv2.multiply(grad, res)
     cv2.boxFilter(cov, -1, k, dst=cov)

@@ -7,8 +7,8 @@ low-contrast texture as much as a bright one. Two pixels match well when few of 
 (the Hamming distance).
 
 The dense matcher uses it to choose between a few candidate disparities per pixel (never a full
-cost volume): :func:`census_cost_at` costs one gather per pixel of the aggregation window and
-candidate.
+cost volume): :func:`census_cost_at` costs two gathers per pixel and candidate; a sparse window
+(every other pixel of 7 x 7) stands in for aggregating the cost over a neighbourhood.
 """
 from __future__ import annotations
 
@@ -59,27 +59,20 @@ def census_transform(img: np.ndarray, window_px: int = 5, stride_px: int = 1) ->
     return cv2.merge(planes).view(np.uint16 if n_bytes == 2 else np.uint32).reshape(H, W)  # little-endian
 
 
-def census_cost_at(census_left: np.ndarray, census_right: np.ndarray, at: np.ndarray, disparity_px: np.ndarray,
-                   window_px: int = 3) -> np.ndarray:
-    """Mean Hamming distance [bits] between the left census around the flat pixels ``at`` and the
-    right census ``disparity_px`` (rounded to whole pixels) to their left, over a ``window_px``
-    square window; window pixels whose match falls outside the right image are left out (NaN
-    where none is inside)."""
-    H, W = census_left.shape
-    y, x = np.divmod(at, W)
-    shift = np.rint(disparity_px).astype(np.int64)
-    total = np.zeros(at.size, np.float32)
-    count = np.zeros(at.size, np.float32)
-    cl, cr = census_left.ravel(), census_right.ravel()
-    h = window_px // 2
-    for dy in range(-h, h + 1):
-        row = np.clip(y + dy, 0, H - 1) * W
-        for dx in range(-h, h + 1):
-            u = x + dx
-            inside = (u >= shift) & (u < W) & (u >= 0)
-            left_at = row + np.clip(u, 0, W - 1)
-            dist = np.bitwise_count(cl[left_at] ^ cr[left_at - np.where(inside, shift, 0)])
-            total += np.where(inside, dist, 0)
-            count += inside
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return total / count
+def census_cost_at(census_left: np.ndarray, census_right: np.ndarray, at: np.ndarray,
+                   disparity_px: np.ndarray) -> np.ndarray:
+    """Hamming distance [bits] between the left census at the flat pixels ``at`` and the right
+    census ``disparity_px`` (rounded to whole pixels) to their left, in the same row.
+
+    Every match must lie inside the right image (``0 <= u - d``, ``d >= 0``): a ValueError names the
+    first pixel whose match does not.
+    """
+    w = census_left.shape[1]
+    shift = np.rint(disparity_px).astype(np.intp)
+    u = at % w
+    outside = (shift > u) | (shift < 0)
+    if outside.any():
+        k = int(np.argmax(outside))
+        raise ValueError(f"census_cost_at: the match of pixel u={u[k]} at disparity {disparity_px[k]} px lies "
+                         f"outside the right image")
+    return np.bitwise_count(census_left.ravel()[at] ^ census_right.ravel()[at - shift])

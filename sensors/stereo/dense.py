@@ -342,7 +342,7 @@ def _census_choice(left: np.ndarray, right: np.ndarray, flat: np.ndarray, at: np
     cost = np.full((3, contest.size), np.inf, np.float32)
     for k in range(3):
         ok = np.flatnonzero(usable[k, contest])
-        cost[k, ok] = census_cost_at(cl, cr, at[contest[ok]], cands[k, contest[ok]], 1)
+        cost[k, ok] = census_cost_at(cl, cr, at[contest[ok]], cands[k, contest[ok]])
     cost[0] -= np.float32(spec.census_margin_bits)
     best = np.argmin(cost, axis=0)
     out[contest] = cands[best, contest]

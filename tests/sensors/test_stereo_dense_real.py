@@ -111,26 +111,14 @@ BOUNDS = ("totbad2", "bad2_common", "a50")
 #: Real-pair bounds the "accurate" profile does not meet, with what `craneval bench stereo-real`
 #: measured (ours vs plain SGBM). Strict: a bound that starts to hold fails here until it is removed.
 KNOWN_GAPS = {
-    ("clean", "mb2005_art_third", "totbad2"): "0.725 x SGBM's (27.1 vs 37.4 %)",
-    ("clean", "mb2005_books_third", "a50"): "0.301 vs 0.292 px",
-    ("clean", "mb2005_laundry_third", "totbad2"): "0.811 x SGBM's (25.7 vs 31.6 %)",
-    ("clean", "mb2005_moebius_third", "totbad2"): "0.717 x SGBM's (20.0 vs 27.9 %)",
-    ("clean", "mb2005_moebius_third", "a50"): "0.228 vs 0.208 px",
-    ("clean", "mb2006_wood2_half", "totbad2"): "0.725 x SGBM's (13.9 vs 19.2 %)",
-    ("noise", "mb2005_art_third", "totbad2"): "0.751 x SGBM's (32.0 vs 42.6 %)",
-    ("noise", "mb2005_art_third", "a50"): "0.363 vs 0.333 px",
-    ("noise", "mb2005_books_third", "a50"): "0.343 vs 0.333 px",
-    ("noise", "mb2005_laundry_third", "totbad2"): "0.754 x SGBM's (29.7 vs 39.3 %)",
-    ("noise", "mb2005_laundry_third", "a50"): "0.403 vs 0.396 px",
-    ("noise", "mb2005_moebius_third", "totbad2"): "0.731 x SGBM's (22.5 vs 30.8 %)",
-    ("noise", "mb2006_wood2_half", "a50"): "0.518 vs 0.438 px",
-    ("gain", "mb2005_art_third", "totbad2"): "0.719 x SGBM's (31.6 vs 44.0 %)",
-    ("gain", "mb2005_art_third", "a50"): "0.291 vs 0.271 px",
-    ("gain", "mb2005_books_third", "a50"): "0.326 vs 0.292 px",
-    ("gain", "mb2005_laundry_third", "totbad2"): "0.757 x SGBM's (27.3 vs 36.0 %)",
-    ("gain", "mb2005_moebius_third", "totbad2"): "0.717 x SGBM's (20.9 vs 29.2 %)",
-    ("gain", "mb2005_moebius_third", "a50"): "0.228 vs 0.208 px",
-    ("gain", "eth3d_playground", "a50"): "0.291 vs 0.289 px",
+    ("clean", "mb2005_laundry_third", "totbad2"): "0.801 x SGBM's (25.3 vs 31.6 %)",
+    ("noise", "mb2005_art_third", "totbad2"): "0.732 x SGBM's (31.2 vs 42.6 %)",
+    ("noise", "mb2005_art_third", "a50"): "0.385 vs 0.333 px",
+    ("noise", "mb2005_laundry_third", "totbad2"): "0.747 x SGBM's (29.4 vs 39.3 %)",
+    ("noise", "mb2005_laundry_third", "a50"): "0.411 vs 0.396 px",
+    ("noise", "mb2005_moebius_third", "totbad2"): "0.701 x SGBM's (21.6 vs 30.8 %)",
+    ("noise", "mb2006_wood2_half", "a50"): "0.536 vs 0.438 px",
+    ("gain", "mb2005_laundry_third", "totbad2"): "0.743 x SGBM's (26.8 vs 36.0 %)",
 }
 
 
@@ -210,7 +198,7 @@ def test_craneval_bench_stereo_real_prints_the_table_and_json(monkeypatch, capsy
 
 
 @pytest.mark.parametrize("bound", [
-    pytest.param("bad2", marks=pytest.mark.xfail(strict=True, reason="known gap: bad-2 7.03 % > 4 % (plain SGBM's "
+    pytest.param("bad2", marks=pytest.mark.xfail(strict=True, reason="known gap: bad-2 8.08 % > 4 % (plain SGBM's "
                                                                      "own 5.4 % are kept as they are)")),
     "totbad2", "a50", "density"])
 def test_accurate_on_motorcycle(bound):
