@@ -3,9 +3,11 @@
 The "accurate" profile (:func:`_match_accurate`) is measured on ten real pairs
 (Middlebury 2005/2006, ETH3D), clean, with camera noise and with unequal gains, against plain SGBM
 (``craneval bench stereo-real``, ``tests/sensors/test_stereo_dense_real.py``): it keeps plain SGBM's
-verified pixels as they are and adds only values that are checked, by the occlusion geometry of
-the verified pixels or by a coarse SGBM's own checks; a pixel whose match falls outside the
-second image stays a hole.
+verified pixels and adds only values that are checked, by the occlusion geometry of the verified
+pixels, by a coarse SGBM's own checks, or by a census cost that prefers a row neighbour's surface
+to the coarse value; a pixel whose match falls outside the second image stays a hole. One
+Lucas-Kanade step along the row (:mod:`sensors.stereo.align`) then refines every value below
+SGBM's sub-pixel precision (A50 0.16-0.26 px against SGBM's 0.19-0.33 px on the clean pairs).
 
 Why the "two_costs" design (measured on the Middlebury 2014 Motorcycle pair, see
 ``tests/sensors/test_stereo_dense.py``):
@@ -41,7 +43,8 @@ import numpy as np
 
 from sensors.common import SensorInputError
 from sensors.stereo.align import align_step
-from sensors.stereo.census import census_cost_at, census_offsets_checked, census_transform
+from sensors.stereo.census import census_offsets_checked
+from sensors.stereo.holes import HoleRuns, census_choice
 
 #: Profiles of the matcher. "accurate" is the one for real images (clean, noisy, unequal gains; see
 #: :func:`_match_accurate`): plain SGBM's verified pixels, holes filled only where a coarse match
@@ -290,63 +293,42 @@ def _match_accurate(left: np.ndarray, right: np.ndarray, spec: DenseMatcherSpec)
 
     * Core: SGBM at full resolution with its left-right, uniqueness and speckle checks (no padding:
       the left border strip comes from the coarse match below, which is padded and cheap).
-    * Hidden pixels (:meth:`_HoleRuns.hidden`): a hole whose left neighbour's surface, continued, lands in the
+    * Hidden pixels (:meth:`HoleRuns.hidden`): a hole whose left neighbour's surface, continued, lands in the
       second image where its right neighbour (nearer) already lands is occluded there; it takes the
       farther surface. This is checked from the geometry of the verified pixels, never guessed at
       the border.
-    * Coarse fills (:func:`_coarse_match`): the remaining holes take the value of SGBM on 2x2 averaged
-      images where that match passed its own left-right, uniqueness and speckle checks. Averaging
-      four pixels halves the camera noise (which is what keeps holes few under noise), and the
-      coarse match costs about a quarter of the core (a quarter of the pixels, half the levels).
-      Where the surface on a border hole's right, continued, would match outside the second image,
-      no coarse value is taken: in that strip it is a match found for a pixel that has none.
+    * Coarse candidates (:func:`_coarse_match`): SGBM on block means of both images (4 rows x 2
+      columns, half the levels) where that match passed its own left-right, uniqueness and speckle
+      checks. Averaging eight pixels cuts the camera noise to a third (which is what keeps holes
+      few under noise) at about 0.15 x the core's time (2 x 2 blocks: 0.25 x; 4 x 2 changed total
+      bad-2 by at most 0.012 x SGBM's on the dev set). Where the surface on a border
+      hole's right, continued, would match outside the second image, no value is taken: in that
+      strip it is a match found for a pixel that has none.
+    * Census choice (:func:`~sensors.stereo.holes.census_choice`): a hole takes the coarse value
+      unless the surface of its row neighbour before or after matches by a clear census margin
+      better (coarse SGBM fattens nearer surfaces over background and misses thin structures);
+      where the coarse match failed its checks, the better-matching neighbour's surface. On the dev
+      set (clean) this cut total bad-2 by 0.013-0.05 x SGBM's on the Middlebury pairs.
 
-    Pixels whose match would fall outside the second image (``u - d < 0``) stay holes. All fills
-    work on the holes' flat indices only (no full-frame passes besides the matchers).
+    The sub-pixel alignment step (:func:`~sensors.stereo.align.align_step`) and the robust smoothing
+    follow in :func:`match`. Pixels whose match would fall outside the second image (``u - d < 0``)
+    stay holes. All fills work on the holes' flat indices only (no full-frame passes besides the
+    matchers, the census transform and the alignment step).
     """
     d = _sgbm_plain(_sgbm(spec, prefilter_cap=PLAIN_PREFILTER_CAP), left, right)
     flat = d.ravel()
     hole = np.flatnonzero(cv2.compare(d, d, cv2.CMP_NE).ravel())  # NaN != NaN
     if hole.size == 0:
         return d
-    runs = _HoleRuns(hole, d.shape[1], flat)
+    runs = HoleRuns(hole, d.shape[1], flat)
     hidden, farther = runs.hidden(spec.agree_tol_px)
     flat[hole[hidden]] = farther
     rest = hole[~hidden & ~runs.outside()]
     if rest.size:
-        flat[rest] = _census_choice(left, right, flat, rest, _coarse_match(left, right, spec, rest), spec)
+        flat[rest] = census_choice(left, right, flat, rest, _coarse_match(left, right, spec, rest),
+                                   window_px=spec.census_window_px, stride_px=spec.census_stride_px,
+                                   margin_bits=spec.census_margin_bits)
     return d
-
-
-def _census_choice(left: np.ndarray, right: np.ndarray, flat: np.ndarray, at: np.ndarray, coarse: np.ndarray,
-                   spec: DenseMatcherSpec) -> np.ndarray:
-    """Per hole (flat indices ``at``, NaN in the row-major map ``flat``): the candidate whose census
-    matches best, among the coarse value and the nearest valid values before and after along the row.
-
-    The coarse match is kept unless a row neighbour's surface, continued into the hole, matches by
-    more than ``census_margin_bits`` better: SGBM on averaged images fattens a nearer surface over
-    the background (and misses thin structures), and the census cost (one sample per pixel of a
-    sparse window, indifferent to gain and to the texture's contrast) tells the two apart. A
-    candidate whose match falls left of the second image is not considered; NaN where none is left.
-    """
-    runs = _HoleRuns(at, left.shape[1], flat)
-    cands = np.stack([coarse, np.repeat(runs.before, runs.length), np.repeat(runs.after, runs.length)])
-    with np.errstate(invalid="ignore"):
-        cands[cands > runs.pos.astype(np.float32)] = np.nan  # the match would fall outside the image
-    usable = np.isfinite(cands)
-    out = np.where(usable[0], cands[0], np.where(usable[1], cands[1], cands[2]))  # the only one, if so
-    contest = np.flatnonzero(usable.sum(axis=0) >= 2)
-    if contest.size == 0:
-        return out
-    cl, cr = (census_transform(img, spec.census_window_px, spec.census_stride_px) for img in (left, right))
-    cost = np.full((3, contest.size), np.inf, np.float32)
-    for k in range(3):
-        ok = np.flatnonzero(usable[k, contest])
-        cost[k, ok] = census_cost_at(cl, cr, at[contest[ok]], cands[k, contest[ok]])
-    cost[0] -= np.float32(spec.census_margin_bits)
-    best = np.argmin(cost, axis=0)
-    out[contest] = cands[best, contest]
-    return out
 
 
 def _sgbm_plain(matcher: cv2.StereoSGBM, left: np.ndarray, right: np.ndarray) -> np.ndarray:
@@ -411,59 +393,6 @@ def _upsample_at(d: np.ndarray, at: np.ndarray, w: int, fy: int, fx: int) -> np.
     return out
 
 
-class _HoleRuns:
-    """The runs of holes along the rows of a disparity map, and the valid values that bound them.
-
-    ``hole``: sorted flat indices of the holes of ``flat``, a row-major map ``w`` wide. Per run:
-    its first pixel's column, its length, the nearest valid value on its left (``before``, NaN at
-    the left border) and on its right (``after``, NaN at the right border) and the column of the
-    latter. Everything works on the holes alone (no full-frame pass).
-    """
-
-    def __init__(self, hole: np.ndarray, w: int, flat: np.ndarray) -> None:
-        n = hole.size
-        self.pos = hole % w
-        new_run = np.empty(n, bool)
-        new_run[0] = True
-        np.not_equal(np.diff(hole), 1, out=new_run[1:])
-        new_run[1:] |= self.pos[1:] == 0
-        first = np.flatnonzero(new_run)
-        self.length = np.diff(first, append=n)
-        start = hole[first]
-        self.start_pos = self.pos[first]
-        self.end_pos = self.start_pos + self.length - 1  # last hole of the run
-        nan = np.float32(np.nan)
-        self.before = np.where(self.start_pos > 0, flat[np.maximum(start - 1, 0)], nan)
-        self.after = np.where(self.end_pos < w - 1, flat[np.minimum(start + self.length, flat.size - 1)], nan)
-        self.after_u = (self.end_pos + 1).astype(np.float32)
-
-    def hidden(self, tol_px: float) -> tuple[np.ndarray, np.ndarray]:
-        """Which holes the second view cannot see (a mask over ``hole``), and their values.
-
-        In the left view the background just left of a nearer surface is hidden from the right
-        view. Continued at disparity ``b = before``, pixel ``u`` lands at ``u - b`` in the right
-        image, where the nearer surface (``a = after > b``, at column ``u_a``) lands at ``u_a - a``.
-        A hole is hidden, and takes ``b``, when ``u_a - a <= u - b + tol_px``: the occluded band is
-        ``a - b`` wide. Runs at the left border (no ``b``: the strip whose matches fall outside
-        the second image) or at the right border are never hidden.
-        """
-        b, a = self.before, self.after
-        with np.errstate(invalid="ignore"):
-            jump = a > b + tol_px
-            lo = np.where(jump, np.ceil(self.after_u - a + b - tol_px), np.inf)
-        first = np.maximum(lo, self.start_pos)  # first hidden column of each run (inf: none)
-        count = np.clip(self.end_pos + 1 - first, 0, None).astype(np.int64)
-        return self.pos >= np.repeat(first, self.length), np.repeat(b, count)
-
-    def outside(self) -> np.ndarray:
-        """Holes of the left border strip whose right-hand surface, continued, would match outside
-        the second image (``u < after`` in a run that starts at column 0): a mask over ``hole``."""
-        with np.errstate(invalid="ignore"):
-            end = np.where(self.start_pos == 0, np.ceil(self.after), 0)
-        end = np.nan_to_num(end, nan=0.0)  # a row without any valid pixel: nothing to continue
-        return self.pos < np.repeat(end, self.length)
-
-
 def _half_rows(img: np.ndarray) -> np.ndarray:
     """Row pairs averaged into one row (half the rows, all columns), rounded half to even.
 
@@ -508,7 +437,7 @@ def _match_row_pairs(matcher: cv2.StereoSGBM, left: np.ndarray, right: np.ndarra
     h, w = left.shape
     if h < 4:
         return _inside(_sgbm_padded(matcher, left, right, pad))
-    # filling its hidden holes (_HoleRuns.hidden, as "accurate" does) would cut its total bad-2 on
+    # filling its hidden holes (HoleRuns.hidden, as "accurate" does) would cut its total bad-2 on
     # the dev set from 0.76 to 0.69 x plain SGBM's but cost 0.04 x SGBM's time: the profile would
     # no longer keep to 0.7 x
     d = _inside(_sgbm_padded(matcher, _half_rows(left), _half_rows(right), pad))

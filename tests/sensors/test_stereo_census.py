@@ -63,7 +63,7 @@ def test_census_choice_takes_the_neighbour_surface_only_where_it_matches_better(
     wrong coarse value's census cost is not within the margin of a perfect match (>= 90 % of the
     run on this texture). Row 20: the coarse value is right (6) and the neighbours say 12: it stays
     everywhere. Row 30: no coarse value, only the neighbours (12 and 6): the better-matching 6 (>= 90 %)."""
-    from sensors.stereo.dense import DenseMatcherSpec, _census_choice
+    from sensors.stereo.holes import census_choice
     scene = _texture(w=140, blur_px=0.0)  # independent bits: a wrong shift matches no pixel exactly
     left, right = scene[:, :120].copy(), scene[:, 6:126].copy()
     d = np.full(left.shape, 6.0, np.float32)
@@ -75,7 +75,7 @@ def test_census_choice_takes_the_neighbour_surface_only_where_it_matches_better(
     row = at // 120
     coarse[row == 10] = 12.0
     coarse[row == 30] = np.nan
-    out = _census_choice(left, right, d.ravel(), at, coarse, DenseMatcherSpec())
+    out = census_choice(left, right, d.ravel(), at, coarse)
     for r in (10, 30):
         assert np.mean(out[row == r] == 6.0) >= 0.9
         np.testing.assert_array_equal(out[row == r][out[row == r] != 6.0], 12.0)

@@ -67,7 +67,7 @@ def test_accurate_leaves_the_strip_without_correspondence_unknown():
 def test_hidden_pixels_take_the_farther_surface_only_across_the_occluded_band():
     """A row: background 10 px, a hole, foreground 16 px. The band the right view cannot see is
     ``16 - 10 = 6`` px wide left of the foreground; only holes in it are filled (with 10)."""
-    from sensors.stereo.dense import _HoleRuns
+    from sensors.stereo.holes import HoleRuns
     rows = np.full((3, 60), np.nan, np.float32)
     rows[:, 20:30] = 10.0  # background, ends at u = 29
     rows[:, 40:50] = 16.0  # foreground from u = 40: the hole is u = 30..39, 10 px wide
@@ -75,7 +75,7 @@ def test_hidden_pixels_take_the_farther_surface_only_across_the_occluded_band():
     rows[2, 36:40] = 16.0  # third row: the foreground reaches u = 36, the band moves with it
     flat = rows.ravel()
     hole = np.flatnonzero(np.isnan(flat))
-    hidden, farther = _HoleRuns(hole, 60, flat).hidden(1.0)
+    hidden, farther = HoleRuns(hole, 60, flat).hidden(1.0)
     # u - 10 >= 40 - 16 - 1  <=>  u >= 33: the 6 px band and the 1 px tolerance; the left border
     # strip (u < 20, no valid pixel on its left) and the right end (u >= 50) are never hidden
     assert hole[hidden].tolist() == list(range(33, 40)) + [120 + u for u in range(30, 36)]
@@ -85,13 +85,13 @@ def test_hidden_pixels_take_the_farther_surface_only_across_the_occluded_band():
 def test_border_holes_whose_right_surface_would_match_outside_get_no_value():
     """A row whose first valid pixel (u = 15) has disparity 12: continued leftwards, that surface
     matches left of the right image for u < 12; those holes are 'outside', u = 12..14 are not."""
-    from sensors.stereo.dense import _HoleRuns
+    from sensors.stereo.holes import HoleRuns
     rows = np.full((2, 40), np.nan, np.float32)
     rows[0, 15:] = 12.0
     rows[1, 5:] = 3.0  # a far surface: only u < 3 of its strip is outside
     flat = rows.ravel()
     hole = np.flatnonzero(np.isnan(flat))
-    assert hole[_HoleRuns(hole, 40, flat).outside()].tolist() == list(range(12)) + [40, 41, 42]
+    assert hole[HoleRuns(hole, 40, flat).outside()].tolist() == list(range(12)) + [40, 41, 42]
 
 
 # --------------------------------------------------------------------------- the dev set
