@@ -18,6 +18,8 @@ where the disparity is smooth around the pixel (its ``edge_window_px`` window sp
 """
 from __future__ import annotations
 
+import functools
+
 import cv2
 import numpy as np
 
@@ -36,9 +38,10 @@ def align_step(disparity_px: np.ndarray, left: np.ndarray, right: np.ndarray, wi
     valid = cv2.compare(disparity_px, disparity_px, cv2.CMP_EQ)  # 255 where finite (NaN != NaN)
     d = disparity_px.copy()
     cv2.patchNaNs(d, 0.0)
-    a = cv2.subtract(np.arange(w, dtype=np.float32)[None, :].repeat(h, axis=0), d)  # u - d
-    b = np.arange(h, dtype=np.float32)[:, None].repeat(w, axis=1)
-    r_w = cv2.remap(right, a, b, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    cols, rows = _pixel_grid(h, w)
+    a = cv2.subtract(cols, d)  # u - d
+    r_w = cv2.remap(right, a, rows, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    b = np.empty_like(a)
     gain = _gain(left, right)
     # smooth surface: the disparity spans at most edge_tol_px over the edge window (a hole is 0)
     kernel = np.ones((edge_window_px, edge_window_px), np.uint8)
@@ -49,6 +52,15 @@ def align_step(disparity_px: np.ndarray, left: np.ndarray, right: np.ndarray, wi
     cv2.bitwise_and(take, cv2.compare(cv2.absdiff(step, 0.0, dst=b), float(max_step_px), cv2.CMP_LT), dst=take)
     cv2.add(disparity_px, step, dst=disparity_px, mask=take)
     return disparity_px
+
+
+@functools.lru_cache(maxsize=4)
+def _pixel_grid(h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
+    """Column and row coordinates [px] of every pixel (float32, read-only; one pair per image size)."""
+    cols = np.arange(w, dtype=np.float32)[None, :].repeat(h, axis=0)
+    rows = np.arange(h, dtype=np.float32)[:, None].repeat(w, axis=1)
+    cols.flags.writeable = rows.flags.writeable = False
+    return cols, rows
 
 
 def _gain(left: np.ndarray, right: np.ndarray) -> float:

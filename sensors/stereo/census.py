@@ -64,13 +64,13 @@ def census_cost_at(census_left: np.ndarray, census_right: np.ndarray, at: np.nda
     """Hamming distance [bits] between the left census at the flat pixels ``at`` and the right
     census ``disparity_px`` (rounded to whole pixels) to their left, in the same row.
 
-    Every match must lie inside the right image (``0 <= u - d``, ``d >= 0``): a ValueError names the
-    first pixel whose match does not.
+    Every match must lie inside the right image (``0 <= u - d < width``; ``d`` may be negative): a
+    ValueError names the first pixel whose match does not.
     """
     w = census_left.shape[1]
     shift = np.rint(disparity_px).astype(np.intp)
     u = at % w
-    outside = (shift > u) | (shift < 0)
+    outside = (shift > u) | (u - shift >= w)
     if outside.any():
         k = int(np.argmax(outside))
         raise ValueError(f"census_cost_at: the match of pixel u={u[k]} at disparity {disparity_px[k]} px lies "

@@ -364,13 +364,12 @@ def _coarse_match(left: np.ndarray, right: np.ndarray, spec: DenseMatcherSpec, a
 def _block_mean(img: np.ndarray, fy: int, fx: int) -> np.ndarray:
     """Means of the ``fy x fx`` blocks of a uint8 image (rounded; the incomplete last blocks dropped).
 
-    A box sum sampled at the blocks' corners: the same values as ``cv2.resize`` with ``INTER_AREA``
-    at a third of its time for unequal factors (its general path).
+    A normalised box filter sampled at the blocks' corners: ``cv2.resize`` with ``INTER_AREA`` takes
+    its general path for unequal factors (three times the time) and weighs in the partial blocks.
     """
     h, w = img.shape[0] // fy * fy, img.shape[1] // fx * fx
-    s = cv2.boxFilter(img[:h, :w], cv2.CV_16U, (fx, fy), anchor=(0, 0), normalize=False)
-    n = fy * fx
-    return ((s[::fy, ::fx].astype(np.uint32) + n // 2) // n).astype(np.uint8)
+    mean = cv2.boxFilter(img[:h, :w], -1, (fx, fy), anchor=(0, 0))
+    return np.ascontiguousarray(mean[::fy, ::fx])
 
 
 def _upsample_at(d: np.ndarray, at: np.ndarray, w: int, fy: int, fx: int) -> np.ndarray:

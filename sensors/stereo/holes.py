@@ -80,8 +80,9 @@ def census_choice(left: np.ndarray, right: np.ndarray, flat: np.ndarray, at: np.
     """
     runs = HoleRuns(at, left.shape[1], flat)
     cands = np.stack([coarse, np.repeat(runs.before, runs.length), np.repeat(runs.after, runs.length)])
-    with np.errstate(invalid="ignore"):
-        cands[cands > runs.pos.astype(np.float32)] = np.nan  # the match would fall outside the image
+    u = runs.pos.astype(np.float32)
+    with np.errstate(invalid="ignore"):  # the match u - d would fall outside the second image
+        cands[(cands > u) | (cands < u - (left.shape[1] - 0.5))] = np.nan
     usable = np.isfinite(cands)
     out = np.where(usable[0], cands[0], np.where(usable[1], cands[1], cands[2]))  # the only one, if so
     contest = np.flatnonzero(usable.sum(axis=0) >= 2)

@@ -49,6 +49,9 @@ def test_census_cost_is_zero_at_the_true_shift_and_rejects_matches_outside():
     assert census_cost_at(cl, cr, at, np.full(50, 5.0)).mean() > 4  # of 16 bits
     with pytest.raises(ValueError, match=r"u=3 at disparity 8\.0 px"):
         census_cost_at(cl, cr, np.array([20 * 120 + 3]), np.array([8.0]))
+    with pytest.raises(ValueError, match=r"u=117 at disparity -3\.0 px"):  # u - d = 120: right of the image
+        census_cost_at(cl, cr, np.array([20 * 120 + 117]), np.array([-3.0]))
+    assert census_cost_at(cl, cr, np.array([20 * 120 + 117]), np.array([-2.0])).shape == (1,)
 
 
 @pytest.mark.parametrize("window, stride", [(4, 1), (1, 1), (9, 1), (7, 0)])

@@ -112,13 +112,13 @@ BOUNDS = ("totbad2", "bad2_common", "a50")
 #: measured (ours vs plain SGBM). Strict: a bound that starts to hold fails here until it is removed.
 KNOWN_GAPS = {
     ("clean", "mb2005_laundry_third", "totbad2"): "0.801 x SGBM's (25.3 vs 31.6 %)",
-    ("noise", "mb2005_art_third", "totbad2"): "0.732 x SGBM's (31.2 vs 42.6 %)",
+    ("noise", "mb2005_art_third", "totbad2"): "0.732 x SGBM's (31.1 vs 42.6 %)",
     ("noise", "mb2005_art_third", "a50"): "0.385 vs 0.333 px",
-    ("noise", "mb2005_laundry_third", "totbad2"): "0.747 x SGBM's (29.4 vs 39.3 %)",
-    ("noise", "mb2005_laundry_third", "a50"): "0.411 vs 0.396 px",
+    ("noise", "mb2005_laundry_third", "totbad2"): "0.746 x SGBM's (29.3 vs 39.3 %)",
+    ("noise", "mb2005_laundry_third", "a50"): "0.414 vs 0.396 px",
     ("noise", "mb2005_moebius_third", "totbad2"): "0.701 x SGBM's (21.6 vs 30.8 %)",
-    ("noise", "mb2006_wood2_half", "a50"): "0.536 vs 0.438 px",
-    ("gain", "mb2005_laundry_third", "totbad2"): "0.743 x SGBM's (26.8 vs 36.0 %)",
+    ("noise", "mb2006_wood2_half", "a50"): "0.550 vs 0.438 px",
+    ("gain", "mb2005_laundry_third", "totbad2"): "0.742 x SGBM's (26.7 vs 36.0 %)",
 }
 
 
