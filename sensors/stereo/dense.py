@@ -132,6 +132,8 @@ class DenseMatcherSpec:
             census_offsets_checked(self.census_window_px, self.census_stride_px)
         except ValueError as exc:
             problems.append(str(exc))
+        if self.align_window_px and (self.align_window_px < 3 or self.align_window_px % 2 == 0):
+            problems.append(f"align_window_px must be odd and >= 3, or 0, got {self.align_window_px}")
         if self.coarse_factor < 2 or self.coarse_rows < 1:
             problems.append(f"need coarse_factor >= 2 and coarse_rows >= 1, got {self.coarse_factor} and "
                             f"{self.coarse_rows}")

@@ -54,3 +54,15 @@ def test_even_window_is_an_error_naming_it():
     left, right = _shifted_pair()
     with pytest.raises(ValueError, match="window_px must be odd and >= 3, got 6"):
         align_step(np.zeros(left.shape, np.float32), left, right, window_px=6)
+
+
+@pytest.mark.parametrize("field, value, message", [
+    ("align_window_px", 4, "align_window_px must be odd and >= 3, or 0, got 4"),
+    ("census_window_px", 9, r"census_window_px=9, census_stride_px=1 \(80 neighbours\)"),
+    ("coarse_factor", 1, "need coarse_factor >= 2 and coarse_rows >= 1, got 1 and 4"),
+    ("census_margin_bits", -1.0, "census_margin_bits must be >= 0, got -1.0")])
+def test_accurate_settings_that_do_not_fit_are_errors_naming_them(field, value, message):
+    from sensors.stereo.dense import DenseMatcherSpec
+    kw = {field: value, **({"census_stride_px": 1} if field == "census_window_px" else {})}
+    with pytest.raises(ValueError, match=message):
+        DenseMatcherSpec(**kw)
