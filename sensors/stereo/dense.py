@@ -3,9 +3,11 @@
 The "accurate" profile (:func:`_match_accurate`) is measured on ten real pairs
 (Middlebury 2005/2006, ETH3D), clean, with camera noise and with unequal gains, against plain SGBM
 (``craneval bench stereo-real``, ``tests/sensors/test_stereo_dense_real.py``): it keeps plain SGBM's
-verified pixels as they are and adds only values that are checked, by the occlusion geometry of
-the verified pixels or by a coarse SGBM's own checks; a pixel whose match falls outside the
-second image stays a hole.
+verified pixels and adds only values that are checked, by the occlusion geometry of the verified
+pixels, by a coarse SGBM's own checks, or by a census cost that prefers a row neighbour's surface
+to the coarse value; a pixel whose match falls outside the second image stays a hole. One
+Lucas-Kanade step along the row (:mod:`sensors.stereo.align`) then refines every value below
+SGBM's sub-pixel precision (A50 0.16-0.26 px against SGBM's 0.19-0.33 px on the clean pairs).
 
 Why the "two_costs" design (measured on the Middlebury 2014 Motorcycle pair, see
 ``tests/sensors/test_stereo_dense.py``):
@@ -40,6 +42,9 @@ import cv2
 import numpy as np
 
 from sensors.common import SensorInputError
+from sensors.stereo.align import align_step
+from sensors.stereo.census import census_offsets_checked
+from sensors.stereo.holes import HoleRuns, census_choice
 
 #: Profiles of the matcher. "accurate" is the one for real images (clean, noisy, unequal gains; see
 #: :func:`_match_accurate`): plain SGBM's verified pixels, holes filled only where a coarse match
@@ -77,6 +82,14 @@ class DenseMatcherSpec:
     ``fill_passes``               passes of the fill (each can extend the previous one)
     ``smooth_window_px``          window of the robust sub-pixel smoothing (odd; 0 = off)
     ``smooth_tol_px``             neighbours further than this from a pixel are not averaged
+    ``align_window_px``           window of the "accurate" sub-pixel alignment step (odd; 0 = off)
+    ``coarse_factor``             the "accurate" fills' coarse SGBM averages this many columns
+                                  (and searches 1/f of the levels) ...
+    ``coarse_rows``               ... and this many rows
+    ``census_window_px``          census window of the "accurate" fills' choice (odd)
+    ``census_stride_px``          the census samples its window every this many pixels
+    ``census_margin_bits``        a row neighbour's value replaces the coarse fill only when its
+                                  census cost is lower by more than this [bits]
     ``profile``                   one of :data:`PROFILES`
     ============================  ==========================================================
     """
@@ -95,6 +108,12 @@ class DenseMatcherSpec:
     fill_passes: int = 3
     smooth_window_px: int = 5
     smooth_tol_px: float = 0.5
+    coarse_factor: int = 2
+    coarse_rows: int = 4
+    align_window_px: int = 7
+    census_window_px: int = 7
+    census_stride_px: int = 2
+    census_margin_bits: float = 3.0
     profile: str = "two_costs"
 
     def __post_init__(self) -> None:
@@ -109,6 +128,17 @@ class DenseMatcherSpec:
             problems.append(f"rank_window_px must be odd, 3..{RANK_WINDOW_MAX_PX}, got {self.rank_window_px}")
         if self.smooth_window_px and self.smooth_window_px % 2 == 0:
             problems.append(f"smooth_window_px must be odd or 0, got {self.smooth_window_px}")
+        try:
+            census_offsets_checked(self.census_window_px, self.census_stride_px)
+        except ValueError as exc:
+            problems.append(str(exc))
+        if self.align_window_px and (self.align_window_px < 3 or self.align_window_px % 2 == 0):
+            problems.append(f"align_window_px must be odd and >= 3, or 0, got {self.align_window_px}")
+        if self.coarse_factor < 2 or self.coarse_rows < 1:
+            problems.append(f"need coarse_factor >= 2 and coarse_rows >= 1, got {self.coarse_factor} and "
+                            f"{self.coarse_rows}")
+        if self.census_margin_bits < 0:
+            problems.append(f"census_margin_bits must be >= 0, got {self.census_margin_bits}")
         if self.profile not in PROFILES:
             problems.append(f"profile must be one of {', '.join(PROFILES)}, got {self.profile!r}")
         if problems:
@@ -223,6 +253,8 @@ def match(left: np.ndarray, right: np.ndarray, spec: DenseMatcherSpec = DenseMat
         return _match_row_pairs(_sgbm(spec), left, right, pad, spec)
     if spec.profile == "accurate":
         out = _match_accurate(left, right, spec)
+        if spec.align_window_px:
+            out = align_step(out, left, right, spec.align_window_px, 0.5)
     elif spec.profile == "single":
         out = _sgbm_padded(_sgbm(spec), left, right, pad)
     else:
@@ -263,30 +295,41 @@ def _match_accurate(left: np.ndarray, right: np.ndarray, spec: DenseMatcherSpec)
 
     * Core: SGBM at full resolution with its left-right, uniqueness and speckle checks (no padding:
       the left border strip comes from the coarse match below, which is padded and cheap).
-    * Hidden pixels (:meth:`_HoleRuns.hidden`): a hole whose left neighbour's surface, continued, lands in the
+    * Hidden pixels (:meth:`HoleRuns.hidden`): a hole whose left neighbour's surface, continued, lands in the
       second image where its right neighbour (nearer) already lands is occluded there; it takes the
       farther surface. This is checked from the geometry of the verified pixels, never guessed at
       the border.
-    * Coarse fills (:func:`_coarse_match`): the remaining holes take the value of SGBM on 2x2 averaged
-      images where that match passed its own left-right, uniqueness and speckle checks. Averaging
-      four pixels halves the camera noise (which is what keeps holes few under noise), and the
-      coarse match costs about a quarter of the core (a quarter of the pixels, half the levels).
-      Where the surface on a border hole's right, continued, would match outside the second image,
-      no coarse value is taken: in that strip it is a match found for a pixel that has none.
+    * Coarse candidates (:func:`_coarse_match`): SGBM on block means of both images (4 rows x 2
+      columns, half the levels) where that match passed its own left-right, uniqueness and speckle
+      checks. Averaging eight pixels cuts the camera noise to a third (which is what keeps holes
+      few under noise) at about 0.15 x the core's time (2 x 2 blocks: 0.25 x; 4 x 2 changed total
+      bad-2 by at most 0.012 x SGBM's on the dev set). Where the surface on a border
+      hole's right, continued, would match outside the second image, no value is taken: in that
+      strip it is a match found for a pixel that has none.
+    * Census choice (:func:`~sensors.stereo.holes.census_choice`): a hole takes the coarse value
+      unless the surface of its row neighbour before or after matches by a clear census margin
+      better (coarse SGBM fattens nearer surfaces over background and misses thin structures);
+      where the coarse match failed its checks, the better-matching neighbour's surface. On the dev
+      set (clean) this cut total bad-2 by 0.013-0.05 x SGBM's on the Middlebury pairs.
 
-    Pixels whose match would fall outside the second image (``u - d < 0``) stay holes. All fills
-    work on the holes' flat indices only (no full-frame passes besides the matchers).
+    The sub-pixel alignment step (:func:`~sensors.stereo.align.align_step`) and the robust smoothing
+    follow in :func:`match`. Pixels whose match would fall outside the second image (``u - d < 0``)
+    stay holes. All fills work on the holes' flat indices only (no full-frame passes besides the
+    matchers, the census transform and the alignment step).
     """
     d = _sgbm_plain(_sgbm(spec, prefilter_cap=PLAIN_PREFILTER_CAP), left, right)
     flat = d.ravel()
     hole = np.flatnonzero(cv2.compare(d, d, cv2.CMP_NE).ravel())  # NaN != NaN
     if hole.size == 0:
         return d
-    runs = _HoleRuns(hole, d.shape[1], flat)
+    runs = HoleRuns(hole, d.shape[1], flat)
     hidden, farther = runs.hidden(spec.agree_tol_px)
     flat[hole[hidden]] = farther
     rest = hole[~hidden & ~runs.outside()]
-    flat[rest] = _coarse_match(left, right, spec, rest)
+    if rest.size:
+        flat[rest] = census_choice(left, right, flat, rest, _coarse_match(left, right, spec, rest),
+                                   window_px=spec.census_window_px, stride_px=spec.census_stride_px,
+                                   margin_bits=spec.census_margin_bits)
     return d
 
 
@@ -299,93 +342,56 @@ def _sgbm_plain(matcher: cv2.StereoSGBM, left: np.ndarray, right: np.ndarray) ->
 
 
 def _coarse_match(left: np.ndarray, right: np.ndarray, spec: DenseMatcherSpec, at: np.ndarray) -> np.ndarray:
-    """Disparity [px] at the flat pixel indices ``at`` from SGBM on 2x2 averages of both images.
+    """Disparity [px] at the flat pixel indices ``at`` from SGBM on block averages of both images,
+    ``coarse_rows`` rows by ``coarse_factor`` columns.
 
     The coarse match is padded on the left (so that the border strip can match) and each coarse
-    pixel gives its four full-resolution pixels twice its disparity. Pixels whose match falls left
-    of the second image, and the last row / column of an odd-sized image, get NaN.
+    pixel gives the full-resolution pixels of its block ``coarse_factor`` times its disparity.
+    Pixels whose match falls left of the second image, and the last rows / columns of an image
+    that the block does not divide, get NaN.
     """
     h, w = left.shape
+    fy, fx = spec.coarse_rows, spec.coarse_factor
     out = np.full(at.size, np.nan, np.float32)
-    if h < 4 or w < 4 or at.size == 0:
+    if h < 2 * fy or w < 2 * fx or at.size == 0:
         return out
-    lo = spec.min_disparity_px // 2
-    hi = -(-(spec.min_disparity_px + spec.levels) // 2)
-    half = replace(spec, min_disparity_px=lo, num_disparities=hi - lo)
-    small = [cv2.resize(img, (w // 2, h // 2), interpolation=cv2.INTER_AREA) for img in (left, right)]
-    d = _sgbm_padded(_sgbm(half), *small, half.levels + max(lo, 0))
-    return _upsample_at(d, at, w)
+    lo = spec.min_disparity_px // fx
+    hi = -(-(spec.min_disparity_px + spec.levels) // fx)
+    coarse = replace(spec, min_disparity_px=lo, num_disparities=hi - lo)
+    small = [_block_mean(img, fy, fx) for img in (left, right)]
+    d = _sgbm_padded(_sgbm(coarse), *small, coarse.levels + max(lo, 0))
+    return _upsample_at(d, at, w, fy, fx)
 
 
-def _upsample_at(d: np.ndarray, at: np.ndarray, w: int) -> np.ndarray:
-    """Twice the half-resolution disparity ``d`` at the flat full-resolution indices ``at``.
+def _block_mean(img: np.ndarray, fy: int, fx: int) -> np.ndarray:
+    """Means of the ``fy x fx`` blocks of a uint8 image (rounded; the incomplete last blocks dropped).
 
-    Coarse pixel ``(i, j)`` covers full pixels ``2i..2i+1``, ``2j..2j+1`` (bilinear interpolation
-    inside surfaces changed no figure of the dev set by 0.01 and cost 5 % of the profile's time).
-    NaN outside the coarse grid and where the match would fall left of the second image.
+    A normalised box filter sampled at the blocks' corners: ``cv2.resize`` with ``INTER_AREA`` takes
+    its general path for unequal factors (three times the time) and weighs in the partial blocks.
+    """
+    h, w = img.shape[0] // fy * fy, img.shape[1] // fx * fx
+    mean = cv2.boxFilter(img[:h, :w], -1, (fx, fy), anchor=(0, 0))
+    return np.ascontiguousarray(mean[::fy, ::fx])
+
+
+def _upsample_at(d: np.ndarray, at: np.ndarray, w: int, fy: int, fx: int) -> np.ndarray:
+    """``fx`` times the coarse disparity ``d`` (blocks of ``fy`` rows by ``fx`` columns) at the
+    flat full-resolution indices ``at``.
+
+    Coarse pixel ``(i, j)`` covers full pixels ``fy i..fy i + fy - 1`` (rows) and ``fx j..fx j + fx - 1``
+    (bilinear interpolation inside surfaces changed no figure of the dev set by 0.01 for 2 x 2 blocks
+    and cost 5 % of the profile's time). NaN outside the coarse grid and where the match would fall
+    left of the second image.
     """
     y, x = np.divmod(at, w)
     out = np.full(at.size, np.nan, np.float32)
-    inside = (y < 2 * d.shape[0]) & (x < 2 * d.shape[1])
+    inside = (y < fy * d.shape[0]) & (x < fx * d.shape[1])
     x = x[inside]
-    vals = d[y[inside] // 2, x // 2] * np.float32(2.0)
+    vals = d[y[inside] // fy, x // fx] * np.float32(fx)
     with np.errstate(invalid="ignore"):
         vals[vals > x] = np.nan
     out[inside] = vals
     return out
-
-
-class _HoleRuns:
-    """The runs of holes along the rows of a disparity map, and the valid values that bound them.
-
-    ``hole``: sorted flat indices of the holes of ``flat``, a row-major map ``w`` wide. Per run:
-    its first pixel's column, its length, the nearest valid value on its left (``before``, NaN at
-    the left border) and on its right (``after``, NaN at the right border) and the column of the
-    latter. Everything works on the holes alone (no full-frame pass).
-    """
-
-    def __init__(self, hole: np.ndarray, w: int, flat: np.ndarray) -> None:
-        n = hole.size
-        self.pos = hole % w
-        new_run = np.empty(n, bool)
-        new_run[0] = True
-        np.not_equal(np.diff(hole), 1, out=new_run[1:])
-        new_run[1:] |= self.pos[1:] == 0
-        first = np.flatnonzero(new_run)
-        self.length = np.diff(first, append=n)
-        start = hole[first]
-        self.start_pos = self.pos[first]
-        self.end_pos = self.start_pos + self.length - 1  # last hole of the run
-        nan = np.float32(np.nan)
-        self.before = np.where(self.start_pos > 0, flat[np.maximum(start - 1, 0)], nan)
-        self.after = np.where(self.end_pos < w - 1, flat[np.minimum(start + self.length, flat.size - 1)], nan)
-        self.after_u = (self.end_pos + 1).astype(np.float32)
-
-    def hidden(self, tol_px: float) -> tuple[np.ndarray, np.ndarray]:
-        """Which holes the second view cannot see (a mask over ``hole``), and their values.
-
-        In the left view the background just left of a nearer surface is hidden from the right
-        view. Continued at disparity ``b = before``, pixel ``u`` lands at ``u - b`` in the right
-        image, where the nearer surface (``a = after > b``, at column ``u_a``) lands at ``u_a - a``.
-        A hole is hidden, and takes ``b``, when ``u_a - a <= u - b + tol_px``: the occluded band is
-        ``a - b`` wide. Runs at the left border (no ``b``: the strip whose matches fall outside
-        the second image) or at the right border are never hidden.
-        """
-        b, a = self.before, self.after
-        with np.errstate(invalid="ignore"):
-            jump = a > b + tol_px
-            lo = np.where(jump, np.ceil(self.after_u - a + b - tol_px), np.inf)
-        first = np.maximum(lo, self.start_pos)  # first hidden column of each run (inf: none)
-        count = np.clip(self.end_pos + 1 - first, 0, None).astype(np.int64)
-        return self.pos >= np.repeat(first, self.length), np.repeat(b, count)
-
-    def outside(self) -> np.ndarray:
-        """Holes of the left border strip whose right-hand surface, continued, would match outside
-        the second image (``u < after`` in a run that starts at column 0): a mask over ``hole``."""
-        with np.errstate(invalid="ignore"):
-            end = np.where(self.start_pos == 0, np.ceil(self.after), 0)
-        end = np.nan_to_num(end, nan=0.0)  # a row without any valid pixel: nothing to continue
-        return self.pos < np.repeat(end, self.length)
 
 
 def _half_rows(img: np.ndarray) -> np.ndarray:
@@ -432,7 +438,7 @@ def _match_row_pairs(matcher: cv2.StereoSGBM, left: np.ndarray, right: np.ndarra
     h, w = left.shape
     if h < 4:
         return _inside(_sgbm_padded(matcher, left, right, pad))
-    # filling its hidden holes (_HoleRuns.hidden, as "accurate" does) would cut its total bad-2 on
+    # filling its hidden holes (HoleRuns.hidden, as "accurate" does) would cut its total bad-2 on
     # the dev set from 0.76 to 0.69 x plain SGBM's but cost 0.04 x SGBM's time: the profile would
     # no longer keep to 0.7 x
     d = _inside(_sgbm_padded(matcher, _half_rows(left), _half_rows(right), pad))

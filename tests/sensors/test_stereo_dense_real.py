@@ -67,7 +67,7 @@ def test_accurate_leaves_the_strip_without_correspondence_unknown():
 def test_hidden_pixels_take_the_farther_surface_only_across_the_occluded_band():
     """A row: background 10 px, a hole, foreground 16 px. The band the right view cannot see is
     ``16 - 10 = 6`` px wide left of the foreground; only holes in it are filled (with 10)."""
-    from sensors.stereo.dense import _HoleRuns
+    from sensors.stereo.holes import HoleRuns
     rows = np.full((3, 60), np.nan, np.float32)
     rows[:, 20:30] = 10.0  # background, ends at u = 29
     rows[:, 40:50] = 16.0  # foreground from u = 40: the hole is u = 30..39, 10 px wide
@@ -75,7 +75,7 @@ def test_hidden_pixels_take_the_farther_surface_only_across_the_occluded_band():
     rows[2, 36:40] = 16.0  # third row: the foreground reaches u = 36, the band moves with it
     flat = rows.ravel()
     hole = np.flatnonzero(np.isnan(flat))
-    hidden, farther = _HoleRuns(hole, 60, flat).hidden(1.0)
+    hidden, farther = HoleRuns(hole, 60, flat).hidden(1.0)
     # u - 10 >= 40 - 16 - 1  <=>  u >= 33: the 6 px band and the 1 px tolerance; the left border
     # strip (u < 20, no valid pixel on its left) and the right end (u >= 50) are never hidden
     assert hole[hidden].tolist() == list(range(33, 40)) + [120 + u for u in range(30, 36)]
@@ -85,13 +85,13 @@ def test_hidden_pixels_take_the_farther_surface_only_across_the_occluded_band():
 def test_border_holes_whose_right_surface_would_match_outside_get_no_value():
     """A row whose first valid pixel (u = 15) has disparity 12: continued leftwards, that surface
     matches left of the right image for u < 12; those holes are 'outside', u = 12..14 are not."""
-    from sensors.stereo.dense import _HoleRuns
+    from sensors.stereo.holes import HoleRuns
     rows = np.full((2, 40), np.nan, np.float32)
     rows[0, 15:] = 12.0
     rows[1, 5:] = 3.0  # a far surface: only u < 3 of its strip is outside
     flat = rows.ravel()
     hole = np.flatnonzero(np.isnan(flat))
-    assert hole[_HoleRuns(hole, 40, flat).outside()].tolist() == list(range(12)) + [40, 41, 42]
+    assert hole[HoleRuns(hole, 40, flat).outside()].tolist() == list(range(12)) + [40, 41, 42]
 
 
 # --------------------------------------------------------------------------- the dev set
@@ -111,26 +111,14 @@ BOUNDS = ("totbad2", "bad2_common", "a50")
 #: Real-pair bounds the "accurate" profile does not meet, with what `craneval bench stereo-real`
 #: measured (ours vs plain SGBM). Strict: a bound that starts to hold fails here until it is removed.
 KNOWN_GAPS = {
-    ("clean", "mb2005_art_third", "totbad2"): "0.725 x SGBM's (27.1 vs 37.4 %)",
-    ("clean", "mb2005_books_third", "a50"): "0.301 vs 0.292 px",
-    ("clean", "mb2005_laundry_third", "totbad2"): "0.811 x SGBM's (25.7 vs 31.6 %)",
-    ("clean", "mb2005_moebius_third", "totbad2"): "0.717 x SGBM's (20.0 vs 27.9 %)",
-    ("clean", "mb2005_moebius_third", "a50"): "0.228 vs 0.208 px",
-    ("clean", "mb2006_wood2_half", "totbad2"): "0.725 x SGBM's (13.9 vs 19.2 %)",
-    ("noise", "mb2005_art_third", "totbad2"): "0.751 x SGBM's (32.0 vs 42.6 %)",
-    ("noise", "mb2005_art_third", "a50"): "0.363 vs 0.333 px",
-    ("noise", "mb2005_books_third", "a50"): "0.343 vs 0.333 px",
-    ("noise", "mb2005_laundry_third", "totbad2"): "0.754 x SGBM's (29.7 vs 39.3 %)",
-    ("noise", "mb2005_laundry_third", "a50"): "0.403 vs 0.396 px",
-    ("noise", "mb2005_moebius_third", "totbad2"): "0.731 x SGBM's (22.5 vs 30.8 %)",
-    ("noise", "mb2006_wood2_half", "a50"): "0.518 vs 0.438 px",
-    ("gain", "mb2005_art_third", "totbad2"): "0.719 x SGBM's (31.6 vs 44.0 %)",
-    ("gain", "mb2005_art_third", "a50"): "0.291 vs 0.271 px",
-    ("gain", "mb2005_books_third", "a50"): "0.326 vs 0.292 px",
-    ("gain", "mb2005_laundry_third", "totbad2"): "0.757 x SGBM's (27.3 vs 36.0 %)",
-    ("gain", "mb2005_moebius_third", "totbad2"): "0.717 x SGBM's (20.9 vs 29.2 %)",
-    ("gain", "mb2005_moebius_third", "a50"): "0.228 vs 0.208 px",
-    ("gain", "eth3d_playground", "a50"): "0.291 vs 0.289 px",
+    ("clean", "mb2005_laundry_third", "totbad2"): "0.801 x SGBM's (25.3 vs 31.6 %)",
+    ("noise", "mb2005_art_third", "totbad2"): "0.732 x SGBM's (31.1 vs 42.6 %)",
+    ("noise", "mb2005_art_third", "a50"): "0.385 vs 0.333 px",
+    ("noise", "mb2005_laundry_third", "totbad2"): "0.746 x SGBM's (29.3 vs 39.3 %)",
+    ("noise", "mb2005_laundry_third", "a50"): "0.414 vs 0.396 px",
+    ("noise", "mb2005_moebius_third", "totbad2"): "0.701 x SGBM's (21.6 vs 30.8 %)",
+    ("noise", "mb2006_wood2_half", "a50"): "0.550 vs 0.438 px",
+    ("gain", "mb2005_laundry_third", "totbad2"): "0.742 x SGBM's (26.7 vs 36.0 %)",
 }
 
 
@@ -210,7 +198,7 @@ def test_craneval_bench_stereo_real_prints_the_table_and_json(monkeypatch, capsy
 
 
 @pytest.mark.parametrize("bound", [
-    pytest.param("bad2", marks=pytest.mark.xfail(strict=True, reason="known gap: bad-2 7.03 % > 4 % (plain SGBM's "
+    pytest.param("bad2", marks=pytest.mark.xfail(strict=True, reason="known gap: bad-2 8.08 % > 4 % (plain SGBM's "
                                                                      "own 5.4 % are kept as they are)")),
     "totbad2", "a50", "density"])
 def test_accurate_on_motorcycle(bound):
