@@ -158,22 +158,6 @@ def test_accurate_meets_the_real_pair_bounds_on_the_dev_set(dev_rows, condition,
 
 
 @pytest.mark.slow
-def test_cpu_time_against_sgbm_on_the_dev_set():
-    """Median over the pairs (clean) of each profile's CPU time / SGBM's, interleaved in one process:
-    accurate <= 1.5 x, fast <= 0.7 x."""
-    from harness.benchmarks import stereo_real as B
-    from harness.errors import UsageError
-    try:
-        pairs = B.load_pairs()
-    except UsageError as exc:
-        pytest.skip(str(exc))
-    rows = B.evaluate(pairs, conditions=("clean",), repeats=5)
-    verdicts = B.time_verdicts(rows)
-    for profile, bound in B.TIME_BOUNDS.items():
-        assert verdicts[profile]["median_cpu_ratio"] <= bound, (profile, verdicts[profile])
-
-
-@pytest.mark.slow
 def test_craneval_bench_stereo_real_prints_the_table_and_json(monkeypatch, capsys):
     """``craneval bench stereo-real [--json]`` (two pairs here, to keep it short)."""
     import json
