@@ -34,6 +34,11 @@ class StereoCalibration:
     ``*_m_per_count``          encoder resolution of trolley, bridge, hoist           m/count
     ``R_cam_from_crane``       rotation crane axes -> camera axes (rows)              1
     ``camera_origin_crane_m``  camera centre at all counts 0 (z = above the floor)    m
+    ``camera_height_sigma_m``  1-sigma of that height above the floor (the floor is a  m
+                               reference of known range: :mod:`sensors.stereo.floor`)
+    ``rotation_sigma_rad``     1-sigma per axis of the rotation between the two shots rad
+                               that the rails and wheels allow (where the floor is
+                               searched: :func:`sensors.stereo.floor.read_floor`)
     ``staff_graduation_m``     band width of the levelling staff on the floor         m
                                (lying along crane x); None = no staff
     ``marker_squares``         checkerboard squares (columns, rows)                   1
@@ -57,6 +62,8 @@ class StereoCalibration:
     hoist_m_per_count: float = 4.19e-4
     R_cam_from_crane: tuple[tuple[float, float, float], ...] = ((1, 0, 0), (0, -1, 0), (0, 0, -1))
     camera_origin_crane_m: tuple[float, float, float] = (0.0, 0.0, 2.9)
+    camera_height_sigma_m: float = 0.002
+    rotation_sigma_rad: float = 0.003
     staff_graduation_m: float | None = 0.01
     marker_squares: tuple[int, int] = (5, 4)
     marker_square_m: float = 0.027
@@ -86,6 +93,10 @@ class StereoCalibration:
             problems.append(f"R_cam_from_crane must be a 3x3 rotation (orthonormal, det +1), got {self.R_cam_from_crane!r}")
         if len(self.camera_origin_crane_m) != 3 or not np.all(np.isfinite(self.camera_origin_crane_m)):
             problems.append(f"camera_origin_crane_m must be 3 finite numbers, got {self.camera_origin_crane_m!r}")
+        if not (np.isfinite(self.camera_height_sigma_m) and self.camera_height_sigma_m > 0):
+            problems.append(f"camera_height_sigma_m must be a positive 1-sigma in m, got {self.camera_height_sigma_m!r}")
+        if not (np.isfinite(self.rotation_sigma_rad) and self.rotation_sigma_rad > 0):
+            problems.append(f"rotation_sigma_rad must be a positive 1-sigma in rad, got {self.rotation_sigma_rad!r}")
         if self.staff_graduation_m is not None and not (self.staff_graduation_m > 0):
             problems.append(f"staff_graduation_m must be positive or None, got {self.staff_graduation_m!r}")
         if (len(self.marker_squares) != 2 or min(self.marker_squares) < 3):

@@ -31,6 +31,7 @@ import numpy as np
 
 from sensors.common import Frame, NoMeasurement, SensorInputError, check_dn_range
 from sensors.stereo import dense as dense_mod
+from sensors.stereo import floor as floor_mod
 from sensors.stereo import markers as markers_mod
 from sensors.stereo import paper as paper_mod
 from sensors.stereo import rectify as rect_mod
@@ -100,6 +101,12 @@ DENSE_SIGMA_PX = 0.15
 STAFF_DENSE_MARGIN_ROWS = 2
 #: Dense profile of the refined mode (see :data:`sensors.stereo.dense.PROFILES`): the real-time one.
 DEFAULT_DENSE_PROFILE = "fast"
+#: The floor gate of the dense map: a disparity short of the floor's by more than 1 px and this many
+#: sigmas of the fitted offset is a mismatch.
+FLOOR_GATE_SIGMAS = 3.0
+#: A rotation fit whose offset the floor contradicts by more than this many sigmas is replaced by the
+#: crane's rotation tolerance (the calibration's ``rotation_sigma_rad``) in the baseline fusion.
+ROTATION_CONTRADICTED_SIGMAS = 5.0
 #: The staff is read from row profiles of the original images: it may cross at most this many rows
 #: from one image edge to the other (a 2 mrad roll tilts it by 1.3 px over 640 columns) [px].
 STAFF_MAX_TILT_PX = 4.0
@@ -275,6 +282,13 @@ class MotionStereo:
         staff, staff_ref = self._staff(prep, rect, R)
         refs = [staff_ref] if staff_ref is not None else []
         refs += [r for r in (self._board_reference(b) for b in paired) if r is not None]
+        floor = self._floor(disp_r, rect, prep.encoder_b, sigma_eps)
+        if floor:
+            refs.append(floor.as_reference(cal))
+            # On a bare floor the rotation fit is degenerate and can miss by many of its own
+            # sigmas; where the calibrated floor contradicts it, only the crane's tolerance stands.
+            if abs(floor.coef_px[0]) > ROTATION_CONTRADICTED_SIGMAS * float(np.hypot(sigma_eps, np.sqrt(floor.cov[0, 0]))):
+                sigma_eps = max(sigma_eps, cal.fx_px * cal.rotation_sigma_rad)
         fit = fuse(encoder_baseline_m=prep.encoder_b, encoder_sigma_m=prep.encoder_sigma, sigma_eps_px=sigma_eps,
                    references=refs, staff=staff, translation_cam_m=prep.t_cam)
         if isinstance(fit, NoMeasurement):
@@ -291,9 +305,11 @@ class MotionStereo:
         ranges = [self._range_refined(b, fit, rect) for b in paired]
         lap("markers_range")
 
-        disparity, depth, depth_sigma = self._depth_refined(disp_r, fit, rect)
+        disparity, depth, depth_sigma = self._depth_refined(disp_r, fit, rect, floor)
         lap("depth")
-        # the offset eps is a rotation about the rectified y axis that the features could not pin down
+        # the offset eps is a rotation about the rectified y axis that the features could not pin
+        # down (the floor's x y and y terms stay out: the features pin wx far better, and on
+        # rendered pairs those terms carry more than a rotation)
         w = rot.rotation_rad + rect.R_rect.T @ np.array([0.0, -fit.eps_px / cal.fx_px, 0.0])
         # and the fusion pins that component down far better than the features did
         cov_w = cov_rect.copy()
@@ -546,6 +562,13 @@ class MotionStereo:
                            sigma_baseline_m=float(np.sqrt(var_shared)), sigma_disparity_m=float(sig_disp),
                            disparity_px=dm, corners_px=b.corners1 + 0.5)
 
+    def _floor(self, disp_r: np.ndarray, rect, baseline_m: float, sigma_eps_px: float):
+        """The floor read from the rectified dense disparity (:mod:`.floor`); a falsy value without
+        a dense map or a floor in view."""
+        if not self.compute_dense:
+            return NoMeasurement("floor_not_found", "no dense map computed")
+        return floor_mod.read_floor(disp_r, self.cal, rect.R_rect, baseline_m, sigma_eps_px)
+
     def _floor_disparity_scale(self, shape) -> np.ndarray:
         """Per pixel of the first image: the floor's disparity divided by ``f B`` [1/m].
 
@@ -565,11 +588,13 @@ class MotionStereo:
             self._floor_key = key
         return self._floor_scale
 
-    def _depth_refined(self, disp_r: np.ndarray, fit, rect):
+    def _depth_refined(self, disp_r: np.ndarray, fit, rect, floor):
         """Disparity, z-depth and its sigma on the first image's grid, all float32.
 
-        Every scalar is cast to float32 first: a NumPy float64 scalar (the covariance entries)
-        would silently promote each full-image temporary to float64.
+        The offset ``eps (1 + x^2)`` of the fit comes off every disparity, and where the floor was
+        read (``floor``) its ``x y`` and ``y`` terms too. Every scalar is cast to float32 first: a
+        NumPy float64 scalar (the covariance entries) would silently promote each full-image
+        temporary to float64.
         """
         cal = self.cal
         f32 = np.float32
@@ -578,11 +603,15 @@ class MotionStereo:
         x = (np.arange(disp_r.shape[1], dtype=np.float32) - f32(cal.cx_px - 0.5)) / f32(cal.fx_px)
         gain = (f32(1.0) + x * x)[None, :]
         d_r = disp_r - f32(fit.eps_px) * gain
+        if floor:
+            y = ((np.arange(disp_r.shape[0], dtype=np.float32) - f32(cal.cy_px - 0.5)) / f32(cal.fy_px))[:, None]
+            d_r -= (f32(floor.coef_px[1]) * x[None, :] + f32(floor.coef_px[2])) * y
+        # Nothing lies below the floor: a disparity short of the floor's by more than a pixel and
+        # 3 sigma of the offset is a mismatch (SGBM's 0 px would be a point at infinity), a hole.
+        gate_px = f32(1.0 + FLOOR_GATE_SIGMAS * float(np.sqrt(max(fit.cov[1, 1], 0.0))))
         if rect.first_identity:
-            # Nothing lies below the floor: a disparity more than one pixel short of the floor's
-            # is a mismatch (SGBM's 0 px would be a point at infinity), a hole.
             with np.errstate(invalid="ignore"):
-                d_r[~(d_r > self._floor_disparity_scale(d_r.shape) * f32(fB) - f32(1.0))] = np.nan
+                d_r[~(d_r > self._floor_disparity_scale(d_r.shape) * f32(fB) - gate_px)] = np.nan
         else:
             d_r[~(d_r > 0)] = np.nan
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -594,9 +623,9 @@ class MotionStereo:
             z_r1, factor = rect_mod.to_first_grid(z_r, cal, rect)
             depth = z_r1 * factor
             gain1 = rect_mod.to_first_grid(np.broadcast_to(gain, disp_r.shape).astype(np.float32), cal, rect)[0]
-            # beyond the floor by more than a pixel: f B / depth < f B s - 1, i.e. depth (s - 1 / fB) > 1
+            # beyond the floor by more than the gate: f B / depth < f B s - g, i.e. depth (s - g / fB) > 1
             with np.errstate(invalid="ignore"):
-                depth[depth * (self._floor_disparity_scale(depth.shape) - f32(1.0 / fB)) > f32(1.0)] = np.nan
+                depth[depth * (self._floor_disparity_scale(depth.shape) - gate_px / f32(fB)) > f32(1.0)] = np.nan
             disparity[~np.isfinite(depth)] = np.nan
         # eq. (2) at the dense matcher's precision, plus the shared baseline / offset part, with
         # depth = f B / (d - g eps): d depth / dB = depth / B, d depth / d eps = g depth^2 / (f B):
