@@ -37,6 +37,7 @@ from sensors.stereo import paper as paper_mod
 from sensors.stereo import rectify as rect_mod
 from sensors.stereo.baseline import ScaleReading, camera_centre_crane_m, encoder_translation, fuse
 from sensors.stereo.markers import lattice_anisotropy, lattice_steps
+from sensors.stereo.occlusion import occluded_band
 from sensors.stereo.contract import MarkerRange, StereoCalibration, StereoResult
 from sensors.stereo.dense import DenseMatcherSpec
 from sensors.stereo.staff import find_staff_rows, staff_edges, staff_from_edges
@@ -101,8 +102,8 @@ DENSE_SIGMA_PX = 0.15
 STAFF_DENSE_MARGIN_ROWS = 2
 #: Dense profile of the refined mode (see :data:`sensors.stereo.dense.PROFILES`): the real-time one.
 DEFAULT_DENSE_PROFILE = "fast"
-#: The floor gate of the dense map: a disparity short of the floor's by more than 1 px and this many
-#: sigmas of the fitted offset is a mismatch.
+#: The floor gate of the dense map: a disparity short of the floor's by more than 1 px, or this many
+#: sigmas of the fitted offset where that is more, is a mismatch.
 FLOOR_GATE_SIGMAS = 3.0
 #: A rotation fit whose offset the floor contradicts by more than this many sigmas is replaced by the
 #: crane's rotation tolerance (the calibration's ``rotation_sigma_rad``) in the baseline fusion.
@@ -305,6 +306,8 @@ class MotionStereo:
         ranges = [self._range_refined(b, fit, rect) for b in paired]
         lap("markers_range")
 
+        if self.compute_dense:
+            disp_r[occluded_band(disp_r)] = np.nan  # what the second shot could not see: unknown
         disparity, depth, depth_sigma = self._depth_refined(disp_r, fit, rect, floor)
         lap("depth")
         # the offset eps is a rotation about the rectified y axis that the features could not pin
@@ -606,9 +609,9 @@ class MotionStereo:
         if floor:
             y = ((np.arange(disp_r.shape[0], dtype=np.float32) - f32(cal.cy_px - 0.5)) / f32(cal.fy_px))[:, None]
             d_r -= (f32(floor.coef_px[1]) * x[None, :] + f32(floor.coef_px[2])) * y
-        # Nothing lies below the floor: a disparity short of the floor's by more than a pixel and
-        # 3 sigma of the offset is a mismatch (SGBM's 0 px would be a point at infinity), a hole.
-        gate_px = f32(1.0 + FLOOR_GATE_SIGMAS * float(np.sqrt(max(fit.cov[1, 1], 0.0))))
+        # Nothing lies below the floor: a disparity short of the floor's by more than a pixel (or
+        # 3 sigma of the offset, if larger) is a mismatch (SGBM's 0 px would be a point at infinity).
+        gate_px = f32(max(1.0, FLOOR_GATE_SIGMAS * float(np.sqrt(max(fit.cov[1, 1], 0.0)))))
         if rect.first_identity:
             with np.errstate(invalid="ignore"):
                 d_r[~(d_r > self._floor_disparity_scale(d_r.shape) * f32(fB) - gate_px)] = np.nan

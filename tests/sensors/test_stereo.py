@@ -110,19 +110,25 @@ def test_baseline_is_fused_with_the_staff_and_the_boards():
 
 
 def test_no_staff_leaves_the_boards_as_references():
-    """Without the staff the boards' squares still separate B from the rotation offset."""
+    """Without the staff the boards' squares (and the floor) still separate B from the rotation offset."""
     p, res = measured(staff=False)
     assert res.baseline.staff_rejected is not None and res.baseline.staff_rejected.reason == "staff_not_found"
-    assert "staff" not in res.baseline.references and len(res.baseline.references) == 6
+    assert sorted(res.baseline.references) == ["floor"] + [f"marker {i}" for i in range(6)]
     err = rel_errors_pct(p, res)
     assert np.max(np.abs(err)) <= MAX_ERR_PCT, err
 
 
 def test_no_references_fall_back_to_encoders():
-    """No staff and no boards: the counts are all there is, with their quantisation as sigma."""
-    p, res = measured(staff=False, drop=(0, 1, 2, 3, 4, 5))
+    """No staff, no boards and no dense map (so no floor): the counts are all there is, with their
+    quantisation as sigma; with the dense map the floor is the one reference (beside the rotation
+    fit's offset it narrows the baseline too)."""
+    p = pair((0.0, 0.0, 0.0), 1.2345, staff=False, drop=(0, 1, 2, 3, 4, 5))
+    res = MotionStereo(S.calibration(), compute_dense=False).measure(p.first, p.second)
     assert res.baseline.source == "encoders" and res.baseline.references == ()
     assert res.baseline.sigma_m == pytest.approx(S.calibration().trolley_m_per_count / np.sqrt(6))
+    res = MotionStereo(S.calibration()).measure(p.first, p.second)
+    assert res.baseline.references == ("floor",)
+    assert res.baseline.source == "fused" and res.baseline.sigma_m < res.baseline.encoder_sigma_m
 
 
 def test_dense_disparity_matches_truth():
