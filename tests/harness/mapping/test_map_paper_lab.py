@@ -4,7 +4,8 @@ Bounds: height RMSE <= 10 mm, p95 <= 20 mm, coverage >= 98 % of the floor the sc
 obstacles >= 5 cm tall and >= 10 cm wide found with recall and precision >= 99 %, 2-sigma
 coverage in [0.9, 0.99]. Nine stops over 3.2 m x 2.8 m at 16 spp, and a tenth that repeats the
 centre stop with its trolley encoder 478 counts (0.15 m) off: the overlap check must reject it, and
-the bounds hold with it in the scan. About 1.5 minutes here.
+the bounds hold with it in the scan. The "300 lx" is the true one (the lux meter off the
+pedestals' shadow: 0.45x as bright as where these bounds were first met). About 1.5 minutes here.
 """
 from __future__ import annotations
 
@@ -19,14 +20,6 @@ SCENARIO = "scenes/mapping/paper-lab-objects.toml"
 
 #: The slipped stop's fault: 0.15 m of trolley travel at 3.14e-4 m per count.
 SLIP_COUNTS = 478
-#: Known gap, measured on main after the lux meter's point moved out of the pedestals' shadow: the
-#: "300 lx" hall is now 0.45x as bright as the one these bounds were first met in (RMSE 7.7 mm,
-#: coverage 1.000 there). At the true 300 lx: RMSE 12.7 mm, p95 14.6 mm, coverage 0.813, and a
-#: healthy pair is rejected by the overlap check. Strict: each starts failing the suite once it holds.
-DARKER_HALL = pytest.mark.xfail(strict=True, reason="at the true 300 lx: RMSE 12.7 mm > 10 mm, coverage 0.81 "
-                                                    "< 0.98, a healthy pair rejected (see DARKER_HALL's comment)")
-
-
 @pytest.fixture(scope="module")
 def run():
     exp, section = load_map_scenario(SCENARIO)
@@ -45,13 +38,11 @@ def scores(run):
 @pytest.mark.slow
 def test_the_slipped_pair_is_rejected_with_its_reason(run):
     rep = run.fusion.reports[-1]
-    # At this stop's render seed the sensor's own dense map is degenerate (its rotation fit leaves
-    # 2-8 % of the pixels: 60 cells), so the check sees a height offset first; both reasons reject.
-    assert not rep.accepted and rep.reason in ("pose_inconsistent", "height_inconsistent"), rep
+    assert rep.n_cells > 500, rep  # a healthy dense map, only its counts are wrong
+    assert not rep.accepted and rep.reason == "pose_inconsistent", rep
 
 
 @pytest.mark.slow
-@DARKER_HALL
 def test_every_healthy_pair_is_accepted(run):
     assert all(r.accepted for r in run.fusion.reports[:-1]), [r.reason for r in run.fusion.reports]
 
@@ -76,13 +67,11 @@ def test_height_p95(scores):
 
 
 @pytest.mark.slow
-@DARKER_HALL
 def test_height_rmse(scores):
     assert scores.rmse_m["all"] <= 0.010
 
 
 @pytest.mark.slow
-@DARKER_HALL
 def test_coverage_of_the_seen_floor(scores):
     assert scores.coverage >= 0.98
 
