@@ -9,7 +9,9 @@ Public API::
 See :mod:`sensors.stereo.contract` for the conventions (pixel centres, frames, rotation) and
 :mod:`sensors.stereo.sensor` for the refined pipeline. In short: the baseline comes from the counts
 fused with references of known size seen at different depths (the levelling staff's graduation and
-the boards' squares), which also fixes the offset the rotation fit leaves; the boards' disparities
+the boards' squares, and the floor at the calibrated camera height: :mod:`sensors.stereo.floor`),
+which also fixes the offset the rotation fit leaves (on a bare floor only the floor can); pixels a
+raised surface hides from the second shot are holes (:mod:`sensors.stereo.occlusion`); the boards' disparities
 come from a model fit of their columns that copes with saturated white squares. Dense profiles
 (:data:`sensors.stereo.dense.PROFILES`): the sensor runs "fast" (real time, paper-lab pairs);
 "accurate" is the one for real images under camera noise and unequal gains (``craneval bench

@@ -2,8 +2,9 @@
 
 On a scene without parallax structure (a mostly flat floor seen about straight down) the feature
 fit of the second shot's rotation cannot tell its part about the image's vertical axis from the
-baseline: it shifts every disparity alike. Rendered paper-lab pairs at a 0.15 m baseline leave
-offsets of -2 to +5 px (1.3 to 3 mrad of fit sigma), 0.2 to 0.4 m of height.
+baseline: it shifts every disparity alike. Rendered paper-lab pairs at 300 lx and a 0.15 m baseline
+leave offsets of -2 to +10 px (wy off by up to 9.8 mrad at a stated 1.3 to 3 mrad), 0.1 to 0.5 m of
+height, and the dense map's floor gate then cut whole pairs to 2-8 % valid pixels.
 
 The calibration knows where the floor is (the camera's height above it and its orientation), and
 the encoders give the baseline, so the floor's disparity at every rectified pixel is known up to the
@@ -11,9 +12,11 @@ rotation's residual: a rotation error ``(wx, wy, wz)`` adds ``f (-wy (1 + x^2) +
 the horizontal disparity at rectified normalised coordinates ``(x, y)`` (the basis
 ``(1 + x^2, x y, y)`` of :func:`basis`). :func:`read_floor` finds the floor among the dense
 disparities as the lowest strong peak of their excess over the floor's predicted disparity, and
-fits the three coefficients to its pixels by least squares (twice, without the residuals beyond 3
-robust sigmas). The ``x y`` and ``y`` terms are rotation residuals that only the floor sees well;
-the ``1 + x^2`` term enters the baseline fusion as a reference of known range
+fits the three coefficients to its pixels by least squares (three passes, each on the pixels within
+3 robust sigmas of the last fit). The ``x y`` and ``y`` terms come off the dense map only (on
+rendered pairs they carry more than a rotation: the features pin ``wx`` far better, so the reported
+rotation keeps the features' ``wx`` and ``wz``); the ``1 + x^2`` term enters the baseline fusion as
+a reference of known range
 (:meth:`FloorReading.as_reference`), beside the encoders, the staff and the boards, with the
 calibrated camera height's sigma and the dense matcher's sub-pixel bias in its sigma.
 """

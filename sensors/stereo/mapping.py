@@ -13,10 +13,13 @@ a 1-sigma.
 
 Floor datum (``floor_datum``, on by default): a residual rotation about the camera's y axis shifts
 every disparity alike, and on a mostly flat floor the pair's own rotation fit cannot tell it from
-the baseline (rendered paper-lab pairs at a 0.15 m baseline: offsets of -1 to +7 px). The floor at
-z = 0 (the calibrated camera height) is then the range reference: the offset that puts the pair's
-floor points at 0 is taken out of every disparity (:func:`floor_datum`). Where no floor is in view
-the pair keeps the sensor's own depth and sigma, and only the overlap check guards it.
+the baseline (rendered paper-lab pairs at a 0.15 m baseline: offsets of -2 to +10 px). The
+production sensor takes it out itself (the floor as a reference of known range,
+:mod:`.floor`: its datum offsets are then hundredths of a pixel); for a sensor that does not, the
+floor at z = 0 (the calibrated camera height) is the range reference here: the offset that puts the
+pair's floor points at 0 is taken out of every disparity (:func:`floor_datum`), and the pair's sigma
+comes from its floor scatter. Where no floor is in view the pair keeps the sensor's own depth and
+sigma, and only the overlap check guards it.
 
 Consistency between overlapping pairs: in the cells that the map already knows, the pair's
 heights are compared with the map's. A pair is rejected, with the reason in its :class:`PairReport`,
