@@ -23,6 +23,7 @@ calibrated camera height's sigma and the dense matcher's sub-pixel bias in its s
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -32,7 +33,7 @@ from sensors.stereo.contract import StereoCalibration
 
 #: Every this-many-th row and column goes into the floor fit (the matcher's window correlates
 #: neighbours anyway).
-FLOOR_STRIDE_PX = 2
+FLOOR_STRIDE_PX = 4
 #: Histogram bin of the excess disparity [px], and the least half-width of the searched window [px].
 EXCESS_BIN_PX = 0.1
 EXCESS_WINDOW_MIN_PX = 2.0
@@ -40,8 +41,11 @@ EXCESS_WINDOW_MIN_PX = 2.0
 EXCESS_WINDOW_SIGMAS = 4.0
 #: The floor is the lowest excess peak holding at least this share of the highest one.
 FLOOR_PEAK_SHARE = 0.5
-#: Least share of the valid pixels on the floor for a reading.
+#: Least share of the valid pixels on the floor for a reading, and least count of them.
 MIN_FLOOR_SHARE = 0.1
+MIN_FLOOR_PIXELS = 100
+#: Every this-many-th floor residual estimates their robust sigma.
+_MAD_STEP = 4
 #: Least half-width of the band of pixels taken as floor around the fitted model [px].
 FLOOR_BAND_MIN_PX = 0.2
 #: Half-width of the first floor band around the peak [px], beside the offset's own spread.
@@ -92,21 +96,28 @@ def basis(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return np.stack([1.0 + x * x, x * y, y])
 
 
-def rectified_floor_scale(cal: StereoCalibration, R_rect: np.ndarray, shape) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per rectified pixel (every :data:`FLOOR_STRIDE_PX`-th): the floor's disparity per ``f B`` [1/m]
-    (0 where the ray misses the floor), and the normalised coordinates x, y (all (H', W') float64).
+def rectified_floor_scale(cal: StereoCalibration, R_rect: np.ndarray, shape) -> tuple[np.ndarray, np.ndarray]:
+    """Per rectified pixel (every :data:`FLOOR_STRIDE_PX`-th, flat): the floor's disparity per ``f B``
+    [1/m] (0 where the ray misses the floor), and the (N, 3) :func:`basis` rows (read-only, cached).
 
     A rectified ray ``(x, y, 1)`` is ``R_rect^T (x, y, 1)`` in first-camera axes and loses
     ``drop = -(R^T R_rect^T (x, y, 1))_z`` of crane height per unit of rectified depth, so it meets
     the floor at rectified depth ``h / drop``, where the disparity is ``f B drop / h``.
     """
+    return _floor_geometry(cal, tuple(np.round(np.asarray(R_rect, float), 12).ravel()), tuple(shape))
+
+
+@lru_cache(maxsize=8)
+def _floor_geometry(cal: StereoCalibration, R_rect_key: tuple, shape: tuple) -> tuple[np.ndarray, np.ndarray]:
     s = FLOOR_STRIDE_PX
     x = (np.arange(0, shape[1], s) + 0.5 - cal.cx_px) / cal.fx_px
     y = (np.arange(0, shape[0], s) + 0.5 - cal.cy_px) / cal.fy_px
-    X, Y = np.meshgrid(x, y)
-    v = np.asarray(R_rect, float).T @ np.vstack([X.ravel(), Y.ravel(), np.ones(X.size)])
-    drop = -(cal.R.T @ v)[2].reshape(X.shape)
-    return np.maximum(drop, 0.0) / float(cal.camera_origin_crane_m[2]), X, Y
+    X, Y = (a.ravel() for a in np.meshgrid(x, y))
+    v = np.asarray(R_rect_key).reshape(3, 3).T @ np.vstack([X, Y, np.ones(X.size)])
+    scale = np.maximum(-(cal.R.T @ v)[2], 0.0) / float(cal.camera_origin_crane_m[2])
+    A = np.ascontiguousarray(basis(X, Y).T)
+    scale.flags.writeable = A.flags.writeable = False
+    return scale, A
 
 
 def _lowest_peak(excess: np.ndarray, half_px: float) -> float | None:
@@ -134,28 +145,29 @@ def read_floor(disp_r: np.ndarray, cal: StereoCalibration, R_rect: np.ndarray, b
     ``rotation_sigma_rad``), at least :data:`EXCESS_WINDOW_MIN_PX`, of its predicted disparity at
     ``baseline_m``.
     """
-    scale, X, Y = rectified_floor_scale(cal, R_rect, disp_r.shape)
-    d = disp_r[::FLOOR_STRIDE_PX, ::FLOOR_STRIDE_PX].astype(np.float64)
-    ok = np.isfinite(d) & (scale > 0)
-    if not ok.any():
+    scale, A_all = rectified_floor_scale(cal, R_rect, disp_r.shape)
+    d = disp_r[::FLOOR_STRIDE_PX, ::FLOOR_STRIDE_PX].ravel().astype(np.float64)
+    ok = np.flatnonzero(np.isfinite(d) & (scale > 0))
+    if not len(ok):
         return NoMeasurement("floor_not_found", "no valid disparity where the calibrated floor can be seen")
-    d, sc, x, y = d[ok], scale[ok], X[ok], Y[ok]
+    d, sc, A = d[ok], scale[ok], A_all[ok]
     excess = d - cal.fx_px * baseline_m * sc
     half = max(EXCESS_WINDOW_SIGMAS * max(sigma_offset_px, cal.fx_px * cal.rotation_sigma_rad), EXCESS_WINDOW_MIN_PX)
     mode = _lowest_peak(excess, half)
     if mode is None:
         return NoMeasurement("floor_not_found", f"no disparity within {half:.1f} px of the calibrated floor's")
-    A = basis(x, y).T
     # first band: the offset's 1 + x^2 spread over the image, and the matcher's noise
     on = np.abs(excess - mode) < INITIAL_BAND_PX + abs(mode) * (float(A[:, 0].max()) - 1.0)
-    coef = np.array([mode, 0.0, 0.0])
     for _ in range(3):
-        if on.sum() < MIN_FLOOR_SHARE * len(d) or on.sum() < 100:
-            return NoMeasurement("floor_not_found", f"{on.mean():.1%} of the valid pixels on the floor, need "
+        n = int(np.count_nonzero(on))
+        if n < MIN_FLOOR_SHARE * len(d) or n < MIN_FLOOR_PIXELS:
+            return NoMeasurement("floor_not_found", f"{n / len(d):.1%} of the valid pixels on the floor, need "
                                                     f"{MIN_FLOOR_SHARE:.0%}")
-        coef = np.linalg.lstsq(A[on], excess[on], rcond=None)[0]
+        Af = A[on]
+        normal = Af.T @ Af
+        coef = np.linalg.solve(normal, Af.T @ excess[on])
         r = excess - A @ coef
-        sig_r = _MAD_TO_SIGMA * float(np.median(np.abs(r[on])))
+        sig_r = _MAD_TO_SIGMA * float(np.median(np.abs(r[on][::_MAD_STEP])))
         on = np.abs(r) < max(3.0 * sig_r, FLOOR_BAND_MIN_PX)
     Af = A[on]
     n = int(on.sum())

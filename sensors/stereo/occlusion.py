@@ -14,6 +14,7 @@ step in disparity wide (plus the margin) at its -x edge.
 """
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 #: A pixel whose disparity exceeds a pixel's to its left by more than this is above an edge [px]
@@ -32,12 +33,29 @@ def occluded_band(disp_px: np.ndarray) -> np.ndarray:
 
     Pixel ``u`` is in the band when a pixel ``k`` columns to its left (``k <=`` :data:`MAX_REACH_PX`)
     lies lower by ``step > STEP_MIN_PX`` and ``k <= step + WINDOW_MARGIN_PX``. Holes (NaN) compare
-    false, so a band reaches across the holes the matcher left in the occluded strip.
+    false, so a band reaches across the holes the matcher left in the occluded strip. Only the
+    pixels with some pixel lower by ``STEP_MIN_PX`` within reach (a running minimum: one erosion)
+    are tested neighbour by neighbour: on a floor that is a few per cent of the map.
     """
     d = np.asarray(disp_px, np.float32)
+    w = d.shape[1]
+    reach = min(MAX_REACH_PX, w - 1)
     band = np.zeros(d.shape, bool)
+    if reach < 1:
+        return band
+    # the least disparity over the reach to the left of each pixel: [u - reach, u - 1] at u + 1
+    a = np.where(np.isnan(d), np.float32(1e9), d)
+    left = cv2.erode(a, np.ones((1, reach), np.uint8), anchor=(reach - 1, 0), borderType=cv2.BORDER_CONSTANT,
+                     borderValue=1e9)
     with np.errstate(invalid="ignore"):
-        for k in range(1, min(MAX_REACH_PX, d.shape[1] - 1) + 1):
-            step = d[:, k:] - d[:, :-k]
-            band[:, k:] |= (step > np.float32(STEP_MIN_PX)) & (step >= np.float32(k - WINDOW_MARGIN_PX))
+        cand = np.flatnonzero((left[:, :-1] < d[:, 1:] - np.float32(STEP_MIN_PX)).ravel())
+    cand = cand + cand // (w - 1) + 1  # flat index into d (the comparison dropped column 0)
+    flat = d.ravel()
+    u = cand % w
+    here = flat[cand]
+    hit = np.zeros(len(cand), bool)
+    for k in range(1, reach + 1):
+        step = here - flat[np.maximum(cand - k, 0)]
+        hit |= (u >= k) & (step > np.float32(STEP_MIN_PX)) & (step >= np.float32(k - WINDOW_MARGIN_PX))
+    band.ravel()[cand[hit]] = True
     return band
