@@ -18,6 +18,9 @@ from harness.mapping.run import load_map_scenario, plan_from_mapping, run_map, w
 SCENARIO = "scenes/mapping/paper-lab-objects.toml"
 
 
+#: Disparity offset [px] that the fusion's floor datum may still find in a pair the sensor ranged
+#: from the floor itself (measured: hundredths; a pair the floor did not range: 1 to 10 px).
+DATUM_LEFT_PX = 0.1
 #: The slipped stop's fault: 0.15 m of trolley travel at 3.14e-4 m per count.
 SLIP_COUNTS = 478
 @pytest.fixture(scope="module")
@@ -87,3 +90,23 @@ def test_obstacles_found(scores):
 @pytest.mark.slow
 def test_sigma_is_calibrated(scores):
     assert 0.9 <= scores.coverage_2sigma <= 0.99
+
+
+@pytest.mark.slow
+def test_a_pair_whose_rotation_fit_misses_is_ranged_from_the_floor():
+    """Seed 1, the first three stops: on the first pair's bare floor the feature fit puts the turn
+    about the image's vertical axis 9.8 mrad off at a stated 1.6 mrad (10.6 px of disparity, 0.48 m
+    of height: beyond its own floor search, so neither the sensor nor the fusion's datum found the
+    floor, and the pairs after it were rejected against it). The calibrated floor, searched as far as
+    the crane's rotation tolerance allows, ranges it: the fusion's own floor datum finds under a
+    tenth of a pixel left to take out. (Three stops are not the scan the RMSE bound is for: 10.3 mm
+    here, 8.4 mm over the whole scan of this seed.)"""
+    exp, section = load_map_scenario(SCENARIO, overrides=["seed=1"])
+    plan = plan_from_mapping(section, exp)
+    r = run_map(exp, replace(plan, stops=plan.stops[:3]))
+    assert not r.no_measurement, r.no_measurement
+    reps = r.fusion.reports
+    assert all(rep.accepted for rep in reps), [rep.reason for rep in reps]
+    assert all(abs(rep.datum_offset_px) < DATUM_LEFT_PX for rep in reps), [rep.datum_offset_px for rep in reps]
+    assert r.scores.p95_m["all"] <= 0.020
+    assert r.scores.coverage >= 0.98
