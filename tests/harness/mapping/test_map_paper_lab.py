@@ -4,7 +4,8 @@ Bounds: height RMSE <= 10 mm, p95 <= 20 mm, coverage >= 98 % of the floor the sc
 obstacles >= 5 cm tall and >= 10 cm wide found with recall and precision >= 99 %, 2-sigma
 coverage in [0.9, 0.99]. Nine stops over 3.2 m x 2.8 m at 16 spp, and a tenth that repeats the
 centre stop with its trolley encoder 478 counts (0.15 m) off: the overlap check must reject it, and
-the bounds hold with it in the scan. About 1.5 minutes here.
+the bounds hold with it in the scan. The "300 lx" is the true one (the lux meter off the
+pedestals' shadow: 0.45x as bright as where these bounds were first met). About 1.5 minutes here.
 """
 from __future__ import annotations
 
@@ -17,16 +18,11 @@ from harness.mapping.run import load_map_scenario, plan_from_mapping, run_map, w
 SCENARIO = "scenes/mapping/paper-lab-objects.toml"
 
 
+#: Disparity offset [px] that the fusion's floor datum may still find in a pair the sensor ranged
+#: from the floor itself (measured: hundredths; a pair the floor did not range: 1 to 10 px).
+DATUM_LEFT_PX = 0.1
 #: The slipped stop's fault: 0.15 m of trolley travel at 3.14e-4 m per count.
 SLIP_COUNTS = 478
-#: Known gap, measured on main after the lux meter's point moved out of the pedestals' shadow: the
-#: "300 lx" hall is now 0.45x as bright as the one these bounds were first met in (RMSE 7.7 mm,
-#: coverage 1.000 there). At the true 300 lx: RMSE 12.7 mm, p95 14.6 mm, coverage 0.813, and a
-#: healthy pair is rejected by the overlap check. Strict: each starts failing the suite once it holds.
-DARKER_HALL = pytest.mark.xfail(strict=True, reason="at the true 300 lx: RMSE 12.7 mm > 10 mm, coverage 0.81 "
-                                                    "< 0.98, a healthy pair rejected (see DARKER_HALL's comment)")
-
-
 @pytest.fixture(scope="module")
 def run():
     exp, section = load_map_scenario(SCENARIO)
@@ -45,13 +41,11 @@ def scores(run):
 @pytest.mark.slow
 def test_the_slipped_pair_is_rejected_with_its_reason(run):
     rep = run.fusion.reports[-1]
-    # At this stop's render seed the sensor's own dense map is degenerate (its rotation fit leaves
-    # 2-8 % of the pixels: 60 cells), so the check sees a height offset first; both reasons reject.
-    assert not rep.accepted and rep.reason in ("pose_inconsistent", "height_inconsistent"), rep
+    assert rep.n_cells > 500, rep  # a healthy dense map, only its counts are wrong
+    assert not rep.accepted and rep.reason == "pose_inconsistent", rep
 
 
 @pytest.mark.slow
-@DARKER_HALL
 def test_every_healthy_pair_is_accepted(run):
     assert all(r.accepted for r in run.fusion.reports[:-1]), [r.reason for r in run.fusion.reports]
 
@@ -76,13 +70,11 @@ def test_height_p95(scores):
 
 
 @pytest.mark.slow
-@DARKER_HALL
 def test_height_rmse(scores):
     assert scores.rmse_m["all"] <= 0.010
 
 
 @pytest.mark.slow
-@DARKER_HALL
 def test_coverage_of_the_seen_floor(scores):
     assert scores.coverage >= 0.98
 
@@ -98,3 +90,23 @@ def test_obstacles_found(scores):
 @pytest.mark.slow
 def test_sigma_is_calibrated(scores):
     assert 0.9 <= scores.coverage_2sigma <= 0.99
+
+
+@pytest.mark.slow
+def test_a_pair_whose_rotation_fit_misses_is_ranged_from_the_floor():
+    """Seed 1, the first three stops: on the first pair's bare floor the feature fit puts the turn
+    about the image's vertical axis 9.8 mrad off at a stated 1.6 mrad (10.6 px of disparity, 0.48 m
+    of height: beyond its own floor search, so neither the sensor nor the fusion's datum found the
+    floor, and the pairs after it were rejected against it). The calibrated floor, searched as far as
+    the crane's rotation tolerance allows, ranges it: the fusion's own floor datum finds under a
+    tenth of a pixel left to take out. (Three stops are not the scan the RMSE bound is for: 10.3 mm
+    here, 8.4 mm over the whole scan of this seed.)"""
+    exp, section = load_map_scenario(SCENARIO, overrides=["seed=1"])
+    plan = plan_from_mapping(section, exp)
+    r = run_map(exp, replace(plan, stops=plan.stops[:3]))
+    assert not r.no_measurement, r.no_measurement
+    reps = r.fusion.reports
+    assert all(rep.accepted for rep in reps), [rep.reason for rep in reps]
+    assert all(abs(rep.datum_offset_px) < DATUM_LEFT_PX for rep in reps), [rep.datum_offset_px for rep in reps]
+    assert r.scores.p95_m["all"] <= 0.020
+    assert r.scores.coverage >= 0.98
