@@ -114,12 +114,13 @@ class DownlookSwaySensor:
             analysis = self._analysis[frame.bit_depth] = Analysis(self.calibration, self.params, self._maps, sat)
         blob, search = None, "window"
         if self._track is not None:
-            blob = self._in_window(frame, analysis, self._predicted(frame.timestamp_s))
+            box = self._predicted(frame.timestamp_s)
+            blob = self._in_window(frame, analysis, box)
             if isinstance(blob, NoMeasurement) and blob.reason != "target_lost":
                 self.reset()
                 return blob
             if isinstance(blob, Blob):
-                other = second_target(frame.image, blob, self.calibration.black_level_dn, self.params)
+                other = second_target(frame.image, blob, self.calibration.black_level_dn, self.params, box)
                 if other is not None:
                     self.reset()
                     return other

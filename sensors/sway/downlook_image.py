@@ -23,6 +23,12 @@ def _median(a: np.ndarray) -> float:
     k = a.size // 2
     return float(np.partition(a, k)[k])
 
+def _components(binary: np.ndarray):
+    """8-connected components with their stats and centroids (OpenCV's): the BBDT algorithm, 3x faster
+    than OpenCV's default (Spaghetti) with stats on these windows (measured: 88 vs 291 us at 200x200)."""
+    return cv2.connectedComponentsWithStatsWithAlgorithm(binary, 8, cv2.CV_32S, cv2.CCL_BBDT)
+
+
 class Maps:
     """Undistorted normalised coordinates of pixel centres and each pixel's normalised area."""
 
@@ -58,6 +64,51 @@ class Maps:
         mx, my, ma = self.full
         return (mx[rows, cols].astype(np.float64), my[rows, cols].astype(np.float64),
                 ma[rows, cols].astype(np.float64))
+
+    def moments(self, w: np.ndarray, var: np.ndarray | None, r0: int, c0: int, mask: np.ndarray):
+        """Area-weighted moments of the dense weight box ``w`` (zero off the blob ``mask``), top-left
+        image pixel ``(r0, c0)``: ``(sum of weights x area, xc, yc, m2, cov, px)``.
+
+        ``xc, yc`` the weighted centroid and ``m2`` the 2x2 second central moments (normalised
+        units); ``cov`` the centroid's covariance from independent weight noise of variance ``var``
+        (None: zeros); ``px`` a pixel's mean normalised area on the blob. Without distortion every
+        pixel has the same area and ``x`` is linear in the column, so OpenCV's moments (double
+        accumulators) give it all in two passes; with distortion the per-pixel maps do.
+        """
+        cal = self.cal
+        if self.full is None:
+            fx, fy = cal.fx, cal.fy
+            m = cv2.moments(w)
+            m00 = m["m00"]
+            if m00 <= 0:
+                return 0.0, 0.0, 0.0, np.zeros((2, 2)), np.zeros((2, 2)), 1.0 / (fx * fy)
+            ju, iv = m["m10"] / m00, m["m01"] / m00
+            s = np.array([[1.0 / (fx * fx), 1.0 / (fx * fy)], [1.0 / (fx * fy), 1.0 / (fy * fy)]])
+            m2 = np.array([[m["mu20"], m["mu11"]], [m["mu11"], m["mu02"]]]) / m00 * s
+            cov = np.zeros((2, 2))
+            if var is not None:
+                v = cv2.moments(var)
+                if v["m00"] > 0:
+                    dj, di = v["m10"] / v["m00"] - ju, v["m01"] / v["m00"] - iv
+                    cov = np.array([[v["mu20"] + v["m00"] * dj * dj, v["mu11"] + v["m00"] * dj * di],
+                                    [v["mu11"] + v["m00"] * dj * di, v["mu02"] + v["m00"] * di * di]]) / (m00 * m00) * s
+            px = 1.0 / (fx * fy)
+            return (m00 * px, (c0 + ju + 0.5 - cal.cx) / fx, (r0 + iv + 0.5 - cal.cy) / fy, m2, cov, px)
+        h, wd = w.shape
+        mx, my, ma = (a[r0:r0 + h, c0:c0 + wd].astype(np.float64) for a in self.full)
+        wa = w * ma
+        sw = float(wa.sum())
+        if sw <= 0:
+            return 0.0, 0.0, 0.0, np.zeros((2, 2)), np.zeros((2, 2)), float(ma[mask].mean())
+        xc, yc = _dot(wa, mx) / sw, _dot(wa, my) / sw
+        dx, dy = mx - xc, my - yc
+        dxx, dxy, dyy = dx * dx, dx * dy, dy * dy
+        m2 = np.array([[_dot(wa, dxx), _dot(wa, dxy)], [_dot(wa, dxy), _dot(wa, dyy)]]) / sw
+        cov = np.zeros((2, 2))
+        if var is not None:
+            va = var * ma * ma
+            cov = np.array([[_dot(va, dxx), _dot(va, dxy)], [_dot(va, dxy), _dot(va, dyy)]]) / (sw * sw)
+        return sw, xc, yc, m2, cov, float(ma[mask].mean())
 
     def to_pixel(self, x: float, y: float) -> tuple[float, float]:
         """Normalised undistorted coordinates -> distorted pixel coordinates (package convention)."""
@@ -111,7 +162,15 @@ class _Plane:
 _RIM_IN_PX, _RIM_OUT_PX = 3.0, 7.0
 
 
-def _rim_background(res: np.ndarray, core: np.ndarray, blocked: np.ndarray, grown: np.ndarray, sigma_bg: float):
+def _padded_box(st, shape) -> tuple[int, int, int, int]:
+    """``(x0, y0, x1, y1)``: a component's bounding box (its stats row) grown to hold the rim annulus."""
+    pad = int(_RIM_OUT_PX) + 3
+    return (max(int(st[0]) - pad, 0), max(int(st[1]) - pad, 0), min(int(st[0] + st[2]) + pad, shape[1]),
+            min(int(st[1] + st[3]) + pad, shape[0]))
+
+
+def _rim_background(res: np.ndarray, core: np.ndarray, blocked: np.ndarray, gy: np.ndarray, gx: np.ndarray,
+                    sigma_bg: float):
     """What the background around a blob adds to the window's plane, per direction, and how well.
 
     A textured floor is not a plane: under the disc's 2-px rim its deviation from the window's
@@ -119,14 +178,14 @@ def _rim_background(res: np.ndarray, core: np.ndarray, blocked: np.ndarray, grow
     the outline's own ellipse, other blobs excluded) is cut into sectors ~6 px long; each sector's
     mean residual, interpolated in angle, is the correction for the pixels in its direction.
 
-    Returns ``(correction, sector, sigma_white, sigma_sector)`` for the ``grown`` pixels (in
-    ``np.nonzero`` order): the correction [DN], each pixel's nearest sector, the residuals' robust
+    Returns ``(correction, sector, sigma_white, sigma_sector)`` for the rim pixels at rows ``gy``,
+    columns ``gx`` of ``res``: the correction [DN], each pixel's nearest sector, the residuals' robust
     sigma within sectors [DN], and the standard error of a sector's correction at the rim [DN]: the
     sectors' inner-half minus outer-half difference (2 px apart), less its white-noise part, scaled
     by 2.25 for the ~4.5 px from the annulus' middle to the rim (a smooth texture changes about
     linearly over so little).
     """
-    m = cv2.moments(core, binaryImage=True)
+    m = cv2.moments(core)              # (a 0/1 image: binaryImage=True is the same, 5x slower)
     cu, cv_ = m["m10"] / m["m00"], m["m01"] / m["m00"]
     mu = np.array([[m["mu20"], m["mu11"]], [m["mu11"], m["mu02"]]]) / m["m00"]
     r_eq = 2.0 * max(_det2(mu), 1e-12) ** 0.25
@@ -137,7 +196,6 @@ def _rim_background(res: np.ndarray, core: np.ndarray, blocked: np.ndarray, grow
     rho2 = (np.float32(inv[0, 0]) * dx * dx + np.float32(2 * inv[0, 1]) * dx * dy) + np.float32(inv[1, 1]) * dy * dy
     r_in, r_mid, r_out = r_eq + _RIM_IN_PX, r_eq + 0.5 * (_RIM_IN_PX + _RIM_OUT_PX), r_eq + _RIM_OUT_PX
     ay, ax = np.nonzero((rho2 >= r_in * r_in) & (rho2 <= r_out * r_out) & ~blocked)
-    gy, gx = np.nonzero(grown)
     k = int(min(64, max(8, 2 * math.pi * (r_eq + 5) / 6)))
     if ay.size < 3 * k:
         return np.zeros(gy.size, np.float32), np.zeros(gy.size, np.intp), sigma_bg, 0.0
@@ -145,7 +203,7 @@ def _rim_background(res: np.ndarray, core: np.ndarray, blocked: np.ndarray, grow
     vals = res[ay, ax].astype(np.float64)
     ok = np.abs(vals - _median(vals)) <= 4 * sigma_bg
     vals, ay, ax = vals[ok], ay[ok], ax[ok]
-    sec = ((np.arctan2(ay - cv_, ax - cu) + math.pi) * scale).astype(np.intp) % k
+    sec = (_angle(ax - cu, ay - cv_) * scale).astype(np.intp) % k
     outer = rho2[ay, ax] > r_mid * r_mid
     counts = np.bincount(sec, minlength=k)
     means = np.bincount(sec, vals, minlength=k) / np.maximum(counts, 1)
@@ -161,12 +219,18 @@ def _rim_background(res: np.ndarray, core: np.ndarray, blocked: np.ndarray, grow
         excess = float(np.mean(d * d - sigma ** 2 * (1 / n_in[both] + 1 / n_out[both])))
         sigma_sector = 2.25 * math.sqrt(max(excess, 0.0))
     # the grown pixels get the correction of their direction, interpolated between sector centres
-    f = (np.arctan2(gy - cv_, gx - cu) + math.pi) * scale
+    f = _angle(gx - cu, gy - cv_) * scale
     g = f - 0.5
     k0 = np.floor(g)
     t = g - k0
     k0 = k0.astype(np.intp) % k
     return (1 - t) * means[k0] + t * means[(k0 + 1) % k], f.astype(np.intp) % k, sigma, sigma_sector
+
+
+def _angle(dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
+    """Direction of ``(dx, dy)`` in [0, 2 pi) [rad]: OpenCV's phase, 30x faster than np.arctan2 here
+    and within 0.01 deg of it (measured), far below a sector's 5.6 deg or more."""
+    return cv2.phase(np.asarray(dx, np.float32), np.asarray(dy, np.float32)).ravel().astype(np.float64)
 
 
 def _sector_covariance(dx, dy, sens, sector, sigma_sector: float) -> np.ndarray:
@@ -192,20 +256,6 @@ def _dot(a: np.ndarray, b: np.ndarray) -> float:
     """Sum of products without BLAS: OpenBLAS threads a long dot product, and on a busy machine
     its threads wait on each other for 100x the work (measured: 140 ms instead of 0.1 ms)."""
     return float(np.multiply(a, b).sum())
-
-
-def _weighted_moments(x, y, wgt, var_w):
-    """Weighted centroid, second central moments and the centroid's 2x2 noise covariance."""
-    sw = float(wgt.sum())
-    xc, yc = _dot(wgt, x) / sw, _dot(wgt, y) / sw
-    dx, dy = x - xc, y - yc
-    dxx, dxy, dyy = dx * dx, dx * dy, dy * dy
-    m = np.array([[_dot(wgt, dxx), _dot(wgt, dxy)], [0.0, _dot(wgt, dyy)]]) / sw
-    m[1, 0] = m[0, 1]
-    # d(xc)/d(w_i) = dx_i / sw: the centroid's covariance from independent weight noise
-    cov = np.array([[_dot(var_w, dxx), _dot(var_w, dxy)], [0.0, _dot(var_w, dyy)]]) / (sw * sw)
-    cov[1, 0] = cov[0, 1]
-    return xc, yc, m, cov
 
 
 class Analysis:
@@ -235,7 +285,7 @@ class Analysis:
                                  f"background (noise {plane.sigma:.2f} DN)")
         thr = cal.black_level_dn + plane.median + 0.5 * peak
         binary = cv2.threshold(raw, thr, 1, cv2.THRESH_BINARY)[1].astype(np.uint8, copy=False)
-        n, labels, stats, cents = cv2.connectedComponentsWithStats(binary, connectivity=8)
+        n, labels, stats, cents = _components(binary)
         if n < 2:
             return NoMeasurement("target_lost", "nothing above half the peak level")
         areas = stats[1:, cv2.CC_STAT_AREA]
@@ -254,6 +304,10 @@ class Analysis:
         if edge is not None:
             return edge
         return self._moments(raw, plane, labels, stats, main, marker, u0, v0)
+
+    def _signal(self, raw, u: int, v: int, y0: int, y1: int, x0: int, x1: int) -> np.ndarray:
+        """The window's box ``[y0:y1, x0:x1]`` (image column ``u``, row ``v`` at its top left) above black [DN], float32."""
+        return raw[y0:y1, x0:x1].astype(np.float32) - np.float32(self.cal.black_level_dn)
 
     def _marker(self, stats, cents, order, main, shape) -> int | None:
         """The component that is the marker: the right size share and distance from the disc."""
@@ -278,19 +332,17 @@ class Analysis:
             return "retry"
         return None
 
-    def _mask(self, labels, k, bbox_pad, shape):
-        """Component ``k`` dilated by 2 px, as (rows, cols) of the window, and the bbox offset used."""
-        x, y, w, h = bbox_pad
-        sub = (labels[y:y + h, x:x + w] == k).astype(np.uint8)
-        return cv2.dilate(sub, self.kernel), x, y
-
     def _moments(self, raw, plane: _Plane, labels, stats, main, marker, u0, v0) -> Blob | NoMeasurement:
-        """Checks, coverage weights and moments of the disc (module docstring, step 2)."""
+        """Checks, coverage weights and moments of the disc (module docstring, step 2).
+
+        Dense over the disc's box: the coverage weights are zero off the disc's 2-px dilation, the
+        moments come from :meth:`Maps.moments`; only the rim (the dilation less the 2-px erosion,
+        where coverage is partial) is gathered pixel by pixel for its local background, the
+        sectors' covariance and the outline check.
+        """
         p, cal = self.p, self.cal
         st = stats[main]
-        pad = int(_RIM_OUT_PX) + 3
-        x0, y0 = max(int(st[0]) - pad, 0), max(int(st[1]) - pad, 0)
-        x1, y1 = min(int(st[0] + st[2]) + pad, raw.shape[1]), min(int(st[1] + st[3]) + pad, raw.shape[0])
+        x0, y0, x1, y1 = _padded_box(st, raw.shape)
         lab = labels[y0:y1, x0:x1]
         core = (lab == main).astype(np.uint8)
         # the disc dilated by 2 px (its partial pixels), less other blobs (marker, specks) and their rims
@@ -303,38 +355,37 @@ class Analysis:
         if clipped > p.saturated_share * st[cv2.CC_STAT_AREA]:
             return NoMeasurement("saturated", f"{clipped} of the target's {int(st[cv2.CC_STAT_AREA])} px are at "
                                  f"full scale ({self.sat:g} DN)")
-        sub = raw[y0:y1, x0:x1].astype(np.float32) - np.float32(cal.black_level_dn)
-        plane_box = plane.box(y0, y1, x0, x1)
+        sub = self._signal(raw, u0 + x0, v0 + y0, y0, y1, x0, x1)
+        bg = plane.box(y0, y1, x0, x1)
         sigma_bg = plane.sigma
         level = sub[inner]
         top = _median(level)
         sigma_top = max(_MAD * _median(np.abs(level - top)), sigma_bg)
         # only the rim needs the local background: inside, c = (T - b) / (T - b) = 1 whatever b is
         ring = grown & ~inner
-        rim, sec, sigma_rim, sigma_sector = _rim_background(sub - plane_box, core, blocked, ring, sigma_bg)
-        bg_box = plane_box
-        bg_box[ring] += rim.astype(np.float32)
-        sector_box = np.zeros(ring.shape, np.intp)
-        sector_box[ring] = sec
-        bg, sector = bg_box[grown], sector_box[grown]
+        rr, cc = np.nonzero(ring)
+        rim, sec, sigma_rim, sigma_sector = _rim_background(sub - bg, core, blocked, rr, cc, sigma_bg)
+        bg[rr, cc] += rim.astype(np.float32)
         sigma_bg = max(min(sigma_rim, sigma_bg), 0.3)
-        contrast = top - _median(bg)
+        contrast = top - _median(bg[rr, cc])
         if contrast < max(p.detect_snr * sigma_bg, p.min_contrast * (self.sat - cal.black_level_dn)):
             return NoMeasurement("target_lost", f"the blob's plateau is only {contrast:.1f} DN above the background")
-        rr, cc = np.nonzero(grown)
-        denom = np.maximum(top - bg, np.float32(1e-3))
-        c = ((sub[grown] - bg) / denom).astype(np.float64)
-        var_c = (sigma_bg ** 2 + (sigma_top ** 2 - sigma_bg ** 2) * np.clip(c, 0, 1)) / (denom * denom)
+        denom = np.maximum(np.float32(top) - bg, np.float32(1e-3))
+        c = (sub - bg) / denom
+        c *= grown
+        var_c = (np.float32(sigma_bg ** 2) + np.float32(sigma_top ** 2 - sigma_bg ** 2) * np.clip(c, 0, 1)) / (denom * denom)
+        var_c *= grown
+        sw, xc, yc, m2, cov, px = self.maps.moments(c, var_c, v0 + y0, u0 + x0, grown)
         x, y, area = self.maps.at(rr + (v0 + y0), cc + (u0 + x0))
-        xc, yc, m2, cov = _weighted_moments(x, y, c * area, var_c.astype(np.float64) * area * area)
+        c_rim, var_rim = c[rr, cc].astype(np.float64), var_c[rr, cc].astype(np.float64)
         # d(c)/d(b) = -(1 - c) / (T - b): the rim's pixels carry a sector's background error
-        sens = area * (1.0 - np.clip(c, 0, 1)) / denom / float((c * area).sum())
-        cov += _sector_covariance(x - xc, y - yc, sens, sector, sigma_sector)
-        px = float(np.mean(area))                  # normalised area of one pixel here
+        sens = area * (1.0 - np.clip(c_rim, 0, 1)) / denom[rr, cc] / sw
+        cov = cov + _sector_covariance(x - xc, y - yc, sens, sec, sigma_sector)
         m2 -= cal.size_var_px2 * px * np.eye(2)    # what pixels and lens add
-        # the edge ring: the grown disc less its 2-px erosion (interior pixels dipped by noise stay out)
-        edge = (c - 3 * np.sqrt(var_c) > 0.1) & (c + 3 * np.sqrt(var_c) < 0.9) & ~inner[grown]
-        bad = self._outline(x - xc, y - yc, c, edge, m2, px)
+        # the edge ring: rim pixels of clearly partial coverage (interior pixels dipped by noise stay out)
+        sd = np.sqrt(var_rim)
+        edge = (c_rim - 3 * sd > 0.1) & (c_rim + 3 * sd < 0.9)
+        bad = self._outline(x - xc, y - yc, c_rim, edge, m2, px)
         if bad is not None:
             return bad
         # the tangential direction (across the radius to the principal point) carries alpha
@@ -382,24 +433,17 @@ class Analysis:
         The local background is the median residual over the plane on the 2-px frame of a box
         ~8 px around the marker: the marker is small, so one level does what the disc's sectors do.
         """
-        pad = int(_RIM_OUT_PX) + 3
-        x0, y0 = max(int(st[0]) - pad, 0), max(int(st[1]) - pad, 0)
-        x1, y1 = min(int(st[0] + st[2]) + pad, raw.shape[1]), min(int(st[1] + st[3]) + pad, raw.shape[0])
+        x0, y0, x1, y1 = _padded_box(st, raw.shape)
         lab = labels[y0:y1, x0:x1]
         core = (lab == k).astype(np.uint8)
         blocked = cv2.dilate(((lab != k) & (lab > 0)).astype(np.uint8), self.kernel).astype(bool)
         grown = cv2.dilate(core, self.kernel).astype(bool) & ~blocked
-        res = raw[y0:y1, x0:x1].astype(np.float32) - np.float32(self.cal.black_level_dn) - plane.box(y0, y1, x0, x1)
+        res = self._signal(raw, u0 + x0, v0 + y0, y0, y1, x0, x1) - plane.box(y0, y1, x0, x1)
         frame = _border(*res.shape)[0]
-        local = _median(res.ravel()[frame])
-        rr, cc = np.nonzero(grown)
-        s = res[grown].astype(np.float64) - local
-        x, y, area = self.maps.at(rr + v0 + y0, cc + u0 + x0)
-        w = s * area
-        sw = float(w.sum())
-        if sw <= 0:
-            return None
-        return _dot(w, x) / sw, _dot(w, y) / sw
+        res -= np.float32(_median(res.ravel()[frame]))
+        res *= grown
+        sw, xc, yc, *_ = self.maps.moments(res, None, v0 + y0, u0 + x0, grown)
+        return (xc, yc) if sw > 0 else None
 
 
 def full_search(img: np.ndarray, cal: DownlookCalibration, p: DownlookParams,
@@ -424,7 +468,7 @@ def full_search(img: np.ndarray, cal: DownlookCalibration, p: DownlookParams,
         return NoMeasurement("target_lost", f"the brightest 4x4 block is {top - bg:.1f} DN above the background "
                              f"(block noise {sigma:.2f} DN)")
     binary = (small > np.float32(bg + 0.5 * (top - bg))).astype(np.uint8)
-    n, _labels, stats, cents = cv2.connectedComponentsWithStats(binary, connectivity=8)
+    n, _labels, stats, cents = _components(binary)
     areas = stats[1:, cv2.CC_STAT_AREA]
     order = np.argsort(areas)[::-1] + 1
     k = int(order[0])
@@ -446,17 +490,26 @@ def window(u: float, v: float, half: float, w: int, h: int) -> tuple[int, int, i
             min(int(math.ceil(v + half)), h))
 
 
-def second_target(img: np.ndarray, blob, black_dn: float, p: DownlookParams) -> NoMeasurement | None:
+def second_target(img: np.ndarray, blob, black_dn: float, p: DownlookParams,
+                  box: tuple[int, int, int, int] | None = None) -> NoMeasurement | None:
     """two_targets when the frame, decimated, holds another target-sized blob beside the tracked one.
 
     The tracked frame's window sees only its surroundings; this cheap look at every 4th pixel of
     every 4th row (8th for frames wider than 1200 px), thresholded half-way between the tracked
-    disc's background and plateau, catches a second reflector anywhere in the view.
+    disc's background and plateau, catches a second reflector anywhere in the view. With the
+    window ``box`` ``(u0, v0, u1, v1)`` the window analysed: when no pixel outside it is that bright
+    the look ends there (a second target inside the window is the window's own two_targets).
     """
     step = 4 if img.shape[1] <= 1200 else 8
     dec = img[step // 2::step, step // 2::step]
     thr = black_dn + blob.background_dn + 0.5 * (blob.level_dn - blob.background_dn)
-    n, _lab, stats, cents = cv2.connectedComponentsWithStats((dec > thr).astype(np.uint8), connectivity=8)
+    binary = (dec > thr).astype(np.uint8)
+    if box is not None:
+        # decimated pixel j is image pixel step * j + step // 2: the first at or after c is ceil((c - step // 2) / step)
+        j0, i0, j1, i1 = (max(-((step // 2 - c) // step), 0) for c in box)
+        if cv2.countNonZero(binary) == cv2.countNonZero(binary[i0:i1, j0:j1]):
+            return None
+    n, _lab, stats, cents = _components(binary)
     if n <= 2:
         return None
     u, v = blob.centroid_px
