@@ -1,6 +1,9 @@
 """The down-looking 2-axis rig in experiments: the sensor's calibration from the rig's design
-values, the NIR camera, frames at given poses and along the scenario's sway sequence."""
+values (and the lens' flat field from a flat-field frame, as at commissioning), the NIR camera,
+frames at given poses and along the scenario's sway sequence."""
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numpy as np
 
@@ -11,19 +14,23 @@ from harness.render.sequence import crane_pose_at, plan
 from scenes import downlook
 from scenes.rig import reference_pose, rope_length, rope_pivot
 from sensors.common import EncoderCounts, Frame
-from sensors.sway import DownlookCalibration, TargetPattern
+from sensors.sway import DownlookCalibration, TargetPattern, fit_flat_field
+
+#: A flat-field frame's level: half of full scale above black.
+FLAT_FIELD_SHARE = 0.5
 
 
-def nominal_calibration(scn, *, black_level_dn: float = 0.0) -> DownlookCalibration:
+def nominal_calibration(scn, *, black_level_dn: float = 0.0, flat_field: Frame | None = None) -> DownlookCalibration:
     """The 2-axis sensor's calibration from the rig's design values (no rest-frame fit); the hoist
     encoder as the scenario's, zero where the target's centre is at the pivot (rope length minus
-    the target's standoff)."""
+    the target's standoff). With ``flat_field`` (:func:`flat_field_frame`) the lens' relative
+    illumination is fitted from it (:func:`sensors.sway.fit_flat_field`)."""
     spec = camera_spec(scn)
     dl = scn.downlook
     pivot = rope_pivot(scn, reference_pose(scn))
     cam = downlook.camera_pose(dl, pivot)
     t = dl.target
-    return DownlookCalibration(fx=spec.fx_px, fy=spec.fx_px, cx=spec.cx_px, cy=spec.cy_px,
+    cal = DownlookCalibration(fx=spec.fx_px, fy=spec.fx_px, cx=spec.cx_px, cy=spec.cy_px,
                                width_px=spec.width_px, height_px=spec.height_px,
                                cam_to_trolley=tuple(map(tuple, cam.R_world_from_cv)),
                                pivot_m=tuple(float(v) for v in pivot - cam.centre_m),
@@ -31,6 +38,22 @@ def nominal_calibration(scn, *, black_level_dn: float = 0.0) -> DownlookCalibrat
                                black_level_dn=black_level_dn,
                                hoist_m_per_count=scn.encoders.hoist_m_per_count,
                                hoist_zero_m=-t.standoff_m)
+    if flat_field is None:
+        return cal
+    return replace(cal, flat_field_gain=fit_flat_field(flat_field, cal))
+
+
+def flat_field_frame(camera: CameraSensor, *, seed: int) -> Frame:
+    """What commissioning takes for the flat field: the camera looking at a uniform radiance (a lit
+    diffuser over the lens), exposed to :data:`FLAT_FIELD_SHARE` of full scale at the image centre,
+    through the camera model (its lens fall-off, shot and read noise, PRNU); no scene, no truth."""
+    spec = camera.spec
+    unit = np.ones((int(spec.height_px), int(spec.width_px)))
+    h, w = unit.shape
+    centre = camera.expected_dn(unit, input_unit="W/(m2 sr)")[h // 2, w // 2] - spec.black_level_dn
+    level = FLAT_FIELD_SHARE * (spec.saturation_dn - spec.black_level_dn) / centre
+    cap = camera.capture(level * unit, seed=seed, input_unit="W/(m2 sr)")
+    return Frame(cap.image_dn, 0.0, bit_depth=cap.bit_depth)
 
 
 def downlook_camera_sensor_spec(scn, **overrides) -> CameraSensorSpec:

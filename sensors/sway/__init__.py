@@ -14,7 +14,7 @@ from sensors.sway.calibration import (CalibrationResult, SwayCalibration, calibr
 from sensors.sway.contract import REASONS, STEPS, ImageLine, Publisher, SwayReading, SwayResult, SwaySensor
 from sensors.sway.downlook import (REASONS_2D, STEPS_2D, DownlookCalibration, DownlookParams, DownlookReading,
                                    DownlookSwaySensor, TargetPattern)
-from sensors.sway.downlook_calibration import DownlookCalibrationResult, calibrate_downlook
+from sensors.sway.downlook_calibration import DownlookCalibrationResult, calibrate_downlook, fit_flat_field
 from sensors.sway.paper import PaperParams
 from sensors.sway.refined import RefinedParams
 from sensors.sway.sensor import METHODS, RopeSwaySensor
@@ -22,7 +22,8 @@ from sensors.sway.temporal import PendulumKalman, TemporalConfig, frequency_resp
 
 __all__ = [
     "CalibrationResult", "DownlookCalibration", "DownlookCalibrationResult", "DownlookParams", "DownlookReading",
-    "DownlookSwaySensor", "REASONS_2D", "STEPS_2D", "TargetPattern", "calibrate_downlook", "ImageLine", "METHODS", "PaperParams", "PendulumKalman", "Publisher", "REASONS",
+    "DownlookSwaySensor", "REASONS_2D", "STEPS_2D", "TargetPattern", "calibrate_downlook",
+    "fit_flat_field", "ImageLine", "METHODS", "PaperParams", "PendulumKalman", "Publisher", "REASONS",
     "RefinedParams", "RopeSwaySensor", "STEPS", "SwayCalibration", "SwayReading", "SwayResult", "SwaySensor",
     "TemporalConfig", "calibrate_pivot", "calibrate_plane", "calibrate_rest", "fit_plane_matrix",
     "frequency_response",

@@ -13,6 +13,10 @@ length ``L`` (from the hoist encoder or a tape: the only outside input). From th
   perspective offset of a large, slightly oblique disc does not leak into the fit. The camera's yaw
   about the vertical is not observable at rest; it stays as given (mechanical alignment; a yaw
   error ``e`` leaks ``e * theta_y`` into ``theta_x`` and back).
+
+The lens' fall-off (relative illumination, the flat field) comes from a flat-field frame: the camera
+looking at a uniform radiance (a diffuser over the lens, lit evenly), fitted by
+:func:`fit_flat_field` into the calibration's ``flat_field_gain``.
 """
 from __future__ import annotations
 
@@ -25,7 +29,7 @@ from scipy.optimize import least_squares
 
 from sensors.common import Frame, SensorInputError
 from sensors.sway.downlook import DownlookSwaySensor
-from sensors.sway.downlook_contract import DownlookCalibration, DownlookParams
+from sensors.sway.downlook_contract import DownlookCalibration, DownlookParams, field_angle_tan2
 from sensors.sway.downlook_geometry import disc_image_centre
 
 
@@ -72,6 +76,34 @@ def _fit_size(cal: DownlookCalibration, blobs, lengths: np.ndarray, fit_var: boo
         raise SensorInputError(f"rest frames give a non-positive target radius^2 ({r2:.3g} m^2)")
     misfit = (g * r2 + v / f2 - raw) / raw
     return math.sqrt(r2), float(v), float(np.sqrt(np.mean(misfit ** 2)))
+
+
+def fit_flat_field(flat: Frame, cal: DownlookCalibration, *, degree: int = 2) -> tuple[float, ...]:
+    """The gain that undoes the lens' fall-off, from a flat-field frame: ``flat_field_gain`` coefficients.
+
+    ``flat`` shows a uniform radiance (well above black, nowhere clipped); the inverse of every
+    pixel's DN above black is fitted (least squares) by a polynomial of ``degree`` in ``s`` (tan^2
+    of the field angle, :class:`DownlookCalibration`: cos^4 fall-off is degree 2 exactly; higher
+    degrees chase the noise of the few corner pixels: 1e-3 off at degree 3, 1.2e-4 at 2, measured),
+    then scaled to 1 at the principal point. A radial model of the whole frame averages the noise of
+    ~10^4-10^5 pixels. Raises SensorInputError on a frame that is too dark, clipped or the wrong size.
+    """
+    img = flat.image
+    if img.shape != (cal.height_px, cal.width_px):
+        raise SensorInputError(f"flat-field frame is {img.shape[1]}x{img.shape[0]} px, the calibration is for "
+                               f"{cal.width_px}x{cal.height_px}")
+    if not 1 <= degree <= 8:
+        raise SensorInputError(f"degree must be 1..8, got {degree}")
+    dn = img.astype(np.float64) - cal.black_level_dn
+    full = flat.saturation_dn - cal.black_level_dn
+    if np.count_nonzero(img >= flat.saturation_dn) > 0.001 * img.size or np.median(dn) < 0.05 * full:
+        raise SensorInputError(f"a flat-field frame must lie well above black and below full scale: median "
+                               f"{float(np.median(dn)):.1f} DN above black, {int(np.count_nonzero(img >= flat.saturation_dn))} "
+                               f"px at full scale ({flat.saturation_dn} DN)")
+    coef = np.polynomial.polynomial.polyfit(field_angle_tan2(cal).ravel(), 1.0 / np.maximum(dn.ravel(), 1.0), degree)
+    if coef[0] <= 0:
+        raise SensorInputError(f"the flat-field fit gives {1 / coef[0]:.3g} DN at the principal point")
+    return tuple(float(c) for c in coef / coef[0])
 
 
 def calibrate_downlook(rest: Sequence[tuple[Frame, float]], base: DownlookCalibration, *,

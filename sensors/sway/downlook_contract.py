@@ -4,6 +4,7 @@ Conventions (frames, angles, the pattern) are stated in :mod:`sensors.sway.downl
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -60,6 +61,12 @@ class DownlookCalibration:
     black_level_dn       DN     the camera's black level
     hoist_m_per_count    m      hoist encoder scale; None: rope length from the target's size
     hoist_zero_m         m      rope length at hoist count 0
+    flat_field_gain      -      the lens' fall-off undone (flat field): coefficients ``g_k`` of the
+                                gain ``G(s) = sum g_k s^k = 1 / relative illumination``, with
+                                ``s = ((u - cx) / fx)^2 + ((v - cy) / fy)^2`` (tan^2 of the field
+                                angle on a pinhole; cos^4 fall-off is ``(1, 2, 1)`` exactly),
+                                ``g_0 = 1``; the sensor multiplies the target's pixels by it.
+                                Empty: a flat field.
     ===================  =====  ===============================================================
 
     The principal point ``(cx, cy)`` is in the pixel-centre convention of this package: the point
@@ -84,6 +91,7 @@ class DownlookCalibration:
     black_level_dn: float = 0.0
     hoist_m_per_count: float | None = None
     hoist_zero_m: float = 0.0
+    flat_field_gain: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         r = np.asarray(self.cam_to_trolley, float)
@@ -92,6 +100,9 @@ class DownlookCalibration:
         if min(self.fx, self.fy) <= 0 or min(self.width_px, self.height_px) <= 0:
             raise SensorInputError(f"focal lengths and frame size must be positive, got fx={self.fx}, "
                                    f"fy={self.fy}, {self.width_px}x{self.height_px}")
+        if self.flat_field_gain and not math.isclose(self.flat_field_gain[0], 1.0, rel_tol=1e-9):
+            raise SensorInputError(f"flat_field_gain must be 1 at the principal point (g_0 = 1), got "
+                                   f"g_0 = {self.flat_field_gain[0]!r}")
 
     @property
     def distorted(self) -> bool:
@@ -106,6 +117,26 @@ class DownlookCalibration:
 
     def rotation(self) -> np.ndarray:
         return np.asarray(self.cam_to_trolley, float)
+
+    def flat_field_gain_map(self) -> np.ndarray | None:
+        """The gain ``G`` per pixel (H, W) float32 that undoes the lens' fall-off; None for a flat field.
+
+        Raises SensorInputError when the model is not positive everywhere on the frame.
+        """
+        if not self.flat_field_gain:
+            return None
+        gain = np.polynomial.polynomial.polyval(field_angle_tan2(self), self.flat_field_gain)
+        if not np.all(gain > 0):
+            raise SensorInputError(f"flat_field_gain {self.flat_field_gain!r} falls to {float(gain.min()):.3g} "
+                                   f"on the frame: it must stay positive")
+        return gain.astype(np.float32)
+
+
+def field_angle_tan2(cal: DownlookCalibration) -> np.ndarray:
+    """``s = ((u - cx) / fx)^2 + ((v - cy) / fy)^2`` at every pixel centre (H, W): the flat field's variable."""
+    u = (np.arange(cal.width_px) + 0.5 - cal.cx) / cal.fx
+    v = (np.arange(cal.height_px) + 0.5 - cal.cy) / cal.fy
+    return u[None, :] ** 2 + v[:, None] ** 2
 
 
 @dataclass(frozen=True)

@@ -30,11 +30,12 @@ def _components(binary: np.ndarray):
 
 
 class Maps:
-    """Undistorted normalised coordinates of pixel centres and each pixel's normalised area."""
+    """Undistorted normalised coordinates of pixel centres, each pixel's normalised area, the flat-field gain."""
 
     def __init__(self, cal: DownlookCalibration) -> None:
         self.cal = cal
         self.full = None
+        self.gain = cal.flat_field_gain_map()
         if cal.distorted:
             h, w = cal.height_px, cal.width_px
             crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-12)
@@ -195,7 +196,9 @@ def _rim_background(res: np.ndarray, core: np.ndarray, blocked: np.ndarray, gy: 
     dx = np.arange(w, dtype=np.float32)[None, :] - np.float32(cu)
     rho2 = (np.float32(inv[0, 0]) * dx * dx + np.float32(2 * inv[0, 1]) * dx * dy) + np.float32(inv[1, 1]) * dy * dy
     r_in, r_mid, r_out = r_eq + _RIM_IN_PX, r_eq + 0.5 * (_RIM_IN_PX + _RIM_OUT_PX), r_eq + _RIM_OUT_PX
-    ay, ax = np.nonzero((rho2 >= r_in * r_in) & (rho2 <= r_out * r_out) & ~blocked)
+    band = cv2.inRange(rho2, r_in * r_in, r_out * r_out)
+    band[blocked] = 0
+    ay, ax = np.nonzero(band)
     k = int(min(64, max(8, 2 * math.pi * (r_eq + 5) / 6)))
     if ay.size < 3 * k:
         return np.zeros(gy.size, np.float32), np.zeros(gy.size, np.intp), sigma_bg, 0.0
@@ -278,7 +281,8 @@ class Analysis:
         plane = _Plane(raw, cal.black_level_dn)
         # segmentation on the raw DN at half the peak's height over the border's level: a gentle
         # background slope moves that level by far less than half the disc's contrast
-        peak = float(raw.max()) - cal.black_level_dn - plane.median
+        raw_max = float(raw.max())
+        peak = raw_max - cal.black_level_dn - plane.median
         full = self.sat - cal.black_level_dn
         if peak < max(p.detect_snr * plane.sigma, p.min_contrast * full):
             return NoMeasurement("target_lost", f"the brightest pixel is {peak:.1f} DN above the "
@@ -303,11 +307,24 @@ class Analysis:
         edge = self._edge(stats[main], raw.shape, u0, v0)
         if edge is not None:
             return edge
-        return self._moments(raw, plane, labels, stats, main, marker, u0, v0)
+        return self._moments(raw, raw_max, plane, labels, stats, main, marker, u0, v0)
 
-    def _signal(self, raw, u: int, v: int, y0: int, y1: int, x0: int, x1: int) -> np.ndarray:
-        """The window's box ``[y0:y1, x0:x1]`` (image column ``u``, row ``v`` at its top left) above black [DN], float32."""
-        return raw[y0:y1, x0:x1].astype(np.float32) - np.float32(self.cal.black_level_dn)
+    def _signal(self, raw, plane: _Plane, u0: int, v0: int, y0: int, y1: int, x0: int, x1: int):
+        """``(signal, plane)`` on the window's box ``[y0:y1, x0:x1]`` [DN above black], float32.
+
+        With a flat field (the calibration's relative illumination) both are divided by the lens'
+        fall-off there, the window's top-left pixel being image ``(u0, v0)``: the disc's plateau is
+        then as flat as its radiance (the plane, fitted on raw DN, carries the fall-off over the
+        window's border; over the box it is the raw background).
+        """
+        sub = raw[y0:y1, x0:x1].astype(np.float32) - np.float32(self.cal.black_level_dn)
+        bg = plane.box(y0, y1, x0, x1)
+        gain = self.maps.gain
+        if gain is not None:
+            g = gain[v0 + y0:v0 + y1, u0 + x0:u0 + x1]
+            sub *= g
+            bg *= g
+        return sub, bg
 
     def _marker(self, stats, cents, order, main, shape) -> int | None:
         """The component that is the marker: the right size share and distance from the disc."""
@@ -332,7 +349,8 @@ class Analysis:
             return "retry"
         return None
 
-    def _moments(self, raw, plane: _Plane, labels, stats, main, marker, u0, v0) -> Blob | NoMeasurement:
+    def _moments(self, raw, raw_max: float, plane: _Plane, labels, stats, main, marker, u0,
+                 v0) -> Blob | NoMeasurement:
         """Checks, coverage weights and moments of the disc (module docstring, step 2).
 
         Dense over the disc's box: the coverage weights are zero off the disc's 2-px dilation, the
@@ -351,12 +369,11 @@ class Analysis:
         inner = cv2.erode(core, self.kernel).astype(bool)
         if not inner.any():
             inner = core.astype(bool)
-        clipped = int(np.count_nonzero(raw[y0:y1, x0:x1][grown] >= self.sat))
+        clipped = int(np.count_nonzero(raw[y0:y1, x0:x1][grown] >= self.sat)) if raw_max >= self.sat else 0
         if clipped > p.saturated_share * st[cv2.CC_STAT_AREA]:
             return NoMeasurement("saturated", f"{clipped} of the target's {int(st[cv2.CC_STAT_AREA])} px are at "
                                  f"full scale ({self.sat:g} DN)")
-        sub = self._signal(raw, u0 + x0, v0 + y0, y0, y1, x0, x1)
-        bg = plane.box(y0, y1, x0, x1)
+        sub, bg = self._signal(raw, plane, u0, v0, y0, y1, x0, x1)
         sigma_bg = plane.sigma
         level = sub[inner]
         top = _median(level)
@@ -438,7 +455,8 @@ class Analysis:
         core = (lab == k).astype(np.uint8)
         blocked = cv2.dilate(((lab != k) & (lab > 0)).astype(np.uint8), self.kernel).astype(bool)
         grown = cv2.dilate(core, self.kernel).astype(bool) & ~blocked
-        res = self._signal(raw, u0 + x0, v0 + y0, y0, y1, x0, x1) - plane.box(y0, y1, x0, x1)
+        sub, bg = self._signal(raw, plane, u0, v0, y0, y1, x0, x1)
+        res = sub - bg
         frame = _border(*res.shape)[0]
         res -= np.float32(_median(res.ravel()[frame]))
         res *= grown

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from harness.camera.sensor import CameraSensor, LensSpec
-from harness.experiment.downlook import capture_downlook_frames, downlook_camera_sensor_spec, nominal_calibration
+from harness.experiment.downlook import (capture_downlook_frames, downlook_camera_sensor_spec, flat_field_frame,
+                                         nominal_calibration)
 from harness.render.downlook import DownlookRenderer
 from scenes.rig import reference_pose
 from scenes.scenario import load_preset
@@ -41,10 +42,11 @@ def rendered():
     return scn, poses, images
 
 
-def _errors(scn, poses, images, lens: LensSpec):
+def _errors(scn, poses, images, lens: LensSpec, *, flat_field: bool = False):
     cam = CameraSensor(downlook_camera_sensor_spec(scn, exposure_s=EXPOSURE_S, lens=lens))
     frames, truth = capture_downlook_frames(scn, poses, images, cam, seed=0)
-    sensor_cal = nominal_calibration(scn, black_level_dn=cam.spec.black_level_dn)
+    sensor_cal = nominal_calibration(scn, black_level_dn=cam.spec.black_level_dn,
+                                     flat_field=flat_field_frame(cam, seed=99) if flat_field else None)
     err = []
     for f, t in zip(frames, truth):
         r = DownlookSwaySensor(sensor_cal).measure(f)
@@ -52,7 +54,7 @@ def _errors(scn, poses, images, lens: LensSpec):
         err.append((r.sway_x_deg - t["sway_x_deg"], r.sway_y_deg - t["sway_y_deg"]))
     e = np.array(err)
     stats = {"rmse_deg": np.sqrt((e ** 2).mean(axis=0)), "bias_deg": e.mean(axis=0), "max_deg": np.abs(e).max(axis=0)}
-    print(f"\n{lens}: " + ", ".join(f"{k} (x, y) = ({v[0]:.4f}, {v[1]:.4f})" for k, v in stats.items()))
+    print(f"\n{lens}, flat field {flat_field}: " + ", ".join(f"{k} (x, y) = ({v[0]:.4f}, {v[1]:.4f})" for k, v in stats.items()))
     return stats
 
 
@@ -67,14 +69,19 @@ def test_flat_field_camera_meets_the_issue_bounds(rendered):
 
 
 def test_vignetting_is_what_limits_a_real_lens(rendered):
-    """With cos^4 fall-off (a real lens) the figures are reported, not bounded by the required ones: the
-    sensor takes the disc's plateau as uniform, the fall-off tilts it and the coverage centroid moves
-    toward the image centre. The claim checked: that, not render noise, is the error (the same
-    renders through a flat-field lens are several times better). Missing in the sensor: a
-    flat-field (relative illumination) correction in its calibration."""
+    """With cos^4 fall-off (a real lens) and no flat field in the calibration the sensor takes the
+    disc's plateau as uniform, the fall-off tilts it and the coverage centroid moves toward the
+    image centre: several times the error of the same renders through a flat-field lens."""
     flat = _errors(*rendered, LensSpec(f_number=8.0, focal_length_mm=8.0, cos4_falloff=False))
     real = _errors(*rendered, LensSpec(f_number=8.0, focal_length_mm=8.0, cos4_falloff=True))
     assert real["rmse_deg"].max() > 3 * flat["rmse_deg"].max()
+
+
+def test_a_flat_field_calibration_meets_the_issue_bounds_with_a_real_lens(rendered):
+    """The same cos^4 lens with the relative illumination fitted at commissioning from a flat-field
+    frame (a uniform radiance through the camera model: no scene, no truth) in the calibration."""
+    real = _errors(*rendered, LensSpec(f_number=8.0, focal_length_mm=8.0, cos4_falloff=True), flat_field=True)
+    assert _within_issue_bounds(real)
 
 
 def test_tracking_a_motion_blurred_elliptical_sway():
