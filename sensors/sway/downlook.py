@@ -30,7 +30,9 @@ looked at for a second target):
    component is the disc, a small one at the pattern's offset the marker; a second large one is
    ``two_targets``; a disc touching the image edge is ``occluded``.
 2. Coverage weights ``c = (I - b(x)) / (T - b(x))`` (``T`` the disc's plateau), exact for an opaque
-   uniform disc, on the disc dilated by 2 px (partial pixels count), in undistorted normalised
+   uniform disc, with ``I`` and ``b`` multiplied by the calibration's flat-field gain (the lens'
+   fall-off would tilt the plateau and pull the centroid toward the image centre: 0.013 deg on
+   rendered frames), on the disc dilated by 2 px (partial pixels count), in undistorted normalised
    coordinates (per-pixel map and area element when there is distortion, so no centroid bias
    from the lens): the centroid and second moments. The background ``b`` is a plane fitted to the
    window's border plus, on the disc's rim, a per-direction correction from an annulus just

@@ -96,10 +96,10 @@ def fit_flat_field(flat: Frame, cal: DownlookCalibration, *, degree: int = 2) ->
         raise SensorInputError(f"degree must be 1..8, got {degree}")
     dn = img.astype(np.float64) - cal.black_level_dn
     full = flat.saturation_dn - cal.black_level_dn
-    if np.count_nonzero(img >= flat.saturation_dn) > 0.001 * img.size or np.median(dn) < 0.05 * full:
+    clipped, median = int(np.count_nonzero(img >= flat.saturation_dn)), float(np.median(dn))
+    if clipped > 0.001 * img.size or median < 0.05 * full:
         raise SensorInputError(f"a flat-field frame must lie well above black and below full scale: median "
-                               f"{float(np.median(dn)):.1f} DN above black, {int(np.count_nonzero(img >= flat.saturation_dn))} "
-                               f"px at full scale ({flat.saturation_dn} DN)")
+                               f"{median:.1f} DN above black, {clipped} px at full scale ({flat.saturation_dn} DN)")
     coef = np.polynomial.polynomial.polyfit(field_angle_tan2(cal).ravel(), 1.0 / np.maximum(dn.ravel(), 1.0), degree)
     if coef[0] <= 0:
         raise SensorInputError(f"the flat-field fit gives {1 / coef[0]:.3g} DN at the principal point")

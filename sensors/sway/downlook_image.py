@@ -390,7 +390,9 @@ class Analysis:
         denom = np.maximum(np.float32(top) - bg, np.float32(1e-3))
         c = (sub - bg) / denom
         c *= grown
-        var_c = (np.float32(sigma_bg ** 2) + np.float32(sigma_top ** 2 - sigma_bg ** 2) * np.clip(c, 0, 1)) / (denom * denom)
+        var_c = np.float32(sigma_top ** 2 - sigma_bg ** 2) * np.clip(c, 0, 1)
+        var_c += np.float32(sigma_bg ** 2)
+        var_c /= denom * denom
         var_c *= grown
         sw, xc, yc, m2, cov, px = self.maps.moments(c, var_c, v0 + y0, u0 + x0, grown)
         x, y, area = self.maps.at(rr + (v0 + y0), cc + (u0 + x0))
