@@ -29,6 +29,22 @@ def _components(binary: np.ndarray):
     return cv2.connectedComponentsWithStatsWithAlgorithm(binary, 8, cv2.CV_32S, cv2.CCL_BBDT)
 
 
+def _components_in_bounds(binary: np.ndarray):
+    """:func:`_components` of a window labelled only within the bounding box of its set pixels (the
+    target's pattern fills a third of its tracking window): labels, stats and centroids in window
+    coordinates, as if the whole window had been labelled."""
+    x, y, w, h = cv2.boundingRect(binary)
+    if w == 0:
+        return 1, np.zeros(binary.shape, np.int32), np.zeros((1, 5), np.int32), np.zeros((1, 2))
+    n, lab, stats, cents = _components(binary[y:y + h, x:x + w])
+    labels = np.zeros(binary.shape, np.int32)
+    labels[y:y + h, x:x + w] = lab
+    stats[:, 0] += x
+    stats[:, 1] += y
+    cents += (x, y)
+    return n, labels, stats, cents
+
+
 class Maps:
     """Undistorted normalised coordinates of pixel centres, each pixel's normalised area, the flat-field gain."""
 
@@ -198,7 +214,7 @@ def _rim_background(res: np.ndarray, core: np.ndarray, blocked: np.ndarray, gy: 
     r_in, r_mid, r_out = r_eq + _RIM_IN_PX, r_eq + 0.5 * (_RIM_IN_PX + _RIM_OUT_PX), r_eq + _RIM_OUT_PX
     band = cv2.inRange(rho2, r_in * r_in, r_out * r_out)
     band[blocked] = 0
-    ay, ax = np.nonzero(band)
+    ay, ax = _nonzero(band)
     k = int(min(64, max(8, 2 * math.pi * (r_eq + 5) / 6)))
     if ay.size < 3 * k:
         return np.zeros(gy.size, np.float32), np.zeros(gy.size, np.intp), sigma_bg, 0.0
@@ -228,6 +244,15 @@ def _rim_background(res: np.ndarray, core: np.ndarray, blocked: np.ndarray, gy: 
     t = g - k0
     k0 = k0.astype(np.intp) % k
     return (1 - t) * means[k0] + t * means[(k0 + 1) % k], f.astype(np.intp) % k, sigma, sigma_sector
+
+
+def _nonzero(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rows and columns of a uint8 mask's set pixels in row-major order, as np.nonzero (OpenCV's is faster)."""
+    pts = cv2.findNonZero(mask)
+    if pts is None:
+        return np.zeros(0, np.intp), np.zeros(0, np.intp)
+    pts = pts.reshape(-1, 2).astype(np.intp)
+    return pts[:, 1], pts[:, 0]
 
 
 def _angle(dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
@@ -289,7 +314,7 @@ class Analysis:
                                  f"background (noise {plane.sigma:.2f} DN)")
         thr = cal.black_level_dn + plane.median + 0.5 * peak
         binary = cv2.threshold(raw, thr, 1, cv2.THRESH_BINARY)[1].astype(np.uint8, copy=False)
-        n, labels, stats, cents = _components(binary)
+        n, labels, stats, cents = _components_in_bounds(binary)
         if n < 2:
             return NoMeasurement("target_lost", "nothing above half the peak level")
         areas = stats[1:, cv2.CC_STAT_AREA]
@@ -349,6 +374,17 @@ class Analysis:
             return "retry"
         return None
 
+    def _masks(self, lab: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(core, blocked, grown)`` in a box of the labels: component ``k`` (uint8 0/1), the other
+        blobs dilated by 2 px (bool; no dilation when there are none, the usual case) and ``k``
+        dilated by 2 px less those."""
+        core = (lab == k).astype(np.uint8)
+        if cv2.countNonZero(core) == np.count_nonzero(lab):
+            blocked = np.zeros(lab.shape, bool)
+            return core, blocked, cv2.dilate(core, self.kernel).astype(bool)
+        blocked = cv2.dilate(((lab != k) & (lab > 0)).astype(np.uint8), self.kernel).astype(bool)
+        return core, blocked, cv2.dilate(core, self.kernel).astype(bool) & ~blocked
+
     def _moments(self, raw, raw_max: float, plane: _Plane, labels, stats, main, marker, u0,
                  v0) -> Blob | NoMeasurement:
         """Checks, coverage weights and moments of the disc (module docstring, step 2).
@@ -362,10 +398,8 @@ class Analysis:
         st = stats[main]
         x0, y0, x1, y1 = _padded_box(st, raw.shape)
         lab = labels[y0:y1, x0:x1]
-        core = (lab == main).astype(np.uint8)
         # the disc dilated by 2 px (its partial pixels), less other blobs (marker, specks) and their rims
-        blocked = cv2.dilate(((lab != main) & (lab > 0)).astype(np.uint8), self.kernel).astype(bool)
-        grown = cv2.dilate(core, self.kernel).astype(bool) & ~blocked
+        core, blocked, grown = self._masks(lab, main)
         inner = cv2.erode(core, self.kernel).astype(bool)
         if not inner.any():
             inner = core.astype(bool)
@@ -380,7 +414,7 @@ class Analysis:
         sigma_top = max(_MAD * _median(np.abs(level - top)), sigma_bg)
         # only the rim needs the local background: inside, c = (T - b) / (T - b) = 1 whatever b is
         ring = grown & ~inner
-        rr, cc = np.nonzero(ring)
+        rr, cc = _nonzero(ring.view(np.uint8))
         rim, sec, sigma_rim, sigma_sector = _rim_background(sub - bg, core, blocked, rr, cc, sigma_bg)
         bg[rr, cc] += rim.astype(np.float32)
         sigma_bg = max(min(sigma_rim, sigma_bg), 0.3)
@@ -453,10 +487,7 @@ class Analysis:
         ~8 px around the marker: the marker is small, so one level does what the disc's sectors do.
         """
         x0, y0, x1, y1 = _padded_box(st, raw.shape)
-        lab = labels[y0:y1, x0:x1]
-        core = (lab == k).astype(np.uint8)
-        blocked = cv2.dilate(((lab != k) & (lab > 0)).astype(np.uint8), self.kernel).astype(bool)
-        grown = cv2.dilate(core, self.kernel).astype(bool) & ~blocked
+        _core, _blocked, grown = self._masks(labels[y0:y1, x0:x1], k)
         sub, bg = self._signal(raw, plane, u0, v0, y0, y1, x0, x1)
         res = sub - bg
         frame = _border(*res.shape)[0]
