@@ -137,13 +137,28 @@ class Maps:
         return cal.fx * xd + cal.cx, cal.fy * yd + cal.cy
 
 
-@lru_cache(maxsize=8)
-def _border(h: int, w: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Flat indices of a h x w window's 2-px border and their column, row offsets from the middle."""
-    mask = np.zeros((h, w), bool)
-    mask[:2], mask[-2:], mask[:, :2], mask[:, -2:] = True, True, True, True
-    idx = np.flatnonzero(mask)
-    return idx, idx % w - w / 2, idx // w - h / 2
+@lru_cache(maxsize=64)
+def _border_offsets(h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
+    """Column and row offsets from the middle of a h x w array's 2-px border, in :func:`_border`'s order."""
+    cols, rows = np.arange(w) - w / 2, np.arange(h) - h / 2
+    side = rows[2:-2]
+    cc = np.concatenate((np.tile(cols, 4), np.tile(cols[:2], side.size), np.tile(cols[-2:], side.size)))
+    rr = np.concatenate((np.repeat(rows[:2], w), np.repeat(rows[-2:], w), np.repeat(side, 2), np.repeat(side, 2)))
+    return cc, rr
+
+
+def _border(a: np.ndarray) -> np.ndarray:
+    """The values of a 2-D array's 2-px border (top rows, bottom rows, left and right columns)."""
+    return np.concatenate((a[:2].ravel(), a[-2:].ravel(), a[2:-2, :2].ravel(), a[2:-2, -2:].ravel()))
+
+
+def _solve3(m, r) -> np.ndarray:
+    """``m x = r`` for a 3x3 ``m`` by its adjugate (np.linalg.solve costs ~40 us per call at this size)."""
+    (a, b, c), (d, e, f), (g, h, i) = m
+    co = ((e * i - f * h, c * h - b * i, b * f - c * e), (f * g - d * i, a * i - c * g, c * d - a * f),
+          (d * h - e * g, b * g - a * h, a * e - b * d))
+    det = a * co[0][0] + b * co[1][0] + c * co[2][0]
+    return np.array([sum(co[k][j] * r[j] for j in range(3)) / det for k in range(3)])
 
 
 class _Plane:
@@ -156,8 +171,8 @@ class _Plane:
     def __init__(self, raw: np.ndarray, black_dn: float) -> None:
         h, w = raw.shape
         self.h, self.w = h, w
-        idx, cc, rr = _border(h, w)
-        val = raw.ravel()[idx].astype(np.float64) - black_dn
+        cc, rr = _border_offsets(h, w)
+        val = _border(raw).astype(np.float64) - black_dn
         med = _median(val)
         self.median, self.sigma = med, max(_MAD * _median(np.abs(val - med)), 0.3)
         keep = np.abs(val - med) <= 4 * self.sigma
@@ -166,7 +181,7 @@ class _Plane:
         n, sx, sy = float(v.size), float(x.sum()), float(y.sum())
         sxx, sxy, syy = _dot(x, x), _dot(x, y), _dot(y, y)
         rhs = np.array([float(v.sum()), _dot(x, v), _dot(y, v)])
-        self.coef = np.linalg.solve(np.array([[n, sx, sy], [sx, sxx, sxy], [sy, sxy, syy]]), rhs)
+        self.coef = _solve3(((n, sx, sy), (sx, sxx, sxy), (sy, sxy, syy)), rhs)
 
     def box(self, y0: int, y1: int, x0: int, x1: int) -> np.ndarray:
         a, b, c = (np.float32(q) for q in self.coef)
@@ -490,8 +505,7 @@ class Analysis:
         _core, _blocked, grown = self._masks(labels[y0:y1, x0:x1], k)
         sub, bg = self._signal(raw, plane, u0, v0, y0, y1, x0, x1)
         res = sub - bg
-        frame = _border(*res.shape)[0]
-        res -= np.float32(_median(res.ravel()[frame]))
+        res -= np.float32(_median(_border(res)))
         res *= grown
         sw, xc, yc, *_ = self.maps.moments(res, None, v0 + y0, u0 + x0, grown)
         return (xc, yc) if sw > 0 else None
