@@ -63,11 +63,19 @@ def _errors(scn, poses, images, lens: LensSpec, *, flat_field: bool = False, exp
             err.append((r.sway_x_deg - t["sway_x_deg"], r.sway_y_deg - t["sway_y_deg"]))
         else:
             reasons.append(f"{r.reason}: {r.detail}")
-    e = np.array(err).reshape(-1, 2)
-    stats = {"rmse_deg": np.sqrt((e ** 2).mean(axis=0)), "bias_deg": e.mean(axis=0), "max_deg": np.abs(e).max(axis=0)}
-    print(f"\n{lens}, flat field {flat_field}: " + ", ".join(f"{k} (x, y) = ({v[0]:.4f}, {v[1]:.4f})" for k, v in stats.items())
-          + f", dropouts {len(reasons)}/{len(frames)} {reasons}")
-    return {**stats, "dropouts": len(reasons) / len(frames)}
+    stats = _stats(np.array(err).reshape(-1, 2), len(reasons) / len(frames))
+    print(f"\n{lens}, flat field {flat_field}: {_figures(stats)}, dropouts {len(reasons)}/{len(frames)} {reasons}")
+    return stats
+
+
+def _stats(e: np.ndarray, dropouts: float = 0.0) -> dict:
+    """Per-axis RMSE, bias and max [deg] of (n, 2) errors, with the dropout share."""
+    return {"rmse_deg": np.sqrt((e ** 2).mean(axis=0)), "bias_deg": e.mean(axis=0), "max_deg": np.abs(e).max(axis=0),
+            "dropouts": dropouts}
+
+
+def _figures(stats: dict) -> str:
+    return ", ".join(f"{k} (x, y) = ({stats[k][0]:.4f}, {stats[k][1]:.4f})" for k in ("rmse_deg", "bias_deg", "max_deg"))
 
 
 def _within_issue_bounds(stats, rmse_deg: float = RMSE_DEG) -> bool:
@@ -116,8 +124,8 @@ def test_tracking_a_motion_blurred_elliptical_sway():
         err.append((r.sway_x_deg - t["sway_x_deg"], r.sway_y_deg - t["sway_y_deg"]))
     e = np.array(err)
     assert np.ptp([t["sway_y_deg"] for t in truth]) > 1.0          # it does sway in both axes
-    stats = {"rmse_deg": np.sqrt((e ** 2).mean(axis=0)), "bias_deg": e.mean(axis=0), "max_deg": np.abs(e).max(axis=0)}
-    print("\nsequence: " + ", ".join(f"{k} (x, y) = ({v[0]:.4f}, {v[1]:.4f})" for k, v in stats.items()))
+    stats = _stats(e)
+    print(f"\nsequence: {_figures(stats)}")
     assert _within_issue_bounds(stats)
 
 
