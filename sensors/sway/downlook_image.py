@@ -225,7 +225,9 @@ def _rim_background(res: np.ndarray, core: np.ndarray, blocked: np.ndarray, gy: 
     h, w = res.shape
     dy = np.arange(h, dtype=np.float32)[:, None] - np.float32(cv_)
     dx = np.arange(w, dtype=np.float32)[None, :] - np.float32(cu)
-    rho2 = (np.float32(inv[0, 0]) * dx * dx + np.float32(2 * inv[0, 1]) * dx * dy) + np.float32(inv[1, 1]) * dy * dy
+    rho2 = (np.float32(2 * inv[0, 1]) * dx) * dy          # one full-size product, the squares as a row and a column
+    rho2 += np.float32(inv[0, 0]) * dx * dx
+    rho2 += np.float32(inv[1, 1]) * dy * dy
     r_in, r_mid, r_out = r_eq + _RIM_IN_PX, r_eq + 0.5 * (_RIM_IN_PX + _RIM_OUT_PX), r_eq + _RIM_OUT_PX
     band = cv2.inRange(rho2, r_in * r_in, r_out * r_out)
     band[blocked] = 0
@@ -237,7 +239,7 @@ def _rim_background(res: np.ndarray, core: np.ndarray, blocked: np.ndarray, gy: 
     vals = res[ay, ax].astype(np.float64)
     ok = np.abs(vals - _median(vals)) <= 4 * sigma_bg
     vals, ay, ax = vals[ok], ay[ok], ax[ok]
-    sec = (_angle(ax - cu, ay - cv_) * scale).astype(np.intp) % k
+    sec = (_angle(ax, ay, cu, cv_) * scale).astype(np.intp) % k
     outer = rho2[ay, ax] > r_mid * r_mid
     counts = np.bincount(sec, minlength=k)
     means = np.bincount(sec, vals, minlength=k) / np.maximum(counts, 1)
@@ -248,12 +250,13 @@ def _rim_background(res: np.ndarray, core: np.ndarray, blocked: np.ndarray, gy: 
     both = (n_in >= 2) & (n_out >= 2)
     sigma_sector = 0.0
     if both.any():
-        s_out = np.bincount(sec, vals * outer, minlength=k)
-        d = (means * counts - s_out)[both] / n_in[both] - s_out[both] / n_out[both]
-        excess = float(np.mean(d * d - sigma ** 2 * (1 / n_in[both] + 1 / n_out[both])))
+        s_out = np.bincount(sec, vals * outer, minlength=k)[both]
+        m_in, m_out = n_in[both], n_out[both]
+        d = (means[both] * counts[both] - s_out) / m_in - s_out / m_out
+        excess = float((d * d - sigma ** 2 * (1 / m_in + 1 / m_out)).sum()) / d.size
         sigma_sector = 2.25 * math.sqrt(max(excess, 0.0))
     # the grown pixels get the correction of their direction, interpolated between sector centres
-    f = _angle(gx - cu, gy - cv_) * scale
+    f = _angle(gx, gy, cu, cv_) * scale
     g = f - 0.5
     k0 = np.floor(g)
     t = g - k0
@@ -270,10 +273,15 @@ def _nonzero(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return pts[:, 1], pts[:, 0]
 
 
-def _angle(dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
-    """Direction of ``(dx, dy)`` in [0, 2 pi) [rad]: OpenCV's phase, 30x faster than np.arctan2 here
-    and within 0.01 deg of it (measured), far below a sector's 5.6 deg or more."""
-    return cv2.phase(np.asarray(dx, np.float32), np.asarray(dy, np.float32)).ravel().astype(np.float64)
+def _angle(cols: np.ndarray, rows: np.ndarray, cu: float, cv_: float) -> np.ndarray:
+    """Direction of pixels ``(cols, rows)`` seen from ``(cu, cv_)`` in [0, 2 pi) [rad], float32: OpenCV's
+    phase, 30x faster than np.arctan2 here and within 0.01 deg of it (measured), far below a sector's
+    5.6 deg or more."""
+    dx = cols.astype(np.float32)
+    dx -= np.float32(cu)
+    dy = rows.astype(np.float32)
+    dy -= np.float32(cv_)
+    return cv2.phase(dx, dy).ravel()
 
 
 def _sector_covariance(dx, dy, sens, sector, sigma_sector: float) -> np.ndarray:
