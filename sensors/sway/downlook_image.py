@@ -184,10 +184,11 @@ class _Plane:
         self.coef = _solve3(((n, sx, sy), (sx, sxx, sxy), (sy, sxy, syy)), rhs)
 
     def box(self, y0: int, y1: int, x0: int, x1: int) -> np.ndarray:
-        a, b, c = (np.float32(q) for q in self.coef)
-        cols = np.arange(x0, x1, dtype=np.float32) - np.float32(self.w / 2)
-        rows = np.arange(y0, y1, dtype=np.float32) - np.float32(self.h / 2)
-        return a + b * cols[None, :] + c * rows[:, None]
+        a, b, c = self.coef
+        # one full-size sum: the row and column terms are evaluated as a column and a row
+        cols = (np.arange(x0, x1) - self.w / 2) * b
+        rows = (np.arange(y0, y1) - self.h / 2) * c + a
+        return np.add(rows.astype(np.float32)[:, None], cols.astype(np.float32)[None, :])
 
 
 #: the annulus outside the disc's half-level outline that gives the background around it [px]
@@ -365,7 +366,7 @@ class Analysis:
         then as flat as its radiance (the plane, fitted on raw DN, carries the fall-off over the
         window's border; over the box it is the raw background).
         """
-        sub = raw[y0:y1, x0:x1].astype(np.float32) - np.float32(self.cal.black_level_dn)
+        sub = np.subtract(raw[y0:y1, x0:x1], np.float32(self.cal.black_level_dn), dtype=np.float32)
         bg = plane.box(y0, y1, x0, x1)
         gain = self.maps.gain
         if gain is not None:
