@@ -23,12 +23,35 @@ def _median(a: np.ndarray) -> float:
     k = a.size // 2
     return float(np.partition(a, k)[k])
 
+def _components(binary: np.ndarray):
+    """8-connected components with their stats and centroids (OpenCV's): the BBDT algorithm, 3x faster
+    than OpenCV's default (Spaghetti) with stats on these windows (measured: 88 vs 291 us at 200x200)."""
+    return cv2.connectedComponentsWithStatsWithAlgorithm(binary, 8, cv2.CV_32S, cv2.CCL_BBDT)
+
+
+def _components_in_bounds(binary: np.ndarray):
+    """:func:`_components` of a window labelled only within the bounding box of its set pixels (the
+    target's pattern fills a third of its tracking window): labels, stats and centroids in window
+    coordinates, as if the whole window had been labelled."""
+    x, y, w, h = cv2.boundingRect(binary)
+    if w == 0:
+        return 1, np.zeros(binary.shape, np.int32), np.zeros((1, 5), np.int32), np.zeros((1, 2))
+    n, lab, stats, cents = _components(binary[y:y + h, x:x + w])
+    labels = np.zeros(binary.shape, np.int32)
+    labels[y:y + h, x:x + w] = lab
+    stats[:, 0] += x
+    stats[:, 1] += y
+    cents += (x, y)
+    return n, labels, stats, cents
+
+
 class Maps:
-    """Undistorted normalised coordinates of pixel centres and each pixel's normalised area."""
+    """Undistorted normalised coordinates of pixel centres, each pixel's normalised area, the flat-field gain."""
 
     def __init__(self, cal: DownlookCalibration) -> None:
         self.cal = cal
         self.full = None
+        self.gain = cal.flat_field_gain_map()
         if cal.distorted:
             h, w = cal.height_px, cal.width_px
             crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-12)
@@ -59,6 +82,51 @@ class Maps:
         return (mx[rows, cols].astype(np.float64), my[rows, cols].astype(np.float64),
                 ma[rows, cols].astype(np.float64))
 
+    def moments(self, w: np.ndarray, var: np.ndarray | None, r0: int, c0: int, mask: np.ndarray):
+        """Area-weighted moments of the dense weight box ``w`` (zero off the blob ``mask``), top-left
+        image pixel ``(r0, c0)``: ``(sum of weights x area, xc, yc, m2, cov, px)``.
+
+        ``xc, yc`` the weighted centroid and ``m2`` the 2x2 second central moments (normalised
+        units); ``cov`` the centroid's covariance from independent weight noise of variance ``var``
+        (None: zeros); ``px`` a pixel's mean normalised area on the blob. Without distortion every
+        pixel has the same area and ``x`` is linear in the column, so OpenCV's moments (double
+        accumulators) give it all in two passes; with distortion the per-pixel maps do.
+        """
+        cal = self.cal
+        if self.full is None:
+            fx, fy = cal.fx, cal.fy
+            m = cv2.moments(w)
+            m00 = m["m00"]
+            if m00 <= 0:
+                return 0.0, 0.0, 0.0, np.zeros((2, 2)), np.zeros((2, 2)), 1.0 / (fx * fy)
+            ju, iv = m["m10"] / m00, m["m01"] / m00
+            s = np.array([[1.0 / (fx * fx), 1.0 / (fx * fy)], [1.0 / (fx * fy), 1.0 / (fy * fy)]])
+            m2 = np.array([[m["mu20"], m["mu11"]], [m["mu11"], m["mu02"]]]) / m00 * s
+            cov = np.zeros((2, 2))
+            if var is not None:
+                v = cv2.moments(var)
+                if v["m00"] > 0:
+                    dj, di = v["m10"] / v["m00"] - ju, v["m01"] / v["m00"] - iv
+                    cov = np.array([[v["mu20"] + v["m00"] * dj * dj, v["mu11"] + v["m00"] * dj * di],
+                                    [v["mu11"] + v["m00"] * dj * di, v["mu02"] + v["m00"] * di * di]]) / (m00 * m00) * s
+            px = 1.0 / (fx * fy)
+            return (m00 * px, (c0 + ju + 0.5 - cal.cx) / fx, (r0 + iv + 0.5 - cal.cy) / fy, m2, cov, px)
+        h, wd = w.shape
+        mx, my, ma = (a[r0:r0 + h, c0:c0 + wd].astype(np.float64) for a in self.full)
+        wa = w * ma
+        sw = float(wa.sum())
+        if sw <= 0:
+            return 0.0, 0.0, 0.0, np.zeros((2, 2)), np.zeros((2, 2)), float(ma[mask].mean())
+        xc, yc = _dot(wa, mx) / sw, _dot(wa, my) / sw
+        dx, dy = mx - xc, my - yc
+        dxx, dxy, dyy = dx * dx, dx * dy, dy * dy
+        m2 = np.array([[_dot(wa, dxx), _dot(wa, dxy)], [_dot(wa, dxy), _dot(wa, dyy)]]) / sw
+        cov = np.zeros((2, 2))
+        if var is not None:
+            va = var * ma * ma
+            cov = np.array([[_dot(va, dxx), _dot(va, dxy)], [_dot(va, dxy), _dot(va, dyy)]]) / (sw * sw)
+        return sw, xc, yc, m2, cov, float(ma[mask].mean())
+
     def to_pixel(self, x: float, y: float) -> tuple[float, float]:
         """Normalised undistorted coordinates -> distorted pixel coordinates (package convention)."""
         cal = self.cal
@@ -69,13 +137,28 @@ class Maps:
         return cal.fx * xd + cal.cx, cal.fy * yd + cal.cy
 
 
-@lru_cache(maxsize=8)
-def _border(h: int, w: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Flat indices of a h x w window's 2-px border and their column, row offsets from the middle."""
-    mask = np.zeros((h, w), bool)
-    mask[:2], mask[-2:], mask[:, :2], mask[:, -2:] = True, True, True, True
-    idx = np.flatnonzero(mask)
-    return idx, idx % w - w / 2, idx // w - h / 2
+@lru_cache(maxsize=64)
+def _border_offsets(h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
+    """Column and row offsets from the middle of a h x w array's 2-px border, in :func:`_border`'s order."""
+    cols, rows = np.arange(w) - w / 2, np.arange(h) - h / 2
+    side = rows[2:-2]
+    cc = np.concatenate((np.tile(cols, 4), np.tile(cols[:2], side.size), np.tile(cols[-2:], side.size)))
+    rr = np.concatenate((np.repeat(rows[:2], w), np.repeat(rows[-2:], w), np.repeat(side, 2), np.repeat(side, 2)))
+    return cc, rr
+
+
+def _border(a: np.ndarray) -> np.ndarray:
+    """The values of a 2-D array's 2-px border (top rows, bottom rows, left and right columns)."""
+    return np.concatenate((a[:2].ravel(), a[-2:].ravel(), a[2:-2, :2].ravel(), a[2:-2, -2:].ravel()))
+
+
+def _solve3(m, r) -> np.ndarray:
+    """``m x = r`` for a 3x3 ``m`` by its adjugate (np.linalg.solve costs ~40 us per call at this size)."""
+    (a, b, c), (d, e, f), (g, h, i) = m
+    co = ((e * i - f * h, c * h - b * i, b * f - c * e), (f * g - d * i, a * i - c * g, c * d - a * f),
+          (d * h - e * g, b * g - a * h, a * e - b * d))
+    det = a * co[0][0] + b * co[1][0] + c * co[2][0]
+    return np.array([sum(co[k][j] * r[j] for j in range(3)) / det for k in range(3)])
 
 
 class _Plane:
@@ -88,8 +171,8 @@ class _Plane:
     def __init__(self, raw: np.ndarray, black_dn: float) -> None:
         h, w = raw.shape
         self.h, self.w = h, w
-        idx, cc, rr = _border(h, w)
-        val = raw.ravel()[idx].astype(np.float64) - black_dn
+        cc, rr = _border_offsets(h, w)
+        val = _border(raw).astype(np.float64) - black_dn
         med = _median(val)
         self.median, self.sigma = med, max(_MAD * _median(np.abs(val - med)), 0.3)
         keep = np.abs(val - med) <= 4 * self.sigma
@@ -98,20 +181,29 @@ class _Plane:
         n, sx, sy = float(v.size), float(x.sum()), float(y.sum())
         sxx, sxy, syy = _dot(x, x), _dot(x, y), _dot(y, y)
         rhs = np.array([float(v.sum()), _dot(x, v), _dot(y, v)])
-        self.coef = np.linalg.solve(np.array([[n, sx, sy], [sx, sxx, sxy], [sy, sxy, syy]]), rhs)
+        self.coef = _solve3(((n, sx, sy), (sx, sxx, sxy), (sy, sxy, syy)), rhs)
 
     def box(self, y0: int, y1: int, x0: int, x1: int) -> np.ndarray:
-        a, b, c = (np.float32(q) for q in self.coef)
-        cols = np.arange(x0, x1, dtype=np.float32) - np.float32(self.w / 2)
-        rows = np.arange(y0, y1, dtype=np.float32) - np.float32(self.h / 2)
-        return a + b * cols[None, :] + c * rows[:, None]
+        a, b, c = self.coef
+        # one full-size sum: the row and column terms are evaluated as a column and a row
+        cols = (np.arange(x0, x1) - self.w / 2) * b
+        rows = (np.arange(y0, y1) - self.h / 2) * c + a
+        return np.add(rows.astype(np.float32)[:, None], cols.astype(np.float32)[None, :])
 
 
 #: the annulus outside the disc's half-level outline that gives the background around it [px]
 _RIM_IN_PX, _RIM_OUT_PX = 3.0, 7.0
 
 
-def _rim_background(res: np.ndarray, core: np.ndarray, blocked: np.ndarray, grown: np.ndarray, sigma_bg: float):
+def _padded_box(st, shape) -> tuple[int, int, int, int]:
+    """``(x0, y0, x1, y1)``: a component's bounding box (its stats row) grown to hold the rim annulus."""
+    pad = int(_RIM_OUT_PX) + 3
+    return (max(int(st[0]) - pad, 0), max(int(st[1]) - pad, 0), min(int(st[0] + st[2]) + pad, shape[1]),
+            min(int(st[1] + st[3]) + pad, shape[0]))
+
+
+def _rim_background(res: np.ndarray, core: np.ndarray, blocked: np.ndarray, gy: np.ndarray, gx: np.ndarray,
+                    sigma_bg: float):
     """What the background around a blob adds to the window's plane, per direction, and how well.
 
     A textured floor is not a plane: under the disc's 2-px rim its deviation from the window's
@@ -119,14 +211,14 @@ def _rim_background(res: np.ndarray, core: np.ndarray, blocked: np.ndarray, grow
     the outline's own ellipse, other blobs excluded) is cut into sectors ~6 px long; each sector's
     mean residual, interpolated in angle, is the correction for the pixels in its direction.
 
-    Returns ``(correction, sector, sigma_white, sigma_sector)`` for the ``grown`` pixels (in
-    ``np.nonzero`` order): the correction [DN], each pixel's nearest sector, the residuals' robust
+    Returns ``(correction, sector, sigma_white, sigma_sector)`` for the rim pixels at rows ``gy``,
+    columns ``gx`` of ``res``: the correction [DN], each pixel's nearest sector, the residuals' robust
     sigma within sectors [DN], and the standard error of a sector's correction at the rim [DN]: the
     sectors' inner-half minus outer-half difference (2 px apart), less its white-noise part, scaled
     by 2.25 for the ~4.5 px from the annulus' middle to the rim (a smooth texture changes about
     linearly over so little).
     """
-    m = cv2.moments(core, binaryImage=True)
+    m = cv2.moments(core)              # (a 0/1 image: binaryImage=True is the same, 5x slower)
     cu, cv_ = m["m10"] / m["m00"], m["m01"] / m["m00"]
     mu = np.array([[m["mu20"], m["mu11"]], [m["mu11"], m["mu02"]]]) / m["m00"]
     r_eq = 2.0 * max(_det2(mu), 1e-12) ** 0.25
@@ -134,10 +226,13 @@ def _rim_background(res: np.ndarray, core: np.ndarray, blocked: np.ndarray, grow
     h, w = res.shape
     dy = np.arange(h, dtype=np.float32)[:, None] - np.float32(cv_)
     dx = np.arange(w, dtype=np.float32)[None, :] - np.float32(cu)
-    rho2 = (np.float32(inv[0, 0]) * dx * dx + np.float32(2 * inv[0, 1]) * dx * dy) + np.float32(inv[1, 1]) * dy * dy
+    rho2 = (np.float32(2 * inv[0, 1]) * dx) * dy          # one full-size product, the squares as a row and a column
+    rho2 += np.float32(inv[0, 0]) * dx * dx
+    rho2 += np.float32(inv[1, 1]) * dy * dy
     r_in, r_mid, r_out = r_eq + _RIM_IN_PX, r_eq + 0.5 * (_RIM_IN_PX + _RIM_OUT_PX), r_eq + _RIM_OUT_PX
-    ay, ax = np.nonzero((rho2 >= r_in * r_in) & (rho2 <= r_out * r_out) & ~blocked)
-    gy, gx = np.nonzero(grown)
+    band = cv2.inRange(rho2, r_in * r_in, r_out * r_out)
+    band[blocked] = 0
+    ay, ax = _nonzero(band)
     k = int(min(64, max(8, 2 * math.pi * (r_eq + 5) / 6)))
     if ay.size < 3 * k:
         return np.zeros(gy.size, np.float32), np.zeros(gy.size, np.intp), sigma_bg, 0.0
@@ -145,7 +240,7 @@ def _rim_background(res: np.ndarray, core: np.ndarray, blocked: np.ndarray, grow
     vals = res[ay, ax].astype(np.float64)
     ok = np.abs(vals - _median(vals)) <= 4 * sigma_bg
     vals, ay, ax = vals[ok], ay[ok], ax[ok]
-    sec = ((np.arctan2(ay - cv_, ax - cu) + math.pi) * scale).astype(np.intp) % k
+    sec = (_angle(ax, ay, cu, cv_) * scale).astype(np.intp) % k
     outer = rho2[ay, ax] > r_mid * r_mid
     counts = np.bincount(sec, minlength=k)
     means = np.bincount(sec, vals, minlength=k) / np.maximum(counts, 1)
@@ -156,17 +251,38 @@ def _rim_background(res: np.ndarray, core: np.ndarray, blocked: np.ndarray, grow
     both = (n_in >= 2) & (n_out >= 2)
     sigma_sector = 0.0
     if both.any():
-        s_out = np.bincount(sec, vals * outer, minlength=k)
-        d = (means * counts - s_out)[both] / n_in[both] - s_out[both] / n_out[both]
-        excess = float(np.mean(d * d - sigma ** 2 * (1 / n_in[both] + 1 / n_out[both])))
+        s_out = np.bincount(sec, vals * outer, minlength=k)[both]
+        m_in, m_out = n_in[both], n_out[both]
+        d = (means[both] * counts[both] - s_out) / m_in - s_out / m_out
+        excess = float((d * d - sigma ** 2 * (1 / m_in + 1 / m_out)).sum()) / d.size
         sigma_sector = 2.25 * math.sqrt(max(excess, 0.0))
     # the grown pixels get the correction of their direction, interpolated between sector centres
-    f = (np.arctan2(gy - cv_, gx - cu) + math.pi) * scale
+    f = _angle(gx, gy, cu, cv_) * scale
     g = f - 0.5
     k0 = np.floor(g)
     t = g - k0
     k0 = k0.astype(np.intp) % k
     return (1 - t) * means[k0] + t * means[(k0 + 1) % k], f.astype(np.intp) % k, sigma, sigma_sector
+
+
+def _nonzero(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rows and columns of a uint8 mask's set pixels in row-major order, as np.nonzero (OpenCV's is faster)."""
+    pts = cv2.findNonZero(mask)
+    if pts is None:
+        return np.zeros(0, np.intp), np.zeros(0, np.intp)
+    pts = pts.reshape(-1, 2).astype(np.intp)
+    return pts[:, 1], pts[:, 0]
+
+
+def _angle(cols: np.ndarray, rows: np.ndarray, cu: float, cv_: float) -> np.ndarray:
+    """Direction of pixels ``(cols, rows)`` seen from ``(cu, cv_)`` in [0, 2 pi) [rad], float32: OpenCV's
+    phase, 30x faster than np.arctan2 here and within 0.01 deg of it (measured), far below a sector's
+    5.6 deg or more."""
+    dx = cols.astype(np.float32)
+    dx -= np.float32(cu)
+    dy = rows.astype(np.float32)
+    dy -= np.float32(cv_)
+    return cv2.phase(dx, dy).ravel()
 
 
 def _sector_covariance(dx, dy, sens, sector, sigma_sector: float) -> np.ndarray:
@@ -194,20 +310,6 @@ def _dot(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.multiply(a, b).sum())
 
 
-def _weighted_moments(x, y, wgt, var_w):
-    """Weighted centroid, second central moments and the centroid's 2x2 noise covariance."""
-    sw = float(wgt.sum())
-    xc, yc = _dot(wgt, x) / sw, _dot(wgt, y) / sw
-    dx, dy = x - xc, y - yc
-    dxx, dxy, dyy = dx * dx, dx * dy, dy * dy
-    m = np.array([[_dot(wgt, dxx), _dot(wgt, dxy)], [0.0, _dot(wgt, dyy)]]) / sw
-    m[1, 0] = m[0, 1]
-    # d(xc)/d(w_i) = dx_i / sw: the centroid's covariance from independent weight noise
-    cov = np.array([[_dot(var_w, dxx), _dot(var_w, dxy)], [0.0, _dot(var_w, dyy)]]) / (sw * sw)
-    cov[1, 0] = cov[0, 1]
-    return xc, yc, m, cov
-
-
 class Analysis:
     """One window's blob analysis (the module docstring's steps 1-2); see :meth:`run`."""
 
@@ -228,14 +330,15 @@ class Analysis:
         plane = _Plane(raw, cal.black_level_dn)
         # segmentation on the raw DN at half the peak's height over the border's level: a gentle
         # background slope moves that level by far less than half the disc's contrast
-        peak = float(raw.max()) - cal.black_level_dn - plane.median
+        raw_max = float(raw.max())
+        peak = raw_max - cal.black_level_dn - plane.median
         full = self.sat - cal.black_level_dn
         if peak < max(p.detect_snr * plane.sigma, p.min_contrast * full):
             return NoMeasurement("target_lost", f"the brightest pixel is {peak:.1f} DN above the "
                                  f"background (noise {plane.sigma:.2f} DN)")
         thr = cal.black_level_dn + plane.median + 0.5 * peak
         binary = cv2.threshold(raw, thr, 1, cv2.THRESH_BINARY)[1].astype(np.uint8, copy=False)
-        n, labels, stats, cents = cv2.connectedComponentsWithStats(binary, connectivity=8)
+        n, labels, stats, cents = _components_in_bounds(binary)
         if n < 2:
             return NoMeasurement("target_lost", "nothing above half the peak level")
         areas = stats[1:, cv2.CC_STAT_AREA]
@@ -253,7 +356,24 @@ class Analysis:
         edge = self._edge(stats[main], raw.shape, u0, v0)
         if edge is not None:
             return edge
-        return self._moments(raw, plane, labels, stats, main, marker, u0, v0)
+        return self._moments(raw, raw_max, plane, labels, stats, main, marker, u0, v0)
+
+    def _signal(self, raw, plane: _Plane, u0: int, v0: int, y0: int, y1: int, x0: int, x1: int):
+        """``(signal, plane)`` on the window's box ``[y0:y1, x0:x1]`` [DN above black], float32.
+
+        With a flat field (the calibration's relative illumination) both are divided by the lens'
+        fall-off there, the window's top-left pixel being image ``(u0, v0)``: the disc's plateau is
+        then as flat as its radiance (the plane, fitted on raw DN, carries the fall-off over the
+        window's border; over the box it is the raw background).
+        """
+        sub = np.subtract(raw[y0:y1, x0:x1], np.float32(self.cal.black_level_dn), dtype=np.float32)
+        bg = plane.box(y0, y1, x0, x1)
+        gain = self.maps.gain
+        if gain is not None:
+            g = gain[v0 + y0:v0 + y1, u0 + x0:u0 + x1]
+            sub *= g
+            bg *= g
+        return sub, bg
 
     def _marker(self, stats, cents, order, main, shape) -> int | None:
         """The component that is the marker: the right size share and distance from the disc."""
@@ -278,63 +398,71 @@ class Analysis:
             return "retry"
         return None
 
-    def _mask(self, labels, k, bbox_pad, shape):
-        """Component ``k`` dilated by 2 px, as (rows, cols) of the window, and the bbox offset used."""
-        x, y, w, h = bbox_pad
-        sub = (labels[y:y + h, x:x + w] == k).astype(np.uint8)
-        return cv2.dilate(sub, self.kernel), x, y
+    def _masks(self, lab: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(core, blocked, grown)`` in a box of the labels: component ``k`` (uint8 0/1), the other
+        blobs dilated by 2 px (bool; no dilation when there are none, the usual case) and ``k``
+        dilated by 2 px less those."""
+        core = (lab == k).astype(np.uint8)
+        if cv2.countNonZero(core) == np.count_nonzero(lab):
+            blocked = np.zeros(lab.shape, bool)
+            return core, blocked, cv2.dilate(core, self.kernel).astype(bool)
+        blocked = cv2.dilate(((lab != k) & (lab > 0)).astype(np.uint8), self.kernel).astype(bool)
+        return core, blocked, cv2.dilate(core, self.kernel).astype(bool) & ~blocked
 
-    def _moments(self, raw, plane: _Plane, labels, stats, main, marker, u0, v0) -> Blob | NoMeasurement:
-        """Checks, coverage weights and moments of the disc (module docstring, step 2)."""
+    def _moments(self, raw, raw_max: float, plane: _Plane, labels, stats, main, marker, u0,
+                 v0) -> Blob | NoMeasurement:
+        """Checks, coverage weights and moments of the disc (module docstring, step 2).
+
+        Dense over the disc's box: the coverage weights are zero off the disc's 2-px dilation, the
+        moments come from :meth:`Maps.moments`; only the rim (the dilation less the 2-px erosion,
+        where coverage is partial) is gathered pixel by pixel for its local background, the
+        sectors' covariance and the outline check.
+        """
         p, cal = self.p, self.cal
         st = stats[main]
-        pad = int(_RIM_OUT_PX) + 3
-        x0, y0 = max(int(st[0]) - pad, 0), max(int(st[1]) - pad, 0)
-        x1, y1 = min(int(st[0] + st[2]) + pad, raw.shape[1]), min(int(st[1] + st[3]) + pad, raw.shape[0])
+        x0, y0, x1, y1 = _padded_box(st, raw.shape)
         lab = labels[y0:y1, x0:x1]
-        core = (lab == main).astype(np.uint8)
         # the disc dilated by 2 px (its partial pixels), less other blobs (marker, specks) and their rims
-        blocked = cv2.dilate(((lab != main) & (lab > 0)).astype(np.uint8), self.kernel).astype(bool)
-        grown = cv2.dilate(core, self.kernel).astype(bool) & ~blocked
+        core, blocked, grown = self._masks(lab, main)
         inner = cv2.erode(core, self.kernel).astype(bool)
         if not inner.any():
             inner = core.astype(bool)
-        clipped = int(np.count_nonzero(raw[y0:y1, x0:x1][grown] >= self.sat))
+        clipped = int(np.count_nonzero(raw[y0:y1, x0:x1][grown] >= self.sat)) if raw_max >= self.sat else 0
         if clipped > p.saturated_share * st[cv2.CC_STAT_AREA]:
             return NoMeasurement("saturated", f"{clipped} of the target's {int(st[cv2.CC_STAT_AREA])} px are at "
                                  f"full scale ({self.sat:g} DN)")
-        sub = raw[y0:y1, x0:x1].astype(np.float32) - np.float32(cal.black_level_dn)
-        plane_box = plane.box(y0, y1, x0, x1)
+        sub, bg = self._signal(raw, plane, u0, v0, y0, y1, x0, x1)
         sigma_bg = plane.sigma
         level = sub[inner]
         top = _median(level)
         sigma_top = max(_MAD * _median(np.abs(level - top)), sigma_bg)
         # only the rim needs the local background: inside, c = (T - b) / (T - b) = 1 whatever b is
         ring = grown & ~inner
-        rim, sec, sigma_rim, sigma_sector = _rim_background(sub - plane_box, core, blocked, ring, sigma_bg)
-        bg_box = plane_box
-        bg_box[ring] += rim.astype(np.float32)
-        sector_box = np.zeros(ring.shape, np.intp)
-        sector_box[ring] = sec
-        bg, sector = bg_box[grown], sector_box[grown]
+        rr, cc = _nonzero(ring.view(np.uint8))
+        rim, sec, sigma_rim, sigma_sector = _rim_background(sub - bg, core, blocked, rr, cc, sigma_bg)
+        bg[rr, cc] += rim.astype(np.float32)
         sigma_bg = max(min(sigma_rim, sigma_bg), 0.3)
-        contrast = top - _median(bg)
+        contrast = top - _median(bg[rr, cc])
         if contrast < max(p.detect_snr * sigma_bg, p.min_contrast * (self.sat - cal.black_level_dn)):
             return NoMeasurement("target_lost", f"the blob's plateau is only {contrast:.1f} DN above the background")
-        rr, cc = np.nonzero(grown)
-        denom = np.maximum(top - bg, np.float32(1e-3))
-        c = ((sub[grown] - bg) / denom).astype(np.float64)
-        var_c = (sigma_bg ** 2 + (sigma_top ** 2 - sigma_bg ** 2) * np.clip(c, 0, 1)) / (denom * denom)
+        denom = np.maximum(np.float32(top) - bg, np.float32(1e-3))
+        c = (sub - bg) / denom
+        c *= grown
+        var_c = np.float32(sigma_top ** 2 - sigma_bg ** 2) * np.clip(c, 0, 1)
+        var_c += np.float32(sigma_bg ** 2)
+        var_c /= denom * denom
+        var_c *= grown
+        sw, xc, yc, m2, cov, px = self.maps.moments(c, var_c, v0 + y0, u0 + x0, grown)
         x, y, area = self.maps.at(rr + (v0 + y0), cc + (u0 + x0))
-        xc, yc, m2, cov = _weighted_moments(x, y, c * area, var_c.astype(np.float64) * area * area)
+        c_rim, var_rim = c[rr, cc].astype(np.float64), var_c[rr, cc].astype(np.float64)
         # d(c)/d(b) = -(1 - c) / (T - b): the rim's pixels carry a sector's background error
-        sens = area * (1.0 - np.clip(c, 0, 1)) / denom / float((c * area).sum())
-        cov += _sector_covariance(x - xc, y - yc, sens, sector, sigma_sector)
-        px = float(np.mean(area))                  # normalised area of one pixel here
+        sens = area * (1.0 - np.clip(c_rim, 0, 1)) / denom[rr, cc] / sw
+        cov = cov + _sector_covariance(x - xc, y - yc, sens, sec, sigma_sector)
         m2 -= cal.size_var_px2 * px * np.eye(2)    # what pixels and lens add
-        # the edge ring: the grown disc less its 2-px erosion (interior pixels dipped by noise stay out)
-        edge = (c - 3 * np.sqrt(var_c) > 0.1) & (c + 3 * np.sqrt(var_c) < 0.9) & ~inner[grown]
-        bad = self._outline(x - xc, y - yc, c, edge, m2, px)
+        # the edge ring: rim pixels of clearly partial coverage (interior pixels dipped by noise stay out)
+        sd = np.sqrt(var_rim)
+        edge = (c_rim - 3 * sd > 0.1) & (c_rim + 3 * sd < 0.9)
+        bad = self._outline(x - xc, y - yc, c_rim, edge, m2, px)
         if bad is not None:
             return bad
         # the tangential direction (across the radius to the principal point) carries alpha
@@ -382,24 +510,14 @@ class Analysis:
         The local background is the median residual over the plane on the 2-px frame of a box
         ~8 px around the marker: the marker is small, so one level does what the disc's sectors do.
         """
-        pad = int(_RIM_OUT_PX) + 3
-        x0, y0 = max(int(st[0]) - pad, 0), max(int(st[1]) - pad, 0)
-        x1, y1 = min(int(st[0] + st[2]) + pad, raw.shape[1]), min(int(st[1] + st[3]) + pad, raw.shape[0])
-        lab = labels[y0:y1, x0:x1]
-        core = (lab == k).astype(np.uint8)
-        blocked = cv2.dilate(((lab != k) & (lab > 0)).astype(np.uint8), self.kernel).astype(bool)
-        grown = cv2.dilate(core, self.kernel).astype(bool) & ~blocked
-        res = raw[y0:y1, x0:x1].astype(np.float32) - np.float32(self.cal.black_level_dn) - plane.box(y0, y1, x0, x1)
-        frame = _border(*res.shape)[0]
-        local = _median(res.ravel()[frame])
-        rr, cc = np.nonzero(grown)
-        s = res[grown].astype(np.float64) - local
-        x, y, area = self.maps.at(rr + v0 + y0, cc + u0 + x0)
-        w = s * area
-        sw = float(w.sum())
-        if sw <= 0:
-            return None
-        return _dot(w, x) / sw, _dot(w, y) / sw
+        x0, y0, x1, y1 = _padded_box(st, raw.shape)
+        _core, _blocked, grown = self._masks(labels[y0:y1, x0:x1], k)
+        sub, bg = self._signal(raw, plane, u0, v0, y0, y1, x0, x1)
+        res = sub - bg
+        res -= np.float32(_median(_border(res)))
+        res *= grown
+        sw, xc, yc, *_ = self.maps.moments(res, None, v0 + y0, u0 + x0, grown)
+        return (xc, yc) if sw > 0 else None
 
 
 def full_search(img: np.ndarray, cal: DownlookCalibration, p: DownlookParams,
@@ -424,7 +542,7 @@ def full_search(img: np.ndarray, cal: DownlookCalibration, p: DownlookParams,
         return NoMeasurement("target_lost", f"the brightest 4x4 block is {top - bg:.1f} DN above the background "
                              f"(block noise {sigma:.2f} DN)")
     binary = (small > np.float32(bg + 0.5 * (top - bg))).astype(np.uint8)
-    n, _labels, stats, cents = cv2.connectedComponentsWithStats(binary, connectivity=8)
+    n, _labels, stats, cents = _components(binary)
     areas = stats[1:, cv2.CC_STAT_AREA]
     order = np.argsort(areas)[::-1] + 1
     k = int(order[0])
@@ -446,17 +564,26 @@ def window(u: float, v: float, half: float, w: int, h: int) -> tuple[int, int, i
             min(int(math.ceil(v + half)), h))
 
 
-def second_target(img: np.ndarray, blob, black_dn: float, p: DownlookParams) -> NoMeasurement | None:
+def second_target(img: np.ndarray, blob, black_dn: float, p: DownlookParams,
+                  box: tuple[int, int, int, int] | None = None) -> NoMeasurement | None:
     """two_targets when the frame, decimated, holds another target-sized blob beside the tracked one.
 
     The tracked frame's window sees only its surroundings; this cheap look at every 4th pixel of
     every 4th row (8th for frames wider than 1200 px), thresholded half-way between the tracked
-    disc's background and plateau, catches a second reflector anywhere in the view.
+    disc's background and plateau, catches a second reflector anywhere in the view. With the
+    window ``box`` ``(u0, v0, u1, v1)`` the window analysed: when no pixel outside it is that bright
+    the look ends there (a second target inside the window is the window's own two_targets).
     """
     step = 4 if img.shape[1] <= 1200 else 8
     dec = img[step // 2::step, step // 2::step]
     thr = black_dn + blob.background_dn + 0.5 * (blob.level_dn - blob.background_dn)
-    n, _lab, stats, cents = cv2.connectedComponentsWithStats((dec > thr).astype(np.uint8), connectivity=8)
+    binary = (dec > thr).astype(np.uint8)
+    if box is not None:
+        # decimated pixel j is image pixel step * j + step // 2: the first at or after c is ceil((c - step // 2) / step)
+        j0, i0, j1, i1 = (max(-((step // 2 - c) // step), 0) for c in box)
+        if cv2.countNonZero(binary) == cv2.countNonZero(binary[i0:i1, j0:j1]):
+            return None
+    n, _lab, stats, cents = _components(binary)
     if n <= 2:
         return None
     u, v = blob.centroid_px
