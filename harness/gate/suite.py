@@ -101,14 +101,17 @@ def condition_hash(exp, render_code: str | None = None) -> str:
 
 
 def module_identities(tasks) -> dict[str, str]:
-    """role -> ``path[mode]`` of the modules under test, the same in every task (else a usage error)."""
+    """role -> ``path[mode]`` of the modules under test, the same in every task (else a usage error),
+    and ``"sway2d"`` -> the 2-axis sensor's."""
     from harness.errors import UsageError
     seen = {(t.experiment.modules.stereo, t.experiment.modules.stereo_mode,
              t.experiment.modules.sway, t.experiment.modules.sway_mode) for t in tasks}
     if len(seen) != 1:
         raise UsageError(f"the suite's tasks run {len(seen)} different module set-ups; the gate compares one")
     stereo, stereo_mode, sway, sway_mode = seen.pop()
-    return {"stereo": f"{stereo}[{stereo_mode}]", "sway": f"{sway}[{sway_mode}]"}
+    from harness.experiment.sway2d import SENSOR
+    # the 2-axis sensor is the harness's own (not a module under test): its identity still keys its metrics
+    return {"stereo": f"{stereo}[{stereo_mode}]", "sway": f"{sway}[{sway_mode}]", "sway2d": f"{SENSOR}[nominal]"}
 
 
 def no_output(rec: GateRecord) -> bool:

@@ -11,6 +11,7 @@ family          function                          source                      mo
 ``depth``       :func:`depth_errors`              AbsRel/RMSE/δ1 (Eigen 2014) stereo
 ``heightmap``   :func:`heightmap_errors`          RMSE vs truth height map    stereo
 ``sway``        :func:`score_sway`                metrics.md, paper §2        sway
+``sway2d``      :func:`score_sway2d`              per axis, as ``sway``       sway2d
 ``loop``        :func:`loop_metrics`              closed-loop acceptance      loop
 ``map``         :func:`score_map`                 workspace map vs truth map  mapping
 ==============  ================================  ==========================  ========
@@ -58,6 +59,7 @@ from harness.metrics.sway import (
     score_sway,
     sway_errors,
 )
+from harness.metrics.sway2d import Sway2dScores, score_sway2d
 
 __all__ = ["Metric", "METRICS", "HEADLINE_METRICS", "FAMILY_MODULE", "BETTER_DIRECTIONS", "UnknownMetricError", "MetricInputError",
            "get_metric", "metric_names", "metric_versions", "split_metric_name",
@@ -65,11 +67,11 @@ __all__ = ["Metric", "METRICS", "HEADLINE_METRICS", "FAMILY_MODULE", "BETTER_DIR
            "DisparityScores", "MaskScores", "MiddleburyScores", "Eth3dScores", "depth_errors", "DepthErrors",
            "heightmap_errors", "HeightMapErrors", "score_map", "MapScores", "score_sway", "sway_errors",
            "latency_stats", "lag_by_xcorr", "phase_lag_deg", "pendulum_frequency_hz", "SwayScores", "SwayErrors",
-           "LatencyStats", "Lag", "NoLag", "loop_metrics", "LoopMetrics"]
+           "LatencyStats", "Lag", "NoLag", "loop_metrics", "LoopMetrics", "score_sway2d", "Sway2dScores"]
 
 #: The module under test whose output each family scores (the gate's "module identity" key).
 FAMILY_MODULE = {"marker": "stereo", "disparity": "stereo", "depth": "stereo", "heightmap": "stereo",
-                 "map": "stereo", "sway": "sway", "loop": "sway"}
+                 "map": "stereo", "sway": "sway", "loop": "sway", "sway2d": "sway2d"}
 BETTER_DIRECTIONS = ("lower", "higher", "zero")
 
 
@@ -154,6 +156,28 @@ def _disparity_entries() -> list[Metric]:
     return m
 
 
+def _sway2d_entries() -> list[Metric]:
+    """The down-looking 2-axis sensor (harness.metrics.sway2d); thresholds a fraction of its working
+    bounds (RMSE 0.01 deg, bias 0.005 deg, max 0.03 deg per axis), not of the side sensor's."""
+    d = "2-axis sway, {}: {} over measured frames"
+    m: list[Metric] = []
+    for axis, name in (("x", "θx (x-z plane)"), ("y", "θy (y-z plane)")):
+        m += [Metric(f"sway2d.rmse_{axis}_deg", "deg", "lower", d.format(name, "RMSE of measured - true"), 0.005),
+              Metric(f"sway2d.bias_{axis}_deg", "deg", "zero", d.format(name, "mean of measured - true"), 0.003),
+              Metric(f"sway2d.max_abs_{axis}_deg", "deg", "lower", d.format(name, "max |measured - true|"), 0.015)]
+    return m + [
+        Metric("sway2d.radial_rmse_deg", "deg", "lower", d.format("both axes", "RMSE of hypot(err_x, err_y)"), 0.005),
+        Metric("sway2d.radial_max_deg", "deg", "lower", d.format("both axes", "max hypot(err_x, err_y)"), 0.015),
+        Metric("sway2d.dropout_rate", "1", "lower", "2-axis sway: share of frames with no measurement", 0.05),
+        Metric("sway2d.rope_length_rmse_m", "m", "lower",
+               d.format("rope length (pivot to target centre)", "RMSE of measured - true"), 0.005),
+        Metric("sway2d.rope_length_bias_m", "m", "zero",
+               d.format("rope length (pivot to target centre)", "mean of measured - true"), 0.005),
+        Metric("sway2d.latency_median_ms", "ms", "lower", "2-axis sway, as metrics.md: median measure() time per frame", 2.0),
+        Metric("sway2d.latency_p99_ms", "ms", "lower", "2-axis sway, as metrics.md: 99th percentile measure() time per frame", 4.0),
+    ]
+
+
 _ENTRIES: list[Metric] = [
     # markers: per marker (qualifier = marker id) and aggregated; paper Tab. 2 definitions
     Metric("marker.range_error_m", "m", "zero", "paper Tab. 2: r_est - r_true of one marker", 0.005,
@@ -213,6 +237,7 @@ _ENTRIES: list[Metric] = [
            5.0),
     Metric("sway.phase_lag_deg", "deg", "zero", "paper §2: phase lag 360° f_n delay at the pendulum frequency",
            2.0),
+    *_sway2d_entries(),
     # closed loop (harness.loop.scores): one full-speed move and stop, the spec Froude-scaled to the rope
     Metric("loop.residual_sway_mm", "mm", "lower",
            "crane acceptance test: max hook sway from within_s after the halt to the end of the run", 0.5),
@@ -237,6 +262,7 @@ HEADLINE_METRICS: tuple[str, ...] = (
     "marker.range_error_mean_pct", "marker.range_abs_error_mean_pct", "marker.rms_rel_error_pct",
     "marker.max_abs_rel_error_pct", "marker.coverage_2sigma", "marker.missing_count",
     "depth.abs_rel", "disparity.bad_2px_pct[nonocc]", "heightmap.rmse_m",
+    "sway2d.rmse_x_deg", "sway2d.rmse_y_deg", "sway2d.bias_x_deg", "sway2d.bias_y_deg", "sway2d.dropout_rate",
 )
 assert len(METRICS) == len(_ENTRIES), "duplicate metric name in the registry"
 

@@ -46,6 +46,12 @@ TOLERANCES: dict[str, Tolerance] = {
     "depth.abs_rel": Tolerance(0.05, "5 % mean relative depth error over the workspace"),
     "disparity.bad_2px_pct[nonocc]": Tolerance(10.0, "Middlebury bad-2 on the visible pixels"),
     "heightmap.rmse_m": Tolerance(0.05, "one 5 cm height-map cell"),
+    # the down-looking sensor's required bounds (SIMOCRANE CenSOR's 1 mm per m = 0.057 deg, 5x better)
+    "sway2d.rmse_x_deg": Tolerance(0.01, "a fifth of an industrial sway sensor's 0.057 deg (1 mm per m)"),
+    "sway2d.rmse_y_deg": Tolerance(0.01, "a fifth of an industrial sway sensor's 0.057 deg (1 mm per m)"),
+    "sway2d.bias_x_deg": Tolerance(0.005, "half the RMSE limit: a bias the controller cannot average away"),
+    "sway2d.bias_y_deg": Tolerance(0.005, "half the RMSE limit: a bias the controller cannot average away"),
+    "sway2d.dropout_rate": Tolerance(0.01, "one frame in a hundred may go unmeasured"),
 }
 
 _UNIT_SUFFIXES = (("_lux", "lx"), ("_mrad", "mrad"), ("_deg_s", "deg/s"), ("_deg", "deg"), ("_pct", "%"),

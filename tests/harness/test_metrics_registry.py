@@ -19,7 +19,7 @@ def test_every_entry_is_complete(name):
     assert m.better in M.BETTER_DIRECTIONS
     assert m.threshold > 0, "a zero threshold makes the gate fail on any significant wiggle"
     assert m.definition and any(s in m.definition for s in SOURCES)
-    assert m.module in {"stereo", "sway"}
+    assert m.module in {"stereo", "sway", "sway2d"}
     assert m.version >= 1
 
 
@@ -61,6 +61,8 @@ def test_every_result_name_is_registered():
                     threshold_m=20.0),
         M.score_sway(t, sway, np.roll(sway, 1), latency_ms=np.full(t.size, 20.0), frequency_hz=0.5),
         M.loop_metrics(_one_move_scores()),
+        M.score_sway2d(sway, -sway, sway + 0.01, -sway, rope_length_true_m=np.full(t.size, 5.0),
+                       rope_length_est_m=np.full(t.size, 5.01), latency_ms=np.full(t.size, 1.0)),
     ]
     seen = set()
     for r in results:
