@@ -225,10 +225,18 @@ def evaluate_sway(exp: Experiment, renders: Renders) -> Outcome:
 
 
 def evaluate(exp: Experiment, renders: Renders) -> Outcome:
-    """Both sensors of one experiment, scored, with the renders' adequacy (``render.noise_ratio``,
+    """Both sensors of one experiment (and the 2-axis sensor where the renders hold the rig's sequence), scored, with the renders' adequacy (``render.noise_ratio``,
     count ``render.inadequate``: :func:`harness.render.adequacy.task_scores`). Cheap: no rendering."""
     a, b = evaluate_stereo(exp, renders), evaluate_sway(exp, renders)
     ad_metrics, ad_counts = task_scores(renders.truth.get("adequacy"))
-    return Outcome({**a.metrics, **b.metrics, **ad_metrics}, {**a.counts, **b.counts, **ad_counts},
-                   {**a.timings_ms, **b.timings_ms},
-                   {"stereo": a.details, "sway": b.details})
+    out = Outcome({**a.metrics, **b.metrics, **ad_metrics}, {**a.counts, **b.counts, **ad_counts},
+                  {**a.timings_ms, **b.timings_ms}, {"stereo": a.details, "sway": b.details})
+    if "downlook/radiance" in renders.arrays:   # the 2-axis rig (harness.experiment.sway2d)
+        from harness.experiment.sway2d import evaluate_sway2d
+        metrics, counts, timings, details = evaluate_sway2d(exp, renders.arrays["downlook/radiance"],
+                                                            renders.truth["downlook"])
+        out.metrics.update(metrics)
+        out.counts.update(counts)
+        out.timings_ms.update(timings)
+        out.details["sway2d"] = details
+    return out

@@ -18,10 +18,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from harness import seeds
 from harness.errors import RenderError
 from harness.render import backend, integrators, retroreflector
 from harness.render.adapter import load_scene, render
 from harness.render.luxmeter import apply_target_illuminance
+from harness.render.sequence import crane_pose_at, plan
 from scenes import downlook, lighting
 from scenes.camera import CameraSpec, mitsuba_sensor
 from scenes.hall import moving_transforms, scene_dict
@@ -130,3 +132,39 @@ def target_truth(scn, pose: CranePose) -> dict:
     c = downlook.target_centre_m(scn.downlook, pivot, rope_dir, length)
     return {"sway_x_deg": pose.sway_x_deg, "sway_y_deg": pose.sway_y_deg,
             "rope_length_m": float(np.linalg.norm(c - pivot)), "target_centre_m": c.tolist()}
+
+
+def render_downlook_radiance(scn, *, exposure_s: float, progress=None) -> tuple[np.ndarray, dict]:
+    """The scenario's sway sequence (free 2-axis sway, hoisting) in the down-looking camera's band:
+    each frame the mean of ``timing.blur_samples`` sub-frame renders across an exposure of
+    ``exposure_s`` (motion blur), ``render.spp`` split among them; truth at mid-exposure.
+
+    Returns the band radiance (N, H, W, 3) float32 [W m^-2 sr^-1] (what the render cache stores;
+    the camera model runs later) and the truth per frame: ``timestamp_s``, ``sway_x_deg``,
+    ``sway_y_deg``, ``rope_length_m`` (pivot to the target's centre, :func:`target_truth`),
+    ``hoist_rope_m`` (what the hoist encoder measures), ``exposure_s``.
+    ``progress(n)`` is called after each frame.
+    """
+    sched, sub, mid = plan(scn, exposure_s=exposure_s)
+    n, n_sub = sched.subframe_times_s.shape
+    spp_sub = max(1, scn.render.spp // n_sub)
+    renderer = DownlookRenderer(scn, crane_pose_at(sub, (0, 0)))
+    spec = camera_spec(scn)
+    out = np.zeros((n, spec.height_px, spec.width_px, 3), np.float32)
+    truth: dict = {k: [] for k in ("sway_x_deg", "sway_y_deg", "rope_length_m", "hoist_rope_m")}
+    for i in range(n):
+        acc = np.zeros(out.shape[1:], np.float64)
+        for s in range(n_sub):
+            renderer.set_crane_pose(crane_pose_at(sub, (i, s)))
+            acc += renderer.radiance(spp=spp_sub, seed=seeds.render_seed(scn.seed, "downlook.sequence", i, s))
+        out[i] = acc / n_sub
+        pose = crane_pose_at(mid, i)
+        t = target_truth(scn, pose)
+        for k in ("sway_x_deg", "sway_y_deg", "rope_length_m"):
+            truth[k].append(float(t[k]))
+        truth["hoist_rope_m"].append(float(rope_length(scn, pose)))
+        if progress is not None:
+            progress(1)
+    truth["timestamp_s"] = [float(v) for v in sched.timestamp_s]
+    truth["exposure_s"] = float(exposure_s)
+    return out, truth

@@ -60,6 +60,12 @@ def render_experiment(exp, *, progress=None) -> Renders:
     out.truth["render"] = {"backend": backend.info().variant}  # a cache hit elsewhere still says what rendered it
     # Each task checks its own render noise against its cameras (flagged in results and report).
     out.truth["adequacy"] = assess_task(exp, r)
+    if scn.downlook.enabled:
+        del r   # one loaded scene at a time
+        from harness.experiment.sway2d import render_downlook
+        arrays, truth = render_downlook(exp, progress=progress)
+        out.arrays.update(arrays)
+        out.truth["downlook"] = truth
     return out
 
 

@@ -1,0 +1,146 @@
+"""The 2-axis down-looking sway sensor in an experiment: its exposure by design, its render (the
+cacheable half) and its scoring (the cheap half), beside the side camera's rope sensor.
+
+Where ``downlook.enabled``, :func:`harness.render.renders.render_experiment` adds the rig's
+sequence (``downlook/radiance`` and truth ``downlook``) and :func:`harness.experiment.pipeline.evaluate`
+scores the production sensor ``sensors.sway:DownlookSwaySensor`` on it with the rig's design
+calibration (:func:`harness.experiment.downlook.nominal_calibration`): metrics ``sway2d.*``
+(:mod:`harness.metrics.sway2d`). The side sensor keeps scoring θx of the same sway, so under a
+2-axis sway its ``sway.*`` figures carry the cross-axis effect the down-looking sensor avoids.
+
+Exposure (a design value, like the calibration, so that it is known before rendering and the
+render key fixes it): the illuminator's on-axis irradiance at the target at the scenario's rope
+length, ``E = I / d^2``, returned as ``L = R_A E`` (:mod:`scenes.downlook`), is to fill
+:data:`PLATEAU_SHARE` of the camera's range above its black level; at most
+:data:`MAX_EXPOSURE_S` (the lamp is pulsed with the exposure; longer smears a swinging target).
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from harness import seeds
+from harness.camera.sensor import CameraSensor, CameraSensorSpec
+from harness.experiment.downlook import downlook_camera_sensor_spec, nominal_calibration
+from scenes import downlook
+from scenes.rig import reference_pose, rope_direction, rope_length, rope_pivot
+from sensors.common import EncoderCounts, Frame
+
+#: Target plateau as a share of the range between black level and saturation.
+PLATEAU_SHARE = 0.4
+#: Longest exposure the design allows [s].
+MAX_EXPOSURE_S = 2e-3
+#: The 2-axis sensor scored (not a module under test: the harness's own reference sensor).
+SENSOR = "sensors.sway:DownlookSwaySensor"
+
+
+def enabled(exp) -> bool:
+    return bool(exp.scenario.downlook.enabled)
+
+
+def design_exposure_s(scn, spec: CameraSensorSpec | None = None) -> float:
+    """The exposure [s] that puts the target's plateau at :data:`PLATEAU_SHARE` of full scale at the
+    scenario's rope length (module docstring), clipped to the camera's range and :data:`MAX_EXPOSURE_S`."""
+    spec = spec or downlook_camera_sensor_spec(scn)
+    dl = scn.downlook
+    pose = reference_pose(scn)
+    pivot = rope_pivot(scn, pose)
+    lamp = downlook.camera_pose(dl, pivot).centre_m + np.asarray(dl.illuminator.offset_m)
+    target = downlook.target_centre_m(dl, pivot, rope_direction(pose.sway_x_deg, pose.sway_y_deg),
+                                      rope_length(scn, pose))
+    radiance = dl.target.retro_coefficient_cd_lx_m2 * dl.illuminator.radiant_intensity_w_sr / \
+        float(np.sum((target - lamp) ** 2))
+    cam = CameraSensor(spec)
+    probe_s = 1e-6      # the camera's shortest: far below saturation, where the response is linear
+    img = np.full((spec.height_px, spec.width_px), radiance, np.float64)
+    cy, cx = spec.height_px // 2, spec.width_px // 2
+    per_probe = float(cam.expected_dn(img, exposure_s=probe_s, input_unit="W/(m2 sr)")[cy, cx]
+                      - cam.expected_dn(0 * img, exposure_s=probe_s, input_unit="W/(m2 sr)")[cy, cx])
+    want = PLATEAU_SHARE * (spec.saturation_dn - spec.black_level_dn)
+    t = probe_s * want / per_probe if per_probe > 0 else MAX_EXPOSURE_S
+    lo, hi = 1e-6, MAX_EXPOSURE_S
+    if spec.auto_exposure is not None:
+        lo, hi = spec.auto_exposure.min_exposure_s, min(hi, spec.auto_exposure.max_exposure_s)
+    return float(np.clip(t, lo, hi))
+
+
+def camera(scn) -> CameraSensor:
+    """The rig's NIR camera (:func:`downlook_camera_sensor_spec`) at the design exposure."""
+    spec = downlook_camera_sensor_spec(scn)
+    return CameraSensor(downlook_camera_sensor_spec(scn, exposure_s=design_exposure_s(scn, spec)))
+
+
+def render_downlook(exp, *, progress=None) -> tuple[dict, dict]:
+    """The rig's sequence as render-cache arrays and truth: ``({"downlook/radiance": ...}, truth)``."""
+    from harness.render.downlook import render_downlook_radiance
+    scn = exp.scenario
+    radiance, truth = render_downlook_radiance(scn, exposure_s=camera(scn).spec.exposure_s, progress=progress)
+    return {"downlook/radiance": radiance}, truth
+
+
+def downlook_frames(exp, radiance: np.ndarray, truth: dict) -> list[Frame]:
+    """DN frames of the rig's camera (EMVA 1288 model, seeded per frame) with the hoist encoder's count."""
+    scn = exp.scenario
+    cam = camera(scn)
+    m_per_count = scn.encoders.hoist_m_per_count
+    frames = []
+    for i, img in enumerate(radiance):
+        cap = cam.capture(img, seed=seeds.render_seed(scn.seed, "downlook.noise", i), input_unit="W/(m2 sr)")
+        counts = EncoderCounts(0, 0, round(truth["hoist_rope_m"][i] / m_per_count))
+        frames.append(Frame(cap.image_dn, float(truth["timestamp_s"][i]), bit_depth=cap.bit_depth, counts=counts))
+    return frames
+
+
+def evaluate_sway2d(exp, radiance: np.ndarray, truth: dict) -> tuple[dict, dict, dict, dict]:
+    """The 2-axis sensor (one instance: it tracks) on every frame, scored: ``(metrics, counts,
+    timings_ms, details)`` as :class:`~harness.experiment.pipeline.Outcome` holds them, with
+    ``sway2d.*`` metrics, dropouts by reason and the per-frame series in the details. (No Outcome
+    here: the renderer imports this module, and the pipeline imports the renderer.)"""
+    from harness import metrics as metrics_lib
+    from sensors.sway import DownlookSwaySensor
+    frames = downlook_frames(exp, radiance, truth)
+    cam = camera(exp.scenario)
+    sensor = DownlookSwaySensor(nominal_calibration(exp.scenario, black_level_dn=cam.spec.black_level_dn))
+    est = np.full((len(frames), 4), np.nan)     # x, y, rope length, confidence
+    lat, reasons = [], {}
+    for i, f in enumerate(frames):
+        t0 = time.perf_counter()
+        r = sensor.measure(f)
+        lat.append((time.perf_counter() - t0) * 1e3)
+        if r:
+            est[i] = (r.sway_x_deg, r.sway_y_deg, r.rope_length_m, r.confidence)
+            if r.confidence == 0:
+                reasons["zero_confidence"] = reasons.get("zero_confidence", 0) + 1
+        else:
+            reasons[r.reason] = reasons.get(r.reason, 0) + 1
+    scores = metrics_lib.score_sway2d(truth["sway_x_deg"], truth["sway_y_deg"], est[:, 0], est[:, 1],
+                                      rope_length_true_m=truth["rope_length_m"], rope_length_est_m=est[:, 2],
+                                      confidence=est[:, 3], latency_ms=lat)
+    dropouts = int(round(scores.x.dropout_rate * len(frames)))
+    details = {"timestamp_s": list(truth["timestamp_s"]), "sway_x_true_deg": list(truth["sway_x_deg"]),
+               "sway_y_true_deg": list(truth["sway_y_deg"]), "sway_x_est_deg": est[:, 0].tolist(),
+               "sway_y_est_deg": est[:, 1].tolist(), "rope_length_true_m": list(truth["rope_length_m"]),
+               "rope_length_est_m": est[:, 2].tolist(), "latency_ms": lat, "reasons": reasons,
+               "exposure_s": cam.spec.exposure_s}
+    return (scores.as_metrics(),
+            {"sway2d.dropouts": dropouts, **{f"sway2d.no_measurement.{k}": v for k, v in reasons.items()}},
+            {"sway2d.per_frame_median": float(np.median(lat))}, details)
+
+
+def side_cross_axis_deg(scn, sway_truth: dict) -> np.ndarray:
+    """Per frame of the side camera's sequence: the image angle of the true rope minus the one it
+    would have with the same θx and no θy [deg] (``image_angle_deg`` of
+    :func:`harness.render.sequence.frame_truth`): what the geometry alone adds to a side sensor's
+    reading under a 2-axis sway (paper-lab: tan φ = tan θx / (1 + 0.75 tan θy)), whatever the
+    sensor. Image degrees; the side sensor's calibration maps them to sway degrees (about 1:1 for a
+    camera square to the sway plane)."""
+    from harness.render.sequence import frame_truth
+    ref = reference_pose(scn)
+    out = []
+    for i, angle in enumerate(sway_truth["image_angle_deg"]):
+        planar = ref.moved(trolley_x_m=sway_truth["trolley_x_m"][i], bridge_y_m=sway_truth["bridge_y_m"][i],
+                           sway_x_deg=sway_truth["sway_x_deg"][i], sway_y_deg=0.0,
+                           rope_length_m=sway_truth["rope_length_m"][i])
+        out.append(float(angle) - frame_truth(scn, planar)["image_angle_deg"])
+    return np.asarray(out)
