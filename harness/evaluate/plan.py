@@ -31,6 +31,9 @@ class EvaluatePlan:
     sway_resolution_scale     1       ``render.resolution_scale`` of the sway frames
     free_sway_deg             deg     start angle of a free sway, used only when the scenario's
                                       ``sway_sequence`` has no motion (no start angle, rate or move)
+    free_sway_y_deg           deg     the same free sway's start angle in y where the scenario's
+                                      down-looking rig is on (``downlook.enabled``): a 2-axis sway,
+                                      so that the side camera's cross-axis error shows
     ========================  ======  ==========================================================
 
     The user's ``-s`` overrides come after the plan's, so ``-s render.spp=4`` or
@@ -46,6 +49,7 @@ class EvaluatePlan:
     sway_spp: int
     sway_resolution_scale: float = 1.0
     free_sway_deg: float = 5.0
+    free_sway_y_deg: float = 3.0
 
     def __post_init__(self):
         problems = [f"{k} = {getattr(self, k)} must be >= 1" for k in
@@ -115,6 +119,8 @@ def plan_experiments(plan: EvaluatePlan, data: dict, source: str, overrides: lis
                  f"sway_sequence.timing.frame_rate_hz={plan.sway_frame_rate_hz!r}", f"render.spp={plan.sway_spp}"]
     if not _has_motion(base.scenario.sway_sequence):
         sway_plan.append(f"sway_sequence.initial_sway_x_deg={plan.free_sway_deg!r}")
+        if base.scenario.downlook.enabled:
+            sway_plan.append(f"sway_sequence.initial_sway_y_deg={plan.free_sway_y_deg!r}")
     # last: the plan's sway scale multiplies the scale the user's overrides left
     scale = base.scenario.render.resolution_scale * plan.sway_resolution_scale
     used["sway"] = sway_plan + overrides + [f"render.resolution_scale={scale!r}"]

@@ -74,6 +74,49 @@ def plot_sway(series: dict, path: Path) -> None:
     plt.close(fig)
 
 
+def plot_sway2d(series: dict, side: dict, path: Path) -> None:
+    """The 2-axis sensor's error per axis over time, and the side camera's θx error of the same sway."""
+    plt = pyplot()
+    fig, (a, b) = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True, layout="constrained")
+    t = np.asarray(series["timestamp_s"], float)
+    for axis, colour in (("x", "#1f6fb2"), ("y", "#27ae60")):
+        a.plot(t, np.asarray(series[f"sway_{axis}_true_deg"], float), "-", color=colour, label=f"θ{axis} truth")
+        err = np.asarray(series[f"sway_{axis}_est_deg"], float) - np.asarray(series[f"sway_{axis}_true_deg"], float)
+        b.plot(t, err, "o-", ms=3, color=colour, label=f"down-looking θ{axis}")
+    ts = np.asarray(side["timestamp_s"], float)
+    b.plot(ts, np.asarray(side["est_deg"], float) - np.asarray(side["true_deg"], float), "s--", ms=3,
+           color="#c0392b", label="side camera θx")
+    a.set_ylabel("sway [deg]")
+    a.legend(fontsize=8)
+    a.grid(alpha=0.3)
+    b.axhline(0, color="#888", lw=0.8)
+    b.set_ylabel("error, estimate − truth [deg]")
+    b.set_xlabel("time [s]")
+    b.legend(fontsize=8)
+    b.grid(alpha=0.3)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def _sway2d_section(summary: dict) -> str:
+    d = summary.get("sway2d")
+    if not d:
+        return ""
+    side = d["side_camera"]
+    rows = list(d["metrics"].items()) + [("dropouts", d["dropouts"])] + \
+        [(f"no measurement: {k}", v) for k, v in d["no_measurement"].items()] + \
+        [("exposure_s", d["exposure_s"]), ("true θx range [deg]", d["true_sway_x_range_deg"]),
+         ("true θy range [deg]", d["true_sway_y_range_deg"])]
+    side_rows = [(f"side camera {k}", v) for k, v in side.items()]
+    return f"""<h2>2-axis sway, down-looking camera ({d['frames']} frames, {escape(d['sensor'])})</h2>
+<p class="meta">The same sway seen from above (retroreflective target, infrared lamp at the lens) and by the
+side camera, which sees only the image angle of the rope: a sway toward it changes that angle too
+(cross-axis: the true rope's image angle minus the one without θy), so under a 2-axis sway its θx carries an
+error that the down-looking sensor does not have.</p>
+{_table(rows)}
+{_table(side_rows)}"""
+
+
 def write_figures(tmp: Path, summary: dict, stereo_inputs: list[dict], series: dict) -> dict:
     files = {"marker_errors.png": "range error of every marker in every pair against its range, stated ±2σ",
              "sway.png": "the sway sequence: true and measured angle, and the error"}
@@ -113,7 +156,9 @@ def write_page(tmp: Path, summary: dict) -> None:
     inputs = [k for k in files if k.startswith("inputs/stereo/pair_00")]
     sway_frames = [k for k in files if k.startswith("inputs/sway/")]
     shown = inputs + sway_frames[:1] + sway_frames[-1:]
-    figures = [k for k in ("marker_errors.png", "depth_error.png", "sway.png") if k in files]
+    figures = [k for k in ("marker_errors.png", "depth_error.png", "sway.png", "sway2d.png") if k in files]
+    downlook_frames = [k for k in files if k.startswith("inputs/downlook/")]
+    shown += downlook_frames[:1]
     page = f"""<!doctype html><html><head><meta charset="utf-8"><title>craneval evaluate: {escape(summary['scenario']['name'])}</title>
 <style>{CSS}</style></head><body><main>
 <h1>craneval evaluate: {escape(summary['scenario']['name'])}</h1>
@@ -128,6 +173,7 @@ modules {escape(summary['modules']['stereo'])} ({escape(summary['modules']['ster
 {_table(list(st['dense_median'].items()))}
 <h2>Sway ({sw['frames']} frames, rope {num(sw['rope_length_m'])} m)</h2>
 {_table(list(sw['metrics'].items()) + [('dropouts', sw['dropouts'])] + [(f'no measurement: {k}', v) for k, v in sw['no_measurement'].items()])}
+{_sway2d_section(summary)}
 <h2>Pairs</h2>
 <table><tr><th>pair</th><th>seed</th><th>trolley offset [m]</th><th>result</th><th>marker RMS [%]</th>
 <th>depth abs rel</th><th>height map RMSE [m]</th><th>module [ms]</th></tr>{pairs_rows}</table>

@@ -108,8 +108,37 @@ def _run_sway(exp, bar) -> tuple[dict, dict]:
             "rope_length_m": exp.scenario.rope.length_m, "true_sway_range_deg":
                 [float(np.min(d["sway_true_deg"])), float(np.max(d["sway_true_deg"]))]}
     series = {"timestamp_s": d["timestamp_s"], "true_deg": d["sway_true_deg"], "est_deg": d["sway_est_deg"]}
+    sway["true_sway_y_range_deg"] = [float(np.min(renders.truth["sway"]["sway_y_deg"])),
+                                     float(np.max(renders.truth["sway"]["sway_y_deg"]))]
     return sway, {"series": series, "frames": [f.image for f in sway_frames(exp, renders)],
-                  "bits": exp.sway_sensor.bit_depth}
+                  "bits": exp.sway_sensor.bit_depth, "truth": renders.truth["sway"]}
+
+
+def _run_sway2d(exp, bar, side: dict, side_truth: dict) -> tuple[dict, dict]:
+    """The down-looking rig's sequence (the same sway), the 2-axis sensor on it, and the side
+    sensor's figures beside it (``side``: :func:`_run_sway`'s summary part)."""
+    from harness.experiment import sway2d
+    bar.set_description("down-looking frames")
+    arrays, truth = sway2d.render_downlook(exp, progress=lambda n: bar.update(n))
+    with one_opencv_thread():
+        metrics, counts, _, d = sway2d.evaluate_sway2d(exp, arrays["downlook/radiance"], truth)
+    cross = sway2d.side_cross_axis_deg(exp.scenario, side_truth)
+    rmse_2d = metrics["sway2d.rmse_x_deg"]
+    side_rmse = side["metrics"].get("sway.rmse_deg")
+    out = {"sensor": sway2d.SENSOR, "frames": len(d["timestamp_s"]), "dropouts": counts["sway2d.dropouts"],
+           "no_measurement": d["reasons"], "metrics": {k: finite(v) for k, v in metrics.items()},
+           "exposure_s": d["exposure_s"],
+           "true_sway_x_range_deg": [float(min(d["sway_x_true_deg"])), float(max(d["sway_x_true_deg"]))],
+           "true_sway_y_range_deg": [float(min(d["sway_y_true_deg"])), float(max(d["sway_y_true_deg"]))],
+           "rope_length_range_m": [float(min(d["rope_length_true_m"])), float(max(d["rope_length_true_m"]))],
+           "side_camera": {"rmse_deg": side_rmse, "max_abs_deg": side["metrics"].get("sway.max_abs_deg"),
+                           "cross_axis_rms_deg": float(np.sqrt(np.mean(cross ** 2))),
+                           "cross_axis_max_abs_deg": float(np.max(np.abs(cross))),
+                           "rmse_ratio_to_sway2d_x": finite(side_rmse / rmse_2d)
+                           if side_rmse is not None and math.isfinite(rmse_2d) and rmse_2d > 0 else None}}
+    frames = sway2d.downlook_frames(exp, arrays["downlook/radiance"], truth)
+    return out, {"series": d, "cross_axis_deg": cross.tolist(), "frames": [f.image for f in frames],
+                 "bits": frames[0].bit_depth if frames else 12}
 
 
 def _marker_summary(pairs: list[dict]) -> tuple[dict, list[dict]]:
@@ -197,6 +226,29 @@ def _write_outputs(tmp: Path, pairs: list[dict], stereo_inputs: list[dict], sway
     return files
 
 
+def _write_sway2d(tmp: Path, data: dict, side_series: dict) -> dict:
+    """The rig's DN images, its per-frame CSV and the error plot beside the side camera's."""
+    from harness.evaluate import report
+    files = {}
+    for i, dn in enumerate(data["frames"]):
+        name = f"inputs/downlook/frame_{i:04d}_dn.png"
+        _write_png(tmp / name, dn)
+        files[name] = f"down-looking frame {i}: the DN image the 2-axis sensor measured ({data['bits']}-bit)"
+    s = data["series"]
+    cols = ["timestamp_s", "sway_x_true_deg", "sway_x_est_deg", "sway_y_true_deg", "sway_y_est_deg",
+            "rope_length_true_m", "rope_length_est_m"]
+    with open(tmp / "sway2d_series.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(cols + ["side_cross_axis_deg"])
+        for row in zip(*(s[c] for c in cols), data["cross_axis_deg"]):
+            w.writerow(["" if not math.isfinite(v) else f"{v:.6f}" for v in row])
+    files["sway2d_series.csv"] = ("the down-looking sequence per frame: time, true and measured θx, θy, rope length "
+                                  "(empty = no measurement), the side camera's cross-axis image angle")
+    report.plot_sway2d(s, side_series, tmp / "sway2d.png")
+    files["sway2d.png"] = "2-axis sway: error over time per axis, the side camera's θx error beside it"
+    return files
+
+
 def run_evaluate(scenario_path: str | Path, out_dir: str | Path, *, plan: EvaluatePlan, overrides=(),
                  force: bool = False, threads: int | None = None, command: str | None = None) -> dict:
     """Evaluate the modules of the experiment file ``scenario_path`` into ``out_dir`` (appears only
@@ -217,7 +269,8 @@ def run_evaluate(scenario_path: str | Path, out_dir: str | Path, *, plan: Evalua
     stereo_exps, sway_exp, used = plan_experiments(plan, _read_toml(scenario_path), str(scenario_path), overrides)
     check_renderable([e.scenario for e in stereo_exps] + [sway_exp.scenario])
     backend.mitsuba(threads=threads)
-    n_passes = 4 * len(stereo_exps) + sway_exp.scenario.sway_sequence.timing.n_frames + 1
+    rig = sway_exp.scenario.downlook.enabled
+    n_passes = 4 * len(stereo_exps) + (1 + rig) * sway_exp.scenario.sway_sequence.timing.n_frames + 1
     with Progress(n_passes, "craneval evaluate", unit="pass") as bar:
         t_r = time.perf_counter()
         pairs, stereo_inputs = _run_stereo(stereo_exps, bar)
@@ -225,6 +278,9 @@ def run_evaluate(scenario_path: str | Path, out_dir: str | Path, *, plan: Evalua
         t_r = time.perf_counter()
         sway, sway_data = _run_sway(sway_exp, bar)
         sway_s = time.perf_counter() - t_r
+        t_r = time.perf_counter()
+        sway2d, sway2d_data = _run_sway2d(sway_exp, bar, sway, sway_data["truth"]) if rig else (None, None)
+        sway2d_s = time.perf_counter() - t_r
         bar.set_description("writing")
         overall, per_marker = _marker_summary(pairs)
         base = stereo_exps[0]
@@ -238,9 +294,11 @@ def run_evaluate(scenario_path: str | Path, out_dir: str | Path, *, plan: Evalua
             "stereo": {"markers": overall, "per_marker": per_marker, "dense_median": _dense_summary(pairs),
                        "pairs": pairs},
             "sway": sway,
+            "sway2d": sway2d,
             "timing": {"stereo_ms_per_pair_median": float(np.median([p["stereo_ms"] for p in pairs])),
                        "sway_ms_per_frame_median": sway["metrics"].get("sway.latency_median_ms"),
-                       "stereo_stage_s": stereo_s, "sway_stage_s": sway_s},
+                       "sway2d_ms_per_frame_median": sway2d["metrics"]["sway2d.latency_median_ms"] if rig else None,
+                       "stereo_stage_s": stereo_s, "sway_stage_s": sway_s, "sway2d_stage_s": sway2d_s if rig else None},
             "provenance": {
                 "command": command or "craneval evaluate", "started_at": started_at, "software": software_versions(),
                 "git": dict(zip(("commit", "dirty"), git_commit())), "backend": backend.info_dict(),
@@ -258,6 +316,8 @@ def run_evaluate(scenario_path: str | Path, out_dir: str | Path, *, plan: Evalua
         with atomic_directory(out_dir, overwrite=force) as tmp:
             files = _write_outputs(tmp, pairs, stereo_inputs, sway_data)
             files.update(report.write_figures(tmp, summary, stereo_inputs, sway_data["series"]))
+            if rig:
+                files.update(_write_sway2d(tmp, sway2d_data, sway_data["series"]))
             summary["files"] = files
             summary["provenance"]["wall_s"] = time.perf_counter() - t0
             summary = json_safe(summary)

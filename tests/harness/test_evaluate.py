@@ -12,6 +12,7 @@ import pytest
 
 from harness.cli.main import main
 from harness.evaluate import plan
+from harness.metrics import METRICS
 
 ROOT = Path(__file__).resolve().parents[2]
 #: Tiny: 2 pairs, 3 sway frames, 0.2 resolution, 1 spp (the modules mostly find nothing; the keys
@@ -81,19 +82,60 @@ def _lookup(obj, path: str):
     return obj
 
 
-def test_summary_has_every_documented_key(paper_lab_run):
-    s = _strict_json(paper_lab_run / "summary.json")
-    keys = documented_keys()
-    assert len(keys) > 40
+def _missing_keys(s: dict, keys: list[str]) -> list[str]:
     missing = []
     for k in keys:
         try:
             _lookup(s, k)
         except (KeyError, TypeError, IndexError):
             missing.append(k)
-    assert not missing
+    return missing
+
+
+def test_summary_has_every_documented_key(paper_lab_run):
+    s = _strict_json(paper_lab_run / "summary.json")
+    keys = documented_keys()
+    assert len(keys) > 40
+    # without the down-looking rig its section is null (its keys: test_the_rig_reports_the_2_axis_sensor...)
+    assert s["sway2d"] is None and s["timing"]["sway2d_stage_s"] is None
+    assert not _missing_keys(s, [k for k in keys if not k.startswith("sway2d.")])
     # and every top-level key is documented
     assert set(s) <= {k.split(".")[0].removesuffix("[]") for k in keys}
+
+
+#: The rig on, one pair, 6 frames of the plan's 2-axis free sway (5 deg x, 3 deg y) at a quarter of
+#: the quick plan's half resolution (the rig's camera 80x60, the side camera 80x60), 4 spp.
+RIG = ["-s", "downlook.enabled=true", "-s", "render.resolution_scale=0.25", "-s", "render.spp=4",
+       "-s", "sway_sequence.timing.n_frames=6"]
+
+
+@pytest.fixture(scope="module")
+def rig_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("evaluate_rig") / "rig"
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setitem(plan.PLANS, "quick", replace(plan.PLANS["quick"], stereo_pairs=1))
+        assert main(["evaluate", str(ROOT / "scenes/presets/paper-lab.toml"), "--quick", "--out", str(out), *RIG]) == 0
+    return out
+
+
+def test_the_rig_reports_the_2_axis_sensor_beside_the_side_camera(rig_run):
+    s = _strict_json(rig_run / "summary.json")
+    assert not _missing_keys(s, documented_keys())
+    d = s["sway2d"]
+    assert d["frames"] == 6 and s["sway"]["frames"] == 6
+    # the plan's free sway is a 2-axis one where the rig is on
+    assert d["true_sway_x_range_deg"][1] == pytest.approx(5.0) and d["true_sway_y_range_deg"][1] == pytest.approx(3.0)
+    assert s["sway"]["true_sway_y_range_deg"][1] == pytest.approx(3.0)
+    assert d["dropouts"] == 0, d["no_measurement"]
+    assert set(d["metrics"]) == {k for k in METRICS if k.startswith("sway2d.")}
+    # why the rig exists: theta_y alone moves the side camera's rope by more than 5x the 2-axis sensor's error
+    m = d["metrics"]
+    assert max(m["sway2d.rmse_x_deg"], m["sway2d.rmse_y_deg"]) < d["side_camera"]["cross_axis_max_abs_deg"] / 5
+    page = (rig_run / "index.html").read_text()
+    assert 'src="sway2d.png"' in page and 'src="inputs/downlook/frame_0000_dn.png"' in page
+    with open(rig_run / "sway2d_series.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 6 and all(r["sway_x_est_deg"] for r in rows)
 
 
 def test_summary_counts_and_provenance(paper_lab_run):
@@ -127,8 +169,7 @@ def test_other_halls_evaluate_with_the_documented_keys(preset, tmp_path):
         pytest.skip(f"{preset} preset not on this branch yet")
     out = _run(tmp_path, path, preset)
     s = _strict_json(out / "summary.json")
-    for k in documented_keys():
-        _lookup(s, k)
+    assert not _missing_keys(s, [k for k in documented_keys() if not k.startswith("sway2d.")])
     assert s["scenario"]["name"] == preset or s["scenario"]["file"].endswith(f"{preset}.toml")
 
 
