@@ -44,13 +44,14 @@ class Adequacy:
 
 
 def assess(render_a: np.ndarray, render_b: np.ndarray, spec: CameraSensorSpec, *, spp: int,
-           mask: np.ndarray | None = None, warn: bool = True) -> Adequacy:
-    """Compare two same-spp renders (linear RGB, Y in cd/m²) of one view with ``spec``'s noise."""
+           mask: np.ndarray | None = None, warn: bool = True, input_unit: str = "cd/m2") -> Adequacy:
+    """Compare two same-spp renders (linear RGB, Y in cd/m²; or band radiance with ``input_unit``
+    ``"W/(m2 sr)"``) of one view with ``spec``'s noise."""
     if render_a.shape != render_b.shape:
         raise ValueError(f"renders differ in shape: {render_a.shape} vs {render_b.shape}")
     cam = CameraSensor(spec)
     ya, yb = (r @ _Y if spec.colour == "mono" else r for r in (render_a, render_b))
-    da, db = cam.expected_dn(ya), cam.expected_dn(yb)
+    da, db = cam.expected_dn(ya, input_unit=input_unit), cam.expected_dn(yb, input_unit=input_unit)
     if da.ndim == 3:
         da, db = da.mean(axis=2), db.mean(axis=2)
     sat = (1 << spec.bit_depth) - 1
@@ -83,7 +84,8 @@ ASSESSMENT_SEEDS = (1, 2)
 
 def assess_experiment(exp, renderer=None, *, spp: int | None = None, warn: bool = True) -> dict[str, Adequacy]:
     """Render each camera's view twice (seeds :data:`ASSESSMENT_SEEDS`) at ``spp`` (default the
-    scenario's) and assess each against its own camera: ``{"stereo": ..., "sway": ...}``."""
+    scenario's) and assess each against its own camera: ``{"stereo": ..., "sway": ...}``, and
+    ``"downlook"`` where the 2-axis rig is on (:func:`assess_downlook`)."""
     from harness.experiment.spec import camera_sensor_spec
     from harness.render.adapter import stratified_spp
     from harness.render.hall import HallRenderer
@@ -96,6 +98,23 @@ def assess_experiment(exp, renderer=None, *, spp: int | None = None, warn: bool 
         out[which] = assess(a, b, camera_sensor_spec(exp, which), spp=stratified_spp(spp), warn=False)
         if warn and not out[which].adequate:
             _warn(out[which], f"{which} camera: ")
+    if exp.scenario.downlook.enabled:
+        del renderer   # one loaded scene at a time
+        out["downlook"] = assess_downlook(exp.scenario, spp=spp, warn=warn)
+    return out
+
+
+def assess_downlook(scn, *, spp: int, warn: bool = True) -> Adequacy:
+    """The down-looking rig's view at its reference pose, twice at ``spp``, against its NIR camera at
+    the design exposure (:mod:`harness.experiment.sway2d`), in band radiance."""
+    from harness.experiment.sway2d import camera
+    from harness.render.adapter import stratified_spp
+    from harness.render.downlook import DownlookRenderer
+    renderer = DownlookRenderer(scn)
+    a, b = (renderer.radiance(spp=spp, seed=s) for s in ASSESSMENT_SEEDS)
+    out = assess(a, b, camera(scn).spec, spp=stratified_spp(spp), warn=False, input_unit="W/(m2 sr)")
+    if warn and not out.adequate:
+        _warn(out, "downlook camera: ")
     return out
 
 

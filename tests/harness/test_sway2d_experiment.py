@@ -3,6 +3,7 @@ the design exposure against a render, and a sweep task that scores the 2-axis se
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -40,3 +41,45 @@ def test_design_exposure_puts_the_rendered_plateau_near_its_share(rope_m):
     share = (plateau - cam.spec.black_level_dn) / (cam.spec.saturation_dn - cam.spec.black_level_dn)
     # the lamp's vignetting-free on-axis figure; cos^4 and the 1/cos(observation) term move it a little
     assert share == pytest.approx(sway2d.PLATEAU_SHARE, rel=0.1)
+
+
+def test_a_sweep_task_scores_the_2_axis_sensor(tmp_path):
+    """The shipped sway2d sweep resolves (2 rope lengths x 3 y starts x 2 seeds) and one of its
+    tasks, shrunk (4 frames, 4 spp, 320x240 stereo), fills the sway2d columns beside the side sensor's."""
+    import copy
+
+    from harness.io.cache import RenderCache
+    from harness.sweep.executor import InlineExecutor, default_task, run_sweep
+    from harness.sweep.results import ResultsStore
+    from harness.sweep.spec import load_sweep, sweep_from_mapping
+    from scenes import scenario
+    path = Path(__file__).resolve().parents[2] / "scenes" / "sweeps" / "sway2d.toml"
+    shipped = load_sweep(path)
+    assert len(shipped.tasks) == 12 and all(t.experiment.scenario.downlook.enabled for t in shipped.tasks)
+    data = copy.deepcopy(scenario._read_toml(path))
+    data["set"].update({"render.spp": 4, "sway_sequence.timing.n_frames": 4, "render.resolution_scale": 0.5})
+    data["sampler"]["seeds_per_point"] = 1
+    data["axes"] = [{"key": "sway_sequence.initial_sway_y_deg", "values": [3.0]}]
+    sweep = sweep_from_mapping(data, source=str(path), base_dir=path.parent, name="sway2d-tiny")
+    run_sweep(sweep, tmp_path / "out", executor=InlineExecutor(), cache=RenderCache(tmp_path / "cache"),
+              task_fn=default_task)
+    (row,) = ResultsStore(tmp_path / "out").rows()
+    assert row["status"] == "ok", row["error"]
+    assert row["metric.sway2d.dropout_rate"] == 0.0
+    for k in ("rmse_x_deg", "rmse_y_deg", "rope_length_rmse_m"):
+        assert math.isfinite(row[f"metric.sway2d.{k}"]), k
+    assert max(row["metric.sway2d.rmse_x_deg"], row["metric.sway2d.rmse_y_deg"]) < 0.05   # the 0.057 deg class
+    assert "metric.sway.rmse_deg" in row
+
+
+def test_the_gate_suite_gates_a_2_axis_sway_with_the_2_axis_metrics():
+    from harness.gate.suite import GATE_METRICS, SUITE, load_suite, module_identities
+    sweep = load_suite(SUITE)
+    for t in sweep.tasks:
+        scn = t.experiment.scenario
+        assert scn.downlook.enabled and scn.sway_sequence.initial_sway_y_deg != 0.0
+        cam = scn.downlook.camera.camera
+        assert cam.width_px * cam.height_px <= 160 * 120, "the gate runs in CI: keep the rig's frames tiny"
+    assert {"sway2d.rmse_x_deg", "sway2d.rmse_y_deg", "sway2d.bias_x_deg", "sway2d.bias_y_deg",
+            "sway2d.dropout_rate"} <= set(GATE_METRICS)
+    assert module_identities(sweep.tasks)["sway2d"] == f"{sway2d.SENSOR}[nominal]"
