@@ -10,6 +10,14 @@ meets its bound of 1/3. Render time grows as spp and noise falls as 1/sqrt(spp),
 :data:`HAZE_RESOLUTION_SCALE` (the same lens on bigger pixels, exposures scaled by the pixel area
 so the cameras see the same photons per pixel) to keep volpath's frames affordable; compare the
 three series with each other, within one run.
+
+Down-looking series (the 2-axis rig's 640x480 NIR view, paper-lab, 1 m rope, night: the lamp at the
+lens alone): ``render.downlook_view_<n>spp`` at the spp ``craneval adequacy`` asks for on that view
+(:func:`harness.render.adequacy.assess_downlook`, recorded as ``render.downlook_adequacy_spp``),
+``render.downlook_view_16spp`` (the spp of the rendered 2-axis tests) and
+``render.downlook_view_16spp_path`` (the same with Mitsuba's ``path`` at depth 2, the integrator the
+view had before ``direct`` was chosen for it); quote them as ratios to ``render.stereo_view_64spp``
+of the same run. The budget: <= 0.3 s a frame at the adequacy spp.
 """
 from __future__ import annotations
 
@@ -44,7 +52,36 @@ def run(*, repeats: int) -> dict[str, list[float]]:
         out["render.truth_pass"].append((t2 - t1) * 1e3)
         out["render.sway_view_64spp"].append((t3 - t2) * 1e3)
     del r
+    gc.collect()
+    out.update(downlook_series(repeats=repeats))
     out.update(haze_at_equal_noise(repeats=repeats))
+    return out
+
+
+def downlook_series(*, repeats: int) -> dict[str, list[float]]:
+    """The down-looking view's frame times [ms] (module docstring) at a swung pose."""
+    from harness.render import backend
+    from harness.render.adapter import render
+    from harness.render.adequacy import assess_downlook
+    from harness.render.downlook import DownlookRenderer
+    from scenes.rig import reference_pose
+    scn = load_preset("paper-lab", overrides=["downlook.enabled=true"])
+    n = assess_downlook(scn, spp=4, warn=False).recommended_spp
+    r = DownlookRenderer(scn, reference_pose(scn).moved(sway_x_deg=5.0, sway_y_deg=-3.0))
+    path = backend.mitsuba().load_dict({"type": "path", "max_depth": 2})
+    series = {f"render.downlook_view_{n}spp": (n, r.integrator), "render.downlook_view_16spp": (16, r.integrator),
+              "render.downlook_view_16spp_path": (16, path)}
+    for spp, integrator in series.values():
+        render(r.scene, spp=spp, seed=0, integrator=integrator)   # warm-up: kernel compilation
+    out: dict[str, list[float]] = {k: [] for k in series}
+    for i in range(repeats):
+        for key, (spp, integrator) in series.items():
+            t0 = time.perf_counter()
+            render(r.scene, spp=spp, seed=i + 1, integrator=integrator)
+            out[key].append((time.perf_counter() - t0) * 1e3)
+    out["render.downlook_adequacy_spp"] = [float(n)] * repeats
+    del r
+    gc.collect()
     return out
 
 

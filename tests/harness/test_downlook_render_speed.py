@@ -1,0 +1,37 @@
+"""The down-looking view's cheaper integrator: exact where it is chosen, not chosen elsewhere."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from harness.render import backend
+from harness.render.adapter import render
+from harness.render.downlook import DownlookRenderer, lamp_only_direct
+from scenes.rig import reference_pose
+from scenes.scenario import load_preset
+
+RIG = ["downlook.enabled=true", "render.resolution_scale=0.25"]
+
+
+@pytest.mark.parametrize("extra, direct", [
+    ([], True),
+    (["downlook.ambient_in_band_w_per_lm=1e-6"], False),     # the hall's lamps leak in: area emitters
+    (["render.max_depth=3"], False),                         # interreflection asked for
+    (["haze.enabled=true", "haze.visibility_m=30.0"], False),  # a medium: volpath
+])
+def test_direct_light_only_where_it_is_exact(extra, direct):
+    assert lamp_only_direct(load_preset("paper-lab", overrides=RIG + extra)) is direct
+
+
+def test_direct_equals_path_at_depth_2_on_the_lamp_lit_view():
+    """The same expectation as Mitsuba's path at depth 2 (the scene's own integrator): the target's
+    summed radiance and the floor's median, at 64 spp of a swung pose."""
+    scn = load_preset("paper-lab", overrides=RIG)
+    r = DownlookRenderer(scn, reference_pose(scn).moved(sway_x_deg=4.0, sway_y_deg=-3.0))
+    assert r.integrator is not None and r.integrator.class_name() == "DirectIntegrator"
+    fast = r.radiance(spp=64, seed=3)
+    path = render(r.scene, spp=64, seed=3, integrator=backend.mitsuba().load_dict({"type": "path", "max_depth": 2}))
+    target = path > 0.1 * path.max()
+    assert target.sum() > 100
+    assert fast[target].sum() == pytest.approx(path[target].sum(), rel=1e-4)
+    assert float(np.median(fast)) == pytest.approx(float(np.median(path)), rel=1e-3)
