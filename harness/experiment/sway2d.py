@@ -144,3 +144,44 @@ def side_cross_axis_deg(scn, sway_truth: dict) -> np.ndarray:
                            rope_length_m=sway_truth["rope_length_m"][i])
         out.append(float(angle) - frame_truth(scn, planar)["image_angle_deg"])
     return np.asarray(out)
+
+
+def sensor_adequacy(scn, *, spp: int, n_poses: int = 8, max_sway_deg: float = 5.0, seed: int = 0) -> dict:
+    """Render adequacy judged by the 2-axis sensor's reading instead of per-pixel noise (which is
+    blind to the disc's edge, :func:`harness.render.adequacy.assess_downlook`): at ``n_poses`` seeded
+    2-axis poses (within +-``max_sway_deg``; poses where a reading drops are left out), the reading's change between two render seeds under one camera
+    noise draw (render noise) against its change between two camera noise draws of one render
+    (camera noise). ``ratio`` = RMS of the first / RMS of the second over poses and both axes
+    [1]; the bound is the renders' (1/3), and ``recommended_spp`` = ``spp (ratio / bound)^2``
+    (render noise falls at least as 1/sqrt(spp))."""
+    import math
+
+    from harness.render.adequacy import MAX_RENDER_TO_SENSOR_NOISE
+    from harness.render.downlook import DownlookRenderer
+    from sensors.sway import DownlookSwaySensor
+    cam = camera(scn)
+    cal = nominal_calibration(scn, black_level_dn=cam.spec.black_level_dn)
+    rng = np.random.default_rng(seed)
+    ref = reference_pose(scn)
+    renderer = DownlookRenderer(scn, ref)
+
+    def reading(img, noise_seed: int) -> np.ndarray:
+        r = DownlookSwaySensor(cal).measure(Frame(cam.capture(img, seed=noise_seed, input_unit="W/(m2 sr)").image_dn,
+                                                  0.0, bit_depth=cam.spec.bit_depth))
+        return np.array([r.sway_x_deg, r.sway_y_deg]) if r else np.full(2, np.nan)
+
+    d_render, d_camera = [], []
+    for k, (tx, ty) in enumerate(rng.uniform(-max_sway_deg, max_sway_deg, size=(n_poses, 2))):
+        renderer.set_crane_pose(ref.moved(sway_x_deg=float(tx), sway_y_deg=float(ty)))
+        a, b = (renderer.radiance(spp=spp, seed=seeds.render_seed(seed, "sway2d.adequacy", k, s)) for s in (1, 2))
+        noise = [seeds.render_seed(seed, "sway2d.adequacy.noise", k, s) for s in (1, 2)]
+        d_render.append(reading(a, noise[0]) - reading(b, noise[0]))
+        d_camera.append(reading(a, noise[0]) - reading(a, noise[1]))
+    ok = np.isfinite(np.asarray(d_render)).all(axis=1) & np.isfinite(np.asarray(d_camera)).all(axis=1)
+    if not ok.any():
+        raise ValueError(f"the 2-axis sensor read none of the {n_poses} poses at {spp} spp")
+    rms_r, rms_c = (float(np.sqrt(np.mean(np.square(np.asarray(d)[ok])))) for d in (d_render, d_camera))
+    ratio = rms_r / rms_c
+    return {"spp": int(spp), "poses": int(ok.sum()), "render_rms_deg": rms_r / math.sqrt(2),
+            "camera_rms_deg": rms_c / math.sqrt(2), "ratio": ratio,
+            "recommended_spp": max(1, math.ceil(spp * (ratio / MAX_RENDER_TO_SENSOR_NOISE) ** 2))}

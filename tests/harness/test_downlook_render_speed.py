@@ -35,3 +35,17 @@ def test_direct_equals_path_at_depth_2_on_the_lamp_lit_view():
     assert target.sum() > 100
     assert fast[target].sum() == pytest.approx(path[target].sum(), rel=1e-4)
     assert float(np.median(fast)) == pytest.approx(float(np.median(path)), rel=1e-3)
+
+
+@pytest.mark.xfail(strict=True, reason="render noise in the 2-axis reading is 1.69x the camera's at 16 spp "
+                                       "(160x120; 5.7x at 4 spp, 1.35x at 64) vs the bound 1/3: about 400-1000 spp "
+                                       "would meet it, far beyond 0.3 s a frame")
+def test_the_2_axis_reading_is_camera_limited_at_the_rendered_tests_spp():
+    """Judged by the sensor's reading (render-seed change vs camera-noise change: sway2d.sensor_adequacy),
+    16 spp should leave render noise at most a third of the camera's. The per-pixel check asks for 1 spp
+    on this view (its median sees only the noise-free plateau), where the disc has no edge ring and
+    the sensor reads nothing."""
+    from harness.experiment.sway2d import sensor_adequacy
+    from harness.render.adequacy import MAX_RENDER_TO_SENSOR_NOISE
+    scn = load_preset("paper-lab", overrides=RIG)
+    assert sensor_adequacy(scn, spp=16)["ratio"] <= MAX_RENDER_TO_SENSOR_NOISE
