@@ -60,10 +60,13 @@ FAMILY = {"sway": ("sway.",), "stereo": ("marker.", "disparity.", "depth.", "hei
 
 
 def _nominal_mapping() -> tuple[dict, list[str]]:
-    """The gate suite's fixed keys over its base, without its axes: the suite's nominal condition."""
+    """The gate suite's fixed keys over its base, without its axes: the suite's nominal condition,
+    without the down-looking rig (the injections are into the stereo and side sway modules; the
+    rig's render would only add time)."""
     data = _read_toml(cli_gate.SUITE)
     mapping = {"preset": data["base"]}
-    return mapping, [f"{k}={_toml(v)}" for k, v in data.get("set", {}).items() if k != "seed"]
+    return mapping, [f"{k}={_toml(v)}" for k, v in data.get("set", {}).items()
+                     if k != "seed" and not k.startswith("downlook.")]
 
 
 def _toml(v) -> str:
