@@ -75,25 +75,27 @@ def plot_sway(series: dict, path: Path) -> None:
 
 
 def plot_sway2d(series: dict, side: dict, path: Path) -> None:
-    """The 2-axis sensor's error per axis over time, and the side camera's θx error of the same sway."""
+    """The 2-axis sensor's error per axis over time (its own scale), and the side camera's θx error
+    of the same sway (below: tens of times larger under a 2-axis sway)."""
     plt = pyplot()
-    fig, (a, b) = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True, layout="constrained")
+    fig, (a, b, c) = plt.subplots(3, 1, figsize=(8, 7.5), sharex=True, layout="constrained")
     t = np.asarray(series["timestamp_s"], float)
     for axis, colour in (("x", "#1f6fb2"), ("y", "#27ae60")):
         a.plot(t, np.asarray(series[f"sway_{axis}_true_deg"], float), "-", color=colour, label=f"θ{axis} truth")
         err = np.asarray(series[f"sway_{axis}_est_deg"], float) - np.asarray(series[f"sway_{axis}_true_deg"], float)
         b.plot(t, err, "o-", ms=3, color=colour, label=f"down-looking θ{axis}")
     ts = np.asarray(side["timestamp_s"], float)
-    b.plot(ts, np.asarray(side["est_deg"], float) - np.asarray(side["true_deg"], float), "s--", ms=3,
+    c.plot(ts, np.asarray(side["est_deg"], float) - np.asarray(side["true_deg"], float), "s--", ms=3,
            color="#c0392b", label="side camera θx")
     a.set_ylabel("sway [deg]")
-    a.legend(fontsize=8)
-    a.grid(alpha=0.3)
-    b.axhline(0, color="#888", lw=0.8)
-    b.set_ylabel("error, estimate − truth [deg]")
-    b.set_xlabel("time [s]")
-    b.legend(fontsize=8)
-    b.grid(alpha=0.3)
+    b.set_ylabel("2-axis error [deg]")
+    c.set_ylabel("side camera error [deg]")
+    c.set_xlabel("time [s]")
+    for ax in (a, b, c):
+        ax.legend(fontsize=8)
+        ax.grid(alpha=0.3)
+    for ax in (b, c):
+        ax.axhline(0, color="#888", lw=0.8)
     fig.savefig(path, dpi=100)
     plt.close(fig)
 
