@@ -13,7 +13,7 @@ three series with each other, within one run.
 
 Down-looking series (the 2-axis rig's 640x480 NIR view, paper-lab, 1 m rope, night: the lamp at the
 lens alone): ``render.downlook_view_<n>spp`` at the spp ``craneval adequacy`` asks for on that view
-(:func:`harness.render.adequacy.assess_downlook`, recorded as ``render.downlook_adequacy_spp``),
+(:func:`harness.experiment.sway2d.assess_downlook`, recorded as ``render.downlook_adequacy_spp``),
 ``render.downlook_view_16spp`` (the spp of the rendered 2-axis tests) and
 ``render.downlook_view_16spp_path`` (the same with Mitsuba's ``path`` at depth 2, the integrator the
 view had before ``direct`` was chosen for it); quote them as ratios to ``render.stereo_view_64spp``
@@ -62,7 +62,7 @@ def downlook_series(*, repeats: int) -> dict[str, list[float]]:
     """The down-looking view's frame times [ms] (module docstring) at a swung pose."""
     from harness.render import backend
     from harness.render.adapter import render
-    from harness.render.adequacy import assess_downlook
+    from harness.experiment.sway2d import assess_downlook
     from harness.render.downlook import DownlookRenderer
     from scenes.rig import reference_pose
     scn = load_preset("paper-lab", overrides=["downlook.enabled=true"])

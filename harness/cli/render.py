@@ -84,6 +84,9 @@ def cmd_adequacy(args) -> int:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         res = assess_experiment(exp, spp=args.spp)
+        if exp.scenario.downlook.enabled:   # the 2-axis rig's view, in its band
+            from harness.experiment.sway2d import assess_downlook
+            res["downlook"] = assess_downlook(exp.scenario, spp=args.spp or exp.scenario.render.spp)
     print(f"render adequacy of {exp.scenario.name} (max_depth {exp.scenario.render.max_depth}, "
           f"seeds {ASSESSMENT_SEEDS[0]} and {ASSESSMENT_SEEDS[1]}); bound: render noise <= "
           f"{MAX_RENDER_TO_SENSOR_NOISE:.2f} x camera noise")

@@ -146,9 +146,20 @@ def side_cross_axis_deg(scn, sway_truth: dict) -> np.ndarray:
     return np.asarray(out)
 
 
+def assess_downlook(scn, *, spp: int, warn: bool = True):
+    """:func:`harness.render.adequacy.assess` on the rig's view at its reference pose, twice at
+    ``spp``, against its NIR camera at the design exposure, in band radiance."""
+    from harness.render.adapter import stratified_spp
+    from harness.render.adequacy import ASSESSMENT_SEEDS, assess
+    from harness.render.downlook import DownlookRenderer
+    renderer = DownlookRenderer(scn)
+    a, b = (renderer.radiance(spp=spp, seed=s) for s in ASSESSMENT_SEEDS)
+    return assess(a, b, camera(scn).spec, spp=stratified_spp(spp), warn=warn, input_unit="W/(m2 sr)")
+
+
 def sensor_adequacy(scn, *, spp: int, n_poses: int = 8, max_sway_deg: float = 5.0, seed: int = 0) -> dict:
     """Render adequacy judged by the 2-axis sensor's reading instead of per-pixel noise (which is
-    blind to the disc's edge, :func:`harness.render.adequacy.assess_downlook`): at ``n_poses`` seeded
+    blind to the disc's edge, :func:`assess_downlook`): at ``n_poses`` seeded
     2-axis poses (within +-``max_sway_deg``; poses where a reading drops are left out), the reading's change between two render seeds under one camera
     noise draw (render noise) against its change between two camera noise draws of one render
     (camera noise). ``ratio`` = RMS of the first / RMS of the second over poses and both axes

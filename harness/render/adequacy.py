@@ -84,8 +84,8 @@ ASSESSMENT_SEEDS = (1, 2)
 
 def assess_experiment(exp, renderer=None, *, spp: int | None = None, warn: bool = True) -> dict[str, Adequacy]:
     """Render each camera's view twice (seeds :data:`ASSESSMENT_SEEDS`) at ``spp`` (default the
-    scenario's) and assess each against its own camera: ``{"stereo": ..., "sway": ...}``, and
-    ``"downlook"`` where the 2-axis rig is on (:func:`assess_downlook`)."""
+    scenario's) and assess each against its own camera: ``{"stereo": ..., "sway": ...}`` (the
+    2-axis rig's view: :func:`harness.experiment.sway2d.assess_downlook`)."""
     from harness.experiment.spec import camera_sensor_spec
     from harness.render.adapter import stratified_spp
     from harness.render.hall import HallRenderer
@@ -98,24 +98,8 @@ def assess_experiment(exp, renderer=None, *, spp: int | None = None, warn: bool 
         out[which] = assess(a, b, camera_sensor_spec(exp, which), spp=stratified_spp(spp), warn=False)
         if warn and not out[which].adequate:
             _warn(out[which], f"{which} camera: ")
-    if exp.scenario.downlook.enabled:
-        del renderer   # one loaded scene at a time
-        out["downlook"] = assess_downlook(exp.scenario, spp=spp, warn=warn)
     return out
 
-
-def assess_downlook(scn, *, spp: int, warn: bool = True) -> Adequacy:
-    """The down-looking rig's view at its reference pose, twice at ``spp``, against its NIR camera at
-    the design exposure (:mod:`harness.experiment.sway2d`), in band radiance."""
-    from harness.experiment.sway2d import camera
-    from harness.render.adapter import stratified_spp
-    from harness.render.downlook import DownlookRenderer
-    renderer = DownlookRenderer(scn)
-    a, b = (renderer.radiance(spp=spp, seed=s) for s in ASSESSMENT_SEEDS)
-    out = assess(a, b, camera(scn).spec, spp=stratified_spp(spp), warn=False, input_unit="W/(m2 sr)")
-    if warn and not out.adequate:
-        _warn(out, "downlook camera: ")
-    return out
 
 
 #: A sweep task checks its own renders at this share of its spp (two renders per camera), then

@@ -49,3 +49,12 @@ def test_the_2_axis_reading_is_camera_limited_at_the_rendered_tests_spp():
     from harness.render.adequacy import MAX_RENDER_TO_SENSOR_NOISE
     scn = load_preset("paper-lab", overrides=RIG)
     assert sensor_adequacy(scn, spp=16)["ratio"] <= MAX_RENDER_TO_SENSOR_NOISE
+
+
+def test_craneval_adequacy_assesses_the_rig_view(capsys):
+    from harness.cli.main import main
+    from scenes.scenario import PRESET_DIR
+    assert main(["adequacy", str(PRESET_DIR / "paper-lab.toml"), "-s", "downlook.enabled=true",
+                 "-s", "render.resolution_scale=0.25", "--spp", "1"]) == 0
+    rows = {line.split()[0]: line.split() for line in capsys.readouterr().out.splitlines() if line.strip()}
+    assert {"stereo", "sway", "downlook"} <= set(rows) and rows["downlook"][1] == "1"
