@@ -60,9 +60,9 @@ def run(*, repeats: int) -> dict[str, list[float]]:
 
 def downlook_series(*, repeats: int) -> dict[str, list[float]]:
     """The down-looking view's frame times [ms] (module docstring) at a swung pose."""
+    from harness.experiment.sway2d import assess_downlook
     from harness.render import backend
     from harness.render.adapter import render
-    from harness.experiment.sway2d import assess_downlook
     from harness.render.downlook import DownlookRenderer
     from scenes.rig import reference_pose
     scn = load_preset("paper-lab", overrides=["downlook.enabled=true"])

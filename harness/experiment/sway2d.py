@@ -7,12 +7,8 @@ scores the production sensor ``sensors.sway:DownlookSwaySensor`` on it with the 
 calibration (:func:`harness.experiment.downlook.nominal_calibration`): metrics ``sway2d.*``
 (:mod:`harness.metrics.sway2d`). The side sensor keeps scoring θx of the same sway, so under a
 2-axis sway its ``sway.*`` figures carry the cross-axis effect the down-looking sensor avoids.
-
-Exposure (a design value, like the calibration, so that it is known before rendering and the
-render key fixes it): the illuminator's on-axis irradiance at the target at the scenario's rope
-length, ``E = I / d^2``, returned as ``L = R_A E`` (:mod:`scenes.downlook`), is to fill
-:data:`PLATEAU_SHARE` of the camera's range above its black level; at most
-:data:`MAX_EXPOSURE_S` (the lamp is pulsed with the exposure; longer smears a swinging target).
+The rig's camera and its exposure by design: :func:`harness.render.downlook.nir_camera` (render
+code: the exposure sets the sub-frame times, so the render key must fix it).
 """
 from __future__ import annotations
 
@@ -21,61 +17,24 @@ import time
 import numpy as np
 
 from harness import seeds
-from harness.camera.sensor import CameraSensor, CameraSensorSpec
-from harness.experiment.downlook import downlook_camera_sensor_spec, nominal_calibration
-from scenes import downlook
-from scenes.rig import reference_pose, rope_direction, rope_length, rope_pivot
+from harness.camera.sensor import CameraSensor
+from harness.experiment.downlook import nominal_calibration
+from harness.render.downlook import nir_camera, render_downlook_radiance
+from scenes.rig import reference_pose
 from sensors.common import EncoderCounts, Frame
 
-#: Target plateau as a share of the range between black level and saturation.
-PLATEAU_SHARE = 0.4
-#: Longest exposure the design allows [s].
-MAX_EXPOSURE_S = 2e-3
 #: The 2-axis sensor scored (not a module under test: the harness's own reference sensor).
 SENSOR = "sensors.sway:DownlookSwaySensor"
 
 
-def enabled(exp) -> bool:
-    return bool(exp.scenario.downlook.enabled)
-
-
-def design_exposure_s(scn, spec: CameraSensorSpec | None = None) -> float:
-    """The exposure [s] that puts the target's plateau at :data:`PLATEAU_SHARE` of full scale at the
-    scenario's rope length (module docstring), clipped to the camera's range and :data:`MAX_EXPOSURE_S`."""
-    spec = spec or downlook_camera_sensor_spec(scn)
-    dl = scn.downlook
-    pose = reference_pose(scn)
-    pivot = rope_pivot(scn, pose)
-    lamp = downlook.camera_pose(dl, pivot).centre_m + np.asarray(dl.illuminator.offset_m)
-    target = downlook.target_centre_m(dl, pivot, rope_direction(pose.sway_x_deg, pose.sway_y_deg),
-                                      rope_length(scn, pose))
-    radiance = dl.target.retro_coefficient_cd_lx_m2 * dl.illuminator.radiant_intensity_w_sr / \
-        float(np.sum((target - lamp) ** 2))
-    cam = CameraSensor(spec)
-    probe_s = 1e-6      # the camera's shortest: far below saturation, where the response is linear
-    img = np.full((spec.height_px, spec.width_px), radiance, np.float64)
-    cy, cx = spec.height_px // 2, spec.width_px // 2
-    per_probe = float(cam.expected_dn(img, exposure_s=probe_s, input_unit="W/(m2 sr)")[cy, cx]
-                      - cam.expected_dn(0 * img, exposure_s=probe_s, input_unit="W/(m2 sr)")[cy, cx])
-    want = PLATEAU_SHARE * (spec.saturation_dn - spec.black_level_dn)
-    t = probe_s * want / per_probe if per_probe > 0 else MAX_EXPOSURE_S
-    lo, hi = 1e-6, MAX_EXPOSURE_S
-    if spec.auto_exposure is not None:
-        lo, hi = spec.auto_exposure.min_exposure_s, min(hi, spec.auto_exposure.max_exposure_s)
-    return float(np.clip(t, lo, hi))
-
-
 def camera(scn) -> CameraSensor:
-    """The rig's NIR camera (:func:`downlook_camera_sensor_spec`) at the design exposure."""
-    spec = downlook_camera_sensor_spec(scn)
-    return CameraSensor(downlook_camera_sensor_spec(scn, exposure_s=design_exposure_s(scn, spec)))
+    """The rig's NIR camera at the design exposure (:func:`harness.render.downlook.nir_camera`)."""
+    return nir_camera(scn)
 
 
 def render_downlook(exp, *, progress=None) -> tuple[dict, dict]:
     """The rig's sequence as render-cache arrays and truth: ``({"downlook/radiance": ...}, truth)``."""
-    from harness.render.downlook import render_downlook_radiance
-    scn = exp.scenario
-    radiance, truth = render_downlook_radiance(scn, exposure_s=camera(scn).spec.exposure_s, progress=progress)
+    radiance, truth = render_downlook_radiance(exp.scenario, progress=progress)
     return {"downlook/radiance": radiance}, truth
 
 
@@ -117,7 +76,7 @@ def evaluate_sway2d(exp, radiance: np.ndarray, truth: dict) -> tuple[dict, dict,
     scores = metrics_lib.score_sway2d(truth["sway_x_deg"], truth["sway_y_deg"], est[:, 0], est[:, 1],
                                       rope_length_true_m=truth["rope_length_m"], rope_length_est_m=est[:, 2],
                                       confidence=est[:, 3], latency_ms=lat)
-    dropouts = int(round(scores.x.dropout_rate * len(frames)))
+    dropouts = len(frames) - scores.x.n_measured
     details = {"timestamp_s": list(truth["timestamp_s"]), "sway_x_true_deg": list(truth["sway_x_deg"]),
                "sway_y_true_deg": list(truth["sway_y_deg"]), "sway_x_est_deg": est[:, 0].tolist(),
                "sway_y_est_deg": est[:, 1].tolist(), "rope_length_true_m": list(truth["rope_length_m"]),

@@ -19,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from harness import seeds
+from harness.camera.sensor import CameraSensor, CameraSensorSpec, LensSpec
 from harness.errors import RenderError
 from harness.render import backend, integrators, retroreflector
 from harness.render.adapter import load_scene, render
@@ -27,7 +28,18 @@ from harness.render.sequence import crane_pose_at, plan
 from scenes import downlook, lighting
 from scenes.camera import CameraSpec, mitsuba_sensor
 from scenes.hall import moving_transforms, scene_dict
-from scenes.rig import CranePose, reference_pose, rope_direction, rope_length, rope_pivot
+from scenes.rig import (
+    CranePose,
+    reference_pose,
+    rope_direction,
+    rope_length,
+    rope_pivot,
+)
+
+#: Target plateau as a share of the range between black level and saturation (the design exposure).
+PLATEAU_SHARE = 0.4
+#: Longest exposure the design allows [s] (the lamp is pulsed with it; longer smears a swinging target).
+MAX_EXPOSURE_S = 2e-3
 
 #: Hall entries the down-looking view leaves out: the other cameras, and the rope (module docstring of
 #: scenes.downlook: on a real block the falls run beside the reflector).
@@ -153,7 +165,55 @@ def target_truth(scn, pose: CranePose) -> dict:
             "rope_length_m": float(np.linalg.norm(c - pivot)), "target_centre_m": c.tolist()}
 
 
-def render_downlook_radiance(scn, *, exposure_s: float, progress=None) -> tuple[np.ndarray, dict]:
+def nir_camera_spec(scn, **overrides) -> CameraSensorSpec:
+    """The rig's monochrome NIR camera matching its render size: 850 nm, QE 0.15 in that band, 12 bit
+    with the full well at full scale; keys override. The same values as
+    :func:`harness.experiment.downlook.downlook_camera_sensor_spec` (a test holds them equal), here
+    because the render needs the exposure and render code must not import the sensors."""
+    spec = camera_spec(scn)
+    base = {"model": "downlook-nir", "width_px": spec.width_px, "height_px": spec.height_px,
+            "pitch_um": spec.pixel_pitch_um, "bit_depth": 12, "wavelength_nm": 850.0, "quantum_efficiency": 0.15,
+            "full_well_e": 20_000.0, "gain_dn_per_e": 4095 / 20_000.0,
+            "lens": LensSpec(f_number=8.0, focal_length_mm=spec.focal_length_mm)}
+    return CameraSensorSpec(**{**base, **overrides})
+
+
+def design_exposure_s(scn, spec: CameraSensorSpec | None = None) -> float:
+    """The exposure [s] that puts the target's plateau at :data:`PLATEAU_SHARE` of full scale at the
+    scenario's rope length (:func:`nir_camera`), clipped to the camera's range and :data:`MAX_EXPOSURE_S`."""
+    spec = spec or nir_camera_spec(scn)
+    dl = scn.downlook
+    pose = reference_pose(scn)
+    pivot = rope_pivot(scn, pose)
+    lamp = downlook.camera_pose(dl, pivot).centre_m + np.asarray(dl.illuminator.offset_m)
+    target = downlook.target_centre_m(dl, pivot, rope_direction(pose.sway_x_deg, pose.sway_y_deg),
+                                      rope_length(scn, pose))
+    radiance = dl.target.retro_coefficient_cd_lx_m2 * dl.illuminator.radiant_intensity_w_sr / \
+        float(np.sum((target - lamp) ** 2))
+    cam = CameraSensor(spec)
+    probe_s = 1e-6      # the camera's shortest: far below saturation, where the response is linear
+    img = np.full((spec.height_px, spec.width_px), radiance, np.float64)
+    cy, cx = spec.height_px // 2, spec.width_px // 2
+    per_probe = float(cam.expected_dn(img, exposure_s=probe_s, input_unit="W/(m2 sr)")[cy, cx]
+                      - cam.expected_dn(0 * img, exposure_s=probe_s, input_unit="W/(m2 sr)")[cy, cx])
+    want = PLATEAU_SHARE * (spec.saturation_dn - spec.black_level_dn)
+    t = probe_s * want / per_probe if per_probe > 0 else MAX_EXPOSURE_S
+    lo, hi = 1e-6, MAX_EXPOSURE_S
+    if spec.auto_exposure is not None:
+        lo, hi = spec.auto_exposure.min_exposure_s, min(hi, spec.auto_exposure.max_exposure_s)
+    return float(np.clip(t, lo, hi))
+
+
+def nir_camera(scn) -> CameraSensor:
+    """The rig's camera at the design exposure (:func:`design_exposure_s`): a design value like the
+    sensor's calibration, known before rendering. The illuminator's on-axis irradiance at the target
+    at the scenario's rope length, ``E = I / d^2``, returned as ``L = R_A E``
+    (:mod:`scenes.downlook`), fills :data:`PLATEAU_SHARE` of the camera's range above its black level."""
+    spec = nir_camera_spec(scn)
+    return CameraSensor(nir_camera_spec(scn, exposure_s=design_exposure_s(scn, spec)))
+
+
+def render_downlook_radiance(scn, *, exposure_s: float | None = None, progress=None) -> tuple[np.ndarray, dict]:
     """The scenario's sway sequence (free 2-axis sway, hoisting) in the down-looking camera's band:
     each frame the mean of ``timing.blur_samples`` sub-frame renders across an exposure of
     ``exposure_s`` (motion blur), ``render.spp`` split among them; truth at mid-exposure.
@@ -161,9 +221,10 @@ def render_downlook_radiance(scn, *, exposure_s: float, progress=None) -> tuple[
     Returns the band radiance (N, H, W, 3) float32 [W m^-2 sr^-1] (what the render cache stores;
     the camera model runs later) and the truth per frame: ``timestamp_s``, ``sway_x_deg``,
     ``sway_y_deg``, ``rope_length_m`` (pivot to the target's centre, :func:`target_truth`),
-    ``hoist_rope_m`` (what the hoist encoder measures), ``exposure_s``.
-    ``progress(n)`` is called after each frame.
+    ``hoist_rope_m`` (what the hoist encoder measures), ``exposure_s`` (default: the design
+    exposure, :func:`nir_camera`). ``progress(n)`` is called after each frame.
     """
+    exposure_s = nir_camera(scn).spec.exposure_s if exposure_s is None else exposure_s
     sched, sub, mid = plan(scn, exposure_s=exposure_s)
     n, n_sub = sched.subframe_times_s.shape
     spp_sub = max(1, scn.render.spp // n_sub)

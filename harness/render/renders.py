@@ -62,10 +62,8 @@ def render_experiment(exp, *, progress=None) -> Renders:
     out.truth["adequacy"] = assess_task(exp, r)
     if scn.downlook.enabled:
         del r   # one loaded scene at a time
-        from harness.experiment.sway2d import render_downlook
-        arrays, truth = render_downlook(exp, progress=progress)
-        out.arrays.update(arrays)
-        out.truth["downlook"] = truth
+        from harness.render.downlook import render_downlook_radiance
+        out.arrays["downlook/radiance"], out.truth["downlook"] = render_downlook_radiance(scn, progress=progress)
     return out
 
 

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from harness.experiment import sway2d
+from harness.render.downlook import PLATEAU_SHARE
 from harness.render.sequence import frame_truth
 from scenes.rig import reference_pose
 from scenes.scenario import load_preset
@@ -40,7 +41,17 @@ def test_design_exposure_puts_the_rendered_plateau_near_its_share(rope_m):
     plateau = float(np.percentile(dn, 99.9))
     share = (plateau - cam.spec.black_level_dn) / (cam.spec.saturation_dn - cam.spec.black_level_dn)
     # the lamp's vignetting-free on-axis figure; cos^4 and the 1/cos(observation) term move it a little
-    assert share == pytest.approx(sway2d.PLATEAU_SHARE, rel=0.1)
+    assert share == pytest.approx(PLATEAU_SHARE, rel=0.1)
+
+
+def test_the_render_side_nir_camera_is_the_experiments():
+    """The render needs the rig camera's exposure but may not import the sensors, so the camera's
+    values live twice: they must stay equal."""
+    from harness.experiment.downlook import downlook_camera_sensor_spec
+    from harness.render.downlook import nir_camera_spec
+    for scale in (1.0, 0.25):
+        scn = load_preset("paper-lab", overrides=["downlook.enabled=true", f"render.resolution_scale={scale}"])
+        assert nir_camera_spec(scn) == downlook_camera_sensor_spec(scn)
 
 
 def test_a_sweep_task_scores_the_2_axis_sensor(tmp_path):
