@@ -90,6 +90,11 @@ def downlook_scene_dict(scn, pose: CranePose, *, spp: int) -> dict:
     d[downlook.DOWNLOOK_SENSOR_KEY] = mitsuba_sensor(camera_spec(scn), cam, spp=spp)
     d.update(downlook.target_shapes(scn.downlook, pivot, rope_dir, length))
     d[downlook.ILLUMINATOR_KEY] = downlook.illuminator_emitter(scn.downlook, cam)
+    n_hall = sum(key in d for key in lighting.emitter_keys(scn.lighting))
+    if n_hall:
+        # Mitsuba picks an emitter per vertex in proportion to its sampling weight (1 each): the
+        # lamp at the lens gets half the picks instead of 1 / (n + 1), though it lights the target.
+        d[downlook.ILLUMINATOR_KEY]["sampling_weight"] = float(n_hall)
     return d
 
 

@@ -58,3 +58,29 @@ def test_craneval_adequacy_assesses_the_rig_view(capsys):
                  "-s", "render.resolution_scale=0.25", "--spp", "1"]) == 0
     rows = {line.split()[0]: line.split() for line in capsys.readouterr().out.splitlines() if line.strip()}
     assert {"stereo", "sway", "downlook"} <= set(rows) and rows["downlook"][1] == "1"
+
+
+def test_the_lamp_at_the_lens_gets_half_the_emitter_picks_where_the_hall_light_leaks_in():
+    """Industrial-bay, 18 high-bay LEDs leaking into the band: weighted, the target's plateau carries
+    several times less render noise at 16 spp than with Mitsuba's uniform pick (1 in 19), at the same
+    mean (measured: 7.5 % vs 51 % of the plateau)."""
+    from harness.render import retroreflector
+    from harness.render.adapter import load_scene
+    from harness.render.downlook import downlook_scene_dict
+    retroreflector.register()
+    scn = load_preset("industrial-bay", overrides=RIG + ["downlook.ambient_in_band_w_per_lm=1e-6"])
+    d = downlook_scene_dict(scn, reference_pose(scn).moved(sway_x_deg=3.0, sway_y_deg=2.0), spp=16)
+    assert d["downlook_illuminator"]["sampling_weight"] == 18.0
+    uniform = {**d, "downlook_illuminator": {k: v for k, v in d["downlook_illuminator"].items()
+                                             if k != "sampling_weight"}}
+    ref = render(load_scene(d), spp=256, seed=99)
+    plateau = ref > 0.5 * ref.max()
+    assert plateau.sum() > 60
+    noise, mean = {}, {}
+    for name, dd in (("weighted", d), ("uniform", uniform)):
+        scene = load_scene(dd)
+        a, b = render(scene, spp=16, seed=1), render(scene, spp=16, seed=2)
+        noise[name] = float(np.std((a - b)[plateau]) / np.sqrt(2) / ref[plateau].mean())
+        mean[name] = float(a[plateau].mean() / ref[plateau].mean())
+    assert noise["weighted"] < noise["uniform"] / 3
+    assert mean["weighted"] == pytest.approx(1.0, abs=3 * noise["weighted"] / np.sqrt(plateau.sum()))
