@@ -1,5 +1,6 @@
-"""The 2-axis down-looking sway sensor in an experiment: its exposure by design, its render (the
-cacheable half) and its scoring (the cheap half), beside the side camera's rope sensor.
+"""The 2-axis down-looking sway sensor in an experiment: its frames and its scoring (the cheap half;
+the render is :func:`harness.render.downlook.render_downlook_radiance`), beside the side camera's
+rope sensor, and render adequacy judged on its view.
 
 Where ``downlook.enabled``, :func:`harness.render.renders.render_experiment` adds the rig's
 sequence (``downlook/radiance`` and truth ``downlook``) and :func:`harness.experiment.pipeline.evaluate`
@@ -12,12 +13,12 @@ code: the exposure sets the sub-frame times, so the render key must fix it).
 """
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
 
 from harness import seeds
-from harness.camera.sensor import CameraSensor
 from harness.experiment.downlook import nominal_calibration
 from harness.render.downlook import nir_camera, render_downlook_radiance
 from scenes.rig import reference_pose
@@ -25,11 +26,6 @@ from sensors.common import EncoderCounts, Frame
 
 #: The 2-axis sensor scored (not a module under test: the harness's own reference sensor).
 SENSOR = "sensors.sway:DownlookSwaySensor"
-
-
-def camera(scn) -> CameraSensor:
-    """The rig's NIR camera at the design exposure (:func:`harness.render.downlook.nir_camera`)."""
-    return nir_camera(scn)
 
 
 def render_downlook(exp, *, progress=None) -> tuple[dict, dict]:
@@ -41,7 +37,7 @@ def render_downlook(exp, *, progress=None) -> tuple[dict, dict]:
 def downlook_frames(exp, radiance: np.ndarray, truth: dict) -> list[Frame]:
     """DN frames of the rig's camera (EMVA 1288 model, seeded per frame) with the hoist encoder's count."""
     scn = exp.scenario
-    cam = camera(scn)
+    cam = nir_camera(scn)
     m_per_count = scn.encoders.hoist_m_per_count
     frames = []
     for i, img in enumerate(radiance):
@@ -55,11 +51,11 @@ def evaluate_sway2d(exp, radiance: np.ndarray, truth: dict) -> tuple[dict, dict,
     """The 2-axis sensor (one instance: it tracks) on every frame, scored: ``(metrics, counts,
     timings_ms, details)`` as :class:`~harness.experiment.pipeline.Outcome` holds them, with
     ``sway2d.*`` metrics, dropouts by reason and the per-frame series in the details. (No Outcome
-    here: the renderer imports this module, and the pipeline imports the renderer.)"""
+    here: the pipeline imports this module.)"""
     from harness import metrics as metrics_lib
     from sensors.sway import DownlookSwaySensor
     frames = downlook_frames(exp, radiance, truth)
-    cam = camera(exp.scenario)
+    cam = nir_camera(exp.scenario)
     sensor = DownlookSwaySensor(nominal_calibration(exp.scenario, black_level_dn=cam.spec.black_level_dn))
     est = np.full((len(frames), 4), np.nan)     # x, y, rope length, confidence
     lat, reasons = [], {}
@@ -113,23 +109,21 @@ def assess_downlook(scn, *, spp: int, warn: bool = True):
     from harness.render.downlook import DownlookRenderer
     renderer = DownlookRenderer(scn)
     a, b = (renderer.radiance(spp=spp, seed=s) for s in ASSESSMENT_SEEDS)
-    return assess(a, b, camera(scn).spec, spp=stratified_spp(spp), warn=warn, input_unit="W/(m2 sr)")
+    return assess(a, b, nir_camera(scn).spec, spp=stratified_spp(spp), warn=warn, input_unit="W/(m2 sr)")
 
 
 def sensor_adequacy(scn, *, spp: int, n_poses: int = 8, max_sway_deg: float = 5.0, seed: int = 0) -> dict:
     """Render adequacy judged by the 2-axis sensor's reading instead of per-pixel noise (which is
-    blind to the disc's edge, :func:`assess_downlook`): at ``n_poses`` seeded
-    2-axis poses (within +-``max_sway_deg``; poses where a reading drops are left out), the reading's change between two render seeds under one camera
-    noise draw (render noise) against its change between two camera noise draws of one render
-    (camera noise). ``ratio`` = RMS of the first / RMS of the second over poses and both axes
+    blind to the disc's edge, :func:`assess_downlook`): at ``n_poses`` seeded 2-axis poses (within
+    +-``max_sway_deg``; poses where a reading drops are left out), the reading's change between two
+    render seeds under one camera noise draw (render noise) against its change between two camera
+    noise draws of one render (camera noise). ``ratio`` = RMS of the first / RMS of the second over poses and both axes
     [1]; the bound is the renders' (1/3), and ``recommended_spp`` = ``spp (ratio / bound)^2``
     (render noise falls at least as 1/sqrt(spp))."""
-    import math
-
     from harness.render.adequacy import MAX_RENDER_TO_SENSOR_NOISE
     from harness.render.downlook import DownlookRenderer
     from sensors.sway import DownlookSwaySensor
-    cam = camera(scn)
+    cam = nir_camera(scn)
     cal = nominal_calibration(scn, black_level_dn=cam.spec.black_level_dn)
     rng = np.random.default_rng(seed)
     ref = reference_pose(scn)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from harness.experiment import sway2d
-from harness.render.downlook import PLATEAU_SHARE
+from harness.render.downlook import PLATEAU_SHARE, nir_camera
 from harness.render.sequence import frame_truth
 from scenes.rig import reference_pose
 from scenes.scenario import load_preset
@@ -35,7 +35,7 @@ def test_design_exposure_puts_the_rendered_plateau_near_its_share(rope_m):
     from harness.render.downlook import DownlookRenderer
     scn = load_preset("paper-lab", overrides=["downlook.enabled=true", "render.resolution_scale=0.25",
                                               f"rope.length_m={rope_m}"])
-    cam = sway2d.camera(scn)
+    cam = nir_camera(scn)
     img = DownlookRenderer(scn).radiance(spp=4, seed=0)
     dn = CameraSensor(cam.spec).expected_dn(img, input_unit="W/(m2 sr)")
     plateau = float(np.percentile(dn, 99.9))
