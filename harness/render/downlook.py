@@ -98,21 +98,23 @@ def downlook_scene_dict(scn, pose: CranePose, *, spp: int) -> dict:
     return d
 
 
-def lamp_only_direct(scn) -> bool:
-    """Whether the view renders exactly with direct light from the illuminator alone: no band leak
-    (the hall's lights are dropped, so the spot is the only emitter, a delta light no BSDF-sampled
-    ray can hit), clear air and ``render.max_depth`` <= 2 (no interreflection asked for)."""
-    return scn.downlook.ambient_in_band_w_per_lm == 0 and scn.render.max_depth <= 2 and not scn.haze.enabled
+def direct_is_exact(scene, integrator_dict: dict) -> bool:
+    """Whether Mitsuba's ``direct`` (one emitter sample, no BSDF sample) gives the very estimate of
+    the scene's ``path`` at ``max_depth`` <= 2: every emitter is a delta light (the lamp at the lens,
+    point and spot lamps leaking into the band, the sun; not the sky), so the BSDF-sampled ray that
+    ``path`` traces at its last vertex never finds one; clear air (haze renders with ``volpath``)."""
+    mi = backend.mitsuba()
+    return (integrator_dict.get("type") == "path" and int(integrator_dict.get("max_depth", 2)) <= 2
+            and all(mi.has_flag(e.flags(), mi.EmitterFlags.Delta) for e in scene.emitters()))
 
 
-def _integrator(scn, scene, integrator_dict: dict):
-    """Mitsuba's ``direct`` with one emitter sample and no BSDF sample where :func:`lamp_only_direct`:
-    the same estimate as ``path`` at depth 2 (whose BSDF-sampled ray at the last vertex can only
-    find a delta light by chance, i.e. never) for two rays a sample instead of three, and no
-    shading of that ray's hit (measured: the same image mean to every digit, half the time); else
-    the hall's choice (:func:`harness.render.integrators.for_scene`, the scene's own for the
-    retroreflector's non-diffuse BSDF)."""
-    if lamp_only_direct(scn):
+def _integrator(scene, integrator_dict: dict):
+    """``direct`` where :func:`direct_is_exact`: two rays a sample instead of three, no shading of the
+    third's hit (measured: the same means and noise to four digits, 0.41x the time at 16 spp on paper-lab by night, 0.54x on
+    industrial-bay with its LEDs leaking in); else the hall's choice
+    (:func:`harness.render.integrators.for_scene`: the scene's own for the retroreflector's
+    non-diffuse BSDF)."""
+    if direct_is_exact(scene, integrator_dict):
         return backend.mitsuba().load_dict({"type": "direct", "emitter_samples": 1, "bsdf_samples": 0})
     return integrators.for_scene(scene, integrator_dict)
 
@@ -130,7 +132,7 @@ class DownlookRenderer:
                                   if isinstance(v, dict) and v.get("type") == "cube"}
         self._local_vertices: dict[str, np.ndarray] = {}
         self.scene = load_scene(d)
-        self.integrator = _integrator(scn, self.scene, d.get("integrator", {}))
+        self.integrator = _integrator(self.scene, d.get("integrator", {}))
         self.params = mi.traverse(self.scene)
 
     def set_crane_pose(self, pose: CranePose) -> None:

@@ -6,21 +6,24 @@ import pytest
 
 from harness.render import backend
 from harness.render.adapter import render
-from harness.render.downlook import DownlookRenderer, lamp_only_direct
+from harness.render.downlook import DownlookRenderer
 from scenes.rig import reference_pose
 from scenes.scenario import load_preset
 
 RIG = ["downlook.enabled=true", "render.resolution_scale=0.25"]
 
 
-@pytest.mark.parametrize("extra, direct", [
-    ([], True),
-    (["downlook.ambient_in_band_w_per_lm=1e-6"], False),     # the hall's lamps leak in: area emitters
-    (["render.max_depth=3"], False),                         # interreflection asked for
-    (["haze.enabled=true", "haze.visibility_m=30.0"], False),  # a medium: volpath
+@pytest.mark.parametrize("preset, extra, direct", [
+    ("paper-lab", [], True),                                                 # the lamp at the lens alone
+    ("industrial-bay", ["downlook.ambient_in_band_w_per_lm=1e-6"], True),    # + 18 spot LEDs leaking in
+    ("paper-lab", ["downlook.ambient_in_band_w_per_lm=1e-6", "lighting.daylight.enabled=true"], False),  # sky
+    ("paper-lab", ["render.max_depth=3"], False),                            # interreflection asked for
+    ("paper-lab", ["haze.enabled=true", "haze.visibility_m=30.0"], False),   # a medium: volpath
 ])
-def test_direct_light_only_where_it_is_exact(extra, direct):
-    assert lamp_only_direct(load_preset("paper-lab", overrides=RIG + extra)) is direct
+def test_direct_light_only_where_it_is_exact(preset, extra, direct):
+    r = DownlookRenderer(load_preset(preset, overrides=RIG + extra))
+    chosen = r.integrator is not None and r.integrator.class_name() == "DirectIntegrator"
+    assert chosen is direct
 
 
 def test_direct_equals_path_at_depth_2_on_the_lamp_lit_view():
