@@ -60,6 +60,10 @@ def render_experiment(exp, *, progress=None) -> Renders:
     out.truth["render"] = {"backend": backend.info().variant}  # a cache hit elsewhere still says what rendered it
     # Each task checks its own render noise against its cameras (flagged in results and report).
     out.truth["adequacy"] = assess_task(exp, r)
+    if scn.downlook.enabled:
+        del r   # one loaded scene at a time
+        from harness.render.downlook import render_downlook_radiance
+        out.arrays["downlook/radiance"], out.truth["downlook"] = render_downlook_radiance(scn, progress=progress)
     return out
 
 
