@@ -6,11 +6,12 @@ stereo pairs (trolley offsets x seeds) and sway frames to render, and at what qu
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
 from harness.errors import UsageError
+from harness.experiment.exposure import exposure_compensated
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -89,17 +90,6 @@ def _has_motion(seq) -> bool:
                 or seq.initial_rate_y_deg_s or seq.trolley_moves or seq.bridge_moves or seq.hoist_moves)
 
 
-def _exposure_compensated(exp):
-    """The experiment with each camera's exposure x ``resolution_scale²``: the same lens on
-    ``1/scale``-times bigger pixels collects ``1/scale²`` the light, so a scaled render keeps the
-    full-resolution DN levels. Applied after every override, so a user's exposure is kept too."""
-    s2 = exp.scenario.render.resolution_scale ** 2
-    if s2 == 1.0:
-        return exp
-    return replace(exp, stereo_sensor=replace(exp.stereo_sensor, exposure_s=exp.stereo_sensor.exposure_s * s2),
-                   sway_sensor=replace(exp.sway_sensor, exposure_s=exp.sway_sensor.exposure_s * s2))
-
-
 def plan_experiments(plan: EvaluatePlan, data: dict, source: str, overrides: list[str]):
     """Every experiment of the plan from the scenario mapping ``data``, validated before anything
     renders (one error lists every problem). Returns (stereo experiments, sway experiment, the
@@ -127,7 +117,7 @@ def plan_experiments(plan: EvaluatePlan, data: dict, source: str, overrides: lis
     problems = []
     for key, ov in used.items():
         try:
-            exp = _exposure_compensated(experiment_from_mapping(data, source=source, overrides=ov))
+            exp = exposure_compensated(experiment_from_mapping(data, source=source, overrides=ov))
         except ScenarioError as exc:
             problems += [p for p in exc.problems if p not in problems]
             continue
