@@ -8,9 +8,9 @@ from dataclasses import replace
 import numpy as np
 
 from harness import seeds
-from harness.camera.sensor import CameraSensor, CameraSensorSpec, LensSpec
-from harness.render.downlook import DownlookRenderer, camera_spec, target_truth
-from harness.render.sequence import crane_pose_at, plan
+from harness.camera.sensor import CameraSensor, CameraSensorSpec
+from harness.render.downlook import (DownlookRenderer, camera_spec, nir_camera_spec, render_downlook_radiance,
+                                     target_truth)
 from scenes import downlook
 from scenes.rig import reference_pose, rope_length, rope_pivot
 from sensors.common import EncoderCounts, Frame
@@ -57,14 +57,9 @@ def flat_field_frame(camera: CameraSensor, *, seed: int) -> Frame:
 
 
 def downlook_camera_sensor_spec(scn, **overrides) -> CameraSensorSpec:
-    """A monochrome NIR camera matching the rig's render size: 850 nm, QE 0.15 in that band (a
-    typical CMOS at 850 nm), 12 bit with the full well at full scale; keys override."""
-    spec = camera_spec(scn)
-    base = dict(model="downlook-nir", width_px=spec.width_px, height_px=spec.height_px,
-                pitch_um=spec.pixel_pitch_um, bit_depth=12, wavelength_nm=850.0, quantum_efficiency=0.15,
-                full_well_e=20_000.0, gain_dn_per_e=4095 / 20_000.0,
-                lens=LensSpec(f_number=8.0, focal_length_mm=spec.focal_length_mm))
-    return CameraSensorSpec(**{**base, **overrides})
+    """The rig's monochrome NIR camera matching its render size (:func:`harness.render.downlook.nir_camera_spec`:
+    850 nm, QE 0.15 in that band, 12 bit with the full well at full scale); keys override."""
+    return nir_camera_spec(scn, **overrides)
 
 
 def render_downlook_frames(scn, poses, camera: CameraSensor, *, spp: int, seed: int,
@@ -93,24 +88,22 @@ def capture_downlook_frames(scn, poses, images, camera: CameraSensor, *, seed: i
 
 
 def render_downlook_sequence(scn, camera: CameraSensor, *, seed: int) -> tuple[list[Frame], list[dict]]:
-    """The scenario's sway sequence (the pendulum of :mod:`scenes.pendulum`, free 2-axis sway) seen
-    by the down-looking camera: each frame the mean of ``timing.blur_samples`` sub-frame renders
-    across its exposure (motion blur), ``render.spp`` split among them; truth at mid-exposure."""
-    sched, sub, mid = plan(scn, exposure_s=camera.spec.exposure_s)
-    n, n_sub = sched.subframe_times_s.shape
-    spp_sub = max(1, scn.render.spp // n_sub)
-    renderer = DownlookRenderer(scn, crane_pose_at(sub, (0, 0)))
+    """The scenario's sway sequence (free 2-axis sway, hoisting) seen by the down-looking camera:
+    :func:`harness.render.downlook.render_downlook_radiance` (motion blur from sub-frames, truth at
+    mid-exposure) at ``camera``'s exposure, then :func:`capture_sequence` with noise seeded from ``seed``."""
+    radiance, truth = render_downlook_radiance(scn, exposure_s=camera.spec.exposure_s)
+    frames = capture_sequence(scn, camera, radiance, truth, seed=seed)
+    keys = ("sway_x_deg", "sway_y_deg", "rope_length_m")
+    return frames, [{k: truth[k][i] for k in keys} for i in range(len(frames))]
+
+
+def capture_sequence(scn, camera: CameraSensor, radiance: np.ndarray, truth: dict, *, seed: int) -> list[Frame]:
+    """DN frames (EMVA 1288 model, noise seeded per frame from ``seed``) of a rendered down-looking
+    sequence, with the hoist encoder's count of ``truth["hoist_rope_m"]`` and its timestamps."""
     m_per_count = scn.encoders.hoist_m_per_count
-    frames, truth = [], []
-    for i in range(n):
-        acc = None
-        for s in range(n_sub):
-            renderer.set_crane_pose(crane_pose_at(sub, (i, s)))
-            img = renderer.radiance(spp=spp_sub, seed=seeds.render_seed(seed, "downlook.sequence", i, s))
-            acc = img.astype(np.float64) if acc is None else acc + img
-        cap = camera.capture(acc / n_sub, seed=seeds.render_seed(seed, "downlook.noise", i), input_unit="W/(m2 sr)")
-        pose = crane_pose_at(mid, i)
-        counts = EncoderCounts(0, 0, round(rope_length(scn, pose) / m_per_count))
-        frames.append(Frame(cap.image_dn, float(sched.timestamp_s[i]), bit_depth=cap.bit_depth, counts=counts))
-        truth.append(target_truth(scn, pose))
-    return frames, truth
+    frames = []
+    for i, img in enumerate(radiance):
+        cap = camera.capture(img, seed=seeds.render_seed(seed, "downlook.noise", i), input_unit="W/(m2 sr)")
+        counts = EncoderCounts(0, 0, round(truth["hoist_rope_m"][i] / m_per_count))
+        frames.append(Frame(cap.image_dn, float(truth["timestamp_s"][i]), bit_depth=cap.bit_depth, counts=counts))
+    return frames

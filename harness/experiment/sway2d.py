@@ -19,10 +19,10 @@ import time
 import numpy as np
 
 from harness import seeds
-from harness.experiment.downlook import nominal_calibration
+from harness.experiment.downlook import capture_sequence, nominal_calibration
 from harness.render.downlook import nir_camera, render_downlook_radiance
 from scenes.rig import reference_pose
-from sensors.common import EncoderCounts, Frame
+from sensors.common import Frame
 
 #: The 2-axis sensor scored (not a module under test: the harness's own reference sensor).
 SENSOR = "sensors.sway:DownlookSwaySensor"
@@ -36,15 +36,7 @@ def render_downlook(exp, *, progress=None) -> tuple[dict, dict]:
 
 def downlook_frames(exp, radiance: np.ndarray, truth: dict) -> list[Frame]:
     """DN frames of the rig's camera (EMVA 1288 model, seeded per frame) with the hoist encoder's count."""
-    scn = exp.scenario
-    cam = nir_camera(scn)
-    m_per_count = scn.encoders.hoist_m_per_count
-    frames = []
-    for i, img in enumerate(radiance):
-        cap = cam.capture(img, seed=seeds.render_seed(scn.seed, "downlook.noise", i), input_unit="W/(m2 sr)")
-        counts = EncoderCounts(0, 0, round(truth["hoist_rope_m"][i] / m_per_count))
-        frames.append(Frame(cap.image_dn, float(truth["timestamp_s"][i]), bit_depth=cap.bit_depth, counts=counts))
-    return frames
+    return capture_sequence(exp.scenario, nir_camera(exp.scenario), radiance, truth, seed=exp.scenario.seed)
 
 
 def evaluate_sway2d(exp, radiance: np.ndarray, truth: dict) -> tuple[dict, dict, dict, dict]:
