@@ -25,7 +25,7 @@ from harness.render import backend, integrators, retroreflector
 from harness.render.adapter import load_scene, render
 from harness.render.luxmeter import apply_target_illuminance
 from harness.render.sequence import crane_pose_at, plan
-from scenes import downlook, lighting
+from scenes import downlook, haze, lighting
 from scenes.camera import CameraSpec, mitsuba_sensor
 from scenes.hall import moving_transforms, scene_dict
 from scenes.rig import (
@@ -88,9 +88,15 @@ def downlook_scene_dict(scn, pose: CranePose, *, spp: int) -> dict:
     pivot, rope_dir, length = _pose_parts(scn, pose)
     cam = downlook.camera_pose(scn.downlook, pivot)
     d[downlook.DOWNLOOK_SENSOR_KEY] = mitsuba_sensor(camera_spec(scn), cam, spp=spp)
+    if haze.MEDIUM_ID in d:
+        # The hall's haze hangs on its own cameras, dropped above: the rig's camera looks through it too.
+        d[downlook.DOWNLOOK_SENSOR_KEY]["medium"] = haze.medium_ref()
     d.update(downlook.target_shapes(scn.downlook, pivot, rope_dir, length))
-    d[downlook.ILLUMINATOR_KEY] = downlook.illuminator_emitter(scn.downlook, cam)
     n_hall = sum(key in d for key in lighting.emitter_keys(scn.lighting))
+    if not scn.downlook.illuminator.enabled and n_hall:
+        # A lamp that is off is left out: a dark emitter would still take its share of the picks.
+        return d
+    d[downlook.ILLUMINATOR_KEY] = downlook.illuminator_emitter(scn.downlook, cam)
     if n_hall:
         # Mitsuba picks an emitter per vertex in proportion to its sampling weight (1 each): the
         # lamp at the lens gets half the picks instead of 1 / (n + 1), though it lights the target.

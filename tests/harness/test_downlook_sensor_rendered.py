@@ -211,10 +211,10 @@ def _target_radiance(image: np.ndarray) -> float:
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="the down-looking render carries no haze: at 15 m visibility the target's "
-                   "radiance is 1.00x the clear one (two-way transmittance 0.45 expected at 2 m); the medium hangs "
-                   "on the hall's sensors only (scenes.haze.add_haze runs before the down-looking sensor is added), "
-                   "so the 0.03 deg haze bound is unmeasured")
+@pytest.mark.xfail(strict=True, reason="15 m visibility, 2 m rope, 6 poses: the frames carry the haze (target 0.50x "
+                   "the clear one, two-way transmittance 0.45) but the sensor loses the target in 5 of 6 "
+                   "('target_lost': the blob has no edge ring / 1-2 px above half level; the illuminator's "
+                   "back-scatter lifts the ground around the disc); the one frame read is 0.017 deg off in x")
 def test_rendered_haze_meets_its_bound():
     """15 m visibility: first that the frames do carry the haze (the target dimmed by the two-way
     transmittance, plus a little in-scatter), then RMSE <= 0.03 deg per axis and the other bounds."""
