@@ -20,7 +20,8 @@ convention              ε      V             source
 Dust in industrial halls scatters strongly forward (Henyey-Greenstein g 0.6-0.8) with a single
 scattering albedo of 0.8-0.95 (``shared/notes/metrics.md``). The haze is grey: the same σt in R, G
 and B. The medium hangs on the **sensor** (the camera stands inside the hall, so its rays start in
-the haze) and is rendered by ``volpath``, so that lamps inside the haze glow
+the haze) and is rendered as a ``volpath`` scene (by ``harness.render.volumetric``'s HazePath
+where it qualifies), so that lamps inside the haze glow
 (``shared/notes/mitsuba.md``).
 
 Nothing here imports Mitsuba: the builders return plain dicts.
@@ -97,7 +98,7 @@ class HazeSpec:
     ``convention``    -     wmo-5% |     contrast threshold that defines V
                             koschmieder-2%
     ``plumes``        -     -            dust plumes on top of the background (``scenes.plume``);
-                                         any makes the haze a grid volume (volpath renders it)
+                                         any makes the haze a grid volume
     ``grid_cell_m``   m     > 0          cell size of that grid
     ================  ====  ===========  ===================================================
     """

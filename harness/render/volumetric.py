@@ -1,54 +1,64 @@
-"""A path tracer for the hazy hall: :mod:`integrators`' DiffusePath inside a homogeneous medium.
+"""A path tracer for the hazy hall: :mod:`integrators`' DiffusePath inside the haze.
 
-The haze (``scenes.haze``) is one homogeneous medium hanging on the sensors: every ray runs in
-it, and light decays by the analytic transmittance ``T(d) = exp(-σt d)``. Mitsuba's ``volpath``
-samples one emitter uniformly at each vertex and finds the in-scattered glow of the lamps by
-free-flight sampling alone, which rarely lands near a lamp. Along each ray segment (camera ray or
-bounce, ending at the surface it hits, or at infinity), this integrator
+The haze (``scenes.haze``) is one medium hanging on the sensors: every ray runs in it. In a
+homogeneous haze light decays by the analytic transmittance ``T(d) = exp(-σt d)``; in a grid (dust
+plumes, ``scenes.plume``) ``T`` is estimated without bias by ratio tracking and free-flight
+distances are drawn by delta tracking (tentative collisions at the grid's majorant rate; Novák et
+al. 2014, "Residual ratio tracking for estimating attenuation in participating media"); the grid
+ends at its box, as in Mitsuba. Mitsuba's ``volpath`` samples one emitter uniformly at each vertex
+and finds the in-scattered glow of the lamps by free-flight sampling alone, which rarely lands near
+a lamp. Along each ray segment (camera ray or bounce, ending at the surface it hits, or at
+infinity), this integrator
 
-* picks a lamp with probability proportional to what it could give the segment: its luminous
-  intensity toward the segment's closest point, times the equiangular integral ``∫ dt / r²``
-  of the segment against the lamp, times the transmittance to that point; mixed with a uniform
-  share :data:`UNIFORM_LAMP_SHARE`, so every lamp keeps a probability > 0 (no bias where the
-  weight is a poor guess, e.g. a spot cone that misses the closest point);
+* tabulates, per lamp, the in-scattered light along the segment at the centres of
+  :data:`ANGLE_BINS` bins of the equiangular angle (lamp intensity toward the point, phase
+  function, transmittances; no visibility): their sum is the lamp's pick weight, mixed with a
+  uniform share :data:`UNIFORM_LAMP_SHARE` so every lamp keeps a probability > 0; the bins, mixed
+  with :data:`UNIFORM_BIN_SHARE`, are a piecewise-constant density in angle. (A weight from the
+  segment's closest point alone missed a spot's cone where the segment passes the lamp sideways:
+  such lamps got p = 0.017 for light they did give, the fireflies that carried 94 % of the
+  multiply scattered light's variance.)
 * estimates the single-scattered light of that lamp along the segment with two distance samples,
-  an equiangular one toward the lamp's anchor (Kulla & Fajardo 2012, "Importance sampling
-  techniques for path tracing in participating media") and the free-flight one
-  (pdf ``σt exp(-σt t)``), combined by the balance heuristic (each sample's estimate is
-  ``f(t) / (p_ea(t) + p_ff(t))``); each traces a shadow ray with the lamp's transmittance;
+  the tabulated equiangular one (Kulla & Fajardo 2012, "Importance sampling techniques for path
+  tracing in participating media") and the free-flight one (density ``σt(t) T(t)``), combined by
+  the balance heuristic; each traces a shadow ray with the lamp's transmittance. In a grid the
+  free flight's density is not known in closed form: it cancels its own ``T`` exactly, and the
+  MIS weights use ``σt(t) exp(-σ̂ t)`` for it (:meth:`HazePath._sigma_hat`; weights summing to
+  one keep it unbiased);
 * at the surface the segment ends on, does DiffusePath's next-event estimation (lamp resampling
-  by the unshadowed contribution, now including the transmittance to the lamp) weighted by the
-  segment's transmittance ``T(t_s)``: an expected value, not a random survival;
+  by the unshadowed contribution, including the transmittance to the lamp) weighted by the
+  segment's transmittance ``T(t_s)`` (homogeneous: its expected value; grid: the free flight's
+  survival to the surface, 0 or 1);
 * continues the path from the free-flight sample: a scattering event before the surface
-  (throughput ``T σs / p_ff``, then a direction from the medium's own phase function, isotropic
-  or Henyey-Greenstein) or, with probability ``T(t_s)``, the surface (cosine bounce).
+  (throughput ``σs / σt``, then a direction from the medium's own phase function, isotropic or
+  Henyey-Greenstein) or, with probability ``T(t_s)``, the surface (cosine bounce).
 
 Light reaches a vertex only by next-event estimation (emission is added only where the camera
 sees an area lamp directly, times ``T``), so the estimator needs no MIS against phase or BSDF
 sampling and is unbiased for every finite emitter and the sun. The sun: Mitsuba's direction
 sample puts it at twice the scene's bounding-sphere radius (``ds.dist``, finite) and ``volpath``
-attenuates it by ``exp(-σt ds.dist)``; so does this integrator, with free-flight distance samples
-only (the sun has no anchor for equiangular sampling). A sky (``constant``, ``envmap``) in an
-unbounded haze has no agreed value among Mitsuba's own integrators (see :func:`qualifies`): such a
-scene stays with ``volpath``.
+attenuates it by ``T`` over that distance; so does this integrator, with free-flight distance
+samples only (the sun has no anchor for equiangular sampling). A sky (``constant``, ``envmap``) in
+an unbounded haze has no agreed value among Mitsuba's own integrators (see :func:`qualifies`):
+such a scene stays with ``volpath``.
 
 Path length follows ``volpath``'s ``max_depth``: a medium or surface vertex counts one, and the
 vertex number ``k`` does next-event estimation iff ``k < max_depth`` (1 = unscattered light only).
 Russian roulette from vertex :data:`RR_VERTEX` on: survive with ``q = min(max(β), 0.95)``
 (q > 0 wherever β > 0) and divide β by ``q``; the expected throughput is unchanged, so the bias
-is exactly zero. Vertices are unrolled (``max_depth`` <= :data:`MAX_DEPTH`).
+is exactly zero. The camera's vertex is unrolled, the others run in one symbolic loop (unrolled,
+a depth-8 kernel took 60 s to compile in a homogeneous haze, 280 s in a grid); ``max_depth`` <=
+:data:`MAX_DEPTH`.
 
-Measured (paper-lab stereo view, 160x120 with exposures scaled by the pixel area, 20 m visibility,
-one process; ``harness.benchmarks.render.haze_at_equal_noise``), time at equal render noise (the
-adequacy ratio at its bound 1/3) against the clear view by DiffusePath: at max_depth 2 (single
-scattering, the clear view's depth) HazePath 2.2x, volpath 1184x; at max_depth 8 (``add_haze``'s
-default) HazePath 2460x, volpath 8967x. The multiply scattered light (the image's mean radiance
-rises from 34 to 85 cd/m² between depth 2 and 8 at 80x60) carries nearly all the noise; three lamp
-picks per segment, and MIS with directions sampled around the lamps, did not reduce it (tried).
+Measured: see ``harness.benchmarks.render.haze_at_equal_noise`` and the module's figures in the
+project notes. The multiply scattered light carries nearly all the noise at max_depth 8 (the
+adequacy bound is met at 2.2x the clear view's time at max_depth 2, single scattering); the
+tabulated lamp pick cut its mean per-pixel variance sevenfold at 1.5x the time per sample, but not
+its median, which the adequacy ratio measures (the body of the distribution, not the fireflies).
 
 :func:`qualifies` says whether a loaded scene fits (a ``volpath`` integrator, every BSDF
-``diffuse``, one homogeneous medium on every sensor, no shape bounding a medium); otherwise
-``integrators.for_scene`` leaves the scene to its own integrator.
+``diffuse``, one homogeneous or grey grid medium on every sensor, no shape bounding a medium);
+otherwise ``integrators.for_scene`` leaves the scene to its own integrator.
 """
 from __future__ import annotations
 
@@ -62,6 +72,14 @@ RR_VERTEX = 4
 FIRST_SURFACE_PICKS = 2
 #: Share of the lamp-pick probability spread uniformly over the lamps (keeps every p > 0).
 UNIFORM_LAMP_SHARE = 0.1
+#: Angular bins per lamp of the distance sampler along a segment (tabulated equiangular sampling).
+ANGLE_BINS = 4
+#: Share of a lamp's bin probability spread uniformly over its bins (keeps every p > 0).
+UNIFORM_BIN_SHARE = 0.2
+#: Points, span [m] and majorant share of the free-flight rate on a segment through a grid medium.
+SIGMA_HAT_POINTS = 4
+SIGMA_HAT_SPAN_M = 10.0
+SIGMA_HAT_FLOOR = 0.05
 #: Smallest distance [m] of a lamp's anchor from a ray line used by equiangular sampling.
 _MIN_LINE_DISTANCE_M = 1e-4
 #: Stand-in [m] for an endless segment's end where a finite number is needed (lamp weights).
@@ -74,6 +92,45 @@ def _equiangular(t0, D, t_end):
     """(θa, θb) of the segment [0, t_end] seen from a point at line distance D, foot at t0."""
     dr = backend.drjit()
     return dr.atan2(-t0, D), dr.atan2(t_end - t0, D)
+
+
+def _any(masks):
+    """Lane-wise OR of several masks."""
+    out = masks[0]
+    for m in masks[1:]:
+        out = out | m
+    return out
+
+
+def _select_row(take, a, b):
+    """``a`` where ``take``, else ``b``, for two :meth:`HazePath._segment_table` rows."""
+    dr = backend.drjit()
+    return tuple([dr.select(take, x, y) for x, y in zip(xa, xb)] if isinstance(xa, list)
+                 else dr.select(take, xa, xb) for xa, xb in zip(a, b))
+
+
+def _sample_bins(bins, ta, tb, u):
+    """An angle in [θa, θb] from the piecewise-constant density with bin probabilities ``bins``."""
+    dr = backend.drjit()
+    n = len(bins)
+    index, start, width, cum, chosen = 0.0 * u + (n - 1), 0.0 * u, bins[-1], 0.0 * u, u < 0.0
+    for i, p in enumerate(bins[:-1]):
+        take = ~chosen & (u < cum + p)
+        index, start, width = dr.select(take, i, index), dr.select(take, cum, start), dr.select(take, p, width)
+        chosen |= take
+        cum = cum + p
+    start = dr.select(chosen, start, cum)
+    return dr.lerp(ta, tb, (index + dr.clip((u - start) / width, 0.0, 1.0)) / n)
+
+
+def _bins_pdf(bins, ta, tb, theta):
+    """Density in θ of :func:`_sample_bins` at ``theta`` (in [θa, θb])."""
+    dr = backend.drjit()
+    k = dr.clip((theta - ta) / (tb - ta) * len(bins), 0.0, len(bins) - 0.5)
+    p = bins[0]
+    for i, b in enumerate(bins[1:], start=1):
+        p = dr.select(k >= i, b, p)
+    return p * len(bins) / (tb - ta)
 
 
 def _haze_path_class():
@@ -94,6 +151,10 @@ def _haze_path_class():
             self.max_depth = int(max_depth)
             self.first_picks = int(first_picks)
             self.medium = scene.sensors()[0].get_medium()
+            self.homogeneous = bool(self.medium.is_homogeneous())
+            # Ratio tracking's majorant: Mitsuba's grid medium has one for the whole grid.
+            self.majorant = None if self.homogeneous else \
+                float(self.medium.get_majorant(dr.zeros(mi.MediumInteraction3f))[0][0])
             self.lamps = list(enumerate(scene.emitters()))
             self.delta = [mi.has_flag(em.flags(), mi.EmitterFlags.Delta) for _, em in self.lamps]
             self.infinite = [mi.has_flag(em.flags(), mi.EmitterFlags.Infinite) for _, em in self.lamps]
@@ -104,7 +165,6 @@ def _haze_path_class():
                             for (_, em), inf in zip(self.lamps, self.infinite)]
             if self.lamps:
                 self.ptrs = dr.gather(mi.EmitterPtr, scene.emitters_dr(), mi.UInt32([i for i, _ in self.lamps]))
-                self.anchor_arr = mi.Point3f(*[[float(a[k]) for a in self.anchors] for k in range(3)])
                 self.infinite_arr = mi.Bool(self.infinite)
 
         # -- medium helpers -------------------------------------------------------------------
@@ -119,138 +179,270 @@ def _haze_path_class():
             mei.medium = mi.MediumPtr(self.medium)
             return mei
 
-        def _lamp_pick(self, ray, t_s, sigma_t0, u, active):
-            """Index (into self.lamps), probability, anchor and its line geometry of one pick."""
+        def _coefficients(self, p, active, in_box=False):
+            """(σs, σt) at the points ``p`` (``in_box``: known to lie inside a grid's box)."""
+            mei = dr.zeros(mi.MediumInteraction3f)
+            mei.p = p
+            mei.medium = mi.MediumPtr(self.medium)
+            sigma_s, _, sigma_t = self.medium.get_scattering_coefficients(mei, active)
+            if not (self.homogeneous or in_box):  # a grid clamps at its edges; Mitsuba's haze ends at its box
+                box, t_in, t_out = self.medium.intersect_aabb(mi.Ray3f(p, mi.Vector3f(0.0, 0.0, 1.0)))
+                inside = box & (t_in <= 0.0) & (t_out >= 0.0)
+                sigma_s, sigma_t = dr.select(inside, sigma_s, 0.0), dr.select(inside, sigma_t, 0.0)
+            return sigma_s, sigma_t
+
+        def _transmittances(self, sampler, legs, coeffs):
+            """Transmittance along each leg ``(ray, dist, active)`` over [0, dist]: ``exp(-σt dist)``
+            in a homogeneous haze; in a grid an unbiased ratio-tracking estimate inside its box
+            (tentative collisions at the majorant's rate, each multiplying by ``1 - σt/σ̄``; grey:
+            channel 0), all legs in one loop (one loop per leg made a depth-8 kernel's compile
+            several times longer)."""
+            if self.homogeneous:
+                return [dr.exp(-coeffs[1] * dist) for _, dist, _ in legs]
+            maj, state, ends = self.majorant, [sampler], []
+            for ray, dist, active in legs:
+                inside, t_in, t_out = self.medium.intersect_aabb(ray)
+                ends.append(dr.minimum(dist, t_out))
+                state += [dr.maximum(t_in, 0.0), mi.Float(1.0), active & inside & (ends[-1] > 0)]
+
+            def cond(sampler, *legs_state):
+                return _any(legs_state[2::3])
+
+            def body(sampler, *legs_state):
+                out = [sampler]
+                for (ray, _, _), end, (t, tr, act) in zip(legs, ends, zip(*[iter(legs_state)] * 3)):
+                    t = t - dr.log(1.0 - sampler.next_1d(act)) / maj
+                    act = act & (t < end)
+                    _, sigma_t = self._coefficients(ray(t), act, in_box=True)
+                    tr = dr.select(act, tr * (1.0 - sigma_t[0] / maj), tr)
+                    out += [t, tr, act & (tr > 0)]
+                return tuple(out)
+            final = dr.while_loop(state=tuple(state), cond=cond, body=body)
+            return [mi.Spectrum(tr) for tr in final[2::3]]
+
+        def _attenuated(self, sampler, terms, coeffs):
+            """The sum of the terms' values, each times the transmittance along each of its legs."""
+            trs = iter(self._transmittances(sampler, [leg for _, legs in terms for leg in legs], coeffs))
+            L = mi.Spectrum(0.0)
+            for value, legs in terms:
+                for _ in legs:
+                    value = value * next(trs)
+                L += value
+            return L
+
+        def _free_flight(self, sampler, ray, t_s, coeffs, active):
+            """A distance with density ``σt(t) T(t)`` before the surface at ``t_s`` (inf: none):
+            exponential in a homogeneous haze, delta tracking at the majorant's rate in a grid."""
+            if self.homogeneous:
+                return -dr.log(1.0 - sampler.next_1d(active)) / coeffs[1][0]
+            inside, t_in, t_out = self.medium.intersect_aabb(ray)
+            t_end = dr.minimum(t_s, t_out)
+            maj = self.majorant
+
+            def body(t, done, act, sampler):
+                t = t - dr.log(1.0 - sampler.next_1d(act)) / maj
+                act = act & (t < t_end)
+                _, sigma_t = self._coefficients(ray(t), act, in_box=True)
+                real = act & (sampler.next_1d(act) * maj < sigma_t[0])
+                return t, done | real, act & ~real, sampler
+            state = (dr.maximum(t_in, 0.0), mi.Bool(False), active & inside & (t_end > 0), sampler)
+            t, done, _, _ = dr.while_loop(state=state, cond=lambda t, done, act, s: act, body=body)
+            return dr.select(done, t, dr.inf)
+
+        def _sigma_hat(self, ray, t_s, coeffs, active):
+            """Rate [1/m] of the exponential that stands in for the free flight's density where it
+            is not known in closed form (a grid: MIS weights and lamp picks only, so any positive
+            rate fixed before sampling keeps the estimator unbiased): σt in a homogeneous haze; in a
+            grid, the mean σt at :data:`SIGMA_HAT_POINTS` points over the segment's first
+            :data:`SIGMA_HAT_SPAN_M`, at least :data:`SIGMA_HAT_FLOOR` of the majorant."""
+            if self.homogeneous:
+                return coeffs[1][0]
+            span = dr.minimum(t_s, SIGMA_HAT_SPAN_M)
+            total = mi.Float(0.0)
+            for i in range(SIGMA_HAT_POINTS):
+                total += self._coefficients(ray(span * (i + 0.5) / SIGMA_HAT_POINTS), active)[1][0]
+            return dr.maximum(total / SIGMA_HAT_POINTS, SIGMA_HAT_FLOOR * self.majorant)
+
+        def _segment_table(self, ray, t_s, sigma_t0, phase, ctx, active):
+            """Per lamp: its line geometry (t0, D, θa, θb), angular-bin probabilities and pick weight.
+
+            A finite lamp's in-scattered light along the segment is ``(1/D) ∫ g(θ) dθ`` over the
+            equiangular angle θ, with ``g = T(t) f_p I(ω) T(r) r²/r²`` (the ``1/r²`` cancels against
+            ``dt/dθ``); ``g`` is evaluated at the centres of :data:`ANGLE_BINS` bins (lamp sample,
+            phase function, both transmittances; no visibility). Its mean times ``(θb - θa)/D`` is
+            the lamp's pick weight; the bins' shares (mixed with :data:`UNIFORM_BIN_SHARE`) are the
+            distance sampler's piecewise-constant density in θ. A sky or sun: irradiance times
+            ``∫ T dt`` over the segment, times the path to the sky; no bins."""
             t_end = dr.minimum(t_s, _FAR_M)
-            weights = []
+            rows = []
             for (_, em), c, inf in zip(self.lamps, self.anchors, self.infinite):
-                t0 = dr.dot(mi.Point3f(c) - ray.o, ray.d)
-                D = dr.maximum(dr.norm(ray(t0) - mi.Point3f(c)), _MIN_LINE_DISTANCE_M)
+                c = mi.Point3f(c)
+                t0 = dr.dot(c - ray.o, ray.d)
+                D = dr.maximum(dr.norm(ray(t0) - c), _MIN_LINE_DISTANCE_M)
                 ta, tb = _equiangular(t0, D, t_end)
-                ref = dr.zeros(mi.Interaction3f)
-                ref.p = ray(dr.clip(t0, 0.0, t_end))
-                ref.time, ref.wavelengths = ray.time, ray.wavelengths
-                if inf:  # irradiance times ∫ T dt over the segment, times the path to the sky
-                    ref.p = ray.o
-                    ds, w = em.sample_direction(ref, mi.Point2f(0.5), active)
-                    weight = dr.maximum(mi.luminance(w), 0.0) * dr.exp(-sigma_t0 * ds.dist) \
-                        * (1.0 - dr.exp(-sigma_t0 * t_end)) / sigma_t0
-                else:
-                    ds, w = em.sample_direction(ref, mi.Point2f(0.5), active)
-                    weight = dr.maximum(mi.luminance(w), 0.0) * dr.square(ds.dist) * (tb - ta) / D \
-                        * dr.exp(-sigma_t0 * (dr.clip(t0, 0.0, t_end) + D))
-                weights.append(dr.select(ds.pdf > 0, weight, 0.0))
+                if inf:
+                    ds, w = em.sample_direction(self._mei(ray, mi.Float(0.0), active), mi.Point2f(0.5), active)
+                    weight = dr.select(ds.pdf > 0, dr.maximum(mi.luminance(w), 0.0), 0.0) \
+                        * dr.exp(-sigma_t0 * ds.dist) * (1.0 - dr.exp(-sigma_t0 * t_end)) / sigma_t0
+                    rows.append((t0, D, ta, tb, [mi.Float(1.0)] * ANGLE_BINS, weight))
+                    continue
+                g = []
+                for i in range(ANGLE_BINS):
+                    t = dr.clip(t0 + D * dr.tan(dr.lerp(ta, tb, (i + 0.5) / ANGLE_BINS)), 0.0, t_end)
+                    mei = self._mei(ray, t, active)
+                    ds, w = em.sample_direction(mei, mi.Point2f(0.5), active)
+                    _, f_p = phase.eval_pdf(ctx, mei, ds.d, active)  # its pdf: a Float, ∝ its value
+                    gi = dr.maximum(mi.luminance(w), 0.0) * f_p * dr.exp(-sigma_t0 * (t + ds.dist)) \
+                        * dr.squared_norm(mei.p - c)
+                    g.append(dr.select(ds.pdf > 0, gi, 0.0))
+                total = sum(g[1:], g[0])
+                share = dr.select(total > 0, UNIFORM_BIN_SHARE, 1.0)
+                bins = [(1.0 - share) * dr.select(total > 0, gi / total, 0.0) + share / ANGLE_BINS for gi in g]
+                rows.append((t0, D, ta, tb, bins, (tb - ta) / D * total / ANGLE_BINS))
+            return rows
+
+        def _lamp_pick(self, rows, u):
+            """One lamp by its pick weight (mixed with :data:`UNIFORM_LAMP_SHARE`): (index, its
+            probability, its table row)."""
+            weights = [row[-1] for row in rows]
             total = sum(weights[1:], weights[0])
             n = len(weights)
             share = dr.select(total > 0, UNIFORM_LAMP_SHARE, 1.0)
             probs = [(1.0 - share) * dr.select(total > 0, w / total, 0.0) + share / n for w in weights]
-            idx, p_idx, cum = mi.UInt32(n - 1), probs[-1], mi.Float(0.0)
-            chosen = mi.Bool(False)
+            idx, p_idx, row = mi.UInt32(n - 1), probs[-1], rows[-1]
+            cum, chosen = mi.Float(0.0), mi.Bool(False)
             for k, p in enumerate(probs[:-1]):
                 cum += p
                 take = ~chosen & (u < cum)
-                idx = dr.select(take, k, idx)
-                p_idx = dr.select(take, p, p_idx)
+                idx, p_idx = dr.select(take, k, idx), dr.select(take, p, p_idx)
+                row = _select_row(take, rows[k], row)
                 chosen |= take
-            return idx, p_idx
+            return idx, p_idx, row
 
-        def _medium_nee(self, scene, sampler, ray, t_s, t_ff, sigma_s, sigma_t, phase, ctx, active):
-            """Single-scattered light of one picked lamp along the segment (equiangular + free flight)."""
-            st0 = sigma_t[0]
-            idx, p_lamp = self._lamp_pick(ray, t_s, st0, sampler.next_1d(active), active)
+        def _medium_nee(self, scene, sampler, ray, t_s, t_ff, sig_hat, coeffs, phase, ctx, active):
+            """Single-scattered light of one picked lamp along the segment: a tabulated equiangular
+            sample and the free-flight one (``t_ff``), balance heuristic; as terms ``(value, legs)``
+            whose light is ``value`` times the transmittance along each leg. The free flight's density
+            ``σt T`` cancels its own transmittance exactly; in a grid its weight uses
+            ``σt(t) exp(-sig_hat t)`` in place of ``T`` (the same function at both samples)."""
+            rows = self._segment_table(ray, t_s, sig_hat, phase, ctx, active)
+            idx, p_lamp, (t0, D, ta, tb, bins, _) = self._lamp_pick(rows, sampler.next_1d(active))
             em = dr.gather(mi.EmitterPtr, self.ptrs, idx, active)
-            c = dr.gather(mi.Point3f, self.anchor_arr, idx, active)
             inf = dr.gather(mi.Bool, self.infinite_arr, idx, active)
-            t0 = dr.dot(c - ray.o, ray.d)
-            D = dr.maximum(dr.norm(ray(t0) - c), _MIN_LINE_DISTANCE_M)
-            ta, tb = _equiangular(t0, D, t_s)
-            t_ea = t0 + D * dr.tan(dr.lerp(ta, tb, sampler.next_1d(active)))
-            t_ea = dr.clip(t_ea, 0.0, dr.minimum(t_s, _FAR_M))
-            L = mi.Spectrum(0.0)
-            for t, ok in ((t_ea, active & ~inf & (tb > ta)), (t_ff, active & (t_ff < t_s))):
+            t_ea = _sample_bins(bins, ta, tb, sampler.next_1d(active))
+            t_ea = dr.clip(t0 + D * dr.tan(t_ea), 0.0, dr.minimum(t_s, _FAR_M))
+            terms = []
+            for t, ok, is_ff in ((t_ea, active & ~inf & (tb > ta), False), (t_ff, active & (t_ff < t_s), True)):
                 mei = self._mei(ray, t, ok)
                 ds, w = em.sample_direction(mei, sampler.next_2d(ok), ok)
                 ok &= ds.pdf > 0
                 f_p, _ = phase.eval_pdf(ctx, mei, ds.d, ok)
-                visible = ~scene.ray_test(mei.spawn_ray_to(ds.p), ok)
-                p_ea = dr.select(inf, 0.0, D / ((tb - ta) * (dr.square(D) + dr.square(t - t0))))
-                p_ff = st0 * dr.exp(-st0 * t)
-                f = dr.exp(-sigma_t * (t + ds.dist)) * sigma_s * f_p * w
-                L += dr.select(ok & visible, f / (p_lamp * (p_ea + p_ff)), 0.0)
-            return L
+                ok &= ~scene.ray_test(mei.spawn_ray_to(ds.p), ok)
+                sigma_s, sigma_t = coeffs if self.homogeneous else self._coefficients(mei.p, ok)
+                p_ff = sigma_t[0] * dr.exp(-sig_hat * t)
+                p_ea = dr.select(inf | ~(tb > ta), 0.0, _bins_pdf(bins, ta, tb, dr.atan2(t - t0, D))
+                                 * D / (dr.square(D) + dr.square(t - t0)))
+                legs = [(mi.Ray3f(mei.p, ds.d), ds.dist, ok)]
+                if is_ff:
+                    lead = dr.select(sigma_t[0] > 0, p_ff / sigma_t[0], 0.0)
+                else:
+                    lead, legs = mi.Float(1.0), legs + [(ray, t, ok)]
+                terms.append((dr.select(ok, lead * sigma_s * f_p * w / (p_lamp * (p_ea + p_ff)), 0.0), legs))
+            return terms
 
-        def _surface_nee(self, scene, sampler, si, ray, sigma_t, picks, act):
-            """DiffusePath's lamp resampling at a surface, with the lamps' transmittance."""
-            contrib, points, weights = [], [], []
-            total = mi.Float(0.0)
+        def _surface_nee(self, scene, sampler, si, sig_hat, coeffs, picks, act):
+            """DiffusePath's lamp resampling at a surface, with the lamps' transmittance (in a grid:
+            resampled with ``exp(-sig_hat d)``, then that replaced by a ratio-tracking estimate); as
+            :meth:`_medium_nee`'s terms."""
+            cand, total = [], mi.Float(0.0)
             n = si.sh_frame.n
             for (_, em), delta in zip(self.lamps, self.delta):
                 u2 = mi.Point2f(0.5) if delta else sampler.next_2d(act)
                 ds, w = em.sample_direction(si, u2, act)
                 cos_o = dr.dot(n, ds.d)
-                c = w * dr.maximum(cos_o, 0.0) * dr.exp(-sigma_t * ds.dist)
+                tr = dr.exp(-(coeffs[1] if self.homogeneous else sig_hat) * ds.dist)
+                c = w * dr.maximum(cos_o, 0.0) * tr
                 p = dr.select(act & (ds.pdf > 0) & (cos_o > 0), dr.maximum(mi.luminance(c), 0.0), 0.0)
-                contrib.append(c)
-                points.append(ds.p)
-                weights.append(p)
+                cand.append((c, ds.p, ds.d, ds.dist, p))
                 total += p
-            L = mi.Spectrum(0.0)
+            terms = []
             u0 = sampler.next_1d(act)
             for k in range(picks):
                 target = (u0 + k) / picks * total
-                cum, c_j, p_j, x_j = mi.Float(0.0), mi.Spectrum(0.0), mi.Float(1.0), mi.Point3f(0.0)
-                chosen = mi.Bool(False)
-                for c, x, p in zip(contrib, points, weights):
+                cum, chosen = mi.Float(0.0), mi.Bool(False)
+                c_j, x_j, d_j, dist_j, p_j = mi.Spectrum(0.0), mi.Point3f(0.0), mi.Vector3f(0.0), mi.Float(0.0), mi.Float(1.0)
+                for c, x, d, dist, p in cand:
                     cum += p
                     take = ~chosen & (target < cum) & (p > 0)
-                    c_j, p_j, x_j = dr.select(take, c, c_j), dr.select(take, p, p_j), dr.select(take, x, x_j)
+                    c_j, x_j, d_j = dr.select(take, c, c_j), dr.select(take, x, x_j), dr.select(take, d, d_j)
+                    dist_j, p_j = dr.select(take, dist, dist_j), dr.select(take, p, p_j)
                     chosen |= take
                 chosen &= act
-                visible = ~scene.ray_test(si.spawn_ray_to(x_j), chosen)
-                L += dr.select(chosen & visible, c_j * (total / (picks * p_j)), 0.0)
-            return L * dr.inv_pi
+                chosen &= ~scene.ray_test(si.spawn_ray_to(x_j), chosen)
+                legs = []
+                if not self.homogeneous:
+                    c_j, legs = c_j / dr.exp(-sig_hat * dist_j), [(mi.Ray3f(si.p, d_j), dist_j, chosen)]
+                terms.append((dr.select(chosen, c_j * (total / (picks * p_j)) * dr.inv_pi, 0.0), legs))
+            return terms
 
         def sample(self, scene, sampler, ray, medium=None, active=True):
-            ray = mi.Ray3f(ray)
-            phase = self.medium.phase_function()
             ctx = mi.PhaseFunctionContext(sampler)
-            sigma_s, _, sigma_t = self.medium.get_scattering_coefficients(
-                self._mei(ray, mi.Float(0.0), active), active)
-            st0 = sigma_t[0]
-            beta = mi.Spectrum(1.0)
-            act = mi.Bool(active)
-            L = mi.Spectrum(0.0)
-            for vertex in range(1, self.max_depth + 1):
-                si = scene.ray_intersect(ray, act)
-                hit = act & si.is_valid()
-                t_s = dr.select(hit, si.t, dr.inf)
-                if vertex == 1:  # area lamps the camera sees, through the haze
-                    Le = si.emitter(scene, hit).eval(si, hit)
-                    L += dr.select(hit, dr.exp(-sigma_t * si.t) * Le, 0.0)
-                if vertex == self.max_depth or not self.lamps:
-                    break
-                front = hit & (mi.Frame3f.cos_theta(si.wi) > 0)  # ``diffuse`` is black from behind
-                albedo = si.bsdf(ray).eval_diffuse_reflectance(si, front)
-                t_ff = -dr.log(1.0 - sampler.next_1d(act)) / st0
-                L += beta * self._medium_nee(scene, sampler, ray, t_s, t_ff, sigma_s, sigma_t, phase, ctx, act)
-                picks = self.first_picks if vertex == 1 else 1
-                L += beta * dr.exp(-sigma_t * t_s) * albedo * \
-                    self._surface_nee(scene, sampler, si, ray, sigma_t, picks, front)
-                if vertex + 1 >= self.max_depth:
-                    break
-                in_medium = act & (t_ff < t_s)
-                mei = self._mei(ray, t_ff, in_medium)
-                wo_m, w_phase, _ = phase.sample(ctx, mei, sampler.next_1d(act), sampler.next_2d(act), in_medium)
-                wo_s = si.sh_frame.to_world(mi.warp.square_to_cosine_hemisphere(sampler.next_2d(act)))
-                ff_weight = dr.exp(-sigma_t * t_ff) * sigma_s / (st0 * dr.exp(-st0 * t_ff))
-                beta *= dr.select(in_medium, ff_weight * w_phase, albedo)
-                act &= in_medium | front
-                ray = dr.select(in_medium, mei.spawn_ray(wo_m), si.spawn_ray(wo_s))
-                if vertex + 1 >= RR_VERTEX:
-                    q = dr.minimum(dr.max(beta), 0.95)
-                    act &= sampler.next_1d(act) < q
-                    beta /= dr.select(act, q, 1.0)
+            coeffs = self._coefficients(ray.o, active)  # the haze's (σs, σt) where it is homogeneous
+            L, ray, beta, act = self._vertex(scene, sampler, ctx, coeffs, mi.Ray3f(ray), mi.Spectrum(1.0),
+                                             mi.Bool(active), 1)
+            if self.max_depth > 2 and self.lamps:  # vertices 2 .. max_depth - 1 in one symbolic loop
+
+                def body(ray, beta, act, L, k, sampler):
+                    dL, ray, beta, act = self._vertex(scene, sampler, ctx, coeffs, ray, beta, act, k)
+                    return ray, beta, act, L + dL, k + 1, sampler
+                state = (ray, beta, act, L, mi.UInt32(2), sampler)
+                L = dr.while_loop(state=state, cond=lambda ray, beta, act, L, k, s: act & (k < self.max_depth),
+                                  body=body)[3]
             return L, active, []
+
+        def _vertex(self, scene, sampler, ctx, coeffs, ray, beta, act, k):
+            """Vertex ``k`` (1: the camera's, unrolled; else a loop counter): the light its segment
+            and surface give, and (next ray, β, active) of the path."""
+            first = isinstance(k, int)
+            phase = self.medium.phase_function()
+            si = scene.ray_intersect(ray, act)
+            hit = act & si.is_valid()
+            t_s = dr.select(hit, si.t, dr.inf)
+            t_ff = self._free_flight(sampler, ray, t_s, coeffs, act)
+            in_medium = act & (t_ff < t_s)
+            # The light that crosses the segment to its surface: times T(t_s) in a homogeneous
+            # haze (its expected value); in a grid where the free flight reached the surface.
+            tr_s = dr.exp(-coeffs[1] * t_s) if self.homogeneous else dr.select(in_medium, 0.0, 1.0)
+            L = mi.Spectrum(0.0)
+            if first:  # area lamps the camera sees, through the haze
+                L += dr.select(hit, tr_s * si.emitter(scene, hit).eval(si, hit), 0.0)
+                if self.max_depth == 1 or not self.lamps:
+                    return L, ray, beta, act & False
+            front = hit & (mi.Frame3f.cos_theta(si.wi) > 0)  # ``diffuse`` is black from behind
+            albedo = si.bsdf(ray).eval_diffuse_reflectance(si, front)
+            sig_hat = self._sigma_hat(ray, t_s, coeffs, act)
+            terms = [(beta * v, legs) for v, legs in
+                     self._medium_nee(scene, sampler, ray, t_s, t_ff, sig_hat, coeffs, phase, ctx, act)]
+            terms += [(beta * tr_s * albedo * v, legs) for v, legs in
+                      self._surface_nee(scene, sampler, si, sig_hat, coeffs, self.first_picks if first else 1, front)]
+            L += self._attenuated(sampler, terms, coeffs)
+            if first and self.max_depth == 2:
+                return L, ray, beta, act & False
+            mei = self._mei(ray, t_ff, in_medium)
+            wo_m, w_phase, _ = phase.sample(ctx, mei, sampler.next_1d(act), sampler.next_2d(act), in_medium)
+            wo_s = si.sh_frame.to_world(mi.warp.square_to_cosine_hemisphere(sampler.next_2d(act)))
+            sigma_s, sigma_t = coeffs if self.homogeneous else self._coefficients(mei.p, in_medium)
+            # A scattering event (weight σs/σt: the free flight's density is σt T) or the surface.
+            w_medium = dr.select(sigma_t > 0, sigma_s / sigma_t, 0.0) * w_phase
+            beta = beta * dr.select(in_medium, w_medium, albedo)
+            act = act & (in_medium | front) & (k + 1 < self.max_depth)
+            ray = dr.select(in_medium, mei.spawn_ray(wo_m), si.spawn_ray(wo_s))
+            if not first or RR_VERTEX <= 2:
+                rr = act & (k + 1 >= RR_VERTEX)
+                q = dr.minimum(dr.max(beta), 0.95)
+                act &= ~rr | (sampler.next_1d(act) < q)
+                beta = dr.select(rr & act, beta / q, beta)
+            return L, ray, beta, act
 
         def aov_names(self):
             return []
@@ -288,7 +480,11 @@ def qualifies(scene, integrator_dict: dict) -> str | None:
             # emitter sampling 0.0007. With no reference to agree with, volpath keeps it.
             return f"emitter {em.class_name()} is a sky inside an unbounded haze"
     if not media[0].is_homogeneous():
-        return f"the medium {media[0].class_name()} is not homogeneous"
+        if media[0].class_name() != "HeterogeneousMedium":
+            return f"the medium {media[0].class_name()} is neither homogeneous nor a grid"
+        grid = mi.traverse(media[0]).get("sigma_t.data")
+        if grid is None or grid.shape[-1] != 1:
+            return "the grid medium's extinction is not one grey channel (ratio tracking follows one)"
     return None
 
 

@@ -50,6 +50,35 @@ def test_agrees_with_volpath(visibility_m, max_depth):
         assert np.abs(_block_z(shallower, b)).max() > 3 * MAX_BLOCK_Z
 
 
+def _plume_open_scene(max_depth: int, rate_m: float = 1.0) -> dict:
+    """The small open scene in a 20 m haze with a dust plume rising from the floor beside the box
+    (peak σt 1.9/m at the source, ten times the background), on a grid over most of the scene."""
+    d = _small_open_scene(2)
+    del d["sky"]
+    plume = H.PlumeSpec(source_m=(0.2, 0.3, 0.0), rate_m=rate_m, spread_m=0.3, spread_growth=0.3, scale_height_m=1.5)
+    spec = H.HazeSpec(enabled=True, visibility_m=20.0, plumes=(plume,))
+    return H.add_haze(d, spec, max_depth=max_depth, bounds_m=((-1.6, -3.2, -0.1), (1.6, 1.6, 3.2)))
+
+
+@pytest.mark.parametrize("max_depth", [2, pytest.param(3, marks=pytest.mark.slow)])
+def test_plume_agrees_with_volpath(max_depth):
+    """Ratio-tracked transmittance and delta-tracked free flight through a grid medium; the grid
+    ends inside the scene (the camera's rays leave it), where the haze must end too."""
+    d = _plume_open_scene(max_depth)
+    scene = load_scene(d)
+    ours = integrators.for_scene(scene, d["integrator"])
+    assert ours is not None and ours.to_string().startswith("HazePath"), volumetric.qualifies(scene, d["integrator"])
+    a = _pair(scene, ours, spp=256)
+    b = _pair(scene, None, spp=256)
+    z = _block_z(a, b)
+    assert np.abs(z).max() < MAX_BLOCK_Z, f"max |z| {np.abs(z).max():.2f} at depth {max_depth}"
+    assert np.median(np.abs(a[0] - a[1])) < np.median(np.abs(b[0] - b[1]))
+    # The comparison has power: the plume itself is seen at this noise (measured: max |z| 11.8 at depth 3).
+    without = load_scene(_plume_open_scene(max_depth, rate_m=0.0))
+    assert np.abs(_block_z(_pair(without, integrators.for_scene(without, d["integrator"]), spp=256), b)).max() \
+        > 2 * MAX_BLOCK_Z
+
+
 @pytest.fixture(scope="module")
 def hazy_hall():
     return HallRenderer(load_preset("paper-lab", overrides=[
