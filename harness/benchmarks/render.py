@@ -2,8 +2,9 @@
 truth pass. The render budget: <= 2 s for the view and <= 0.5 s for the truth pass on this 2-core
 machine with the CPU backend.
 
-Haze series: the stereo view at 20 m visibility rendered by HazePath and by volpath,
-and the clear view by DiffusePath, each priced at EQUAL render noise: the time of one frame at the
+Haze series: the stereo view at 20 m visibility rendered by HazePath and by volpath, the same
+with a dust plume (:data:`PLUME`, a grid medium) by both, and the clear view by DiffusePath,
+each priced at EQUAL render noise: the time of one frame at the
 spp where the adequacy ratio (render noise / camera temporal noise, :mod:`harness.render.adequacy`)
 meets its bound of 1/3. Render time grows as spp and noise falls as 1/sqrt(spp), so that time is
 ``t(spp) * (ratio(spp) / bound)^2``, from two renders (seeds 1, 2) at a measured spp. They run at
@@ -22,7 +23,10 @@ from scenes.scenario import load_preset
 HAZE_VISIBILITY_M = 20.0
 HAZE_RESOLUTION_SCALE = 0.25
 #: Measured spp per series: enough for a stable median noise, few for volpath's slow frames.
-HAZE_SPP = {"clear": 64, "haze": 16, "volpath": 16}
+HAZE_SPP = {"clear": 64, "haze": 16, "volpath": 16, "plume": 16, "plume_volpath": 16}
+#: The plume series' dust source: on the floor in the middle of the stereo view, three times the
+#: background's extinction through its cross-section at the source.
+PLUME = {"source_m": [3.0, 5.0, 0.2], "rate_m": 3.0, "spread_m": 0.6}
 
 
 def run(*, repeats: int) -> dict[str, list[float]]:
@@ -48,13 +52,14 @@ def run(*, repeats: int) -> dict[str, list[float]]:
     return out
 
 
-def _experiment(scale: float, haze: bool):
+def _experiment(scale: float, haze: bool, plume: bool = False):
     from harness.experiment.spec import experiment_from_mapping
     area = (1.0 / scale) ** 2  # pixel area against paper-lab's
     ov = [f"render.resolution_scale={scale}", f"stereo_sensor.exposure_s={0.01 / area}"]
     if haze:
         ov += ["haze.enabled=true", f"haze.visibility_m={HAZE_VISIBILITY_M}"]
-    return experiment_from_mapping({"preset": "paper-lab"}, overrides=ov)
+    return experiment_from_mapping({"preset": "paper-lab", **({"haze": {"plumes": [PLUME]}} if plume else {})},
+                                   overrides=ov)
 
 
 def _at_bound_ms(renderer, integrator, spec, spp: int) -> tuple[float, float]:
@@ -73,19 +78,24 @@ def _at_bound_ms(renderer, integrator, spec, spp: int) -> tuple[float, float]:
 def haze_at_equal_noise(*, repeats: int, scale: float = HAZE_RESOLUTION_SCALE,
                         spp: dict[str, int] | None = None) -> dict[str, list[float]]:
     """The stereo view priced at equal render noise [ms]: clear (DiffusePath), haze (HazePath), haze
-    (volpath); plus the adequacy ratio x 1000 of each at its measured spp (``*.ratio_milli``)."""
+    (volpath), haze with a plume (HazePath, volpath); plus the adequacy ratio x 1000 of each at its
+    measured spp (``*.ratio_milli``)."""
     from harness.experiment.spec import camera_sensor_spec
     from harness.render.adapter import render
     spp = {**HAZE_SPP, **(spp or {})}
     out: dict[str, list[float]] = {}
-    for name, haze, own in (("clear", False, True), ("haze", True, True), ("volpath", True, False)):
-        exp = _experiment(scale, haze)
+    v = f"render.haze{HAZE_VISIBILITY_M:g}m"
+    keys = {"clear": "render.clear_stereo_at_bound", "haze": f"{v}_stereo_at_bound",
+            "volpath": f"{v}_volpath_stereo_at_bound", "plume": f"{v}_plume_stereo_at_bound",
+            "plume_volpath": f"{v}_plume_volpath_stereo_at_bound"}
+    for name, haze, own in (("clear", False, True), ("haze", True, True), ("volpath", True, False),
+                            ("plume", True, True), ("plume_volpath", True, False)):
+        exp = _experiment(scale, haze, plume=name.startswith("plume"))
         r = HallRenderer(exp.scenario)
         integrator = r.integrator if own else None
         render(r.scene, spp=1, seed=0, integrator=integrator)  # warm-up: kernel compilation
         spec = camera_sensor_spec(exp, "stereo")
-        key = {"clear": "render.clear_stereo_at_bound", "haze": f"render.haze{HAZE_VISIBILITY_M:g}m_stereo_at_bound",
-               "volpath": f"render.haze{HAZE_VISIBILITY_M:g}m_volpath_stereo_at_bound"}[name]
+        key = keys[name]
         for _ in range(repeats):
             ms, ratio = _at_bound_ms(r, integrator, spec, spp[name])
             out.setdefault(key, []).append(ms)

@@ -50,11 +50,21 @@ is exactly zero. The camera's vertex is unrolled, the others run in one symbolic
 a depth-8 kernel took 60 s to compile in a homogeneous haze, 280 s in a grid); ``max_depth`` <=
 :data:`MAX_DEPTH`.
 
-Measured: see ``harness.benchmarks.render.haze_at_equal_noise`` and the module's figures in the
-project notes. The multiply scattered light carries nearly all the noise at max_depth 8 (the
-adequacy bound is met at 2.2x the clear view's time at max_depth 2, single scattering); the
-tabulated lamp pick cut its mean per-pixel variance sevenfold at 1.5x the time per sample, but not
-its median, which the adequacy ratio measures (the body of the distribution, not the fireflies).
+Measured (paper-lab stereo view, exposures scaled by the pixel area, max_depth 8, one process,
+load 2-3 on 2 cores). At equal render noise (``harness.benchmarks.render.haze_at_equal_noise``,
+160x120, 20 m): HazePath 2320x the clear view's time, volpath 17100x (before the per-lamp table:
+2460x and 8970x in another run); at max_depth 2 (single scattering) HazePath meets the bound at
+2.2x. Where the variance is (80x60, per-vertex contributions as differences of same-seed renders
+at max_depth k and k+1): vertex 1 (single scattering + direct light) is 0.27 of the image's median
+per-pixel noise at 16 spp; vertex 2 alone 2.6, and the deeper ones add 1.6, 1.2, 0.9, ...: the
+multiply scattered light's direction integral (which lamp cones a phase-sampled segment crosses)
+is the noise, with a per-sample relative deviation about 1 in the body of its distribution. The
+fireflies were the closest-point lamp pick (top 0.1 % of samples: 94 % of vertex 2's variance);
+the table cut vertex 2's per-sample deviation from 95 to 39 and the mean per-pixel variance at
+max_depth 8 from 2518 to 310, but the median per-pixel deviation only from 7.3 to 6.7 (the
+adequacy ratio is a median: 13.0 -> 12.7 at 16 spp); each frame costs 1.4x. At the sweeps'
+fixed 16 spp (160x120, 30 m) a frame costs 10.0x the clear one, volpath's 11.6x. Capping the
+surface bounces at the clear view's one leaves the median deviation at 4.4 of 6.1 (tried).
 
 :func:`qualifies` says whether a loaded scene fits (a ``volpath`` integrator, every BSDF
 ``diffuse``, one homogeneous or grey grid medium on every sensor, no shape bounding a medium);
