@@ -95,6 +95,9 @@ def test_hazy_hall_matches_volpath_with_less_noise(hazy_hall):
     # Measured 0.71: the multiply scattered light (max_depth 8) keeps most of volpath's noise; at
     # max_depth 2 the noise falls tenfold (test_single_scattering_hall_noise_is_a_tenth_of_volpath's).
     assert np.median(np.abs(ours[0] - ours[1])) < 0.85 * np.median(np.abs(ref[0] - ref[1]))
+    # No fireflies: the mean per-pixel variance, which the few brightest samples dominate. Measured
+    # 63 against volpath's 701; 3139 with lamps picked by their light at the segment's closest point.
+    assert np.mean(np.square(ours[0] - ours[1])) < 0.3 * np.mean(np.square(ref[0] - ref[1]))
 
 
 def test_single_scattering_hall_noise_is_a_tenth_of_volpath(hazy_hall):
@@ -160,3 +163,21 @@ def test_koschmieder_scene_keeps_volpath(monkeypatch):
     koschmieder_contrast(5.0, max_depth=2, spp=1, seed=0)
     reason = volumetric.qualifies(load_scene(seen[0]), seen[0]["integrator"])
     assert reason is not None and "BSDF" in reason
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
+    "measured 2320x-3760x the clear view's time at equal noise (160x120, 20 m, max_depth 8; volpath "
+    "12700x-17100x) vs the bound 2x: the multiply scattered light"))
+def test_hazy_view_costs_at_most_twice_the_clear_one_at_equal_noise():
+    """The speed bound, priced as ``craneval bench render`` does (80x60 here, the same lens)."""
+    from harness.benchmarks.render import _at_bound_ms, _experiment
+    from harness.experiment.spec import camera_sensor_spec
+    cost = {}
+    for name, haze, spp in (("clear", False, 64), ("haze", True, 16)):
+        exp = _experiment(0.125, haze)
+        r = HallRenderer(exp.scenario)
+        assert r.integrator is not None
+        render(r.scene, spp=1, seed=0, integrator=r.integrator)  # kernel compilation
+        cost[name] = _at_bound_ms(r, r.integrator, camera_sensor_spec(exp, "stereo"), spp)[0]
+    assert cost["haze"] <= 2.0 * cost["clear"], f"{cost['haze'] / cost['clear']:.0f}x"
