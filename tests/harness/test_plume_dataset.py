@@ -25,6 +25,7 @@ def _visibility(tmp_path, rate_m):
     return read_exr(out / "stereo/view0_truth.exr")["visibility_m"]
 
 
+@pytest.mark.slow  # 40 s at load 5 with a cold kernel cache: HazePath's grid kernel compiles first
 def test_visibility_truth_is_the_background_without_dust_and_lower_through_a_plume(tmp_path):
     empty = _visibility(tmp_path, 0.0)  # a plume of no dust: the grid carries the background only
     hit = np.isfinite(empty)
