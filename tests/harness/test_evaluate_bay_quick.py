@@ -11,7 +11,7 @@ import time
 import pytest
 
 from harness.cli.main import main
-from tests.harness.test_evaluate import ROOT, _lookup, _strict_json, documented_keys
+from tests.harness.test_evaluate import ROOT, _missing_keys, _strict_json, documented_keys
 
 pytestmark = pytest.mark.slow
 
@@ -22,7 +22,8 @@ def test_evaluate_quick_on_the_industrial_bay(tmp_path):
     assert main(["evaluate", str(ROOT / "scenes/presets/industrial-bay.toml"), "--quick", "--out", str(out)]) == 0
     print(f"evaluate --quick industrial-bay: {time.perf_counter() - t0:.1f} s")
     s = _strict_json(out / "summary.json")
-    for k in documented_keys():
-        _lookup(s, k)
+    # the preset's down-looking rig is off: its section is null (its keys are test_evaluate.py's rig test)
+    assert s["sway2d"] is None
+    assert not _missing_keys(s, [k for k in documented_keys() if not k.startswith("sway2d.")])
     assert (out / "index.html").is_file()
     assert s["stereo"]["markers"]["found_share"] == 1.0
