@@ -83,12 +83,15 @@ def test_a_sweep_task_scores_the_2_axis_sensor(tmp_path):
     assert "metric.sway.rmse_deg" in row
 
 
-def test_the_gate_suite_gates_a_2_axis_sway_with_the_2_axis_metrics():
+def test_the_gate_suite_gates_the_2_axis_sensor_with_its_metrics():
+    """The rig is on in every gate task (the sway stays in the side camera's plane: a sway in y spreads
+    the side sensor's bias over the seeds until an injected +0.1 deg passes, see scenes/sweeps/gate.toml;
+    the 2-axis sensor's y reading is gated against the true 0)."""
     from harness.gate.suite import GATE_METRICS, SUITE, load_suite, module_identities
     sweep = load_suite(SUITE)
     for t in sweep.tasks:
         scn = t.experiment.scenario
-        assert scn.downlook.enabled and scn.sway_sequence.initial_sway_y_deg != 0.0
+        assert scn.downlook.enabled
         cam = scn.downlook.camera.camera
         assert cam.width_px * cam.height_px <= 160 * 120, "the gate runs in CI: keep the rig's frames tiny"
     assert {"sway2d.rmse_x_deg", "sway2d.rmse_y_deg", "sway2d.bias_x_deg", "sway2d.bias_y_deg",
