@@ -120,3 +120,36 @@ def release(scene) -> None:
     """Free a scene so that the next load does not force a recompile (measured: mitsuba.md)."""
     del scene
     gc.collect()
+
+
+class ShapeMover:
+    """Moves a loaded scene's shapes by parameter updates (no rebuild, no recompile): analytic shapes
+    through ``to_world``, meshes (cubes bake their transform into the vertices) by re-transforming
+    their vertices from the pose they were loaded in. ``scene_dict`` is the dict the scene was loaded
+    from, ``params`` its ``mi.traverse``."""
+
+    def __init__(self, scene_dict: dict, params):
+        self.params = params
+        self._initial_to_world = {k: np.asarray(v["to_world"]) for k, v in scene_dict.items()
+                                  if isinstance(v, dict) and v.get("type") == "cube"}
+        self._local_vertices: dict[str, np.ndarray] = {}
+
+    def move(self, transforms: dict[str, np.ndarray]) -> None:
+        """Set each named shape's to-world transform (4x4) and update the scene once."""
+        mi = backend.mitsuba()
+        for name, M in transforms.items():
+            M = np.asarray(M, float)
+            key = f"{name}.to_world"
+            if key in self.params:
+                self.params[key] = mi.Transform4f(M.tolist())
+                continue
+            vkey = f"{name}.vertex_positions"
+            if vkey not in self.params:
+                raise RenderError(f"shape {name!r} cannot be moved: no to_world or vertex_positions parameter")
+            if name not in self._local_vertices:
+                v = np.array(self.params[vkey], dtype=np.float64).reshape(-1, 3)
+                M0inv = np.linalg.inv(self._initial_to_world[name])
+                self._local_vertices[name] = v @ M0inv[:3, :3].T + M0inv[:3, 3]
+            vl = self._local_vertices[name]
+            self.params[vkey] = mi.Float((vl @ M[:3, :3].T + M[:3, 3]).astype(np.float32).ravel())
+        self.params.update()

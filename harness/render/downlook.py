@@ -22,7 +22,7 @@ from harness import seeds
 from harness.camera.sensor import CameraSensor, CameraSensorSpec, LensSpec
 from harness.errors import RenderError
 from harness.render import backend, integrators, retroreflector
-from harness.render.adapter import load_scene, render
+from harness.render.adapter import ShapeMover, load_scene, render
 from harness.render.luxmeter import apply_target_illuminance
 from harness.render.sequence import crane_pose_at, plan
 from scenes import downlook, haze, lighting
@@ -134,12 +134,10 @@ class DownlookRenderer:
         self.scn = scn
         self.pose = pose or reference_pose(scn)
         d = downlook_scene_dict(scn, self.pose, spp=scn.render.spp)
-        self._initial_to_world = {k: np.asarray(v["to_world"]) for k, v in d.items()
-                                  if isinstance(v, dict) and v.get("type") == "cube"}
-        self._local_vertices: dict[str, np.ndarray] = {}
         self.scene = load_scene(d)
         self.integrator = _integrator(self.scene, d.get("integrator", {}))
         self.params = mi.traverse(self.scene)
+        self._mover = ShapeMover(d, self.params)
 
     def set_crane_pose(self, pose: CranePose) -> None:
         """Move the hook, payload and target to ``pose`` (the trolley and bridge must stay put: the
@@ -148,20 +146,7 @@ class DownlookRenderer:
             raise RenderError("DownlookRenderer moves the hook only; build a new one for another trolley position")
         moving = {k: v for k, v in moving_transforms(self.scn, pose).items() if k in ("hook", "payload")}
         moving.update(downlook.target_transforms(self.scn.downlook, *_pose_parts(self.scn, pose)))
-        mi = backend.mitsuba()
-        for name, M in moving.items():
-            key = f"{name}.to_world"
-            if key in self.params:
-                self.params[key] = mi.Transform4f(np.asarray(M, float).tolist())
-                continue
-            vkey = f"{name}.vertex_positions"
-            if name not in self._local_vertices:
-                v = np.array(self.params[vkey], dtype=np.float64).reshape(-1, 3)
-                M0inv = np.linalg.inv(self._initial_to_world[name])
-                self._local_vertices[name] = v @ M0inv[:3, :3].T + M0inv[:3, 3]
-            vl = self._local_vertices[name]
-            self.params[vkey] = mi.Float((vl @ M[:3, :3].T + M[:3, 3]).astype(np.float32).ravel())
-        self.params.update()
+        self._mover.move(moving)
         self.pose = pose
 
     def radiance(self, *, spp: int, seed: int) -> np.ndarray:

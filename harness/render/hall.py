@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from harness.errors import RenderError
 from harness.render import backend, distortion, integrators
-from harness.render.adapter import load_scene, render, to_mitsuba_dict
+from harness.render.adapter import ShapeMover, load_scene, render, to_mitsuba_dict
 from harness.render.luxmeter import apply_target_illuminance
 from scenes import lighting
 from scenes.camera import mitsuba_sensor
@@ -32,13 +31,10 @@ class HallRenderer:
         d, self.illuminance_solution = apply_target_illuminance(d, scn.lighting, seed=0)
         self.lamp_scale = 1.0 if self.illuminance_solution is None else self.illuminance_solution.lamp_scale
         self._lighting = lighting
-        # Meshes (cubes) bake their transform into the vertices: keep the initial one to move them.
-        self._initial_to_world = {k: np.asarray(v["to_world"]) for k, v in d.items()
-                                  if isinstance(v, dict) and v.get("type") == "cube"}
-        self._local_vertices: dict[str, np.ndarray] = {}
         self.scene = load_scene(d)
         self.integrator = integrators.for_scene(self.scene, d.get("integrator", {}))
         self.params = mi.traverse(self.scene)
+        self._mover = ShapeMover(d, self.params)
         self.object_names = [s.id() for s in self.scene.shapes()]
         # The aov's shape_index is the shape's registry id in JIT variants, not its list index.
         self._registry_to_object = {}
@@ -87,25 +83,8 @@ class HallRenderer:
         self._pose[which] = pose
 
     def set_shape_transforms(self, transforms: dict[str, np.ndarray]) -> None:
-        """Move shapes by parameter updates (no rebuild, no recompile): analytic shapes through
-        ``to_world``, meshes by re-transforming their vertices from the initial pose."""
-        mi = backend.mitsuba()
-        for name, M in transforms.items():
-            M = np.asarray(M, float)
-            key = f"{name}.to_world"
-            if key in self.params:
-                self.params[key] = mi.Transform4f(M.tolist())
-                continue
-            vkey = f"{name}.vertex_positions"
-            if vkey not in self.params:
-                raise RenderError(f"shape {name!r} cannot be moved: no to_world or vertex_positions parameter")
-            if name not in self._local_vertices:
-                v = np.array(self.params[vkey], dtype=np.float64).reshape(-1, 3)
-                M0inv = np.linalg.inv(self._initial_to_world[name])
-                self._local_vertices[name] = v @ M0inv[:3, :3].T + M0inv[:3, 3]
-            vl = self._local_vertices[name]
-            self.params[vkey] = mi.Float((vl @ M[:3, :3].T + M[:3, 3]).astype(np.float32).ravel())
-        self.params.update()
+        """Move shapes by parameter updates (:class:`harness.render.adapter.ShapeMover`)."""
+        self._mover.move(transforms)
 
     def radiance(self, which: str, *, spp: int, seed: int) -> np.ndarray:
         """Linear radiance (H, W, 3) float32 of one camera (through its lens distortion, if any)."""
