@@ -59,6 +59,36 @@ def writable_output_dir(path: str | Path, option: str = "--out", *, replaced: bo
     return p
 
 
+def fresh_output_dir(path: str | Path, *, force: bool) -> Path:
+    """:func:`writable_output_dir` for an output that appears whole, refused before any work when it
+    exists already and ``force`` was not given (the atomic writer would refuse it, minutes later)."""
+    p = writable_output_dir(path, replaced=True)
+    if p.exists() and not force:
+        raise UsageError(f"{path} already exists; pass --force to replace it")
+    return p
+
+
+def add_output_options(p: argparse.ArgumentParser, *, quick_help: str | None = None,
+                       set_help: str = "override a scenario key (repeatable)") -> None:
+    """The options every command that renders into an output directory takes, with one wording:
+    ``--out`` (required), ``--quick`` (when ``quick_help`` says what it does), ``--force``,
+    ``-s/--set KEY=VALUE`` (repeatable) and ``--threads``."""
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory (appears only when complete)")
+    if quick_help is not None:
+        p.add_argument("--quick", action="store_true", help=quick_help)
+    p.add_argument("--force", action="store_true", help="replace an existing output directory")
+    p.add_argument("-s", "--set", action="append", default=[], metavar="KEY=VALUE", help=set_help)
+    p.add_argument("--threads", type=int, default=None, help="renderer threads (default: all cores)")
+
+
+def command_line(name: str, *positional, args) -> str:
+    """The command as a user would retype it, recorded with the output: ``craneval NAME POS... --out
+    DIR [--quick] [--force] [-s KEY=VALUE ...]`` from the parsed ``args``."""
+    flags = [f"--{f}" for f in ("quick", "force") if getattr(args, f, False)]
+    return " ".join([f"craneval {name}", *map(str, positional), "--out", str(args.out), *flags]
+                    + [f"-s {o}" for o in args.set])
+
+
 def writable_output_file(path: str | Path, option: str) -> Path:
     """Check that the file ``path`` can be written (replaced if it exists); returns it as a :class:`Path`."""
     p = Path(path)
@@ -82,4 +112,5 @@ def positive_finite_float(text: str) -> float:
     return value
 
 
-__all__ = ["writable_output_dir", "writable_output_file", "positive_finite_float"]
+__all__ = ["add_output_options", "command_line", "fresh_output_dir", "positive_finite_float", "writable_output_dir",
+           "writable_output_file"]

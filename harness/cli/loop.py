@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import sys
 import time
-from pathlib import Path
 
+from harness.cli.checks import add_output_options, fresh_output_dir
 from harness.errors import UsageError
 
 
@@ -52,9 +52,7 @@ def cmd_loop(args) -> int:
         hall_start_x_m(exp.scenario, section)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
-    out = Path(args.out)
-    if out.exists() and not args.force:
-        raise UsageError(f"{out} already exists; pass --force to replace it")
+    out = fresh_output_dir(args.out, force=args.force)
     extra: dict = {"quick": bool(args.quick)}
     renderer = None
     t0 = time.perf_counter()
@@ -86,10 +84,6 @@ def add_parser(sub) -> None:
     """Register ``loop`` on the ``craneval`` subparsers."""
     p = sub.add_parser("loop", help="one closed-loop anti-sway move with the sway sensor in the loop")
     p.add_argument("scenario", help="scenario/experiment TOML (its [loop] section sets the move)")
-    p.add_argument("--out", required=True, help="output directory (written atomically)")
-    p.add_argument("--quick", action="store_true", help="skip the adequacy check and the sensitivity study")
-    p.add_argument("-s", "--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a scenario key, e.g. -s loop.distance_m=2")
-    p.add_argument("--force", action="store_true", help="replace an existing output directory")
-    p.add_argument("--threads", type=int, default=None, help="renderer threads (default: all cores)")
+    add_output_options(p, quick_help="skip the adequacy check and the sensitivity study",
+                       set_help="override a scenario key, e.g. -s loop.distance_m=2 (repeatable)")
     p.set_defaults(func=cmd_loop)

@@ -4,9 +4,10 @@ from __future__ import annotations
 import sys
 import time
 
+from harness.cli.checks import add_output_options, fresh_output_dir
+
 
 def cmd_map(args) -> int:
-    from harness.cli.checks import writable_output_dir
     from harness.mapping.run import (
         load_map_scenario,
         plan_from_mapping,
@@ -18,10 +19,7 @@ def cmd_map(args) -> int:
     if args.quick:
         exp = with_quick(exp)
     plan = plan_from_mapping(section, exp)
-    out = writable_output_dir(args.out, replaced=True)
-    if out.exists() and not args.force:
-        from harness.errors import UsageError
-        raise UsageError(f"{out} already exists; pass --force to replace it")
+    out = fresh_output_dir(args.out, force=args.force)
     from harness.mapping.output import write_output
     from harness.render import backend
     backend.mitsuba(threads=args.threads)
@@ -40,9 +38,5 @@ def add_parser(sub) -> None:
     """Register ``map`` on the ``craneval`` subparsers."""
     p = sub.add_parser("map", help="map the hall floor from a raster of stereo pairs and score it")
     p.add_argument("scenario", help="scenario TOML with a [map] section (scan plan)")
-    p.add_argument("--out", required=True, help="output directory (written whole)")
-    p.add_argument("--quick", action="store_true", help="half resolution, 4 spp")
-    p.add_argument("-s", "--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario key")
-    p.add_argument("--threads", type=int, default=None)
-    p.add_argument("--force", action="store_true", help="replace an existing --out")
+    add_output_options(p, quick_help="half resolution, 4 spp")
     p.set_defaults(func=cmd_map)

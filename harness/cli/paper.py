@@ -1,18 +1,16 @@
 """``craneval paper``: argparse and printing over :func:`harness.paper.run.run_paper`."""
 from __future__ import annotations
 
+from harness.cli.checks import add_output_options, command_line, fresh_output_dir
 from harness.paper.plan import MODES, PAPER_TAB2_RMS_REL_PCT, plan_named
 from harness.paper.run import run_paper
 
 
 def cmd_paper(args) -> int:
-    from harness.cli.checks import writable_output_dir
-    writable_output_dir(args.out, replaced=True)
+    fresh_output_dir(args.out, force=args.force)
     plan = plan_named("quick" if args.quick else "default")
-    command = " ".join(["craneval paper --out", str(args.out)] + (["--quick"] if args.quick else [])
-                       + (["--force"] if args.force else []) + [f"-s {o}" for o in args.set])
     s = run_paper(args.out, plan=plan, overrides=args.set, force=args.force, threads=args.threads,
-                  command=command)
+                  command=command_line("paper", args=args))
     st, sw, tm = s["stereo"], s["sway"], s["timing"]
     print(f"craneval paper: wrote {args.out} in {s['provenance']['wall_s']:.0f} s ({plan.name} plan)")
     for mode in MODES:
@@ -28,10 +26,6 @@ def add_parser(sub) -> None:
     p = sub.add_parser("paper", help="reproduce the paper's experiments beside its numbers (HTML + summary.json)",
                        description="Reproduce Tab. 2, Fig. 4/5, Fig. 7 and Tab. 3 of the paper in the synthetic "
                                    "hall; writes DIR/index.html, DIR/summary.json and the rendered inputs.")
-    p.add_argument("--out", required=True, help="output directory (appears only when complete)")
-    p.add_argument("--quick", action="store_true", help="the small plan (about 2 minutes instead of 10)")
-    p.add_argument("--force", action="store_true", help="replace an existing output directory")
-    p.add_argument("-s", "--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a scenario key in every experiment, after the plan's own (repeatable)")
-    p.add_argument("--threads", type=int, default=None, help="renderer threads (default: all cores)")
+    add_output_options(p, quick_help="the small plan (about 2 minutes instead of 10)",
+                       set_help="override a scenario key in every experiment, after the plan's own (repeatable)")
     p.set_defaults(func=cmd_paper)

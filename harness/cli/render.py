@@ -34,11 +34,11 @@ def cmd_doctor(args) -> int:
 
 
 def cmd_render(args) -> int:
+    from harness.cli.checks import fresh_output_dir
     from harness.experiment.spec import load_experiment
-    from harness.cli.checks import writable_output_dir
     exp = load_experiment(args.scenario, overrides=args.set)  # validated before anything runs
     scn = exp.scenario
-    out = writable_output_dir(args.out, replaced=True)  # the writer below is atomic: built beside it
+    out = fresh_output_dir(args.out, force=args.force)  # the writer below is atomic: built beside it
     from harness.render.memory import check_renderable
     check_renderable([scn])
 
@@ -46,8 +46,6 @@ def cmd_render(args) -> int:
     from harness.render import backend
     from harness.render import hall
     from harness.render.capture import capture_stereo, capture_sway_still
-    if out.exists() and not args.force:
-        raise HarnessError(f"{out} already exists; pass --force to replace it")
     backend.mitsuba(threads=args.threads)
     t0 = time.perf_counter()
     with _progress_bar(6, f"render {scn.name}") as bar:
@@ -102,17 +100,14 @@ def cmd_adequacy(args) -> int:
 
 def add_parsers(sub) -> None:
     """Register ``doctor``, ``render`` and ``adequacy`` on the ``craneval`` subparsers."""
+    from harness.cli.checks import add_output_options
     d = sub.add_parser("doctor", help="show the renderer backend, libLLVM, versions, threads")
     d.add_argument("--threads", type=int, default=None)
     d.set_defaults(func=cmd_doctor)
 
     r = sub.add_parser("render", help="render one scenario into the dataset layout")
     r.add_argument("scenario", help="scenario TOML file (a preset such as scenes/presets/paper-lab.toml works too)")
-    r.add_argument("--out", required=True, help="output directory (appears only when complete)")
-    r.add_argument("-s", "--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a scenario key, e.g. -s render.spp=16 (repeatable)")
-    r.add_argument("--threads", type=int, default=None, help="renderer threads (default: all cores)")
-    r.add_argument("--force", action="store_true", help="replace an existing output directory")
+    add_output_options(r, set_help="override a scenario key, e.g. -s render.spp=16 (repeatable)")
     r.set_defaults(func=cmd_render)
 
     a = sub.add_parser("adequacy", help="is the path-tracing noise small against the cameras' own noise?")

@@ -218,3 +218,24 @@ def test_a_scheduler_address_that_is_not_dask_exits_2_quickly(tmp_path, capsys):
     assert f"127.0.0.1:{server.port}" in err and "not a Dask scheduler" in err and "Traceback" not in err
     assert elapsed_s < 45.0
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("command", ["render", "paper", "evaluate", "map", "loop"])
+def test_an_existing_out_without_force_exits_2_before_any_work(tmp_path, capsys, monkeypatch, no_work, command):
+    """Every command that writes an output directory whole refuses one that exists, before it renders."""
+    import harness.cli.evaluate
+    import harness.mapping.run
+    import harness.loop.move
+    def reached(*a, **k):
+        raise AssertionError("the command started its work before checking --out")
+    monkeypatch.setattr(harness.cli.evaluate, "run_evaluate", reached)
+    monkeypatch.setattr(harness.mapping.run, "run_map", reached)
+    monkeypatch.setattr(harness.loop.move, "run_move", reached)
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "kept.txt").write_text("a user's earlier result\n")
+    scenario = {"paper": [], "map": ["scenes/mapping/paper-lab-objects.toml"]}.get(command, [PRESET])
+    assert _rc([command, *scenario, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"{out} already exists; pass --force" in err and "Traceback" not in err
+    assert (out / "kept.txt").read_text() == "a user's earlier result\n"
