@@ -82,6 +82,8 @@ class DenseMatcherSpec:
     ``fill_passes``               passes of the fill (each can extend the previous one)
     ``smooth_window_px``          window of the robust sub-pixel smoothing (odd; 0 = off)
     ``smooth_tol_px``             neighbours further than this from a pixel are not averaged
+    ``first_smooth_tol_px``       the "accurate" profile smooths twice: first with this wider
+                                  tolerance, then with ``smooth_tol_px`` (0 = once)
     ``align_window_px``           window of the "accurate" sub-pixel alignment step (odd; 0 = off)
     ``coarse_factor``             the "accurate" fills' coarse SGBM averages this many columns
                                   (and searches 1/f of the levels) ...
@@ -108,6 +110,7 @@ class DenseMatcherSpec:
     fill_passes: int = 3
     smooth_window_px: int = 5
     smooth_tol_px: float = 0.5
+    first_smooth_tol_px: float = 1.0
     coarse_factor: int = 2
     coarse_rows: int = 4
     align_window_px: int = 7
@@ -137,6 +140,8 @@ class DenseMatcherSpec:
         if self.coarse_factor < 2 or self.coarse_rows < 1:
             problems.append(f"need coarse_factor >= 2 and coarse_rows >= 1, got {self.coarse_factor} and "
                             f"{self.coarse_rows}")
+        if self.first_smooth_tol_px < 0:
+            problems.append(f"first_smooth_tol_px must be >= 0, got {self.first_smooth_tol_px}")
         if self.census_margin_bits < 0:
             problems.append(f"census_margin_bits must be >= 0, got {self.census_margin_bits}")
         if self.profile not in PROFILES:
@@ -255,6 +260,11 @@ def match(left: np.ndarray, right: np.ndarray, spec: DenseMatcherSpec = DenseMat
         out = _match_accurate(left, right, spec)
         if spec.align_window_px:
             out = align_step(out, left, right, spec.align_window_px, 0.5)
+        if spec.smooth_window_px and spec.first_smooth_tol_px:
+            # a wider first pass pulls fills and noisy values that lie within a pixel of their
+            # surface onto it; the narrow pass then refines (on the dev set under noise: A50
+            # 0.414 -> 0.394 px on Laundry, total bad-2 0.701 -> 0.693 x SGBM's on Moebius)
+            out = _robust_smooth(out, spec.smooth_window_px, spec.first_smooth_tol_px)
     elif spec.profile == "single":
         out = _sgbm_padded(_sgbm(spec), left, right, pad)
     else:

@@ -111,14 +111,12 @@ BOUNDS = ("totbad2", "bad2_common", "a50")
 #: Real-pair bounds the "accurate" profile does not meet, with what `craneval bench stereo-real`
 #: measured (ours vs plain SGBM). Strict: a bound that starts to hold fails here until it is removed.
 KNOWN_GAPS = {
-    ("clean", "mb2005_laundry_third", "totbad2"): "0.801 x SGBM's (25.3 vs 31.6 %)",
-    ("noise", "mb2005_art_third", "totbad2"): "0.732 x SGBM's (31.1 vs 42.6 %)",
-    ("noise", "mb2005_art_third", "a50"): "0.385 vs 0.333 px",
-    ("noise", "mb2005_laundry_third", "totbad2"): "0.746 x SGBM's (29.3 vs 39.3 %)",
-    ("noise", "mb2005_laundry_third", "a50"): "0.414 vs 0.396 px",
-    ("noise", "mb2005_moebius_third", "totbad2"): "0.701 x SGBM's (21.6 vs 30.8 %)",
-    ("noise", "mb2006_wood2_half", "a50"): "0.550 vs 0.438 px",
-    ("gain", "mb2005_laundry_third", "totbad2"): "0.742 x SGBM's (26.7 vs 36.0 %)",
+    ("clean", "mb2005_laundry_third", "totbad2"): "0.796 x SGBM's (25.2 vs 31.6 %)",
+    ("noise", "mb2005_art_third", "totbad2"): "0.730 x SGBM's (31.1 vs 42.6 %)",
+    ("noise", "mb2005_art_third", "a50"): "0.366 vs 0.333 px",
+    ("noise", "mb2005_laundry_third", "totbad2"): "0.734 x SGBM's (28.9 vs 39.3 %)",
+    ("noise", "mb2006_wood2_half", "a50"): "0.500 vs 0.438 px",
+    ("gain", "mb2005_laundry_third", "totbad2"): "0.737 x SGBM's (26.6 vs 36.0 %)",
 }
 
 
@@ -182,7 +180,7 @@ def test_craneval_bench_stereo_real_prints_the_table_and_json(monkeypatch, capsy
 
 
 @pytest.mark.parametrize("bound", [
-    pytest.param("bad2", marks=pytest.mark.xfail(strict=True, reason="known gap: bad-2 8.08 % > 4 % (plain SGBM's "
+    pytest.param("bad2", marks=pytest.mark.xfail(strict=True, reason="known gap: bad-2 7.96 % > 4 % (plain SGBM's "
                                                                      "own 5.4 % are kept as they are)")),
     "totbad2", "a50", "density"])
 def test_accurate_on_motorcycle(bound):
