@@ -216,22 +216,27 @@ def _sgbm_padded(matcher: cv2.StereoSGBM, left: np.ndarray, right: np.ndarray, p
     return d
 
 
-def _robust_smooth(d: np.ndarray, window_px: int, tol_px: float) -> np.ndarray:
-    """Replace a pixel by the mean of its valid window when that mean is within ``tol_px`` of it.
+def _robust_smooth(d: np.ndarray, window_px: int, *tols_px: float) -> np.ndarray:
+    """Replace a pixel by the mean of its valid window when that mean is within ``tol_px`` of it,
+    once per tolerance in ``tols_px`` (in that order).
 
     Works in place on ``d`` (a C-contiguous float32 map that the caller owns) and returns it: each
     full-frame buffer costs its page faults, a third of this step's time when it allocates freely.
+    A pass moves values but never fills or opens a hole, so the passes share the count of valid
+    neighbours.
     """
     k = (window_px, window_px)
     finite = cv2.compare(d, d, cv2.CMP_EQ)  # 255 where finite: NaN != NaN
-    s = d.copy()
-    cv2.patchNaNs(s, 0.0)
-    s = cv2.boxFilter(s, -1, k, dst=s, normalize=False, borderType=cv2.BORDER_REPLICATE)
     n255 = cv2.boxFilter(finite, cv2.CV_32F, k, normalize=False, borderType=cv2.BORDER_REPLICATE)
-    cv2.divide(s, n255, dst=s, scale=255.0)  # 0 where n = 0, which only happens at a hole
-    cv2.absdiff(s, d, dst=n255)
-    keep = cv2.compare(n255, float(tol_px), cv2.CMP_LT)  # never at a hole (NaN)
-    cv2.copyTo(s, keep, d)
+    s, diff = np.empty_like(d), np.empty_like(d)
+    for tol_px in tols_px:
+        np.copyto(s, d)
+        cv2.patchNaNs(s, 0.0)
+        cv2.boxFilter(s, -1, k, dst=s, normalize=False, borderType=cv2.BORDER_REPLICATE)
+        cv2.divide(s, n255, dst=s, scale=255.0)  # 0 where n = 0, which only happens at a hole
+        cv2.absdiff(s, d, dst=diff)
+        keep = cv2.compare(diff, float(tol_px), cv2.CMP_LT)  # never at a hole (NaN)
+        cv2.copyTo(s, keep, d)
     return d
 
 
@@ -256,15 +261,16 @@ def match(left: np.ndarray, right: np.ndarray, spec: DenseMatcherSpec = DenseMat
     pad = spec.levels + max(spec.min_disparity_px, 0)
     if spec.profile == "fast":
         return _match_row_pairs(_sgbm(spec), left, right, pad, spec)
+    tols_px = (spec.smooth_tol_px,)
     if spec.profile == "accurate":
         out = _match_accurate(left, right, spec)
         if spec.align_window_px:
             out = align_step(out, left, right, spec.align_window_px, 0.5)
-        if spec.smooth_window_px and spec.first_smooth_tol_px:
+        if spec.first_smooth_tol_px:
             # a wider first pass pulls fills and noisy values that lie within a pixel of their
             # surface onto it; the narrow pass then refines (on the dev set under noise: A50
             # 0.414 -> 0.394 px on Laundry, total bad-2 0.701 -> 0.693 x SGBM's on Moebius)
-            out = _robust_smooth(out, spec.smooth_window_px, spec.first_smooth_tol_px)
+            tols_px = (spec.first_smooth_tol_px, spec.smooth_tol_px)
     elif spec.profile == "single":
         out = _sgbm_padded(_sgbm(spec), left, right, pad)
     else:
@@ -276,7 +282,7 @@ def match(left: np.ndarray, right: np.ndarray, spec: DenseMatcherSpec = DenseMat
         d_rank = _rank_row_pairs(_sgbm(spec, lr_check=False), left, right, pad, spec)
         out = _combine(d_int, d_rank, spec)
     if spec.smooth_window_px:
-        out = _robust_smooth(out, spec.smooth_window_px, spec.smooth_tol_px)
+        out = _robust_smooth(out, spec.smooth_window_px, *tols_px)
     return out
 
 
