@@ -84,8 +84,11 @@ def census_choice(left: np.ndarray, right: np.ndarray, flat: np.ndarray, at: np.
     with np.errstate(invalid="ignore"):  # the match u - d would fall outside the second image
         cands[(cands > u) | (cands < u - (left.shape[1] - 0.5))] = np.nan
     usable = np.isfinite(cands)
-    out = np.where(usable[0], cands[0], np.where(usable[1], cands[1], cands[2]))  # the only one, if so
-    contest = np.flatnonzero(usable.sum(axis=0) >= 2)
+    out = np.where(usable[0], cands[0], np.where(usable[1], cands[1], cands[2]))  # the first usable one
+    # a contest only where the usable candidates' matches differ: candidates that round to one
+    # whole-pixel shift cost the same, and the first usable one (the coarse value) wins the tie
+    whole = np.rint(cands)
+    contest = np.flatnonzero(np.fmax.reduce(whole) != np.fmin.reduce(whole))
     if contest.size == 0:
         return out
     cl, cr = (census_transform(img, window_px, stride_px) for img in (left, right))
