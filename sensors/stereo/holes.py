@@ -91,6 +91,8 @@ def census_choice(left: np.ndarray, right: np.ndarray, flat: np.ndarray, at: np.
     contest = np.flatnonzero(np.fmax.reduce(whole) != np.fmin.reduce(whole))
     if contest.size == 0:
         return out
+    for k, j in ((1, 0), (2, 0), (2, 1)):  # nor is a candidate costed whose shift an earlier one has
+        usable[k] &= whole[k] != whole[j]  # (it would lose the tie); NaN: unequal to all
     cl, cr = (census_transform(img, window_px, stride_px) for img in (left, right))
     cost = np.full((3, contest.size), np.inf, np.float32)
     for k in range(3):
