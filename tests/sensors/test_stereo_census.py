@@ -84,3 +84,16 @@ def test_census_choice_takes_the_neighbour_surface_only_where_it_matches_better(
         np.testing.assert_array_equal(out[row == r][out[row == r] != 6.0], 12.0)
     np.testing.assert_array_equal(out[row == 20], 6.0)
     assert np.isfinite(out).all()
+
+
+def test_census_choice_keeps_the_first_candidate_where_all_round_to_one_shift():
+    """Candidates 6.2 (coarse), 5.8 and 6.4 (neighbours) all match at a 6 px shift: they cost the
+    same, and the coarse value is returned unchanged, whatever the texture."""
+    from sensors.stereo.holes import census_choice
+    scene = _texture(w=140, blur_px=0.0)
+    left, right = scene[:, :120].copy(), scene[:, 9:129].copy()  # true shift 9: no candidate is right
+    d = np.full(left.shape, np.nan, np.float32)
+    d[:, 49], d[:, 90] = 5.8, 6.4
+    at = np.flatnonzero(np.isnan(d.ravel()) & (np.arange(d.size) % 120 > 49) & (np.arange(d.size) % 120 < 90))
+    out = census_choice(left, right, d.ravel(), at, np.full(at.size, 6.2, np.float32))
+    np.testing.assert_array_equal(out, np.float32(6.2))

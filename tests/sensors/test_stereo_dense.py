@@ -113,6 +113,20 @@ def test_robust_smooth_averages_within_a_surface_and_not_across_edges():
     assert np.nanstd(out[:, 2:28]) < 0.6 * np.nanstd(d[:, 2:28])  # noise averaged down
 
 
+def test_robust_smooth_passes_are_the_single_passes_in_turn():
+    """Several tolerances: each pass smooths the previous one's output (holes never move, so the
+    passes may share the count of valid neighbours); the wide pass moves values the narrow one keeps."""
+    from sensors.stereo.dense import _robust_smooth
+    rng = np.random.default_rng(6)
+    d = rng.normal(20.0, 0.4, (40, 60)).astype(np.float32)
+    d[:, 30:] += 10.0
+    d[rng.random(d.shape) < 0.2] = np.nan
+    both = _robust_smooth(d.copy(), 5, 1.0, 0.5)
+    np.testing.assert_array_equal(both, _robust_smooth(_robust_smooth(d.copy(), 5, 1.0), 5, 0.5))
+    narrow = _robust_smooth(d.copy(), 5, 0.5)
+    assert np.sum(both != narrow) > 0.05 * np.isfinite(d).sum()
+
+
 @pytest.mark.parametrize("h", [480, 481])
 def test_half_rows_is_the_rounded_mean_of_each_row_pair(h):
     from sensors.stereo.dense import _half_rows
