@@ -5,14 +5,11 @@ a BSDF ray to weigh emitter hits by MIS, and runs its vertices in a loop with Ru
 The hall needs less. Every surface is ``diffuse`` and the lamps are few, so at each vertex this
 integrator
 
-* evaluates every emitter's own direction sample (``Emitter.sample_direction``: exact for point,
-  spot and directional lamps, one shape or sphere sample for area lamps and the sky) without
-  tracing, and takes the unshadowed contribution's luminance as the target of resampled
-  importance sampling (Talbot, Cline & Egbert 2005, "Importance resampling for global
-  illumination");
-* picks ``K`` of them by systematic resampling (one uniform number, ``K`` evenly spaced points on
-  the candidates' cumulative weight) and traces one shadow ray per pick; each pick's estimate is
-  ``f_j V_j * sum(w) / (K w_j)``, an unbiased estimate of the sum over all lamps of ``f_i V_i``;
+* estimates the lamps' direct light by resampling them (:func:`harness.render.lamp_sampling.resample_lamps`:
+  every emitter's own direction sample evaluated without tracing, the unshadowed contribution's
+  luminance as the resampling target, ``K`` picks by systematic resampling, one shadow ray each;
+  each pick's estimate ``f_j V_j * sum(w) / (K w_j)`` is an unbiased estimate of the sum over all
+  lamps of ``f_i V_i``);
 * continues by cosine sampling (the exact importance of a Lambertian BSDF; throughput x albedo).
 
 Light reaches a vertex only by next-event estimation; emission found by a bounce ray is not
@@ -28,7 +25,7 @@ HazePath; otherwise the scene's own integrator renders it.
 """
 from __future__ import annotations
 
-from harness.render import backend, volumetric
+from harness.render import backend, lamp_sampling, volumetric
 
 #: Deepest path this integrator unrolls (3 = one bounce of indirect light); deeper uses ``path``.
 MAX_DEPTH = 4
@@ -70,40 +67,9 @@ def _diffuse_path_class():
             for depth in range(1, self.max_depth):
                 act &= mi.Frame3f.cos_theta(si.wi) > 0  # ``diffuse`` is black from behind
                 albedo = si.bsdf(ray).eval_diffuse_reflectance(si, act)
-                n = si.sh_frame.n
-                contrib, points, weights = [], [], []
-                total = mi.Float(0.0)
-                for em, delta in zip(emitters, self.delta):
-                    # A delta lamp's sample ignores its 2D number: spend no sampler dimension on it.
-                    u2 = mi.Point2f(0.5) if delta else sampler.next_2d(act)
-                    ds, w = em.sample_direction(si, u2, act)
-                    cos_o = dr.dot(n, ds.d)
-                    c = w * dr.maximum(cos_o, 0.0)
-                    p = dr.select(act & (ds.pdf > 0) & (cos_o > 0), dr.maximum(mi.luminance(c), 0.0), 0.0)
-                    contrib.append(c)
-                    points.append(ds.p)
-                    weights.append(p)
-                    total += p
                 picks = self.first_picks if depth == 1 else 1
-                u0 = sampler.next_1d(act)
-                for k in range(picks):
-                    target = (u0 + k) / picks * total
-                    cum = mi.Float(0.0)
-                    c_j = mi.Spectrum(0.0)
-                    p_j = mi.Float(1.0)
-                    x_j = mi.Point3f(0.0)
-                    chosen = mi.Bool(False)
-                    for c, x, p in zip(contrib, points, weights):
-                        cum += p
-                        take = ~chosen & (target < cum) & (p > 0)
-                        c_j = dr.select(take, c, c_j)
-                        p_j = dr.select(take, p, p_j)
-                        x_j = dr.select(take, x, x_j)
-                        chosen |= take
-                    chosen &= act
-                    visible = ~scene.ray_test(si.spawn_ray_to(x_j), chosen)
-                    L += dr.select(chosen & visible,
-                                   beta * albedo * dr.inv_pi * c_j * (total / (picks * p_j)), 0.0)
+                for pick in lamp_sampling.resample_lamps(scene, sampler, si, emitters, self.delta, picks, act):
+                    L += beta * albedo * dr.inv_pi * pick.estimate
                 if depth + 1 >= self.max_depth:
                     break
                 wo = si.sh_frame.to_world(mi.warp.square_to_cosine_hemisphere(sampler.next_2d(act)))

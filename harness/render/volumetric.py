@@ -72,7 +72,7 @@ otherwise ``integrators.for_scene`` leaves the scene to its own integrator.
 """
 from __future__ import annotations
 
-from harness.render import backend
+from harness.render import backend, lamp_sampling
 
 #: Deepest path unrolled; ``scenes.haze.DEFAULT_MAX_DEPTH`` (8) fits.
 MAX_DEPTH = 8
@@ -361,38 +361,19 @@ def _haze_path_class():
             return terms
 
         def _surface_nee(self, scene, sampler, si, sig_hat, coeffs, picks, act):
-            """DiffusePath's lamp resampling at a surface, with the lamps' transmittance (in a grid:
-            resampled with ``exp(-sig_hat d)``, then that replaced by a ratio-tracking estimate); as
-            :meth:`_medium_nee`'s terms."""
-            cand, total = [], mi.Float(0.0)
-            n = si.sh_frame.n
-            for (_, em), delta in zip(self.lamps, self.delta):
-                u2 = mi.Point2f(0.5) if delta else sampler.next_2d(act)
-                ds, w = em.sample_direction(si, u2, act)
-                cos_o = dr.dot(n, ds.d)
-                tr = dr.exp(-(coeffs[1] if self.homogeneous else sig_hat) * ds.dist)
-                c = w * dr.maximum(cos_o, 0.0) * tr
-                p = dr.select(act & (ds.pdf > 0) & (cos_o > 0), dr.maximum(mi.luminance(c), 0.0), 0.0)
-                cand.append((c, ds.p, ds.d, ds.dist, p))
-                total += p
+            """DiffusePath's lamp resampling at a surface (:func:`lamp_sampling.resample_lamps`),
+            with the lamps' transmittance (in a grid: resampled with ``exp(-sig_hat d)``, then that
+            replaced by a ratio-tracking estimate); as :meth:`_medium_nee`'s terms."""
+            rate = coeffs[1] if self.homogeneous else sig_hat
+            picked = lamp_sampling.resample_lamps(scene, sampler, si, [em for _, em in self.lamps], self.delta,
+                                                  picks, act, attenuation=lambda dist: dr.exp(-rate * dist))
             terms = []
-            u0 = sampler.next_1d(act)
-            for k in range(picks):
-                target = (u0 + k) / picks * total
-                cum, chosen = mi.Float(0.0), mi.Bool(False)
-                c_j, x_j, d_j, dist_j, p_j = mi.Spectrum(0.0), mi.Point3f(0.0), mi.Vector3f(0.0), mi.Float(0.0), mi.Float(1.0)
-                for c, x, d, dist, p in cand:
-                    cum += p
-                    take = ~chosen & (target < cum) & (p > 0)
-                    c_j, x_j, d_j = dr.select(take, c, c_j), dr.select(take, x, x_j), dr.select(take, d, d_j)
-                    dist_j, p_j = dr.select(take, dist, dist_j), dr.select(take, p, p_j)
-                    chosen |= take
-                chosen &= act
-                chosen &= ~scene.ray_test(si.spawn_ray_to(x_j), chosen)
-                legs = []
+            for pick in picked:
+                value, legs = pick.estimate * dr.inv_pi, []
                 if not self.homogeneous:
-                    c_j, legs = c_j / dr.exp(-sig_hat * dist_j), [(mi.Ray3f(si.p, d_j), dist_j, chosen)]
-                terms.append((dr.select(chosen, c_j * (total / (picks * p_j)) * dr.inv_pi, 0.0), legs))
+                    value = value / dr.exp(-sig_hat * pick.distance_m)
+                    legs = [(mi.Ray3f(si.p, pick.direction), pick.distance_m, pick.visible)]
+                terms.append((value, legs))
             return terms
 
         def sample(self, scene, sampler, ray, medium=None, active=True):
