@@ -66,6 +66,23 @@ adequacy ratio is a median: 13.0 -> 12.7 at 16 spp); each frame costs 1.4x. At t
 fixed 16 spp (160x120, 30 m) a frame costs 10.0x the clear one, volpath's 11.6x. Capping the
 surface bounces at the clear view's one leaves the median deviation at 4.4 of 6.1 (tried).
 
+Which term it is (80x60, 16 spp, green channel, per-pixel variance from seeds 1 and 2): at max_depth
+2 / 3 / 8 the image mean is 15.0 / 24.9 / 36.7 and the mean per-pixel variance 0.48 / 48 / 149, so
+vertices >= 2 carry 59 % of the light and over 99 % of the variance. By where the light's last
+scattering is (the other estimate removed): in the medium 14.4 of the 36.7 with variance 170
+(median |a - b| 4.5); at a surface 22.4 with variance 7.3 (median 2.3). At max_depth 2 the medium's
+single scattering is 1.1 of 15.0 (variance 0.004). No lamp dominates: each lit alone gives 3.5-9.7
+of the mean and variance 9-53. So the term is the next segment's in-scattered light at vertices
+>= 2, and it is the segment's own randomness: repeating its lamp pick and distance samples 4 times
+(depth 3) left its variance at 50 against 40, and 16 angle bins at 44. Tried and rejected, all
+unbiased (the z-test at depth 3 passed): directions drawn toward a lamp (θ uniform in a 0.5 rad
+cone, mixed 50 % or 25 % with the phase / cosine lobe) cut the mean variance 48 -> 14 at depth 3
+but raised the median, 1433x -> 1902x / 1587x the clear view at equal noise; the point and spot
+lamps' light at vertices >= 2 estimated from the lamp's side (a ray from the lamp, the scattering
+point on it by equiangular sampling toward the vertex, the vertex's first 1 m left to the segment)
+raised the depth-8 median 5.5 -> 6.2 and the variance 149 -> 231; one angle bin at vertices >= 2
+saved 10 % of the time and brought the fireflies back (variance 2122).
+
 :func:`qualifies` says whether a loaded scene fits (a ``volpath`` integrator, every BSDF
 ``diffuse``, one homogeneous or grey grid medium on every sensor, no shape bounding a medium);
 otherwise ``integrators.for_scene`` leaves the scene to its own integrator.
