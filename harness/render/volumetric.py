@@ -46,7 +46,10 @@ Path length follows ``volpath``'s ``max_depth``: a medium or surface vertex coun
 vertex number ``k`` does next-event estimation iff ``k < max_depth`` (1 = unscattered light only).
 Russian roulette from vertex :data:`RR_VERTEX` on: survive with ``q = min(max(β), 0.95)``
 (q > 0 wherever β > 0) and divide β by ``q``; the expected throughput is unchanged, so the bias
-is exactly zero. The camera's vertex is unrolled, the others run in one symbolic loop (unrolled,
+is exactly zero. From vertex 4 it added 57 % to the variance at max_depth 8 (adequacy ratio 10.2
+without, 12.8 at 16 spp, 80x60) for 26 % less CPU time; from vertex 6 the ratio is 11.0 and the
+equal-noise cost 0.84x vertex 4's (bench pricing, 160x120, one run: 2470x the clear view against
+2900x by wall time, 3000x against 3550x by CPU time). The camera's vertex is unrolled, the others run in one symbolic loop (unrolled,
 a depth-8 kernel took 60 s to compile in a homogeneous haze, 280 s in a grid); ``max_depth`` <=
 :data:`MAX_DEPTH`.
 
@@ -94,7 +97,7 @@ from harness.render import backend, lamp_sampling
 #: Deepest path unrolled; ``scenes.haze.DEFAULT_MAX_DEPTH`` (8) fits.
 MAX_DEPTH = 8
 #: First vertex from which Russian roulette may end a path.
-RR_VERTEX = 4
+RR_VERTEX = 6
 #: Lamps picked (shadow rays) at the first surface vertex, as in DiffusePath.
 FIRST_SURFACE_PICKS = 2
 #: Share of the lamp-pick probability spread uniformly over the lamps (keeps every p > 0).

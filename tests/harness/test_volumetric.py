@@ -167,8 +167,9 @@ def test_koschmieder_scene_keeps_volpath(monkeypatch):
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "measured 2320x-3760x the clear view's time at equal noise (160x120, 20 m, max_depth 8; volpath "
-    "12700x-17100x) vs the bound 2x: the multiply scattered light"))
+    "measured 2470x the clear view's time at equal noise (160x120, 20 m, max_depth 8, load ~6; 2900x with "
+    "Russian roulette from vertex 4 in the same run; volpath 24800x) vs the bound 2x: the multiply "
+    "scattered light"))
 def test_hazy_view_costs_at_most_twice_the_clear_one_at_equal_noise():
     """The speed bound, priced as ``craneval bench render`` does (80x60 here, the same lens)."""
     from harness.benchmarks.render import _at_bound_ms, _experiment
