@@ -92,11 +92,13 @@ def test_hazy_hall_matches_volpath_with_less_noise(hazy_hall):
     ref = _pair(r.scene, None, spp=64)
     z = _block_z(ours, ref)
     assert np.abs(z).max() < MAX_BLOCK_Z
-    # Measured 0.71: the multiply scattered light (max_depth 8) keeps most of volpath's noise; at
-    # max_depth 2 the noise falls tenfold (test_single_scattering_hall_noise_is_a_tenth_of_volpath's).
+    # Measured 0.49 (0.56 with Russian roulette from vertex 4): the multiply scattered light
+    # (max_depth 8) keeps half of volpath's noise; at max_depth 2 the noise falls tenfold
+    # (test_single_scattering_hall_noise_is_a_tenth_of_volpath's).
     assert np.median(np.abs(ours[0] - ours[1])) < 0.85 * np.median(np.abs(ref[0] - ref[1]))
     # No fireflies: the mean per-pixel variance, which the few brightest samples dominate. Measured
-    # 63 against volpath's 701; 3139 with lamps picked by their light at the segment's closest point.
+    # 118 against volpath's 1405 (this render; earlier 63 against 701); 3139 with lamps picked by
+    # their light at the segment's closest point.
     assert np.mean(np.square(ours[0] - ours[1])) < 0.3 * np.mean(np.square(ref[0] - ref[1]))
 
 
