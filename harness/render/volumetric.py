@@ -49,23 +49,23 @@ Russian roulette from vertex :data:`RR_VERTEX` on: survive with ``q = min(max(β
 is exactly zero. From vertex 4 it added 57 % to the variance at max_depth 8 (adequacy ratio 10.2
 without, 12.8 at 16 spp, 80x60) for 26 % less CPU time; from vertex 6 the ratio is 11.0 and the
 equal-noise cost 0.84x vertex 4's (bench pricing, 160x120, one run: 2470x the clear view against
-2900x by wall time, 3000x against 3550x by CPU time). The camera's vertex is unrolled, the others run in one symbolic loop (unrolled,
-a depth-8 kernel took 60 s to compile in a homogeneous haze, 280 s in a grid); ``max_depth`` <=
-:data:`MAX_DEPTH`.
+2900x by wall time, 3000x against 3550x by CPU time). The camera's vertex is unrolled, the others
+run in one symbolic loop (unrolled, a depth-8 kernel took 60 s to compile in a homogeneous haze,
+280 s in a grid); ``max_depth`` <= :data:`MAX_DEPTH`.
 
-Measured (paper-lab stereo view, exposures scaled by the pixel area, max_depth 8, one process,
-load 2-3 on 2 cores). At equal render noise (``harness.benchmarks.render.haze_at_equal_noise``,
-160x120, 20 m): HazePath 2320x the clear view's time, volpath 17100x (before the per-lamp table:
-2460x and 8970x in another run); at max_depth 2 (single scattering) HazePath meets the bound at
-2.2x. Where the variance is (80x60, per-vertex contributions as differences of same-seed renders
-at max_depth k and k+1): vertex 1 (single scattering + direct light) is 0.27 of the image's median
-per-pixel noise at 16 spp; vertex 2 alone 2.6, and the deeper ones add 1.6, 1.2, 0.9, ...: the
-multiply scattered light's direction integral (which lamp cones a phase-sampled segment crosses)
-is the noise, with a per-sample relative deviation about 1 in the body of its distribution. The
-fireflies were the closest-point lamp pick (top 0.1 % of samples: 94 % of vertex 2's variance);
-the table cut vertex 2's per-sample deviation from 95 to 39 and the mean per-pixel variance at
-max_depth 8 from 2518 to 310, but the median per-pixel deviation only from 7.3 to 6.7 (the
-adequacy ratio is a median: 13.0 -> 12.7 at 16 spp); each frame costs 1.4x. At the sweeps'
+Measured (paper-lab stereo view, exposures scaled by the pixel area, max_depth 8, one process, load
+2-3 on 2 cores). At equal render noise (``harness.benchmarks.render.haze_at_equal_noise``, 160x120,
+20 m; Russian roulette from vertex 4): HazePath 2320x the clear view's time, volpath 17100x (before
+the per-lamp table: 2460x and 8970x in another run); at max_depth 2 (single scattering) HazePath
+meets the bound at 2.2x. Where the variance is (80x60, per-vertex contributions as differences of
+same-seed renders at max_depth k and k+1): vertex 1 (single scattering + direct light) is 0.27 of
+the image's median per-pixel noise at 16 spp; vertex 2 alone 2.6, and the deeper ones add 1.6, 1.2,
+0.9, ...: the multiply scattered light's direction integral (which lamp cones a phase-sampled
+segment crosses) is the noise, with a per-sample relative deviation about 1 in the body of its
+distribution. The fireflies were the closest-point lamp pick (top 0.1 % of samples: 94 % of vertex
+2's variance); the table cut vertex 2's per-sample deviation from 95 to 39 and the mean per-pixel
+variance at max_depth 8 from 2518 to 310, but the median per-pixel deviation only from 7.3 to 6.7
+(the adequacy ratio is a median: 13.0 -> 12.7 at 16 spp); each frame costs 1.4x. At the sweeps'
 fixed 16 spp (160x120, 30 m) a frame costs 10.0x the clear one, volpath's 11.6x. Capping the
 surface bounces at the clear view's one leaves the median deviation at 4.4 of 6.1 (tried).
 
@@ -84,7 +84,8 @@ but raised the median, 1433x -> 1902x / 1587x the clear view at equal noise; the
 lamps' light at vertices >= 2 estimated from the lamp's side (a ray from the lamp, the scattering
 point on it by equiangular sampling toward the vertex, the vertex's first 1 m left to the segment)
 raised the depth-8 median 5.5 -> 6.2 and the variance 149 -> 231; one angle bin at vertices >= 2
-saved 10 % of the time and brought the fireflies back (variance 2122).
+saved 10 % of the time and brought the fireflies back (variance 2122); one distance sample
+(equiangular alone) at vertices >= 2 saved no time.
 
 :func:`qualifies` says whether a loaded scene fits (a ``volpath`` integrator, every BSDF
 ``diffuse``, one homogeneous or grey grid medium on every sensor, no shape bounding a medium);
