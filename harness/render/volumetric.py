@@ -46,25 +46,46 @@ Path length follows ``volpath``'s ``max_depth``: a medium or surface vertex coun
 vertex number ``k`` does next-event estimation iff ``k < max_depth`` (1 = unscattered light only).
 Russian roulette from vertex :data:`RR_VERTEX` on: survive with ``q = min(max(β), 0.95)``
 (q > 0 wherever β > 0) and divide β by ``q``; the expected throughput is unchanged, so the bias
-is exactly zero. The camera's vertex is unrolled, the others run in one symbolic loop (unrolled,
-a depth-8 kernel took 60 s to compile in a homogeneous haze, 280 s in a grid); ``max_depth`` <=
-:data:`MAX_DEPTH`.
+is exactly zero. From vertex 4 it added 57 % to the variance at max_depth 8 (adequacy ratio 10.2
+without, 12.8 at 16 spp, 80x60) for 26 % less CPU time; from vertex 6 the ratio is 11.0 and the
+equal-noise cost 0.84x vertex 4's (bench pricing, 160x120, one run: 2470x the clear view against
+2900x by wall time, 3000x against 3550x by CPU time). The camera's vertex is unrolled, the others
+run in one symbolic loop (unrolled, a depth-8 kernel took 60 s to compile in a homogeneous haze,
+280 s in a grid); ``max_depth`` <= :data:`MAX_DEPTH`.
 
-Measured (paper-lab stereo view, exposures scaled by the pixel area, max_depth 8, one process,
-load 2-3 on 2 cores). At equal render noise (``harness.benchmarks.render.haze_at_equal_noise``,
-160x120, 20 m): HazePath 2320x the clear view's time, volpath 17100x (before the per-lamp table:
-2460x and 8970x in another run); at max_depth 2 (single scattering) HazePath meets the bound at
-2.2x. Where the variance is (80x60, per-vertex contributions as differences of same-seed renders
-at max_depth k and k+1): vertex 1 (single scattering + direct light) is 0.27 of the image's median
-per-pixel noise at 16 spp; vertex 2 alone 2.6, and the deeper ones add 1.6, 1.2, 0.9, ...: the
-multiply scattered light's direction integral (which lamp cones a phase-sampled segment crosses)
-is the noise, with a per-sample relative deviation about 1 in the body of its distribution. The
-fireflies were the closest-point lamp pick (top 0.1 % of samples: 94 % of vertex 2's variance);
-the table cut vertex 2's per-sample deviation from 95 to 39 and the mean per-pixel variance at
-max_depth 8 from 2518 to 310, but the median per-pixel deviation only from 7.3 to 6.7 (the
-adequacy ratio is a median: 13.0 -> 12.7 at 16 spp); each frame costs 1.4x. At the sweeps'
+Measured (paper-lab stereo view, exposures scaled by the pixel area, max_depth 8, one process, load
+2-3 on 2 cores). At equal render noise (``harness.benchmarks.render.haze_at_equal_noise``, 160x120,
+20 m; Russian roulette from vertex 4): HazePath 2320x the clear view's time, volpath 17100x (before
+the per-lamp table: 2460x and 8970x in another run); at max_depth 2 (single scattering) HazePath
+meets the bound at 2.2x. Where the variance is (80x60, per-vertex contributions as differences of
+same-seed renders at max_depth k and k+1): vertex 1 (single scattering + direct light) is 0.27 of
+the image's median per-pixel noise at 16 spp; vertex 2 alone 2.6, and the deeper ones add 1.6, 1.2,
+0.9, ...: the multiply scattered light's direction integral (which lamp cones a phase-sampled
+segment crosses) is the noise, with a per-sample relative deviation about 1 in the body of its
+distribution. The fireflies were the closest-point lamp pick (top 0.1 % of samples: 94 % of vertex
+2's variance); the table cut vertex 2's per-sample deviation from 95 to 39 and the mean per-pixel
+variance at max_depth 8 from 2518 to 310, but the median per-pixel deviation only from 7.3 to 6.7
+(the adequacy ratio is a median: 13.0 -> 12.7 at 16 spp); each frame costs 1.4x. At the sweeps'
 fixed 16 spp (160x120, 30 m) a frame costs 10.0x the clear one, volpath's 11.6x. Capping the
 surface bounces at the clear view's one leaves the median deviation at 4.4 of 6.1 (tried).
+
+Which term it is (80x60, 16 spp, green channel, per-pixel variance from seeds 1 and 2): at max_depth
+2 / 3 / 8 the image mean is 15.0 / 24.9 / 36.7 and the mean per-pixel variance 0.48 / 48 / 149, so
+vertices >= 2 carry 59 % of the light and over 99 % of the variance. By where the light's last
+scattering is (the other estimate removed): in the medium 14.4 of the 36.7 with variance 170
+(median |a - b| 4.5); at a surface 22.4 with variance 7.3 (median 2.3). At max_depth 2 the medium's
+single scattering is 1.1 of 15.0 (variance 0.004). No lamp dominates: each lit alone gives 3.5-9.7
+of the mean and variance 9-53. So the term is the next segment's in-scattered light at vertices
+>= 2, and it is the segment's own randomness: repeating its lamp pick and distance samples 4 times
+(depth 3) left its variance at 50 against 40, and 16 angle bins at 44. Tried and rejected, all
+unbiased (the z-test at depth 3 passed): directions drawn toward a lamp (θ uniform in a 0.5 rad
+cone, mixed 50 % or 25 % with the phase / cosine lobe) cut the mean variance 48 -> 14 at depth 3
+but raised the median, 1433x -> 1902x / 1587x the clear view at equal noise; the point and spot
+lamps' light at vertices >= 2 estimated from the lamp's side (a ray from the lamp, the scattering
+point on it by equiangular sampling toward the vertex, the vertex's first 1 m left to the segment)
+raised the depth-8 median 5.5 -> 6.2 and the variance 149 -> 231; one angle bin at vertices >= 2
+saved 10 % of the time and brought the fireflies back (variance 2122); one distance sample
+(equiangular alone) at vertices >= 2 saved no time.
 
 :func:`qualifies` says whether a loaded scene fits (a ``volpath`` integrator, every BSDF
 ``diffuse``, one homogeneous or grey grid medium on every sensor, no shape bounding a medium);
@@ -72,12 +93,12 @@ otherwise ``integrators.for_scene`` leaves the scene to its own integrator.
 """
 from __future__ import annotations
 
-from harness.render import backend
+from harness.render import backend, lamp_sampling
 
 #: Deepest path unrolled; ``scenes.haze.DEFAULT_MAX_DEPTH`` (8) fits.
 MAX_DEPTH = 8
 #: First vertex from which Russian roulette may end a path.
-RR_VERTEX = 4
+RR_VERTEX = 6
 #: Lamps picked (shadow rays) at the first surface vertex, as in DiffusePath.
 FIRST_SURFACE_PICKS = 2
 #: Share of the lamp-pick probability spread uniformly over the lamps (keeps every p > 0).
@@ -361,38 +382,19 @@ def _haze_path_class():
             return terms
 
         def _surface_nee(self, scene, sampler, si, sig_hat, coeffs, picks, act):
-            """DiffusePath's lamp resampling at a surface, with the lamps' transmittance (in a grid:
-            resampled with ``exp(-sig_hat d)``, then that replaced by a ratio-tracking estimate); as
-            :meth:`_medium_nee`'s terms."""
-            cand, total = [], mi.Float(0.0)
-            n = si.sh_frame.n
-            for (_, em), delta in zip(self.lamps, self.delta):
-                u2 = mi.Point2f(0.5) if delta else sampler.next_2d(act)
-                ds, w = em.sample_direction(si, u2, act)
-                cos_o = dr.dot(n, ds.d)
-                tr = dr.exp(-(coeffs[1] if self.homogeneous else sig_hat) * ds.dist)
-                c = w * dr.maximum(cos_o, 0.0) * tr
-                p = dr.select(act & (ds.pdf > 0) & (cos_o > 0), dr.maximum(mi.luminance(c), 0.0), 0.0)
-                cand.append((c, ds.p, ds.d, ds.dist, p))
-                total += p
+            """DiffusePath's lamp resampling at a surface (:func:`lamp_sampling.resample_lamps`),
+            with the lamps' transmittance (in a grid: resampled with ``exp(-sig_hat d)``, then that
+            replaced by a ratio-tracking estimate); as :meth:`_medium_nee`'s terms."""
+            rate = coeffs[1] if self.homogeneous else sig_hat
+            picked = lamp_sampling.resample_lamps(scene, sampler, si, [em for _, em in self.lamps], self.delta,
+                                                  picks, act, attenuation=lambda dist: dr.exp(-rate * dist))
             terms = []
-            u0 = sampler.next_1d(act)
-            for k in range(picks):
-                target = (u0 + k) / picks * total
-                cum, chosen = mi.Float(0.0), mi.Bool(False)
-                c_j, x_j, d_j, dist_j, p_j = mi.Spectrum(0.0), mi.Point3f(0.0), mi.Vector3f(0.0), mi.Float(0.0), mi.Float(1.0)
-                for c, x, d, dist, p in cand:
-                    cum += p
-                    take = ~chosen & (target < cum) & (p > 0)
-                    c_j, x_j, d_j = dr.select(take, c, c_j), dr.select(take, x, x_j), dr.select(take, d, d_j)
-                    dist_j, p_j = dr.select(take, dist, dist_j), dr.select(take, p, p_j)
-                    chosen |= take
-                chosen &= act
-                chosen &= ~scene.ray_test(si.spawn_ray_to(x_j), chosen)
-                legs = []
+            for pick in picked:
+                value, legs = pick.estimate * dr.inv_pi, []
                 if not self.homogeneous:
-                    c_j, legs = c_j / dr.exp(-sig_hat * dist_j), [(mi.Ray3f(si.p, d_j), dist_j, chosen)]
-                terms.append((dr.select(chosen, c_j * (total / (picks * p_j)) * dr.inv_pi, 0.0), legs))
+                    value = value / dr.exp(-sig_hat * pick.distance_m)
+                    legs = [(mi.Ray3f(si.p, pick.direction), pick.distance_m, pick.visible)]
+                terms.append((value, legs))
             return terms
 
         def sample(self, scene, sampler, ray, medium=None, active=True):

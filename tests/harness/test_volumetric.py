@@ -92,11 +92,13 @@ def test_hazy_hall_matches_volpath_with_less_noise(hazy_hall):
     ref = _pair(r.scene, None, spp=64)
     z = _block_z(ours, ref)
     assert np.abs(z).max() < MAX_BLOCK_Z
-    # Measured 0.71: the multiply scattered light (max_depth 8) keeps most of volpath's noise; at
-    # max_depth 2 the noise falls tenfold (test_single_scattering_hall_noise_is_a_tenth_of_volpath's).
+    # Measured 0.49 (0.56 with Russian roulette from vertex 4): the multiply scattered light
+    # (max_depth 8) keeps half of volpath's noise; at max_depth 2 the noise falls tenfold
+    # (test_single_scattering_hall_noise_is_a_tenth_of_volpath's).
     assert np.median(np.abs(ours[0] - ours[1])) < 0.85 * np.median(np.abs(ref[0] - ref[1]))
     # No fireflies: the mean per-pixel variance, which the few brightest samples dominate. Measured
-    # 63 against volpath's 701; 3139 with lamps picked by their light at the segment's closest point.
+    # 118 against volpath's 1405 (this render; earlier 63 against 701); 3139 with lamps picked by
+    # their light at the segment's closest point.
     assert np.mean(np.square(ours[0] - ours[1])) < 0.3 * np.mean(np.square(ref[0] - ref[1]))
 
 
@@ -167,8 +169,9 @@ def test_koschmieder_scene_keeps_volpath(monkeypatch):
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "measured 2320x-3760x the clear view's time at equal noise (160x120, 20 m, max_depth 8; volpath "
-    "12700x-17100x) vs the bound 2x: the multiply scattered light"))
+    "measured 2470x the clear view's time at equal noise (160x120, 20 m, max_depth 8, load ~6; 2900x with "
+    "Russian roulette from vertex 4 in the same run; volpath 24800x) vs the bound 2x: the multiply "
+    "scattered light"))
 def test_hazy_view_costs_at_most_twice_the_clear_one_at_equal_noise():
     """The speed bound, priced as ``craneval bench render`` does (80x60 here, the same lens)."""
     from harness.benchmarks.render import _at_bound_ms, _experiment
