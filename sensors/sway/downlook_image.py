@@ -265,6 +265,16 @@ def _rim_background(res: np.ndarray, core: np.ndarray, blocked: np.ndarray, gy: 
     return (1 - t) * means[k0] + t * means[(k0 + 1) % k], f.astype(np.intp) % k, sigma, sigma_sector
 
 
+def _filled(mask: np.ndarray) -> np.ndarray:
+    """A 0/1 uint8 mask with its holes (background not 4-connected to the box's side) set: a disc is
+    simply connected, and plateau pixels that noise puts below the segmentation level are still disc."""
+    h, w = mask.shape
+    pad = np.zeros((h + 2, w + 2), np.uint8)
+    pad[1:-1, 1:-1] = mask
+    cv2.floodFill(pad, np.zeros((h + 4, w + 4), np.uint8), (0, 0), 2)
+    return (pad[1:-1, 1:-1] != 2).view(np.uint8)
+
+
 def _nonzero(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Rows and columns of a uint8 mask's set pixels in row-major order, as np.nonzero (OpenCV's is faster)."""
     pts = cv2.findNonZero(mask)
@@ -310,6 +320,38 @@ def _dot(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.multiply(a, b).sum())
 
 
+def _segment(raw: np.ndarray, level_dn: float):
+    """Components of ``raw`` above ``level_dn``: ``(n, labels, stats, centroids, order)``, ``order``
+    the component labels by decreasing area (label 0 is the background and not among them)."""
+    binary = cv2.threshold(raw, level_dn, 1, cv2.THRESH_BINARY)[1].astype(np.uint8, copy=False)
+    n, labels, stats, cents = _components_in_bounds(binary)
+    return n, labels, stats, cents, np.argsort(stats[1:, cv2.CC_STAT_AREA])[::-1] + 1
+
+
+#: the most a rim pixel's coverage noise (its sigma at half coverage, 3 sigmas) may span of the 0.1-0.9
+#: edge band before the edge ring is classified on 3x3 means instead of single pixels
+_EDGE_NOISE_SPAN = 0.2
+#: what a 3x3 box mean adds to an edge's blur variance [px^2] (a 3-px uniform kernel: (3^2 - 1) / 12)
+_BOX3_VAR_PX2 = 2.0 / 3.0
+
+
+def _edge_coverage(c, var_c, c_rim, var_rim, rr, cc) -> tuple[np.ndarray, np.ndarray, float]:
+    """The rim pixels' coverage for classifying the edge ring: ``(coverage, variance, added blur [px^2])``.
+
+    Where a single pixel's noise at half coverage, 3 sigmas, spans more than :data:`_EDGE_NOISE_SPAN`
+    (a noisy plateau: low light, speckle, a dim target in haze) hardly a pixel is clearly partial
+    and the ring would be lost: the 3x3 mean then has a ninth of the variance (independent pixel
+    noise) for an edge blurred by :data:`_BOX3_VAR_PX2` more, which the outline check allows for.
+    """
+    half = c_rim > 0.25
+    half &= c_rim < 0.75
+    if not half.any() or 3.0 * math.sqrt(float(np.median(var_rim[half]))) <= _EDGE_NOISE_SPAN:
+        return c_rim, var_rim, 0.0
+    cs = cv2.blur(c, (3, 3), borderType=cv2.BORDER_CONSTANT)
+    vs = cv2.blur(var_c, (3, 3), borderType=cv2.BORDER_CONSTANT)
+    return cs[rr, cc].astype(np.float64), vs[rr, cc].astype(np.float64) / 9.0, _BOX3_VAR_PX2
+
+
 class Analysis:
     """One window's blob analysis (the module docstring's steps 1-2); see :meth:`run`."""
 
@@ -319,6 +361,7 @@ class Analysis:
         self.marker_area_share = (pat.marker_radius_m / pat.radius_m) ** 2
         self.marker_offset_share = pat.marker_offset_m / pat.radius_m
         self.kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
+        self.kernel3 = np.ones((3, 3), np.uint8)
 
     def run(self, raw: np.ndarray, u0: int, v0: int) -> Blob | NoMeasurement | str:
         """The blob in ``raw`` (a window whose top-left pixel is image ``(u0, v0)``).
@@ -329,26 +372,25 @@ class Analysis:
         p, cal = self.p, self.cal
         plane = _Plane(raw, cal.black_level_dn)
         # segmentation on the raw DN at half the peak's height over the border's level: a gentle
-        # background slope moves that level by far less than half the disc's contrast
+        # background slope moves that level by far less than half the disc's contrast. The peak is
+        # the brightest 3x3 patch's floor (the grey erosion's maximum), not the brightest pixel: a
+        # hot pixel, a glint or a noise spike on the plateau would put half its height into the
+        # plateau and cut the disc into pieces.
         raw_max = float(raw.max())
-        peak = raw_max - cal.black_level_dn - plane.median
+        peak = float(cv2.erode(raw, self.kernel3).max()) - cal.black_level_dn - plane.median
         full = self.sat - cal.black_level_dn
         if peak < max(p.detect_snr * plane.sigma, p.min_contrast * full):
-            return NoMeasurement("target_lost", f"the brightest pixel is {peak:.1f} DN above the "
+            return NoMeasurement("target_lost", f"the brightest 3x3 patch is {peak:.1f} DN above the "
                                  f"background (noise {plane.sigma:.2f} DN)")
-        thr = cal.black_level_dn + plane.median + 0.5 * peak
-        binary = cv2.threshold(raw, thr, 1, cv2.THRESH_BINARY)[1].astype(np.uint8, copy=False)
-        n, labels, stats, cents = _components_in_bounds(binary)
+        n, labels, stats, cents, order = _segment(raw, cal.black_level_dn + plane.median + 0.5 * peak)
         if n < 2:
             return NoMeasurement("target_lost", "nothing above half the peak level")
-        areas = stats[1:, cv2.CC_STAT_AREA]
-        order = np.argsort(areas)[::-1] + 1
         main = int(order[0])
         a_main = int(stats[main, cv2.CC_STAT_AREA])
         if a_main < p.min_area_px:
             return NoMeasurement("target_lost", f"the brightest blob has {a_main} px above half level, "
                                  f"fewer than {p.min_area_px}")
-        marker = self._marker(stats, cents, order, main, binary.shape)
+        marker = self._marker(stats, cents, order, main, labels.shape)
         others = [int(k) for k in order[1:]
                   if k != marker and stats[k, cv2.CC_STAT_AREA] >= p.two_target_share * a_main]
         if others:
@@ -402,7 +444,7 @@ class Analysis:
         """``(core, blocked, grown)`` in a box of the labels: component ``k`` (uint8 0/1), the other
         blobs dilated by 2 px (bool; no dilation when there are none, the usual case) and ``k``
         dilated by 2 px less those."""
-        core = (lab == k).astype(np.uint8)
+        core = _filled((lab == k).astype(np.uint8))
         if cv2.countNonZero(core) == np.count_nonzero(lab):
             blocked = np.zeros(lab.shape, bool)
             return core, blocked, cv2.dilate(core, self.kernel).astype(bool)
@@ -459,10 +501,11 @@ class Analysis:
         sens = area * (1.0 - np.clip(c_rim, 0, 1)) / denom[rr, cc] / sw
         cov = cov + _sector_covariance(x - xc, y - yc, sens, sec, sigma_sector)
         m2 -= cal.size_var_px2 * px * np.eye(2)    # what pixels and lens add
+        c_edge, var_edge, blur_px2 = _edge_coverage(c, var_c, c_rim, var_rim, rr, cc)
         # the edge ring: rim pixels of clearly partial coverage (interior pixels dipped by noise stay out)
-        sd = np.sqrt(var_rim)
-        edge = (c_rim - 3 * sd > 0.1) & (c_rim + 3 * sd < 0.9)
-        bad = self._outline(x - xc, y - yc, c_rim, edge, m2, px)
+        sd = np.sqrt(var_edge)
+        edge = (c_edge - 3 * sd > 0.1) & (c_edge + 3 * sd < 0.9)
+        bad = self._outline(x - xc, y - yc, c_edge, edge, m2, px, blur_px2)
         if bad is not None:
             return bad
         # the tangential direction (across the radius to the principal point) carries alpha
@@ -473,7 +516,7 @@ class Analysis:
         radius_px = 2.0 * max(_det2(m2), 0.0) ** 0.25 / math.sqrt(px)   # uniform disc: m2 = r^2 / 4
         return Blob(xc, yc, cov, minor2, mk, self.maps.to_pixel(xc, yc), radius_px, top, top - contrast)
 
-    def _outline(self, dx, dy, c, band, m2, px) -> NoMeasurement | None:
+    def _outline(self, dx, dy, c, band, m2, px, blur_px2: float = 0.0) -> NoMeasurement | None:
         """target_lost when the blob has no sharp edge, occluded when its edge is not the moments' ellipse.
 
         The edge pixels ``band`` (coverage clearly within 0.1-0.9, off the disc's interior) each
@@ -490,7 +533,7 @@ class Analysis:
         bx, by = dx[band], dy[band]
         rho = np.sqrt(inv[0, 0] * bx * bx + 2 * inv[0, 1] * bx * by + inv[1, 1] * by * by)
         r_px = 2.0 * det ** 0.25 / math.sqrt(px)              # equivalent radius in pixels
-        sigma_e = math.sqrt(max(self.cal.size_var_px2, 1.0 / 12.0))
+        sigma_e = math.sqrt(max(self.cal.size_var_px2, 1.0 / 12.0) + blur_px2)
         edge_px = rho * r_px + sigma_e * ndtri(c[band])
         width_px = np.count_nonzero(band) / (2 * math.pi * r_px)
         if width_px > p.max_edge_width_px + 3 * sigma_e:

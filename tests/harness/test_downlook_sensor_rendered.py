@@ -211,13 +211,11 @@ def _target_radiance(image: np.ndarray) -> float:
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="15 m visibility, 2 m rope, 6 poses: the frames carry the haze (target 0.50x "
-                   "the clear one, two-way transmittance 0.45) but the sensor loses the target in 5 of 6 "
-                   "('target_lost': the blob has no edge ring / 1-2 px above half level; the illuminator's "
-                   "back-scatter lifts the ground around the disc); the one frame read is 0.017 deg off in x")
 def test_rendered_haze_meets_its_bound():
     """15 m visibility: first that the frames do carry the haze (the target dimmed by the two-way
-    transmittance, plus a little in-scatter), then RMSE <= 0.03 deg per axis and the other bounds."""
+    transmittance, plus a little in-scatter), then RMSE <= 0.03 deg per axis and the other bounds.
+    At 16 spp each sample returns through the medium or not: the plateau has ~14 % per-pixel noise
+    and single samples scattered back (fireflies) above it, which the sensor must stand."""
     length_m, spp = 2.0, 16
     hazy = _scenario(length_m, ["haze.enabled=true", "haze.visibility_m=15.0"])
     clear = _scenario(length_m)

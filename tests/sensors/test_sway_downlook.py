@@ -249,3 +249,53 @@ def test_bad_input_raises():
         sensor.measure(Frame(img.astype(np.float32), 0.0))
     with pytest.raises(SensorInputError, match="takes a sensors.common.Frame"):
         sensor.measure(img)
+
+
+# -- a noisy plateau: a dim target through few render samples, speckle, a hot pixel ------------------
+
+#: per-pixel relative noise on the target's signal (independent pixels): what a 15 m haze leaves on the
+#: rendered target at 16 spp (each sample returns through the medium or not: 14 % measured)
+SPECKLE = 0.15
+#: the installed camera with the target at 120 DN: the speckle's tail stays below full scale
+SPECKLED = replace(INSTALLED, target_dn=120.0)
+
+
+def _speckled(pose: HookPose, seed: int, *, hot: bool) -> Frame:
+    """:data:`SPECKLED`'s frame of ``pose`` with the target's signal speckled by :data:`SPECKLE`, and
+    with ``hot`` one pixel on the disc at full scale (a hot pixel or a glint, above the plateau)."""
+    from downlook_synth import coverage
+    rng = np.random.default_rng(seed)
+    sc = SPECKLED
+    cov = coverage(sc, pose)
+    if sc.psf_sigma_px > 0:
+        cov = cv2.GaussianBlur(cov, (0, 0), sc.psf_sigma_px, borderType=cv2.BORDER_REFLECT)
+    target = sc.target_dn * (1.0 + SPECKLE * rng.standard_normal(cov.shape))
+    img = expose(sc, sc.background_dn * (1.0 - cov) + target * cov, rng)
+    if hot:     # the fully covered pixel nearest the target's centroid: on the disc, not the marker
+        full = np.argwhere(cov > 0.99)
+        v, u = full[np.argmin(((full - full.mean(axis=0)) ** 2).sum(axis=1))]
+        img[v, u] = (1 << sc.bit_depth) - 1
+    return Frame(img, timestamp_s=0.0, bit_depth=sc.bit_depth)
+
+
+@pytest.mark.parametrize("length_m", (4.0, 10.0))
+def test_a_speckled_target_with_a_hot_pixel_is_measured(length_m):
+    """15 % per-pixel noise on the plateau (few pixels are then clearly partial on the edge: the ring is
+    classified on 3x3 means) and a pixel at full scale on the disc (half its level would cut the
+    plateau: the disc is segmented again at half the min_area_px-th brightest pixel), 20 fresh
+    frames on the sway ellipse: no dropouts and the required figures."""
+    cal, n = calibrated(), 20
+    period = 2 * math.pi * math.sqrt(length_m / 9.80665)
+    poses = [elliptical_pose(k * period / n, length_m, *AMP_DEG, phase_rad=0.4) for k in range(n)]
+    err, reasons = [], []
+    for k, pose in enumerate(poses):
+        r = DownlookSwaySensor(cal).measure(_speckled(pose, 70_000 + k, hot=k % 2 == 0))
+        if r:
+            err.append((r.sway_x_deg - pose.sway_x_deg, r.sway_y_deg - pose.sway_y_deg))
+        else:
+            reasons.append(f"{r.reason}: {r.detail}")
+    assert not reasons, reasons
+    e = np.array(err)
+    rmse, bias, worst = np.sqrt((e ** 2).mean(axis=0)), e.mean(axis=0), np.abs(e).max(axis=0)
+    print(f"\nspeckled, {length_m} m: RMSE {rmse.round(4)}, bias {bias.round(4)}, max {worst.round(4)} deg")
+    assert (rmse <= RMSE_DEG).all() and (np.abs(bias) <= BIAS_DEG).all() and (worst <= MAX_DEG).all()
