@@ -26,8 +26,9 @@ Method, per frame (all vectorised; the search is a window around the predicted p
 frame at 1/4 scale only when there is no track; while tracking, every 16th pixel of the frame is
 looked at for a second target):
 
-1. Segmentation of the window at half the peak's height over its border's level; the largest
-   component is the disc, a small one at the pattern's offset the marker; a second large one is
+1. Segmentation of the window at half the peak's height over its border's level (the peak: the
+   brightest pixel, or the brightest 3x3 patch's floor where that pixel is an isolated spike);
+   the largest component is the disc, a small one at the pattern's offset the marker; a second large one is
    ``two_targets``; a disc touching the image edge is ``occluded``.
 2. Coverage weights ``c = (I - b(x)) / (T - b(x))`` (``T`` the disc's plateau), exact for an opaque
    uniform disc, with ``I`` and ``b`` multiplied by the calibration's flat-field gain (the lens'
@@ -38,7 +39,8 @@ looked at for a second target):
    window's border plus, on the disc's rim, a per-direction correction from an annulus just
    outside it (a textured floor is not a plane). The edge pixels must lie on the moments' ellipse
    (``occluded`` otherwise: something in front of the disc) and be sharp (``target_lost``
-   otherwise: a bright smooth patch of floor is not the target).
+   otherwise: a bright smooth patch of floor is not the target); where a pixel's noise hides
+   whether its coverage is partial (a noisy plateau) the edge pixels are told on 3x3 means.
 3. Perspective: the disc faces the camera (it hangs along the rope that starts at the camera), so
    its image is the section of a right circular cone of half-angle ``alpha`` by the image plane,
    whose centre is NOT the image of the disc's centre: with ``theta`` the angle of the cone's axis

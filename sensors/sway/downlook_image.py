@@ -265,16 +265,6 @@ def _rim_background(res: np.ndarray, core: np.ndarray, blocked: np.ndarray, gy: 
     return (1 - t) * means[k0] + t * means[(k0 + 1) % k], f.astype(np.intp) % k, sigma, sigma_sector
 
 
-def _filled(mask: np.ndarray) -> np.ndarray:
-    """A 0/1 uint8 mask with its holes (background not 4-connected to the box's side) set: a disc is
-    simply connected, and plateau pixels that noise puts below the segmentation level are still disc."""
-    h, w = mask.shape
-    pad = np.zeros((h + 2, w + 2), np.uint8)
-    pad[1:-1, 1:-1] = mask
-    cv2.floodFill(pad, np.zeros((h + 4, w + 4), np.uint8), (0, 0), 2)
-    return (pad[1:-1, 1:-1] != 2).view(np.uint8)
-
-
 def _nonzero(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Rows and columns of a uint8 mask's set pixels in row-major order, as np.nonzero (OpenCV's is faster)."""
     pts = cv2.findNonZero(mask)
@@ -335,17 +325,16 @@ _EDGE_NOISE_SPAN = 0.2
 _BOX3_VAR_PX2 = 2.0 / 3.0
 
 
-def _edge_coverage(c, var_c, c_rim, var_rim, rr, cc) -> tuple[np.ndarray, np.ndarray, float]:
+def _edge_coverage(c, var_c, c_rim, var_rim, rr, cc, sd_half: float) -> tuple[np.ndarray, np.ndarray, float]:
     """The rim pixels' coverage for classifying the edge ring: ``(coverage, variance, added blur [px^2])``.
 
-    Where a single pixel's noise at half coverage, 3 sigmas, spans more than :data:`_EDGE_NOISE_SPAN`
-    (a noisy plateau: low light, speckle, a dim target in haze) hardly a pixel is clearly partial
-    and the ring would be lost: the 3x3 mean then has a ninth of the variance (independent pixel
-    noise) for an edge blurred by :data:`_BOX3_VAR_PX2` more, which the outline check allows for.
+    ``sd_half`` is a pixel's coverage noise at half coverage. Where 3 of it span more than
+    :data:`_EDGE_NOISE_SPAN` (a noisy plateau: low light, speckle, a dim target in haze through few
+    render samples) hardly a pixel is clearly partial and the ring would be lost: the 3x3 mean then
+    has a ninth of the variance (independent pixel noise) for an edge blurred by
+    :data:`_BOX3_VAR_PX2` more, which the outline check allows for.
     """
-    half = c_rim > 0.25
-    half &= c_rim < 0.75
-    if not half.any() or 3.0 * math.sqrt(float(np.median(var_rim[half]))) <= _EDGE_NOISE_SPAN:
+    if 3.0 * sd_half <= _EDGE_NOISE_SPAN:
         return c_rim, var_rim, 0.0
     cs = cv2.blur(c, (3, 3), borderType=cv2.BORDER_CONSTANT)
     vs = cv2.blur(var_c, (3, 3), borderType=cv2.BORDER_CONSTANT)
@@ -372,15 +361,12 @@ class Analysis:
         p, cal = self.p, self.cal
         plane = _Plane(raw, cal.black_level_dn)
         # segmentation on the raw DN at half the peak's height over the border's level: a gentle
-        # background slope moves that level by far less than half the disc's contrast. The peak is
-        # the brightest 3x3 patch's floor (the grey erosion's maximum), not the brightest pixel: a
-        # hot pixel, a glint or a noise spike on the plateau would put half its height into the
-        # plateau and cut the disc into pieces.
-        raw_max = float(raw.max())
-        peak = float(cv2.erode(raw, self.kernel3).max()) - cal.black_level_dn - plane.median
+        # background slope moves that level by far less than half the disc's contrast
+        raw_max, level = self._peak(raw, cal.black_level_dn + plane.median)
+        peak = level - cal.black_level_dn - plane.median
         full = self.sat - cal.black_level_dn
         if peak < max(p.detect_snr * plane.sigma, p.min_contrast * full):
-            return NoMeasurement("target_lost", f"the brightest 3x3 patch is {peak:.1f} DN above the "
+            return NoMeasurement("target_lost", f"the peak is {peak:.1f} DN above the "
                                  f"background (noise {plane.sigma:.2f} DN)")
         n, labels, stats, cents, order = _segment(raw, cal.black_level_dn + plane.median + 0.5 * peak)
         if n < 2:
@@ -399,6 +385,19 @@ class Analysis:
         if edge is not None:
             return edge
         return self._moments(raw, raw_max, plane, labels, stats, main, marker, u0, v0)
+
+    def _peak(self, raw: np.ndarray, base_dn: float) -> tuple[float, float]:
+        """The brightest pixel and the disc's level for the segmentation [DN], ``base_dn`` the
+        background's. The level is the brightest pixel unless the floor (minimum) of the 3x3 patch
+        around it is less than half as high above ``base_dn`` (an isolated hot pixel, a glint or a
+        noise spike, on the plateau or off it): then the brightest 3x3 patch's floor in the window
+        (its grey erosion's maximum). Half a spike's height would cut the plateau into pieces or
+        leave the spike alone; the erosion (~50 us) waits for a spike."""
+        _lo, top, _at, (x, y) = cv2.minMaxLoc(raw)
+        floor = float(raw[max(y - 1, 0):y + 2, max(x - 1, 0):x + 2].min())
+        if floor - base_dn >= 0.5 * (top - base_dn):
+            return top, top
+        return top, float(cv2.erode(raw, self.kernel3).max())
 
     def _signal(self, raw, plane: _Plane, u0: int, v0: int, y0: int, y1: int, x0: int, x1: int):
         """``(signal, plane)`` on the window's box ``[y0:y1, x0:x1]`` [DN above black], float32.
@@ -444,7 +443,7 @@ class Analysis:
         """``(core, blocked, grown)`` in a box of the labels: component ``k`` (uint8 0/1), the other
         blobs dilated by 2 px (bool; no dilation when there are none, the usual case) and ``k``
         dilated by 2 px less those."""
-        core = _filled((lab == k).astype(np.uint8))
+        core = (lab == k).astype(np.uint8)
         if cv2.countNonZero(core) == np.count_nonzero(lab):
             blocked = np.zeros(lab.shape, bool)
             return core, blocked, cv2.dilate(core, self.kernel).astype(bool)
@@ -501,7 +500,8 @@ class Analysis:
         sens = area * (1.0 - np.clip(c_rim, 0, 1)) / denom[rr, cc] / sw
         cov = cov + _sector_covariance(x - xc, y - yc, sens, sec, sigma_sector)
         m2 -= cal.size_var_px2 * px * np.eye(2)    # what pixels and lens add
-        c_edge, var_edge, blur_px2 = _edge_coverage(c, var_c, c_rim, var_rim, rr, cc)
+        sd_half = math.sqrt(0.5 * (sigma_top ** 2 + sigma_bg ** 2)) / contrast    # var_c at c = 0.5, T - b = contrast
+        c_edge, var_edge, blur_px2 = _edge_coverage(c, var_c, c_rim, var_rim, rr, cc, sd_half)
         # the edge ring: rim pixels of clearly partial coverage (interior pixels dipped by noise stay out)
         sd = np.sqrt(var_edge)
         edge = (c_edge - 3 * sd > 0.1) & (c_edge + 3 * sd < 0.9)
