@@ -111,7 +111,14 @@ def sensor_adequacy(scn, *, spp: int, n_poses: int = 8, max_sway_deg: float = 5.
     render seeds under one camera noise draw (render noise) against its change between two camera
     noise draws of one render (camera noise). ``ratio`` = RMS of the first / RMS of the second over poses and both axes
     [1]; the bound is the renders' (1/3), and ``recommended_spp`` = ``spp (ratio / bound)^2``
-    (render noise falls at least as 1/sqrt(spp))."""
+    (render noise falls at least as 1/sqrt(spp)).
+
+    "One camera noise draw" is the same noise in DN on both renders: one capture's deviation from
+    its noise-free mean (:meth:`~harness.camera.sensor.CameraSensor.expected_dn`) added to the other
+    render's mean. Capturing both renders with one seed would not hold it: the Poisson draws take a
+    varying count of random numbers per pixel, so after the first pixel whose mean differs the two
+    frames' shot, dark, read and quantisation noise are independent draws, and the render term then
+    carries about the whole camera noise (a floor near 1 whatever the spp)."""
     from harness.render.adequacy import MAX_RENDER_TO_SENSOR_NOISE
     from harness.render.downlook import DownlookRenderer
     from sensors.sway import DownlookSwaySensor
@@ -120,19 +127,24 @@ def sensor_adequacy(scn, *, spp: int, n_poses: int = 8, max_sway_deg: float = 5.
     rng = np.random.default_rng(seed)
     ref = reference_pose(scn)
     renderer = DownlookRenderer(scn, ref)
+    unit = "W/(m2 sr)"
 
-    def reading(img, noise_seed: int) -> np.ndarray:
-        r = DownlookSwaySensor(cal).measure(Frame(cam.capture(img, seed=noise_seed, input_unit="W/(m2 sr)").image_dn,
-                                                  0.0, bit_depth=cam.spec.bit_depth))
+    def noise_dn(img, noise_seed: int) -> np.ndarray:
+        cap = cam.capture(img, seed=noise_seed, input_unit=unit)
+        return cap.image_dn - cam.expected_dn(img, exposure_s=cap.exposure_s, input_unit=unit)
+
+    def reading(img, noise: np.ndarray) -> np.ndarray:
+        dn = np.clip(np.rint(cam.expected_dn(img, input_unit=unit) + noise), 0, cam.spec.saturation_dn)
+        r = DownlookSwaySensor(cal).measure(Frame(dn.astype(np.uint16), 0.0, bit_depth=cam.spec.bit_depth))
         return np.array([r.sway_x_deg, r.sway_y_deg]) if r else np.full(2, np.nan)
 
     d_render, d_camera = [], []
     for k, (tx, ty) in enumerate(rng.uniform(-max_sway_deg, max_sway_deg, size=(n_poses, 2))):
         renderer.set_crane_pose(ref.moved(sway_x_deg=float(tx), sway_y_deg=float(ty)))
         a, b = (renderer.radiance(spp=spp, seed=seeds.render_seed(seed, "sway2d.adequacy", k, s)) for s in (1, 2))
-        noise = [seeds.render_seed(seed, "sway2d.adequacy.noise", k, s) for s in (1, 2)]
-        d_render.append(reading(a, noise[0]) - reading(b, noise[0]))
-        d_camera.append(reading(a, noise[0]) - reading(a, noise[1]))
+        n0, n1 = (noise_dn(a, seeds.render_seed(seed, "sway2d.adequacy.noise", k, s)) for s in (1, 2))
+        d_render.append(reading(a, n0) - reading(b, n0))
+        d_camera.append(reading(a, n0) - reading(a, n1))
     ok = np.isfinite(np.asarray(d_render)).all(axis=1) & np.isfinite(np.asarray(d_camera)).all(axis=1)
     if not ok.any():
         raise ValueError(f"the 2-axis sensor read none of the {n_poses} poses at {spp} spp")

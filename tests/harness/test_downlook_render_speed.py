@@ -40,9 +40,9 @@ def test_direct_equals_path_at_depth_2_on_the_lamp_lit_view():
     assert float(np.median(fast)) == pytest.approx(float(np.median(path)), rel=1e-3)
 
 
-@pytest.mark.xfail(strict=True, reason="render noise in the 2-axis reading is 1.69x the camera's at 16 spp "
-                                       "(160x120; 5.7x at 4 spp, 1.35x at 64) vs the bound 1/3: about 400-1000 spp "
-                                       "would meet it, far beyond 0.3 s a frame")
+@pytest.mark.xfail(strict=True, reason="render noise in the 2-axis reading is 1.66x the camera's at 16 spp "
+                                       "(160x120, multijitter; 5.7x at 4 spp, 0.93x at 64) vs the bound 1/3: "
+                                       "about 200-500 spp would meet it, far beyond 0.3 s a frame")
 def test_the_2_axis_reading_is_camera_limited_at_the_rendered_tests_spp():
     """Judged by the sensor's reading (render-seed change vs camera-noise change: sway2d.sensor_adequacy),
     16 spp should leave render noise at most a third of the camera's. The per-pixel check asks for 1 spp
@@ -52,6 +52,26 @@ def test_the_2_axis_reading_is_camera_limited_at_the_rendered_tests_spp():
     from harness.render.adequacy import MAX_RENDER_TO_SENSOR_NOISE
     scn = load_preset("paper-lab", overrides=RIG)
     assert sensor_adequacy(scn, spp=16)["ratio"] <= MAX_RENDER_TO_SENSOR_NOISE
+
+
+def test_the_sensor_level_check_holds_the_camera_noise_between_the_two_renders(monkeypatch):
+    """Two renders that differ only in the image's top 16 rows, far from the target, carry no render
+    noise into the reading: the check must find a ratio near 0, not the camera noise's own (~1),
+    which it finds when each render gets its own capture with the same seed (the Poisson draws take
+    a varying count of random numbers where the means differ, so the two frames' noise falls out of
+    step there and later pixels get fresh shot, dark and read noise: measured 0.94 here)."""
+    from harness.experiment.sway2d import sensor_adequacy
+    render_seeded = DownlookRenderer.radiance
+
+    def top_row_apart(self, *, spp: int, seed: int):
+        img = render_seeded(self, spp=spp, seed=0)
+        img[:16] *= 1.0 + (seed * 0.6180339887) % 1.0
+        return img
+
+    monkeypatch.setattr(DownlookRenderer, "radiance", top_row_apart)
+    r = sensor_adequacy(load_preset("paper-lab", overrides=RIG), spp=16, n_poses=4)
+    assert r["poses"] == 4 and r["camera_rms_deg"] > 0
+    assert r["ratio"] < 0.01
 
 
 def test_craneval_adequacy_assesses_the_rig_view(capsys):
