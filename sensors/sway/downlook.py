@@ -63,7 +63,8 @@ from sensors.common import Frame, NoMeasurement, SensorInputError
 from sensors.sway.downlook_contract import (REASONS_2D, STEPS_2D, DownlookCalibration, DownlookParams,
                                             DownlookReading, TargetPattern)
 from sensors.sway.downlook_geometry import Blob, hook_rotation_deg, solve_pose
-from sensors.sway.downlook_image import Analysis, Maps, full_search, second_target, window
+from sensors.sway.downlook_image import Analysis, Maps
+from sensors.sway.downlook_search import full_search, second_target, window
 
 __all__ = ["DownlookCalibration", "DownlookParams", "DownlookReading", "DownlookSwaySensor", "REASONS_2D",
            "STEPS_2D", "TargetPattern"]
