@@ -310,6 +310,37 @@ def _dot(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.multiply(a, b).sum())
 
 
+def _segment(raw: np.ndarray, level_dn: float):
+    """Components of ``raw`` above ``level_dn``: ``(n, labels, stats, centroids, order)``, ``order``
+    the component labels by decreasing area (label 0 is the background and not among them)."""
+    binary = cv2.threshold(raw, level_dn, 1, cv2.THRESH_BINARY)[1].astype(np.uint8, copy=False)
+    n, labels, stats, cents = _components_in_bounds(binary)
+    return n, labels, stats, cents, np.argsort(stats[1:, cv2.CC_STAT_AREA])[::-1] + 1
+
+
+#: the most a rim pixel's coverage noise (its sigma at half coverage, 3 sigmas) may span of the 0.1-0.9
+#: edge band before the edge ring is classified on 3x3 means instead of single pixels
+_EDGE_NOISE_SPAN = 0.2
+#: what a 3x3 box mean adds to an edge's blur variance [px^2] (a 3-px uniform kernel: (3^2 - 1) / 12)
+_BOX3_VAR_PX2 = 2.0 / 3.0
+
+
+def _edge_coverage(c, var_c, c_rim, var_rim, rr, cc, sd_half: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """The rim pixels' coverage for classifying the edge ring: ``(coverage, variance, added blur [px^2])``.
+
+    ``sd_half`` is a pixel's coverage noise at half coverage. Where 3 of it span more than
+    :data:`_EDGE_NOISE_SPAN` (a noisy plateau: low light, speckle, a dim target in haze through few
+    render samples) hardly a pixel is clearly partial and the ring would be lost: the 3x3 mean then
+    has a ninth of the variance (independent pixel noise) for an edge blurred by
+    :data:`_BOX3_VAR_PX2` more, which the outline check allows for.
+    """
+    if 3.0 * sd_half <= _EDGE_NOISE_SPAN:
+        return c_rim, var_rim, 0.0
+    cs = cv2.blur(c, (3, 3), borderType=cv2.BORDER_CONSTANT)
+    vs = cv2.blur(var_c, (3, 3), borderType=cv2.BORDER_CONSTANT)
+    return cs[rr, cc].astype(np.float64), vs[rr, cc].astype(np.float64) / 9.0, _BOX3_VAR_PX2
+
+
 class Analysis:
     """One window's blob analysis (the module docstring's steps 1-2); see :meth:`run`."""
 
@@ -319,6 +350,7 @@ class Analysis:
         self.marker_area_share = (pat.marker_radius_m / pat.radius_m) ** 2
         self.marker_offset_share = pat.marker_offset_m / pat.radius_m
         self.kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
+        self.kernel3 = np.ones((3, 3), np.uint8)
 
     def run(self, raw: np.ndarray, u0: int, v0: int) -> Blob | NoMeasurement | str:
         """The blob in ``raw`` (a window whose top-left pixel is image ``(u0, v0)``).
@@ -330,25 +362,21 @@ class Analysis:
         plane = _Plane(raw, cal.black_level_dn)
         # segmentation on the raw DN at half the peak's height over the border's level: a gentle
         # background slope moves that level by far less than half the disc's contrast
-        raw_max = float(raw.max())
-        peak = raw_max - cal.black_level_dn - plane.median
+        raw_max, level = self._peak(raw, cal.black_level_dn + plane.median)
+        peak = level - cal.black_level_dn - plane.median
         full = self.sat - cal.black_level_dn
         if peak < max(p.detect_snr * plane.sigma, p.min_contrast * full):
-            return NoMeasurement("target_lost", f"the brightest pixel is {peak:.1f} DN above the "
+            return NoMeasurement("target_lost", f"the peak is {peak:.1f} DN above the "
                                  f"background (noise {plane.sigma:.2f} DN)")
-        thr = cal.black_level_dn + plane.median + 0.5 * peak
-        binary = cv2.threshold(raw, thr, 1, cv2.THRESH_BINARY)[1].astype(np.uint8, copy=False)
-        n, labels, stats, cents = _components_in_bounds(binary)
+        n, labels, stats, cents, order = _segment(raw, cal.black_level_dn + plane.median + 0.5 * peak)
         if n < 2:
             return NoMeasurement("target_lost", "nothing above half the peak level")
-        areas = stats[1:, cv2.CC_STAT_AREA]
-        order = np.argsort(areas)[::-1] + 1
         main = int(order[0])
         a_main = int(stats[main, cv2.CC_STAT_AREA])
         if a_main < p.min_area_px:
             return NoMeasurement("target_lost", f"the brightest blob has {a_main} px above half level, "
                                  f"fewer than {p.min_area_px}")
-        marker = self._marker(stats, cents, order, main, binary.shape)
+        marker = self._marker(stats, cents, order, main, labels.shape)
         others = [int(k) for k in order[1:]
                   if k != marker and stats[k, cv2.CC_STAT_AREA] >= p.two_target_share * a_main]
         if others:
@@ -357,6 +385,19 @@ class Analysis:
         if edge is not None:
             return edge
         return self._moments(raw, raw_max, plane, labels, stats, main, marker, u0, v0)
+
+    def _peak(self, raw: np.ndarray, base_dn: float) -> tuple[float, float]:
+        """The brightest pixel and the disc's level for the segmentation [DN], ``base_dn`` the
+        background's. The level is the brightest pixel unless the floor (minimum) of the 3x3 patch
+        around it is less than half as high above ``base_dn`` (an isolated hot pixel, a glint or a
+        noise spike, on the plateau or off it): then the brightest 3x3 patch's floor in the window
+        (its grey erosion's maximum). Half a spike's height would cut the plateau into pieces or
+        leave the spike alone; the erosion (~50 us) waits for a spike."""
+        _lo, top, _at, (x, y) = cv2.minMaxLoc(raw)
+        floor = float(raw[max(y - 1, 0):y + 2, max(x - 1, 0):x + 2].min())
+        if floor - base_dn >= 0.5 * (top - base_dn):
+            return top, top
+        return top, float(cv2.erode(raw, self.kernel3).max())
 
     def _signal(self, raw, plane: _Plane, u0: int, v0: int, y0: int, y1: int, x0: int, x1: int):
         """``(signal, plane)`` on the window's box ``[y0:y1, x0:x1]`` [DN above black], float32.
@@ -459,10 +500,12 @@ class Analysis:
         sens = area * (1.0 - np.clip(c_rim, 0, 1)) / denom[rr, cc] / sw
         cov = cov + _sector_covariance(x - xc, y - yc, sens, sec, sigma_sector)
         m2 -= cal.size_var_px2 * px * np.eye(2)    # what pixels and lens add
+        sd_half = math.sqrt(0.5 * (sigma_top ** 2 + sigma_bg ** 2)) / contrast    # var_c at c = 0.5, T - b = contrast
+        c_edge, var_edge, blur_px2 = _edge_coverage(c, var_c, c_rim, var_rim, rr, cc, sd_half)
         # the edge ring: rim pixels of clearly partial coverage (interior pixels dipped by noise stay out)
-        sd = np.sqrt(var_rim)
-        edge = (c_rim - 3 * sd > 0.1) & (c_rim + 3 * sd < 0.9)
-        bad = self._outline(x - xc, y - yc, c_rim, edge, m2, px)
+        sd = np.sqrt(var_edge)
+        edge = (c_edge - 3 * sd > 0.1) & (c_edge + 3 * sd < 0.9)
+        bad = self._outline(x - xc, y - yc, c_edge, edge, m2, px, blur_px2)
         if bad is not None:
             return bad
         # the tangential direction (across the radius to the principal point) carries alpha
@@ -473,7 +516,7 @@ class Analysis:
         radius_px = 2.0 * max(_det2(m2), 0.0) ** 0.25 / math.sqrt(px)   # uniform disc: m2 = r^2 / 4
         return Blob(xc, yc, cov, minor2, mk, self.maps.to_pixel(xc, yc), radius_px, top, top - contrast)
 
-    def _outline(self, dx, dy, c, band, m2, px) -> NoMeasurement | None:
+    def _outline(self, dx, dy, c, band, m2, px, blur_px2: float = 0.0) -> NoMeasurement | None:
         """target_lost when the blob has no sharp edge, occluded when its edge is not the moments' ellipse.
 
         The edge pixels ``band`` (coverage clearly within 0.1-0.9, off the disc's interior) each
@@ -490,7 +533,7 @@ class Analysis:
         bx, by = dx[band], dy[band]
         rho = np.sqrt(inv[0, 0] * bx * bx + 2 * inv[0, 1] * bx * by + inv[1, 1] * by * by)
         r_px = 2.0 * det ** 0.25 / math.sqrt(px)              # equivalent radius in pixels
-        sigma_e = math.sqrt(max(self.cal.size_var_px2, 1.0 / 12.0))
+        sigma_e = math.sqrt(max(self.cal.size_var_px2, 1.0 / 12.0) + blur_px2)
         edge_px = rho * r_px + sigma_e * ndtri(c[band])
         width_px = np.count_nonzero(band) / (2 * math.pi * r_px)
         if width_px > p.max_edge_width_px + 3 * sigma_e:
@@ -518,81 +561,3 @@ class Analysis:
         res *= grown
         sw, xc, yc, *_ = self.maps.moments(res, None, v0 + y0, u0 + x0, grown)
         return (xc, yc) if sw > 0 else None
-
-
-def full_search(img: np.ndarray, cal: DownlookCalibration, p: DownlookParams,
-                sat_dn: float) -> tuple[int, int, int, int] | NoMeasurement:
-    """The whole frame at 1/4 scale (4x4 block means): a window ``(u0, v0, u1, v1)`` around the target.
-
-    Also where ``frame_black`` is decided: only a frame without a tracked target needs the check.
-    """
-    h, w = img.shape
-    small = cv2.resize(img, (w // 4, h // 4), interpolation=cv2.INTER_AREA).astype(np.float32)
-    black = cal.black_level_dn
-    full = sat_dn - black
-    top = float(small.max())
-    floor = black + p.dark_floor * full
-    if top < floor:
-        return NoMeasurement("frame_black", f"the brightest 4x4 block is {top:.1f} DN, below the dark floor "
-                             f"{floor:.1f} DN")
-    sub = small[::2, ::2].ravel()
-    bg = _median(sub)
-    sigma = max(_MAD * _median(np.abs(sub - bg)), 0.1)
-    if top - bg < max(p.detect_snr * sigma, p.min_contrast * full):
-        return NoMeasurement("target_lost", f"the brightest 4x4 block is {top - bg:.1f} DN above the background "
-                             f"(block noise {sigma:.2f} DN)")
-    binary = (small > np.float32(bg + 0.5 * (top - bg))).astype(np.uint8)
-    n, _labels, stats, cents = _components(binary)
-    areas = stats[1:, cv2.CC_STAT_AREA]
-    order = np.argsort(areas)[::-1] + 1
-    k = int(order[0])
-    big = [int(j) for j in order[1:] if areas[j - 1] >= p.two_target_share * areas[k - 1]]
-    if big:
-        return NoMeasurement("two_targets", f"blobs of {areas[k - 1] * 16} and {areas[big[0] - 1] * 16} px "
-                             f"(at 1/4 scale) in the frame")
-    # block i covers pixels 4i .. 4i + 3; the pattern reaches (offset + marker radius) / radius disc radii
-    u, v = 4.0 * cents[k] + 2.0
-    r_px = math.sqrt(16.0 * areas[k - 1] / math.pi)
-    pat = cal.pattern
-    half = r_px * (pat.marker_offset_m + pat.marker_radius_m) / pat.radius_m + p.margin_px + 4
-    return window(u, v, half, w, h)
-
-
-def window(u: float, v: float, half: float, w: int, h: int) -> tuple[int, int, int, int]:
-    """The square window of half-size ``half`` around ``(u, v)``, clipped to a w x h image."""
-    return (max(int(u - half), 0), max(int(v - half), 0), min(int(math.ceil(u + half)), w),
-            min(int(math.ceil(v + half)), h))
-
-
-def second_target(img: np.ndarray, blob, black_dn: float, p: DownlookParams,
-                  box: tuple[int, int, int, int] | None = None) -> NoMeasurement | None:
-    """two_targets when the frame, decimated, holds another target-sized blob beside the tracked one.
-
-    The tracked frame's window sees only its surroundings; this cheap look at every 4th pixel of
-    every 4th row (8th for frames wider than 1200 px), thresholded half-way between the tracked
-    disc's background and plateau, catches a second reflector anywhere in the view. With the
-    window ``box`` ``(u0, v0, u1, v1)`` the window analysed: when no pixel outside it is that bright
-    the look ends there (a second target inside the window is the window's own two_targets).
-    """
-    step = 4 if img.shape[1] <= 1200 else 8
-    dec = img[step // 2::step, step // 2::step]
-    thr = black_dn + blob.background_dn + 0.5 * (blob.level_dn - blob.background_dn)
-    binary = (dec > thr).astype(np.uint8)
-    if box is not None:
-        # decimated pixel j is image pixel step * j + step // 2: the first at or after c is ceil((c - step // 2) / step)
-        j0, i0, j1, i1 = (max(-((step // 2 - c) // step), 0) for c in box)
-        if cv2.countNonZero(binary) == cv2.countNonZero(binary[i0:i1, j0:j1]):
-            return None
-    n, _lab, stats, cents = _components(binary)
-    if n <= 2:
-        return None
-    u, v = blob.centroid_px
-    half = step / 2.0
-    own = np.hypot(step * cents[1:, 0] + half - u, step * cents[1:, 1] + half - v) <= 0.5 * blob.radius_px + step
-    big = stats[1:, cv2.CC_STAT_AREA] * float(step * step) >= p.two_target_share * math.pi * blob.radius_px ** 2
-    others = np.flatnonzero(big & ~own)
-    if others.size == 0:
-        return None
-    j = int(others[0]) + 1
-    return NoMeasurement("two_targets", f"a second target-sized blob at ({step * cents[j, 0] + half:.0f}, "
-                         f"{step * cents[j, 1] + half:.0f}) px beside the tracked one at ({u:.0f}, {v:.0f})")
