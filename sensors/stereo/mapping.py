@@ -29,8 +29,15 @@ count: slip). The first pair, or a pair without enough overlap, is accepted unch
 
 Bounded memory: per cell a ring buffer of the last ``reservoir`` accepted pair medians and their
 sigmas, a pair count and the largest accepted median. The map height is the median over the
-buffer, its sigma combines the pairs' own sigmas with their scatter (:meth:`MapFusion.sigma_m`).
-Cells that no pair saw are unknown (NaN, ``valid`` False): never guessed.
+buffer, its sigma combines the pairs' own sigmas with their scatter and the local relief
+(:attr:`MapFusion.sigma_m`). Cells that no pair saw are unknown (NaN, ``valid`` False): never guessed.
+
+Relief: a cell's truth is the height at its centre, and beside a step that is one side's or the
+other's, whichever the edge leaves there; where an edge runs can be told no better than the matcher
+localises depth edges (on rendered pairs of uniform goods on a textured floor, a few pixels to
+several cells). The stated sigma therefore adds ``relief_share`` of the fused height range over
+the cell and its 8 neighbours. The overlap check leaves it out: it would absorb a shifted pair's
+misplaced edges, which are what shows a slip.
 """
 from __future__ import annotations
 
@@ -120,6 +127,8 @@ class FusionConfig:
     ``min_floor_share``         least share of a pair's points on the floor for the datum   1
     ``pixel_correlation``       pixels per independent disparity (the matcher's window      1
                                 correlates neighbours; divides the points of a cell)
+    ``relief_share``            share of the local relief (height range over the cell and   1
+                                its neighbours) added to a cell's sigma (module docstring)
     ==========================  ==========================================================  ======
     """
 
@@ -137,6 +146,7 @@ class FusionConfig:
     floor_datum: bool = True
     min_floor_share: float = 0.05
     pixel_correlation: float = 4.0
+    relief_share: float = 0.25
 
     def __post_init__(self) -> None:
         problems = []
@@ -150,6 +160,8 @@ class FusionConfig:
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 problems.append(f"{name} must be positive, got {v!r}")
+        if not (np.isfinite(self.relief_share) and self.relief_share >= 0):
+            problems.append(f"relief_share must be >= 0, got {self.relief_share!r}")
         if problems:
             raise ValueError("FusionConfig: " + "; ".join(problems))
 
@@ -419,6 +431,7 @@ class MapFusion:
         # the fused estimate, kept current for the cells each pair touches
         self._fused_h = np.full(n, np.nan, np.float32)
         self._fused_s = np.full(n, np.nan, np.float32)
+        self._own_s = np.full(n, np.nan, np.float32)  # the fused sigma without the relief term
         self.reports: list[PairReport] = []
         self._rays = pixel_rays(cal, self.config.stride)
         self._basis = rotation_basis(cal, self.config.stride)
@@ -431,7 +444,7 @@ class MapFusion:
         mad, _ = _row_median(np.abs(h - med[:, None]))
         with np.errstate(invalid="ignore", divide="ignore"):
             own2 = np.nansum(s * s, axis=1) / (m * m)
-            scatter = np.where(m >= 3, _MAD_TO_SIGMA * mad / np.sqrt(np.maximum(m - 1, 1)), 0.0)
+            scatter = np.where(m >= 2, _MAD_TO_SIGMA * mad / np.sqrt(np.maximum(m - 1, 1)), 0.0)
             sigma = np.where(m > 0, np.sqrt(own2 + scatter * scatter), np.nan).astype(np.float32)
         return med, sigma
 
@@ -448,8 +461,9 @@ class MapFusion:
 
     @property
     def sigma_m(self) -> np.ndarray:
-        """(ny, nx) float32 1-sigma [m]: sqrt(mean own sigma^2 / m + (1.4826 MAD / sqrt(m - 1))^2), the
-        second term from m >= 3 pair medians on."""
+        """(ny, nx) float32 1-sigma [m]: sqrt(mean own sigma^2 / m + (1.4826 MAD / sqrt(m - 1))^2 +
+        (relief_share relief)^2), the second term from m >= 2 pair medians on (two that disagree
+        say so), the third the range of fused heights over the cell and its 8 neighbours."""
         return self._sigma_flat().reshape(self.grid.ny, self.grid.nx)
 
     @property
@@ -498,7 +512,7 @@ class MapFusion:
         win = (np.arange(j0, j1)[:, None] * g.nx + np.arange(i0, i1)[None, :]).ravel()
         shape = (j1 - j0, i1 - i0)
         map_h = self._height_flat(win).reshape(shape)
-        map_s = self._sigma_flat(win).reshape(shape)
+        map_s = self._own_s[win].reshape(shape)  # without the relief term: it would absorb a shift
         ph = np.full(shape, np.nan, np.float32)
         ps = np.full(shape, np.nan, np.float32)
         ph[jy - j0, ix - i0], ps[jy - j0, ix - i0] = pc.height_m, pc.sigma_m
@@ -525,7 +539,26 @@ class MapFusion:
         self._s[pc.cell, slot] = pc.sigma_m
         self._n[pc.cell] += 1
         self._max[pc.cell] = np.fmax(self._max[pc.cell], pc.height_m)
-        self._fused_h[pc.cell], self._fused_s[pc.cell] = self._estimate(pc.cell)
+        self._fused_h[pc.cell], self._own_s[pc.cell] = self._estimate(pc.cell)
+        self._add_relief(pc.cell)
+
+    def _add_relief(self, cells: np.ndarray) -> None:
+        """Refresh the fused sigma of ``cells`` and their neighbours: the own sigma and
+        ``relief_share`` of the local relief (the range of the fused heights over each cell and its 8
+        neighbours) in quadrature."""
+        g = self.grid
+        jy, ix = np.divmod(cells, g.nx)
+        j0, j1 = max(int(jy.min()) - 2, 0), min(int(jy.max()) + 3, g.ny)
+        i0, i1 = max(int(ix.min()) - 2, 0), min(int(ix.max()) + 3, g.nx)
+        win = (np.arange(j0, j1)[:, None] * g.nx + np.arange(i0, i1)[None, :])
+        h = self._fused_h[win]
+        fin = np.isfinite(h)
+        k = np.ones((3, 3), np.uint8)
+        hi = cv2.dilate(np.where(fin, h, np.float32(-1e9)), k, borderType=cv2.BORDER_REPLICATE)
+        lo = cv2.erode(np.where(fin, h, np.float32(1e9)), k, borderType=cv2.BORDER_REPLICATE)
+        relief = np.where(fin, hi - lo, np.nan) * np.float32(self.config.relief_share)
+        own = self._own_s[win]
+        self._fused_s[win] = np.sqrt(own * own + relief * relief)
 
 
 def _shifted(a: np.ndarray, dx: int, dy: int) -> np.ndarray:

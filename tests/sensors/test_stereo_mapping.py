@@ -96,6 +96,35 @@ def test_sigma_and_counts():
     assert np.allclose(s_own[twice & _floor_cells(f.grid)], 0.002 / np.sqrt(2), rtol=0.05)
 
 
+def test_a_cell_beside_a_step_states_the_step_in_its_sigma():
+    """The truth of an edge cell is its centre's height, on one side of the edge or the other: the
+    sigma holds relief_share of the local relief (fused range over the cell and its neighbours),
+    and a flat cell keeps its own sigma."""
+    f = _fuse(calibration(scale=0.5))
+    g, top = f.grid, BOXES[0][4]
+    box = _interior(g, BOXES[0], margin_cells=0)
+    rim = (cv2.dilate(box.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool) & f.valid
+           & (f.height_m < 0.5 * top))  # floor cells with a box cell next to them
+    assert rim.sum() >= 10
+    share = FusionConfig().relief_share
+    assert np.all(f.sigma_m[rim] >= 0.9 * share * top), f.sigma_m[rim]
+    assert np.allclose(f.sigma_m[(f.n_obs == 2) & _floor_cells(g)], FusionConfig().sigma_floor_m / np.sqrt(2), rtol=0.05)
+    flat = _fuse(calibration(scale=0.5), config=FusionConfig(relief_share=0.0)).sigma_m
+    assert np.nanmax(flat[rim]) < 0.1 * share * top  # the test has something to add
+
+
+def test_two_pairs_that_disagree_widen_the_sigma():
+    """Two pair medians 0.1 m apart: the map's sigma holds their scatter (not only their own sigmas)."""
+    cal = calibration(scale=0.5)
+    fusion = MapFusion(_grid(), cal, FusionConfig(floor_datum=False, k_sigma=1e3))
+    c = (1.8, 1.1, CAMERA_Z_M)
+    for z in (0.0, 0.1):  # a flat floor, then the same floor read 0.1 m higher
+        fusion.add_pair(result(depth_over_boxes(cal, c, []) - np.float32(z), c, cal=cal))
+    both = fusion.n_obs == 2
+    assert both.sum() > 100
+    assert np.all(fusion.sigma_m[both] >= 0.05), np.nanmin(fusion.sigma_m[both])
+
+
 def test_a_slipped_pair_is_rejected_with_its_reason():
     cal = calibration(scale=0.5)
     # the counts say the camera stood 0.15 m (3 cells) west of where it rendered from
