@@ -10,7 +10,11 @@ pedestals' shadow: 0.45x as bright as where these bounds were first met). About 
 The floor is the scenario's cluttered one (five listed objects and about a hundred seeded goods; 20
 true obstacles inside this window). The sensor met the height bounds with four objects in the
 window (RMSE 7.1 mm, p95 12.5 mm, 2-sigma 0.94, the floor reference and the occluded band); among the
-goods it does not yet: the misses are strict xfails with the measured figures (:data:`CLUTTER`).
+goods the heights do not yet: the misses are strict xfails with the measured figures
+(:data:`CLUTTER`). The goods are uniform (untextured) on a textured floor: the matcher's disparity
+on their tops and edges is pulled toward the floor's (a 0.12 m tray top 0.9 px low, 0.8 m goods
+read as floor several cells in), which no choice among the pairs' cell medians undoes (the best pair
+per cell would still give 29.8 mm). The stated sigma holds those edges (2-sigma coverage passes).
 """
 from __future__ import annotations
 
@@ -117,8 +121,8 @@ def test_obstacles_found(scores):
 
 
 @pytest.mark.slow
-@_misses("2-sigma coverage 0.827 vs 0.9-0.99 (the stated sigma does not hold the edge errors)")
 def test_sigma_is_calibrated(scores):
+    """The stated sigma holds the goods' edges (the relief term): 0.947, 0.941, 0.942 on seeds 0-2 of this window (0.83, 0.81, 0.85 without)."""
     assert 0.9 <= scores.coverage_2sigma <= 0.99
 
 
