@@ -17,10 +17,12 @@ from harness.mapping.run import (
 )
 
 SCENARIO = "scenes/mapping/paper-lab-objects.toml"
-#: Known gap of the stereo sensor (measured on this branch): pixels the second shot cannot see are
-#: matched to wrong disparities, and their points land behind the crate, below the floor.
-GUESSES = pytest.mark.xfail(strict=True, reason="7 of 180 hidden cells get a height (-0.09 to -0.31 m, below "
-                                                "the floor: occluded pixels matched); unseen_known_share 0.0101 vs 0")
+#: Known gap of the stereo sensor (measured on this branch): the goods are untextured, and the
+#: matcher reads some of their pixels at the floor's disparity (pair 0's columns 306-319 over 0.22 m
+#: and 0.38 m goods, 1.5 to 5 px low), so their points land beyond the goods, in cells no camera sees.
+GUESSES = pytest.mark.xfail(strict=True, reason="2 of 180 hidden cells get a height (0.066 and -0.090 m: untextured "
+                                                "goods' pixels matched at the floor's disparity); "
+                                                "unseen_known_share 0.0016 vs 0")
 
 
 @pytest.fixture(scope="module")
