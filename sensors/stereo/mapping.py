@@ -25,7 +25,13 @@ Consistency between overlapping pairs: in the cells that the map already knows, 
 heights are compared with the map's. A pair is rejected, with the reason in its :class:`PairReport`,
 when (a) its median height offset exceeds ``k_sigma`` of the combined sigma (a wrong baseline
 scale), or (b) the map agrees much better with the pair shifted by whole cells (a wrong encoder
-count: slip). The first pair, or a pair without enough overlap, is accepted unchecked and says so.
+count: slip). "Agrees" is the mean squared residual in combined sigmas, each cell's truncated at
+``k_sigma^2`` (a share beyond k sigma counts a handful of cells on a mostly bare floor, where one
+cell more or less picks the shift). On rendered pairs of the cluttered paper-lab floor (seeds
+0-2) a healthy pair's best shift fits at most 1.06x better than zero shift at full resolution and
+1.40x at half, a 0.15 m slip 4.0-5.7x and 1.54-2.06x: ``shift_gain`` 1.5 sits between (thin at
+half resolution, where a 3-cell slip over a mostly bare floor shows in few cells). The shifts are searched along x, then
+along y at the best x (a slip is one encoder's). The first pair, or a pair without enough overlap, is accepted unchecked and says so.
 
 Bounded memory: per cell a ring buffer of the last ``reservoir`` accepted pair medians and their
 sigmas, a pair count and the largest accepted median. The map height is the median over the
@@ -119,9 +125,8 @@ class FusionConfig:
     ``k_sigma``                 consistency bound on a residual, in combined sigmas          1
     ``min_overlap_cells``       overlap cells needed to check a pair                        1
     ``max_shift_cells``         largest horizontal slip searched, each way                  cells
-    ``shift_gain``              disagreement share at zero shift over the best shift's      1
-                                that counts as slip (with ``min_disagreement``)
-    ``min_disagreement``        least share of disagreeing overlap cells to call slip       1
+    ``shift_gain``              misfit at zero shift over the best shift's that counts as   1
+                                slip (module docstring)
     ``floor_datum``             take the floor (z = 0, the calibrated camera height) as     -
                                 the pair's range reference (:func:`floor_datum`)
     ``min_floor_share``         least share of a pair's points on the floor for the datum   1
@@ -141,8 +146,7 @@ class FusionConfig:
     k_sigma: float = 4.0
     min_overlap_cells: int = 50
     max_shift_cells: int = 3
-    shift_gain: float = 2.0
-    min_disagreement: float = 0.02
+    shift_gain: float = 1.5
     floor_datum: bool = True
     min_floor_share: float = 0.05
     pixel_correlation: float = 4.0
@@ -156,7 +160,7 @@ class FusionConfig:
                 problems.append(f"{name} must be an integer >= 1, got {v!r}")
         if not (isinstance(self.max_shift_cells, (int, np.integer)) and self.max_shift_cells >= 0):
             problems.append(f"max_shift_cells must be an integer >= 0, got {self.max_shift_cells!r}")
-        for name in ("sigma_floor_m", "k_sigma", "shift_gain", "min_disagreement", "min_fill", "speckle_k", "min_floor_share", "pixel_correlation"):
+        for name in ("sigma_floor_m", "k_sigma", "shift_gain", "min_fill", "speckle_k", "min_floor_share", "pixel_correlation"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 problems.append(f"{name} must be positive, got {v!r}")
@@ -171,7 +175,9 @@ class PairReport:
     """What one pair did to the map. ``accepted`` False: its heights were not fused; ``reason`` (a
     key of :data:`PAIR_REASONS`) says why, or, accepted, why it went unchecked (None: checked, fine).
     ``offset_m`` is the median height residual against the map, ``disagreement`` the share of
-    overlap cells beyond k sigma at zero shift, ``best_shift_cells`` (dx, dy) the shift that agrees best;
+    overlap cells beyond k sigma at zero shift, ``best_shift_cells`` (dx, dy) the shift that agrees best
+    and ``best_disagreement`` its share; ``misfit`` and ``best_misfit`` the truncated mean squared
+    residual [sigma^2] at zero and at the best shift (module docstring);
     ``datum_offset_px`` the floor datum's disparity offset at the image centre (its (1 + x^2) term; NaN: not applied, ``datum_reason`` says why:
     ``"off"``, ``"no_floor"`` or ``"no_disparity"``) and ``floor_share`` the share of the pair's points on the floor."""
 
@@ -184,6 +190,8 @@ class PairReport:
     disagreement: float = float("nan")
     best_shift_cells: tuple[int, int] = (0, 0)
     best_disagreement: float = float("nan")
+    misfit: float = float("nan")
+    best_misfit: float = float("nan")
     datum_offset_px: float = float("nan")
     floor_share: float = float("nan")
     datum_reason: str | None = None
@@ -395,17 +403,21 @@ def _cell_medians(cell, h, sig, c_z_m, cal, grid, config, datum) -> PairCells:
     return PairCells(cells, med, sigma, n, eps, share, why)
 
 
-def _disagreement(map_h, map_s, pair_h, pair_s, k_sigma, *, with_offset=False) -> tuple[float, float, int]:
-    """(share beyond k sigma, median residual [m] if ``with_offset`` else NaN, overlap cells) of two
-    aligned height arrays."""
+def _disagreement(map_h, map_s, pair_h, pair_s, k_sigma, *, with_offset=False) -> tuple[float, float, int, float]:
+    """(share beyond k sigma, median residual [m] if ``with_offset`` else NaN, overlap cells, mean
+    squared normalised residual truncated at k^2) of two aligned height arrays. The last ranks
+    shifts: a share counts only the few cells beyond k sigma (a handful on a mostly bare floor, where
+    one cell more or less decides), the truncated mean weighs every overlap cell's fit."""
     both = np.isfinite(map_h) & np.isfinite(pair_h)
     n = int(both.sum())
     if not n:
-        return float("nan"), float("nan"), 0
+        return float("nan"), float("nan"), 0, float("nan")
     r = pair_h[both] - map_h[both]
     s2 = map_s[both] ** 2 + pair_s[both] ** 2
-    share = float(np.count_nonzero(r * r > (k_sigma * k_sigma) * s2)) / n
-    return share, float(np.median(r)) if with_offset else float("nan"), n
+    k2 = k_sigma * k_sigma
+    z2 = r * r / s2
+    share = float(np.count_nonzero(z2 > k2)) / n
+    return share, float(np.median(r)) if with_offset else float("nan"), n, float(np.mean(np.minimum(z2, k2)))
 
 
 def _row_median(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -516,20 +528,23 @@ class MapFusion:
         ph = np.full(shape, np.nan, np.float32)
         ps = np.full(shape, np.nan, np.float32)
         ph[jy - j0, ix - i0], ps[jy - j0, ix - i0] = pc.height_m, pc.sigma_m
-        d0, offset, _ = _disagreement(map_h, map_s, ph, ps, cfg.k_sigma, with_offset=True)
-        best, best_d = (0, 0), d0
-        shifts = [(dx, dy) for dy in range(-m, m + 1) for dx in range(-m, m + 1) if (dx, dy) != (0, 0)]
-        for dx, dy in shifts if d0 >= cfg.min_disagreement else ():
-            d, _, n = _disagreement(map_h, map_s, _shifted(ph, dx, dy), _shifted(ps, dx, dy), cfg.k_sigma)
-            if n >= cfg.min_overlap_cells and d < best_d:
-                best, best_d = (dx, dy), d
+        d0, offset, _, cost0 = _disagreement(map_h, map_s, ph, ps, cfg.k_sigma, with_offset=True)
+        best, best_d, best_cost = (0, 0), d0, cost0
+        for axis in (0, 1):  # along x, then along y at the best x
+            for step in range(-m, m + 1):
+                dx, dy = (step, best[1]) if axis == 0 else (best[0], step)
+                if (dx, dy) == best:
+                    continue
+                d, _, n, cost = _disagreement(map_h, map_s, _shifted(ph, dx, dy), _shifted(ps, dx, dy), cfg.k_sigma)
+                if n >= cfg.min_overlap_cells and cost < best_cost:
+                    best, best_d, best_cost = (dx, dy), d, cost
         base = dict(pair_id=pid, n_cells=len(pc.cell), n_overlap=n_overlap, offset_m=offset, disagreement=d0,
-                    best_shift_cells=best, best_disagreement=best_d)
+                    best_shift_cells=best, best_disagreement=best_d, misfit=cost0, best_misfit=best_cost)
         both = np.isfinite(map_h) & np.isfinite(ph)
         s_med = float(np.median(np.sqrt(map_s[both] ** 2 + ps[both] ** 2)))
         if abs(offset) > cfg.k_sigma * s_med:
             return PairReport(accepted=False, reason="height_inconsistent", **base)
-        if best != (0, 0) and d0 >= cfg.min_disagreement and d0 >= cfg.shift_gain * best_d:
+        if best != (0, 0) and cost0 >= cfg.shift_gain * best_cost:
             return PairReport(accepted=False, reason="pose_inconsistent", **base)
         return PairReport(accepted=True, reason=None, **base)
 

@@ -141,6 +141,16 @@ def test_a_slipped_pair_is_rejected_with_its_reason():
     assert ok.datum_reason is None and abs(ok.datum_offset_px) < 1e-3 and ok.floor_share > 0.5
 
 
+def test_a_slip_that_few_cells_show_is_caught():
+    """A 3-cell slip where the shifted pair disagrees in 0.7 % of the overlap (one slab's edges in
+    view, the rest bare floor): ranked by every cell's fit, the slip's shift still fits clearly best."""
+    cal = calibration(scale=0.5)
+    rep = _fuse(cal, extra=[((2.6, 1.5, CAMERA_Z_M), (2.45, 1.5, CAMERA_Z_M), 1.0)]).reports[-1]
+    assert rep.disagreement < 0.01, rep  # the case: few cells show it
+    assert not rep.accepted and rep.reason == "pose_inconsistent", rep
+    assert rep.best_shift_cells == (3, 0), rep
+
+
 def test_a_pair_with_a_wrong_baseline_scale_is_rejected():
     # 2 % too long a baseline: every depth 2 % long, the floor 57 mm low (no floor datum: as where
     # no floor is in view, the overlap check is the only guard)

@@ -80,10 +80,10 @@ def test_every_healthy_pair_is_accepted(run):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="half resolution, cluttered floor: rejected as pose_inconsistent, but the "
-                   "overlap's best shift is (-3, -1) cells, not the slip's (-3, 0)")
 def test_a_slipped_repeat_of_a_healthy_pair_is_caught_as_slip():
-    """Half resolution: the centre stop, a far stop, the centre stop again with the slipped count."""
+    """Half resolution: the centre stop, a far stop, the centre stop again with the slipped count.
+    Ranked by the share of cells beyond k sigma the best shift was (-3, -1): 2 disagreeing cells of
+    765 against 4 of 797 at (-3, 0); the truncated mean squared residual ranks every cell's fit."""
     exp, _ = load_map_scenario(SCENARIO)
     exp = with_quick(exp)
     plan = _window_plan(exp)
