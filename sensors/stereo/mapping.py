@@ -33,9 +33,13 @@ cell more or less picks the shift). On rendered pairs of the cluttered paper-lab
 half resolution, where a 3-cell slip over a mostly bare floor shows in few cells). The shifts are searched along x, then
 along y at the best x (a slip is one encoder's). The first pair, or a pair without enough overlap, is accepted unchecked and says so.
 
-Bounded memory: per cell a ring buffer of the last ``reservoir`` accepted pair medians and their
-sigmas, a pair count and the largest accepted median. The map height is the median over the
-buffer, its sigma combines the pairs' own sigmas with their scatter and the local relief
+Bounded memory: per cell a ring buffer of the last ``reservoir`` accepted pair medians, their
+sigmas and how far off the cell each pair's camera stood; a pair count and the largest accepted
+median. The map height is the median of the ``nadir_pairs`` entries whose cameras stood nearest
+above the cell (the most overhead views: an oblique view sees side faces, and a surface it matches
+wrongly lands displaced by the height error times its slant; on the rendered cluttered window,
+seeds 0-2, the most overhead pair alone gives 32/65/56 mm RMSE where the median of all gives
+37/67/58 mm, and its p95 is lower too), its sigma combines the pairs' own sigmas with their scatter and the local relief
 (:attr:`MapFusion.sigma_m`). Cells that no pair saw are unknown (NaN, ``valid`` False): never guessed.
 
 Relief: a cell's truth is the height at its centre, and beside a step that is one side's or the
@@ -134,6 +138,8 @@ class FusionConfig:
                                 correlates neighbours; divides the points of a cell)
     ``relief_share``            share of the local relief (height range over the cell and   1
                                 its neighbours) added to a cell's sigma (module docstring)
+    ``nadir_pairs``             the map height is the median of this many of a cell's pairs,  1
+                                those whose cameras stood nearest above it
     ==========================  ==========================================================  ======
     """
 
@@ -151,10 +157,11 @@ class FusionConfig:
     min_floor_share: float = 0.05
     pixel_correlation: float = 4.0
     relief_share: float = 0.25
+    nadir_pairs: int = 1
 
     def __post_init__(self) -> None:
         problems = []
-        for name in ("stride", "min_points", "reservoir", "min_overlap_cells"):
+        for name in ("stride", "min_points", "reservoir", "min_overlap_cells", "nadir_pairs"):
             v = getattr(self, name)
             if not (isinstance(v, (int, np.integer)) and v >= 1):
                 problems.append(f"{name} must be an integer >= 1, got {v!r}")
@@ -440,6 +447,7 @@ class MapFusion:
         self._s = np.full((n, k), np.nan, np.float32)
         self._n = np.zeros(n, np.int32)
         self._max = np.full(n, np.nan, np.float32)
+        self._off = np.full((n, k), np.inf, np.float32)  # each entry's camera distance off the cell [m]
         # the fused estimate, kept current for the cells each pair touches
         self._fused_h = np.full(n, np.nan, np.float32)
         self._fused_s = np.full(n, np.nan, np.float32)
@@ -454,11 +462,17 @@ class MapFusion:
         h, s = self._h[cells], self._s[cells]
         med, m = _row_median(h)
         mad, _ = _row_median(np.abs(h - med[:, None]))
+        p = self.config.nadir_pairs
+        if p < self.config.reservoir:
+            near = np.argsort(self._off[cells], axis=1)[:, :p]
+            est, _ = _row_median(np.take_along_axis(h, near, axis=1))
+        else:
+            est = med
         with np.errstate(invalid="ignore", divide="ignore"):
             own2 = np.nansum(s * s, axis=1) / (m * m)
             scatter = np.where(m >= 2, _MAD_TO_SIGMA * mad / np.sqrt(np.maximum(m - 1, 1)), 0.0)
             sigma = np.where(m > 0, np.sqrt(own2 + scatter * scatter), np.nan).astype(np.float32)
-        return med, sigma
+        return est, sigma
 
     def _height_flat(self, cells=None) -> np.ndarray:
         return self._fused_h if cells is None else self._fused_h[cells]
@@ -468,7 +482,8 @@ class MapFusion:
 
     @property
     def height_m(self) -> np.ndarray:
-        """(ny, nx) float32 fused height [m]; NaN = unknown."""
+        """(ny, nx) float32 fused height [m]: the median of the ``nadir_pairs`` most overhead entries;
+        NaN = unknown."""
         return self._height_flat().reshape(self.grid.ny, self.grid.nx)
 
     @property
@@ -505,7 +520,7 @@ class MapFusion:
         else:
             rep = self._check(pid, pc)
             if rep.accepted:
-                self._fuse(pc)
+                self._fuse(pc, result.camera_centre_crane_m)
         rep = replace(rep, datum_offset_px=pc.datum_offset_px, floor_share=pc.floor_share, datum_reason=pc.datum_reason)
         self.reports.append(rep)
         return rep
@@ -548,8 +563,12 @@ class MapFusion:
             return PairReport(accepted=False, reason="pose_inconsistent", **base)
         return PairReport(accepted=True, reason=None, **base)
 
-    def _fuse(self, pc: PairCells) -> None:
+    def _fuse(self, pc: PairCells, centre_m) -> None:
         slot = self._n[pc.cell] % self.config.reservoir
+        g = self.grid
+        jy, ix = np.divmod(pc.cell, g.nx)
+        self._off[pc.cell, slot] = np.hypot(g.x0_m + (ix + 0.5) * g.cell_m - centre_m[0],
+                                            g.y0_m + (jy + 0.5) * g.cell_m - centre_m[1])
         self._h[pc.cell, slot] = pc.height_m
         self._s[pc.cell, slot] = pc.sigma_m
         self._n[pc.cell] += 1

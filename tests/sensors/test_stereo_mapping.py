@@ -125,6 +125,21 @@ def test_two_pairs_that_disagree_widen_the_sigma():
     assert np.all(fusion.sigma_m[both] >= 0.05), np.nanmin(fusion.sigma_m[both])
 
 
+def test_the_most_overhead_pair_gives_the_height():
+    """A cell two pairs see: the one looking more steeply down gives its height (an oblique view sees
+    side faces, and a surface it matches wrongly lands displaced by the error times its slant)."""
+    cal = calibration(scale=0.5)
+    fusion = MapFusion(_grid(), cal, FusionConfig(floor_datum=False, k_sigma=1e3, relief_share=0.0))
+    over, oblique = (1.2, 1.15, CAMERA_Z_M), (1.8, 1.15, CAMERA_Z_M)
+    fusion.add_pair(result(depth_over_boxes(cal, over, BOXES), over, cal=cal))
+    d = depth_over_boxes(cal, oblique, BOXES)
+    d = np.where(d < CAMERA_Z_M - 0.1, d + np.float32(0.05), d)  # the oblique pair reads the box 5 cm low
+    fusion.add_pair(result(d, oblique, cal=cal))
+    top = _interior(fusion.grid, BOXES[0]) & (fusion.n_obs == 2)
+    assert top.sum() >= 8
+    assert np.max(np.abs(fusion.height_m[top] - BOXES[0][4])) < EXACT_TOL_M, fusion.height_m[top]
+
+
 def test_a_slipped_pair_is_rejected_with_its_reason():
     cal = calibration(scale=0.5)
     # the counts say the camera stood 0.15 m (3 cells) west of where it rendered from

@@ -14,7 +14,7 @@ goods the heights do not yet: the misses are strict xfails with the measured fig
 (:data:`CLUTTER`). The goods are uniform (untextured) on a textured floor: the matcher's disparity
 on their tops and edges is pulled toward the floor's (a 0.12 m tray top 0.9 px low, 0.8 m goods
 read as floor several cells in), which no choice among the pairs' cell medians undoes (the best pair
-per cell would still give 29.8 mm). The stated sigma holds those edges (2-sigma coverage passes).
+per cell, chosen with the truth, would still give 29.8 mm; the most overhead pair gives 32.3 mm). The stated sigma holds those edges (2-sigma coverage passes).
 """
 from __future__ import annotations
 
@@ -96,13 +96,14 @@ def test_a_slipped_repeat_of_a_healthy_pair_is_caught_as_slip():
 
 
 @pytest.mark.slow
-@_misses("p95 56.0 mm vs <= 20 mm (smooth cells 14.6 mm RMSE)")
+@_misses("p95 54.0 mm vs <= 20 mm (56.0 with the median of all pairs; seeds 1, 2: 61.7, 45.3)")
 def test_height_p95(scores):
     assert scores.p95_m["all"] <= 0.020
 
 
 @pytest.mark.slow
-@_misses("RMSE 37.3 mm vs <= 10 mm (14.6 mm over the smooth cells: the error is at the goods' edges)")
+@_misses("RMSE 32.3 mm vs <= 10 mm (15.8 mm over the smooth cells: the error is at the goods' edges; "
+         "37.3 with the median of all pairs; seeds 1, 2: 64.8, 56.0)")
 def test_height_rmse(scores):
     assert scores.rmse_m["all"] <= 0.010
 
