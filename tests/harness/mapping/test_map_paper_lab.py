@@ -123,7 +123,7 @@ def test_obstacles_found(scores):
 
 @pytest.mark.slow
 def test_sigma_is_calibrated(scores):
-    """The stated sigma holds the goods' edges (the relief term): 0.947, 0.941, 0.942 on seeds 0-2 of this window (0.83, 0.81, 0.85 without)."""
+    """The stated sigma holds the goods' edges (the relief term): 0.942, 0.939, 0.933 on seeds 0-2 of this window (0.83, 0.81, 0.85 without)."""
     assert 0.9 <= scores.coverage_2sigma <= 0.99
 
 
