@@ -25,12 +25,29 @@ Consistency between overlapping pairs: in the cells that the map already knows, 
 heights are compared with the map's. A pair is rejected, with the reason in its :class:`PairReport`,
 when (a) its median height offset exceeds ``k_sigma`` of the combined sigma (a wrong baseline
 scale), or (b) the map agrees much better with the pair shifted by whole cells (a wrong encoder
-count: slip). The first pair, or a pair without enough overlap, is accepted unchecked and says so.
+count: slip). "Agrees" is the mean squared residual in combined sigmas, each cell's truncated at
+``k_sigma^2`` (a share beyond k sigma counts a handful of cells on a mostly bare floor, where one
+cell more or less picks the shift). On rendered pairs of the cluttered paper-lab floor (seeds
+0-2) a healthy pair's best shift fits at most 1.06x better than zero shift at full resolution and
+1.40x at half, a 0.15 m slip 4.0-5.7x and 1.54-2.06x: ``shift_gain`` 1.5 sits between (thin at
+half resolution, where a 3-cell slip over a mostly bare floor shows in few cells). The shifts are searched along x, then
+along y at the best x (a slip is one encoder's). The first pair, or a pair without enough overlap, is accepted unchecked and says so.
 
-Bounded memory: per cell a ring buffer of the last ``reservoir`` accepted pair medians and their
-sigmas, a pair count and the largest accepted median. The map height is the median over the
-buffer, its sigma combines the pairs' own sigmas with their scatter (:meth:`MapFusion.sigma_m`).
-Cells that no pair saw are unknown (NaN, ``valid`` False): never guessed.
+Bounded memory: per cell a ring buffer of the last ``reservoir`` accepted pair medians, their
+sigmas and how far off the cell each pair's camera stood; a pair count and the largest accepted
+median. The map height is the median of the ``nadir_pairs`` entries whose cameras stood nearest
+above the cell (the most overhead views: an oblique view sees side faces, and a surface it matches
+wrongly lands displaced by the height error times its slant; on the rendered cluttered window,
+seeds 0-2, the most overhead pair alone gives 32/65/56 mm RMSE where the median of all gives
+37/67/58 mm, and its p95 is lower too), its sigma combines the pairs' own sigmas with their scatter and the local relief
+(:attr:`MapFusion.sigma_m`). Cells that no pair saw are unknown (NaN, ``valid`` False): never guessed.
+
+Relief: a cell's truth is the height at its centre, and beside a step that is one side's or the
+other's, whichever the edge leaves there; where an edge runs can be told no better than the matcher
+localises depth edges (on rendered pairs of uniform goods on a textured floor, a few pixels to
+several cells). The stated sigma therefore adds ``relief_share`` of the fused height range over
+the cell and its 8 neighbours. The overlap check leaves it out: it would absorb a shifted pair's
+misplaced edges, which are what shows a slip.
 """
 from __future__ import annotations
 
@@ -112,14 +129,17 @@ class FusionConfig:
     ``k_sigma``                 consistency bound on a residual, in combined sigmas          1
     ``min_overlap_cells``       overlap cells needed to check a pair                        1
     ``max_shift_cells``         largest horizontal slip searched, each way                  cells
-    ``shift_gain``              disagreement share at zero shift over the best shift's      1
-                                that counts as slip (with ``min_disagreement``)
-    ``min_disagreement``        least share of disagreeing overlap cells to call slip       1
+    ``shift_gain``              misfit at zero shift over the best shift's that counts as   1
+                                slip (module docstring)
     ``floor_datum``             take the floor (z = 0, the calibrated camera height) as     -
                                 the pair's range reference (:func:`floor_datum`)
     ``min_floor_share``         least share of a pair's points on the floor for the datum   1
     ``pixel_correlation``       pixels per independent disparity (the matcher's window      1
                                 correlates neighbours; divides the points of a cell)
+    ``relief_share``            share of the local relief (height range over the cell and   1
+                                its neighbours) added to a cell's sigma (module docstring)
+    ``nadir_pairs``             the map height is the median of this many of a cell's pairs,  1
+                                those whose cameras stood nearest above it
     ==========================  ==========================================================  ======
     """
 
@@ -132,24 +152,27 @@ class FusionConfig:
     k_sigma: float = 4.0
     min_overlap_cells: int = 50
     max_shift_cells: int = 3
-    shift_gain: float = 2.0
-    min_disagreement: float = 0.02
+    shift_gain: float = 1.5
     floor_datum: bool = True
     min_floor_share: float = 0.05
     pixel_correlation: float = 4.0
+    relief_share: float = 0.25
+    nadir_pairs: int = 1
 
     def __post_init__(self) -> None:
         problems = []
-        for name in ("stride", "min_points", "reservoir", "min_overlap_cells"):
+        for name in ("stride", "min_points", "reservoir", "min_overlap_cells", "nadir_pairs"):
             v = getattr(self, name)
             if not (isinstance(v, (int, np.integer)) and v >= 1):
                 problems.append(f"{name} must be an integer >= 1, got {v!r}")
         if not (isinstance(self.max_shift_cells, (int, np.integer)) and self.max_shift_cells >= 0):
             problems.append(f"max_shift_cells must be an integer >= 0, got {self.max_shift_cells!r}")
-        for name in ("sigma_floor_m", "k_sigma", "shift_gain", "min_disagreement", "min_fill", "speckle_k", "min_floor_share", "pixel_correlation"):
+        for name in ("sigma_floor_m", "k_sigma", "shift_gain", "min_fill", "speckle_k", "min_floor_share", "pixel_correlation"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 problems.append(f"{name} must be positive, got {v!r}")
+        if not (np.isfinite(self.relief_share) and self.relief_share >= 0):
+            problems.append(f"relief_share must be >= 0, got {self.relief_share!r}")
         if problems:
             raise ValueError("FusionConfig: " + "; ".join(problems))
 
@@ -159,7 +182,9 @@ class PairReport:
     """What one pair did to the map. ``accepted`` False: its heights were not fused; ``reason`` (a
     key of :data:`PAIR_REASONS`) says why, or, accepted, why it went unchecked (None: checked, fine).
     ``offset_m`` is the median height residual against the map, ``disagreement`` the share of
-    overlap cells beyond k sigma at zero shift, ``best_shift_cells`` (dx, dy) the shift that agrees best;
+    overlap cells beyond k sigma at zero shift, ``best_shift_cells`` (dx, dy) the shift that agrees best
+    and ``best_disagreement`` its share; ``misfit`` and ``best_misfit`` the truncated mean squared
+    residual [sigma^2] at zero and at the best shift (module docstring);
     ``datum_offset_px`` the floor datum's disparity offset at the image centre (its (1 + x^2) term; NaN: not applied, ``datum_reason`` says why:
     ``"off"``, ``"no_floor"`` or ``"no_disparity"``) and ``floor_share`` the share of the pair's points on the floor."""
 
@@ -172,6 +197,8 @@ class PairReport:
     disagreement: float = float("nan")
     best_shift_cells: tuple[int, int] = (0, 0)
     best_disagreement: float = float("nan")
+    misfit: float = float("nan")
+    best_misfit: float = float("nan")
     datum_offset_px: float = float("nan")
     floor_share: float = float("nan")
     datum_reason: str | None = None
@@ -383,17 +410,21 @@ def _cell_medians(cell, h, sig, c_z_m, cal, grid, config, datum) -> PairCells:
     return PairCells(cells, med, sigma, n, eps, share, why)
 
 
-def _disagreement(map_h, map_s, pair_h, pair_s, k_sigma, *, with_offset=False) -> tuple[float, float, int]:
-    """(share beyond k sigma, median residual [m] if ``with_offset`` else NaN, overlap cells) of two
-    aligned height arrays."""
+def _disagreement(map_h, map_s, pair_h, pair_s, k_sigma, *, with_offset=False) -> tuple[float, float, int, float]:
+    """(share beyond k sigma, median residual [m] if ``with_offset`` else NaN, overlap cells, mean
+    squared normalised residual truncated at k^2) of two aligned height arrays. The last ranks
+    shifts: a share counts only the few cells beyond k sigma (a handful on a mostly bare floor, where
+    one cell more or less decides), the truncated mean weighs every overlap cell's fit."""
     both = np.isfinite(map_h) & np.isfinite(pair_h)
     n = int(both.sum())
     if not n:
-        return float("nan"), float("nan"), 0
+        return float("nan"), float("nan"), 0, float("nan")
     r = pair_h[both] - map_h[both]
     s2 = map_s[both] ** 2 + pair_s[both] ** 2
-    share = float(np.count_nonzero(r * r > (k_sigma * k_sigma) * s2)) / n
-    return share, float(np.median(r)) if with_offset else float("nan"), n
+    k2 = k_sigma * k_sigma
+    z2 = r * r / s2
+    share = float(np.count_nonzero(z2 > k2)) / n
+    return share, float(np.median(r)) if with_offset else float("nan"), n, float(np.mean(np.minimum(z2, k2)))
 
 
 def _row_median(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -416,9 +447,11 @@ class MapFusion:
         self._s = np.full((n, k), np.nan, np.float32)
         self._n = np.zeros(n, np.int32)
         self._max = np.full(n, np.nan, np.float32)
+        self._off = np.full((n, k), np.inf, np.float32)  # each entry's camera distance off the cell [m]
         # the fused estimate, kept current for the cells each pair touches
         self._fused_h = np.full(n, np.nan, np.float32)
         self._fused_s = np.full(n, np.nan, np.float32)
+        self._own_s = np.full(n, np.nan, np.float32)  # the fused sigma without the relief term
         self.reports: list[PairReport] = []
         self._rays = pixel_rays(cal, self.config.stride)
         self._basis = rotation_basis(cal, self.config.stride)
@@ -429,11 +462,17 @@ class MapFusion:
         h, s = self._h[cells], self._s[cells]
         med, m = _row_median(h)
         mad, _ = _row_median(np.abs(h - med[:, None]))
+        p = self.config.nadir_pairs
+        if p < self.config.reservoir:
+            near = np.argsort(self._off[cells], axis=1)[:, :p]
+            est, _ = _row_median(np.take_along_axis(h, near, axis=1))
+        else:
+            est = med
         with np.errstate(invalid="ignore", divide="ignore"):
             own2 = np.nansum(s * s, axis=1) / (m * m)
-            scatter = np.where(m >= 3, _MAD_TO_SIGMA * mad / np.sqrt(np.maximum(m - 1, 1)), 0.0)
+            scatter = np.where(m >= 2, _MAD_TO_SIGMA * mad / np.sqrt(np.maximum(m - 1, 1)), 0.0)
             sigma = np.where(m > 0, np.sqrt(own2 + scatter * scatter), np.nan).astype(np.float32)
-        return med, sigma
+        return est, sigma
 
     def _height_flat(self, cells=None) -> np.ndarray:
         return self._fused_h if cells is None else self._fused_h[cells]
@@ -443,13 +482,15 @@ class MapFusion:
 
     @property
     def height_m(self) -> np.ndarray:
-        """(ny, nx) float32 fused height [m]; NaN = unknown."""
+        """(ny, nx) float32 fused height [m]: the median of the ``nadir_pairs`` most overhead entries;
+        NaN = unknown."""
         return self._height_flat().reshape(self.grid.ny, self.grid.nx)
 
     @property
     def sigma_m(self) -> np.ndarray:
-        """(ny, nx) float32 1-sigma [m]: sqrt(mean own sigma^2 / m + (1.4826 MAD / sqrt(m - 1))^2), the
-        second term from m >= 3 pair medians on."""
+        """(ny, nx) float32 1-sigma [m]: sqrt(mean own sigma^2 / m + (1.4826 MAD / sqrt(m - 1))^2 +
+        (relief_share relief)^2), the second term from m >= 2 pair medians on (two that disagree
+        say so), the third the range of fused heights over the cell and its 8 neighbours."""
         return self._sigma_flat().reshape(self.grid.ny, self.grid.nx)
 
     @property
@@ -479,7 +520,7 @@ class MapFusion:
         else:
             rep = self._check(pid, pc)
             if rep.accepted:
-                self._fuse(pc)
+                self._fuse(pc, result.camera_centre_crane_m)
         rep = replace(rep, datum_offset_px=pc.datum_offset_px, floor_share=pc.floor_share, datum_reason=pc.datum_reason)
         self.reports.append(rep)
         return rep
@@ -498,34 +539,60 @@ class MapFusion:
         win = (np.arange(j0, j1)[:, None] * g.nx + np.arange(i0, i1)[None, :]).ravel()
         shape = (j1 - j0, i1 - i0)
         map_h = self._height_flat(win).reshape(shape)
-        map_s = self._sigma_flat(win).reshape(shape)
+        map_s = self._own_s[win].reshape(shape)  # without the relief term: it would absorb a shift
         ph = np.full(shape, np.nan, np.float32)
         ps = np.full(shape, np.nan, np.float32)
         ph[jy - j0, ix - i0], ps[jy - j0, ix - i0] = pc.height_m, pc.sigma_m
-        d0, offset, _ = _disagreement(map_h, map_s, ph, ps, cfg.k_sigma, with_offset=True)
-        best, best_d = (0, 0), d0
-        shifts = [(dx, dy) for dy in range(-m, m + 1) for dx in range(-m, m + 1) if (dx, dy) != (0, 0)]
-        for dx, dy in shifts if d0 >= cfg.min_disagreement else ():
-            d, _, n = _disagreement(map_h, map_s, _shifted(ph, dx, dy), _shifted(ps, dx, dy), cfg.k_sigma)
-            if n >= cfg.min_overlap_cells and d < best_d:
-                best, best_d = (dx, dy), d
+        d0, offset, _, cost0 = _disagreement(map_h, map_s, ph, ps, cfg.k_sigma, with_offset=True)
+        best, best_d, best_cost = (0, 0), d0, cost0
+        for axis in (0, 1):  # along x, then along y at the best x
+            for step in range(-m, m + 1):
+                dx, dy = (step, best[1]) if axis == 0 else (best[0], step)
+                if (dx, dy) == best:
+                    continue
+                d, _, n, cost = _disagreement(map_h, map_s, _shifted(ph, dx, dy), _shifted(ps, dx, dy), cfg.k_sigma)
+                if n >= cfg.min_overlap_cells and cost < best_cost:
+                    best, best_d, best_cost = (dx, dy), d, cost
         base = dict(pair_id=pid, n_cells=len(pc.cell), n_overlap=n_overlap, offset_m=offset, disagreement=d0,
-                    best_shift_cells=best, best_disagreement=best_d)
+                    best_shift_cells=best, best_disagreement=best_d, misfit=cost0, best_misfit=best_cost)
         both = np.isfinite(map_h) & np.isfinite(ph)
         s_med = float(np.median(np.sqrt(map_s[both] ** 2 + ps[both] ** 2)))
         if abs(offset) > cfg.k_sigma * s_med:
             return PairReport(accepted=False, reason="height_inconsistent", **base)
-        if best != (0, 0) and d0 >= cfg.min_disagreement and d0 >= cfg.shift_gain * best_d:
+        if best != (0, 0) and cost0 >= cfg.shift_gain * best_cost:
             return PairReport(accepted=False, reason="pose_inconsistent", **base)
         return PairReport(accepted=True, reason=None, **base)
 
-    def _fuse(self, pc: PairCells) -> None:
+    def _fuse(self, pc: PairCells, centre_m) -> None:
         slot = self._n[pc.cell] % self.config.reservoir
+        g = self.grid
+        jy, ix = np.divmod(pc.cell, g.nx)
+        self._off[pc.cell, slot] = np.hypot(g.x0_m + (ix + 0.5) * g.cell_m - centre_m[0],
+                                            g.y0_m + (jy + 0.5) * g.cell_m - centre_m[1])
         self._h[pc.cell, slot] = pc.height_m
         self._s[pc.cell, slot] = pc.sigma_m
         self._n[pc.cell] += 1
         self._max[pc.cell] = np.fmax(self._max[pc.cell], pc.height_m)
-        self._fused_h[pc.cell], self._fused_s[pc.cell] = self._estimate(pc.cell)
+        self._fused_h[pc.cell], self._own_s[pc.cell] = self._estimate(pc.cell)
+        self._add_relief(pc.cell)
+
+    def _add_relief(self, cells: np.ndarray) -> None:
+        """Refresh the fused sigma of ``cells`` and their neighbours: the own sigma and
+        ``relief_share`` of the local relief (the range of the fused heights over each cell and its 8
+        neighbours) in quadrature."""
+        g = self.grid
+        jy, ix = np.divmod(cells, g.nx)
+        j0, j1 = max(int(jy.min()) - 2, 0), min(int(jy.max()) + 3, g.ny)
+        i0, i1 = max(int(ix.min()) - 2, 0), min(int(ix.max()) + 3, g.nx)
+        win = (np.arange(j0, j1)[:, None] * g.nx + np.arange(i0, i1)[None, :])
+        h = self._fused_h[win]
+        fin = np.isfinite(h)
+        k = np.ones((3, 3), np.uint8)
+        hi = cv2.dilate(np.where(fin, h, np.float32(-1e9)), k, borderType=cv2.BORDER_REPLICATE)
+        lo = cv2.erode(np.where(fin, h, np.float32(1e9)), k, borderType=cv2.BORDER_REPLICATE)
+        relief = np.where(fin, hi - lo, np.nan) * np.float32(self.config.relief_share)
+        own = self._own_s[win]
+        self._fused_s[win] = np.sqrt(own * own + relief * relief)
 
 
 def _shifted(a: np.ndarray, dx: int, dy: int) -> np.ndarray:

@@ -96,6 +96,50 @@ def test_sigma_and_counts():
     assert np.allclose(s_own[twice & _floor_cells(f.grid)], 0.002 / np.sqrt(2), rtol=0.05)
 
 
+def test_a_cell_beside_a_step_states_the_step_in_its_sigma():
+    """The truth of an edge cell is its centre's height, on one side of the edge or the other: the
+    sigma holds relief_share of the local relief (fused range over the cell and its neighbours),
+    and a flat cell keeps its own sigma."""
+    f = _fuse(calibration(scale=0.5))
+    g, top = f.grid, BOXES[0][4]
+    box = _interior(g, BOXES[0], margin_cells=0)
+    rim = (cv2.dilate(box.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool) & f.valid
+           & (f.height_m < 0.5 * top))  # floor cells with a box cell next to them
+    assert rim.sum() >= 10
+    share = FusionConfig().relief_share
+    assert np.all(f.sigma_m[rim] >= 0.9 * share * top), f.sigma_m[rim]
+    assert np.allclose(f.sigma_m[(f.n_obs == 2) & _floor_cells(g)], FusionConfig().sigma_floor_m / np.sqrt(2), rtol=0.05)
+    flat = _fuse(calibration(scale=0.5), config=FusionConfig(relief_share=0.0)).sigma_m
+    assert np.nanmax(flat[rim]) < 0.1 * share * top  # the test has something to add
+
+
+def test_two_pairs_that_disagree_widen_the_sigma():
+    """Two pair medians 0.1 m apart: the map's sigma holds their scatter (not only their own sigmas)."""
+    cal = calibration(scale=0.5)
+    fusion = MapFusion(_grid(), cal, FusionConfig(floor_datum=False, k_sigma=1e3))
+    c = (1.8, 1.1, CAMERA_Z_M)
+    for z in (0.0, 0.1):  # a flat floor, then the same floor read 0.1 m higher
+        fusion.add_pair(result(depth_over_boxes(cal, c, []) - np.float32(z), c, cal=cal))
+    both = fusion.n_obs == 2
+    assert both.sum() > 100
+    assert np.all(fusion.sigma_m[both] >= 0.05), np.nanmin(fusion.sigma_m[both])
+
+
+def test_the_most_overhead_pair_gives_the_height():
+    """A cell two pairs see: the one looking more steeply down gives its height (an oblique view sees
+    side faces, and a surface it matches wrongly lands displaced by the error times its slant)."""
+    cal = calibration(scale=0.5)
+    fusion = MapFusion(_grid(), cal, FusionConfig(floor_datum=False, k_sigma=1e3, relief_share=0.0))
+    over, oblique = (1.2, 1.15, CAMERA_Z_M), (1.8, 1.15, CAMERA_Z_M)
+    fusion.add_pair(result(depth_over_boxes(cal, over, BOXES), over, cal=cal))
+    d = depth_over_boxes(cal, oblique, BOXES)
+    d = np.where(d < CAMERA_Z_M - 0.1, d + np.float32(0.05), d)  # the oblique pair reads the box 5 cm low
+    fusion.add_pair(result(d, oblique, cal=cal))
+    top = _interior(fusion.grid, BOXES[0]) & (fusion.n_obs == 2)
+    assert top.sum() >= 8
+    assert np.max(np.abs(fusion.height_m[top] - BOXES[0][4])) < EXACT_TOL_M, fusion.height_m[top]
+
+
 def test_a_slipped_pair_is_rejected_with_its_reason():
     cal = calibration(scale=0.5)
     # the counts say the camera stood 0.15 m (3 cells) west of where it rendered from
@@ -110,6 +154,16 @@ def test_a_slipped_pair_is_rejected_with_its_reason():
     ok = _fuse(cal, extra=[((1.4, 1.1, CAMERA_Z_M), (1.4, 1.1, CAMERA_Z_M), 1.0)]).reports[-1]
     assert ok.accepted and ok.reason is None, ok
     assert ok.datum_reason is None and abs(ok.datum_offset_px) < 1e-3 and ok.floor_share > 0.5
+
+
+def test_a_slip_that_few_cells_show_is_caught():
+    """A 3-cell slip where the shifted pair disagrees in 0.7 % of the overlap (one slab's edges in
+    view, the rest bare floor): ranked by every cell's fit, the slip's shift still fits clearly best."""
+    cal = calibration(scale=0.5)
+    rep = _fuse(cal, extra=[((2.6, 1.5, CAMERA_Z_M), (2.45, 1.5, CAMERA_Z_M), 1.0)]).reports[-1]
+    assert rep.disagreement < 0.01, rep  # the case: few cells show it
+    assert not rep.accepted and rep.reason == "pose_inconsistent", rep
+    assert rep.best_shift_cells == (3, 0), rep
 
 
 def test_a_pair_with_a_wrong_baseline_scale_is_rejected():

@@ -10,7 +10,11 @@ pedestals' shadow: 0.45x as bright as where these bounds were first met). About 
 The floor is the scenario's cluttered one (five listed objects and about a hundred seeded goods; 20
 true obstacles inside this window). The sensor met the height bounds with four objects in the
 window (RMSE 7.1 mm, p95 12.5 mm, 2-sigma 0.94, the floor reference and the occluded band); among the
-goods it does not yet: the misses are strict xfails with the measured figures (:data:`CLUTTER`).
+goods the heights do not yet: the misses are strict xfails with the measured figures
+(:data:`CLUTTER`). The goods are uniform (untextured) on a textured floor: the matcher's disparity
+on their tops and edges is pulled toward the floor's (a 0.12 m tray top 0.9 px low, 0.8 m goods
+read as floor several cells in), which no choice among the pairs' cell medians undoes (the best pair
+per cell, chosen with the truth, would still give 29.8 mm; the most overhead pair gives 32.3 mm). The stated sigma holds those edges (2-sigma coverage passes).
 """
 from __future__ import annotations
 
@@ -76,10 +80,10 @@ def test_every_healthy_pair_is_accepted(run):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="half resolution, cluttered floor: rejected as pose_inconsistent, but the "
-                   "overlap's best shift is (-3, -1) cells, not the slip's (-3, 0)")
 def test_a_slipped_repeat_of_a_healthy_pair_is_caught_as_slip():
-    """Half resolution: the centre stop, a far stop, the centre stop again with the slipped count."""
+    """Half resolution: the centre stop, a far stop, the centre stop again with the slipped count.
+    Ranked by the share of cells beyond k sigma the best shift was (-3, -1): 2 disagreeing cells of
+    765 against 4 of 797 at (-3, 0); the truncated mean squared residual ranks every cell's fit."""
     exp, _ = load_map_scenario(SCENARIO)
     exp = with_quick(exp)
     plan = _window_plan(exp)
@@ -92,13 +96,14 @@ def test_a_slipped_repeat_of_a_healthy_pair_is_caught_as_slip():
 
 
 @pytest.mark.slow
-@_misses("p95 56.0 mm vs <= 20 mm (smooth cells 14.6 mm RMSE)")
+@_misses("p95 54.0 mm vs <= 20 mm (56.0 with the median of all pairs; seeds 1, 2: 61.7, 45.3)")
 def test_height_p95(scores):
     assert scores.p95_m["all"] <= 0.020
 
 
 @pytest.mark.slow
-@_misses("RMSE 37.3 mm vs <= 10 mm (14.6 mm over the smooth cells: the error is at the goods' edges)")
+@_misses("RMSE 32.3 mm vs <= 10 mm (15.8 mm over the smooth cells: the error is at the goods' edges; "
+         "37.3 with the median of all pairs; seeds 1, 2: 64.8, 56.0)")
 def test_height_rmse(scores):
     assert scores.rmse_m["all"] <= 0.010
 
@@ -117,8 +122,8 @@ def test_obstacles_found(scores):
 
 
 @pytest.mark.slow
-@_misses("2-sigma coverage 0.827 vs 0.9-0.99 (the stated sigma does not hold the edge errors)")
 def test_sigma_is_calibrated(scores):
+    """The stated sigma holds the goods' edges (the relief term): 0.942, 0.939, 0.933 on seeds 0-2 of this window (0.83, 0.81, 0.85 without)."""
     assert 0.9 <= scores.coverage_2sigma <= 0.99
 
 
