@@ -280,10 +280,11 @@ class MotionStereo:
         # residual horizontal offset from the rotation about the rectified vertical axis
         cov_rect = rect.R_rect @ rot.cov @ rect.R_rect.T
         sigma_eps = float(cal.fx_px * np.sqrt(max(cov_rect[1, 1], 1e-18)))
-        staff, staff_ref = self._staff(prep, rect, R)
+        floor = self._floor(disp_r, rect, prep.encoder_b, sigma_eps)
+        # the staff's period ambiguity is resolved about the disparity predicted with the floor's offset
+        staff, staff_ref = self._staff(prep, rect, R, float(floor.coef_px[0]) if floor else 0.0)
         refs = [staff_ref] if staff_ref is not None else []
         refs += [r for r in (self._board_reference(b) for b in paired) if r is not None]
-        floor = self._floor(disp_r, rect, prep.encoder_b, sigma_eps)
         if floor:
             refs.append(floor.as_reference(cal))
             # On a bare floor the rotation fit is degenerate and can miss by many of its own
@@ -325,24 +326,29 @@ class MotionStereo:
                             camera_centre_crane_m=centre, rotation_sigma_rad=tuple(float(v) for v in sig),
                             n_features=rot.n_matches)
 
-    def _staff(self, prep: _Prepared, rect, R: np.ndarray):
+    def _staff(self, prep: _Prepared, rect, R: np.ndarray, offset_px: float = 0.0):
         """Read the levelling staff: band edges found in each original image, carried analytically.
 
         The edges are located on each image's own pixel grid and only their coordinates are moved
         into the rectified frame (as the marker corners are): resampling the image first would bias
-        them (see :func:`sensors.stereo.staff.staff_from_edges`).
+        them (see :func:`sensors.stereo.staff.staff_from_edges`). The band period leaves the staff's
+        disparity ambiguous by whole periods; the reading is taken nearest the encoders' disparity
+        plus ``offset_px``, the disparity offset that the floor measured (0 without a floor). A
+        rotation fit that misses by more than half a period (4.8 px per band pair at 8.5 m and a
+        1024 px focal length, against a crane tolerance of 3 mrad = 3 px) would otherwise lock the
+        staff a period off, and the staff, the most precise reference, would overrule the floor.
         """
         cal = self.cal
         if cal.staff_graduation_m is None:
             return None, None
-        reading, edges = self._read_staff(prep, rect, R)
+        reading, edges = self._read_staff(prep, rect, R, offset_px)
         if isinstance(reading, NoMeasurement):
             return reading, None
         x = (np.concatenate(edges[0]) - (cal.cx_px - 0.5)) / cal.fx_px
         return reading, ScaleReading("staff", cal.staff_graduation_m, reading.period_px, reading.ratio,
                                      reading.sigma_ratio, gain=float(np.mean(1.0 + x * x)))
 
-    def _read_staff(self, prep: _Prepared, rect, R: np.ndarray):
+    def _read_staff(self, prep: _Prepared, rect, R: np.ndarray, offset_px: float):
         cal = self.cal
         # the staff lies along crane x; it helps only if the baseline runs along it, and then it
         # lies along the rectified rows
@@ -352,7 +358,7 @@ class MotionStereo:
                                  f"the staff's direction in the rectified image is {np.round(staff_dir, 3).tolist()}"), None
         floor_z = float(cal.camera_origin_crane_m[2])
         p_pred = cal.fx_px * cal.staff_graduation_m / floor_z
-        d_pred = prep.encoder_b * p_pred / cal.staff_graduation_m
+        d_pred = prep.encoder_b * p_pred / cal.staff_graduation_m + offset_px
         edges, band = [], None
         for img, R_cam, R_param in ((prep.g1, np.eye(3), None if rect.first_identity else rect.R_rect),
                                     (prep.g2, R, rect.R_second)):

@@ -80,3 +80,31 @@ def test_bare_floor_depth_is_the_calibrated_height_whatever_the_rotation(wy_mrad
     z = float(np.nanmedian(r.depth_m))
     assert abs(z / cal.camera_origin_crane_m[2] - 1.0) < FLOOR_DEPTH_TOL, z
     assert "floor" in r.baseline.references
+
+
+#: A rotation fit that misses the turn about the image's vertical axis by this much at a small stated
+#: sigma (a rendered coil-store pair with 201 corners: 4.1 mrad at 0.7 mrad): 4.3 px of offset here,
+#: more than half the drawn staff's band-pair period (7.5 px).
+MISSED_WY_RAD = 4e-3
+
+
+def test_the_staff_follows_the_floor_when_the_rotation_fit_misses_by_more_than_half_its_period(monkeypatch):
+    """The staff's whole-period ambiguity is resolved about the floor's offset: resolved about the
+    encoders' disparity alone it locks a period off, and, the most precise reference, it overrules
+    the floor (the old sensor kept the staff alone and ranged the floor 11.5 % short)."""
+    from sensors.stereo import rectify
+
+    fit = rectify.estimate_rotation
+
+    def missed(*args, **kwargs):
+        r = fit(*args, **kwargs)
+        return rectify.RotationEstimate(r.rotation_rad + np.array([0.0, MISSED_WY_RAD, 0.0]), r.cov, r.n_matches, r.rms_px)
+
+    monkeypatch.setattr(rectify, "estimate_rotation", missed)
+    cal = S.calibration(disparity_range_px=(0, 96))
+    p = S.draw_pair(scene=S.Scene(marker_centres_m=(), staff=True), baseline_m=MAP_BASELINE_M, cal=cal)
+    r = MotionStereo(cal).measure(p.first, p.second)
+    assert r, r
+    assert {"staff", "floor"} <= set(r.baseline.references), r.baseline
+    z = float(np.nanmedian(r.depth_m))
+    assert abs(z / cal.camera_origin_crane_m[2] - 1.0) < FLOOR_DEPTH_TOL, z
