@@ -25,6 +25,16 @@ from sensors.stereo.contract import StereoCalibration
 
 #: Corners tracked across the pair (at most).
 TRACK_MAX_POINTS = 300
+#: A corner's weaker structure-tensor eigenvalue must reach this share of the strongest corner's ...
+CORNER_QUALITY = 0.01
+#: ... or, where that is the lower bar, this many times ``(sigma_n / 255)^2`` (the image noise
+#: ``sigma_n`` [DN of the 8-bit image]; on pure noise the weaker eigenvalue is 0.5 of it in the
+#: median and 2 at most). A bright checkerboard or staff in view puts its corners 10^4 times above
+#: the noise, and then 1 % of it leaves too few floor corners (26 on a coil-store stop at 8.5 m,
+#: where a bare floor gives 60-90); 60 to 100 keep every paper-lab pair as it was.
+CORNER_NOISE_FACTOR = 100.0
+#: Immerkaer's noise estimator: sigma = sqrt(pi / 2) / 6 * mean |I * L| for this Laplacian mask L.
+_NOISE_MASK = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32)
 #: Lucas-Kanade window [px] and pyramid levels above full resolution (level 2 halves twice, so a
 #: 15 px window follows the up to 32 px of disparity from a mid-range start).
 TRACK_WINDOW_PX = 15
@@ -81,7 +91,8 @@ def track(first_u8: np.ndarray, second_u8: np.ndarray, flow_guess_px: np.ndarray
     """
     win = (TRACK_WINDOW_PX, TRACK_WINDOW_PX)
     half = cv2.pyrDown(first_u8)
-    pts = cv2.goodFeaturesToTrack(half, maxCorners=max_points, qualityLevel=0.01, minDistance=6, blockSize=5)
+    pts = cv2.goodFeaturesToTrack(half, maxCorners=max_points, qualityLevel=corner_quality(half), minDistance=6,
+                                  blockSize=5)
     if pts is None:
         return np.empty((0, 2), np.float32), np.empty((0, 2), np.float32)
     p1 = (pts.reshape(-1, 2) * 2.0).astype(np.float32)
@@ -99,6 +110,25 @@ def track(first_u8: np.ndarray, second_u8: np.ndarray, flow_guess_px: np.ndarray
     ok = (st.ravel() == 1) & (st2.ravel() == 1) & (fb < FB_MAX_PX)
     ok &= (p2[:, 0] >= 0) & (p2[:, 0] <= w - 1) & (p2[:, 1] >= 0) & (p2[:, 1] <= h - 1)
     return p1[ok], p2[ok]
+
+
+def image_noise_dn(img_u8: np.ndarray) -> float:
+    """The image noise sigma [DN] by Immerkaer's estimator (texture raises it a little: conservative)."""
+    if min(img_u8.shape) < 3:
+        return 0.0
+    lap = cv2.filter2D(img_u8.astype(np.float32), -1, _NOISE_MASK)[1:-1, 1:-1]
+    return float(np.sqrt(np.pi / 2) / 6 * np.mean(np.abs(lap)))
+
+
+def corner_quality(img_u8: np.ndarray) -> float:
+    """``qualityLevel`` for :func:`cv2.goodFeaturesToTrack` on ``img_u8``: :data:`CORNER_QUALITY` of
+    the strongest corner, lowered to :data:`CORNER_NOISE_FACTOR` times the noise's eigenvalue scale
+    where a few very strong corners would set the bar far above the texture."""
+    strongest = float(cv2.cornerMinEigenVal(img_u8, 5).max())
+    if strongest <= 0:
+        return CORNER_QUALITY
+    noise_bar = CORNER_NOISE_FACTOR * (image_noise_dn(img_u8) / 255.0) ** 2
+    return float(min(CORNER_QUALITY, max(noise_bar / strongest, 1e-4)))
 
 
 def normalised(points_px: np.ndarray, cal: StereoCalibration) -> np.ndarray:
