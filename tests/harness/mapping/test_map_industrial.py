@@ -38,16 +38,20 @@ def test_the_scan_sees_goods_of_the_store_from_8_5_m(run):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="RMSE 0.276 m (3.2 % of 8.5 m; smooth cells 0.241 m, p95 0.10 m) vs "
-                                       "0.3 % = 25.5 mm; one of 4 stops too_few_features")
+@pytest.mark.xfail(strict=True, reason="RMSE 0.276 m (3.2 % of 8.5 m; smooth cells 0.242 m, p95 0.39 m) vs "
+                                       "0.3 % = 25.5 mm, all 4 stops measured: 70 % of the squared error is the "
+                                       "three boards on 2.3-4.1 m pedestals (the floor under a board is seen "
+                                       "obliquely, the board itself barely matched: its cells read floor), 13 % "
+                                       "the coils' textureless tops (the matcher pulls them 3.5 px toward the floor)")
 def test_height_rmse_within_0p3_percent_of_the_camera_height(run):
     exp, r = run
     assert r.scores.rmse_m["all"] <= RMSE_SHARE_OF_HEIGHT * footprint_half_m(exp)[2]
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="obstacles >= 0.2 m: recall 0.857, precision 0.364 vs 0.99 (82 estimated "
-                                       "for 15 true)")
+@pytest.mark.xfail(strict=True, reason="obstacles >= 0.2 m: recall 1.0, precision 0.629 vs 0.99 (90 estimated "
+                                       "for 15 true; 23 of them on free floor, 1-3 cells at 0.10-0.24 m: the height "
+                                       "tail at 1-5 cm cell sigma over 31 700 floor cells)")
 def test_obstacles_of_20_cm_found(run):
     _, r = run
     assert r.scores.recall["ge20cm"] >= 0.99 and r.scores.precision["ge20cm"] >= 0.99
