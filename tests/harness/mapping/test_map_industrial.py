@@ -34,6 +34,8 @@ def test_the_scan_sees_goods_of_the_store_from_8_5_m(run):
     exp, r = run
     assert footprint_half_m(exp)[2] == pytest.approx(8.5, abs=0.05)
     assert len(r.plan.stops) == 4 and r.scores.counts["true_obstacles"] >= 12
+    # every stop measures: a bright board in view once left a stop with 26 tracked corners
+    assert not r.no_measurement, r.no_measurement
     assert r.seen[np.isfinite(r.truth.height_m)].mean() > 0.8
 
 
@@ -41,7 +43,7 @@ def test_the_scan_sees_goods_of_the_store_from_8_5_m(run):
 @pytest.mark.xfail(strict=True, reason="RMSE 0.276 m (3.2 % of 8.5 m; smooth cells 0.242 m, p95 0.39 m) vs "
                                        "0.3 % = 25.5 mm, all 4 stops measured: 70 % of the squared error is the "
                                        "three boards on 2.3-4.1 m pedestals (the floor under a board is seen "
-                                       "obliquely, the board itself barely matched: its cells read floor), 13 % "
+                                       "obliquely, the board itself barely matched: its cells read floor), 15 % "
                                        "the coils' textureless tops (the matcher pulls them 3.5 px toward the floor)")
 def test_height_rmse_within_0p3_percent_of_the_camera_height(run):
     exp, r = run
@@ -49,9 +51,15 @@ def test_height_rmse_within_0p3_percent_of_the_camera_height(run):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="obstacles >= 0.2 m: recall 1.0, precision 0.629 vs 0.99 (90 estimated "
-                                       "for 15 true; 23 of them on free floor, 1-3 cells at 0.10-0.24 m: the height "
-                                       "tail at 1-5 cm cell sigma over 31 700 floor cells)")
-def test_obstacles_of_20_cm_found(run):
+def test_obstacles_of_20_cm_are_all_found(run):
     _, r = run
-    assert r.scores.recall["ge20cm"] >= 0.99 and r.scores.precision["ge20cm"] >= 0.99
+    assert r.scores.recall["ge20cm"] >= 0.99
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="obstacles >= 0.2 m: precision 0.629 vs 0.99 (90 estimated for 15 true; "
+                                       "23 of them on free floor, 1-3 cells at 0.10-0.24 m, each seen by one pair: "
+                                       "the height tail at 1-5 cm cell sigma over 31 700 floor cells)")
+def test_obstacles_of_20_cm_found_without_false_ones(run):
+    _, r = run
+    assert r.scores.precision["ge20cm"] >= 0.99
