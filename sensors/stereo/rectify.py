@@ -31,7 +31,8 @@ CORNER_QUALITY = 0.01
 #: ``sigma_n`` [DN of the 8-bit image]; on pure noise the weaker eigenvalue is 0.5 of it in the
 #: median and 2 at most). A bright checkerboard or staff in view puts its corners 10^4 times above
 #: the noise, and then 1 % of it leaves too few floor corners (26 on a coil-store stop at 8.5 m,
-#: where a bare floor gives 60-90); 60 to 100 keep every paper-lab pair as it was.
+#: where the other stops give 48-62; with this bar 64-102). 100 keeps all ten paper-lab mapping pairs
+#: at the 1 % bar; 60 lowered it on three of them, 30 on nine and cost obstacle precision there.
 CORNER_NOISE_FACTOR = 100.0
 #: Immerkaer's noise estimator: sigma = sqrt(pi / 2) / 6 * mean |I * L| for this Laplacian mask L.
 _NOISE_MASK = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32)
