@@ -40,7 +40,7 @@ def test_the_scan_sees_goods_of_the_store_from_8_5_m(run):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="RMSE 0.276 m (3.2 % of 8.5 m; smooth cells 0.242 m, p95 0.39 m) vs "
+@pytest.mark.xfail(strict=True, reason="RMSE 0.274 m (3.2 % of 8.5 m; smooth cells 0.244 m, p95 0.38 m) vs "
                                        "0.3 % = 25.5 mm, all 4 stops measured: 70 % of the squared error is the "
                                        "three boards on 2.3-4.1 m pedestals (the floor under a board is seen "
                                        "obliquely, the board itself barely matched: its cells read floor), 15 % "
@@ -57,9 +57,10 @@ def test_obstacles_of_20_cm_are_all_found(run):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="obstacles >= 0.2 m: precision 0.629 vs 0.99 (90 estimated for 15 true; "
-                                       "23 of them on free floor, 1-3 cells at 0.10-0.24 m, each seen by one pair: "
-                                       "the height tail at 1-5 cm cell sigma over 31 700 floor cells)")
+@pytest.mark.xfail(strict=True, reason="obstacles >= 0.2 m: precision 0.538 vs 0.99 (111 estimated for 15 true; "
+                                       "0.629 and 90 before the height came from the most overhead pair: the false "
+                                       "ones are 1-3-cell floor blips at 0.10-0.24 m, each seen by one pair: the "
+                                       "height tail at 1-5 cm cell sigma over 31 700 floor cells)")
 def test_obstacles_of_20_cm_found_without_false_ones(run):
     _, r = run
     assert r.scores.precision["ge20cm"] >= 0.99
