@@ -85,13 +85,51 @@ def hazy_hall():
         "render.resolution_scale=0.125", "haze.enabled=true", "haze.visibility_m=20.0"]))
 
 
-def test_hazy_hall_matches_volpath_with_less_noise(hazy_hall):
+#: The hall's bias check: |z| bound on the image mean, and the largest standard error of the
+#: HazePath / volpath ratio it may have (a 1 % bias then shows as z >= 4).
+HALL_MAX_Z = 4.0
+HALL_MAX_RATIO_SE = 0.0025
+
+
+def _seed_means(scene, integrator, *, spp: int, seeds: range) -> np.ndarray:
+    """The image mean (pixels and channels) of one render per seed."""
+    return np.array([render(scene, spp=spp, seed=s, integrator=integrator).mean(dtype=np.float64) for s in seeds])
+
+
+@pytest.mark.slow
+def test_hazy_hall_mean_matches_volpath():
+    """HazePath's hall image mean against volpath's, the noise from the spread across seeds.
+
+    Not a block z-test of two renders each: volpath's next-event estimate from a free-flight point
+    near a point or spot lamp goes as 1/r^2, so its samples have a tail of index 3/2 (Hill
+    estimate 1.4-1.7 on its pixels) and no finite variance. A block's mean and its within-render
+    variance estimate then rise together (correlation 0.8-0.9 over seed pairs): at 40x30, depth
+    3, 1024 spp, 16 pairs, that test's block z had mean +0.62 and 4.7 % of the blocks above 3
+    (Gaussian: 0.13 %) where the image means agree within 0.16 % ± 0.12 % (64 volpath seeds, 32
+    HazePath's, 1024 spp each). Here the statistic is the image mean, whose per-seed spread is
+    measured; at these counts, drawn as subsets of those 96 renders: |z| > 3.5 in 0.9 % of draws,
+    and a ±1 % bias gave z 6.3 ± 1.9 / -4.4 ± 0.8. Depth 3: the scattering orders beyond the
+    first through the loop, at a third of depth 8's cost per seed."""
+    r = HallRenderer(load_preset("paper-lab", overrides=[
+        "render.resolution_scale=0.0625", "haze.enabled=true", "haze.visibility_m=20.0"]))
+    ours = volumetric.for_scene(r.scene, {"type": "volpath", "max_depth": 3})
+    ref = backend.mitsuba().load_dict({"type": "volpath", "max_depth": 3})
+    a = _seed_means(r.scene, ours, spp=1024, seeds=range(100, 106))
+    b = _seed_means(r.scene, ref, spp=1024, seeds=range(200, 224))
+    var_a, var_b = a.var(ddof=1) / len(a), b.var(ddof=1) / len(b)
+    ratio = a.mean() / b.mean()
+    ratio_se = ratio * math.sqrt(var_a / a.mean() ** 2 + var_b / b.mean() ** 2)
+    assert ratio_se < HALL_MAX_RATIO_SE, f"the check lost its power: ratio SE {ratio_se:.4f}"
+    z = (a.mean() - b.mean()) / math.sqrt(var_a + var_b)
+    assert abs(z) < HALL_MAX_Z, f"HazePath / volpath = {ratio:.4f} ± {ratio_se:.4f} (z {z:.2f})"
+
+
+def test_hazy_hall_has_less_noise_than_volpath(hazy_hall):
+    """The noise of the hall at max_depth 8 (its bias: test_hazy_hall_mean_matches_volpath)."""
     r = hazy_hall
     assert r.integrator is not None and r.integrator.to_string().startswith("HazePath"), r.integrator_name
     ours = _pair(r.scene, r.integrator, spp=64)
     ref = _pair(r.scene, None, spp=64)
-    z = _block_z(ours, ref)
-    assert np.abs(z).max() < MAX_BLOCK_Z
     # Measured 0.49 (0.56 with Russian roulette from vertex 4): the multiply scattered light
     # (max_depth 8) keeps half of volpath's noise; at max_depth 2 the noise falls tenfold
     # (test_single_scattering_hall_noise_is_a_tenth_of_volpath's).
