@@ -2,11 +2,13 @@
 
 Unbiasedness as for DiffusePath (tests/harness/test_integrators.py): block z-tests of the two
 estimators of the same path-length-limited transport, the noise measured from two seeds each, at
-several visibilities and depths; then analytic checks (Beer-Lambert, an absorbing layer) that need
-no reference renderer at all. Koschmieder's check (test_haze_render) needs a haze layer under a
-null-BSDF boundary, which HazePath does not cover: it stays with volpath (tested below). Without the
-boundary it does not hold in Mitsuba: the sun sits at a distance that grows with a point's distance
-from the scene's centre (2 |p - c|, measured), so an endless haze is not uniformly lit.
+several visibilities and depths (the hall: its image mean against volpath's, the noise from the
+spread across seeds, see test_hazy_hall_mean_matches_volpath); then analytic checks (Beer-Lambert,
+an absorbing layer) that need no reference renderer at all. Koschmieder's check (test_haze_render)
+needs a haze layer under a null-BSDF boundary, which HazePath does not cover: it stays with volpath
+(tested below). Without the boundary it does not hold in Mitsuba: the sun sits at a distance that
+grows with a point's distance from the scene's centre (2 |p - c|, measured), so an endless haze is
+not uniformly lit.
 """
 from __future__ import annotations
 
@@ -102,20 +104,24 @@ def test_hazy_hall_mean_matches_volpath():
 
     Not a block z-test of two renders each: volpath's next-event estimate from a free-flight point
     near a point or spot lamp goes as 1/r^2, so its samples have a tail of index 3/2 (Hill
-    estimate 1.4-1.7 on its pixels) and no finite variance. A block's mean and its within-render
-    variance estimate then rise together (correlation 0.8-0.9 over seed pairs): at 40x30, depth
-    3, 1024 spp, 16 pairs, that test's block z had mean +0.62 and 4.7 % of the blocks above 3
-    (Gaussian: 0.13 %) where the image means agree within 0.16 % ± 0.12 % (64 volpath seeds, 32
-    HazePath's, 1024 spp each). Here the statistic is the image mean, whose per-seed spread is
-    measured; at these counts, drawn as subsets of those 96 renders: |z| > 3.5 in 0.9 % of draws,
-    and a ±1 % bias gave z 6.3 ± 1.9 / -4.4 ± 0.8. Depth 3: the scattering orders beyond the
-    first through the loop, at a third of depth 8's cost per seed."""
+    estimate 1.4-1.7 on its pixels; HazePath's 1.9-2.6) and no finite variance. A block's mean and
+    its within-render variance estimate then rise together (correlation 0.8-0.9 over seed pairs):
+    at 40x30, depth 3, 1024 spp, 16 pairs, that test's block z had mean +0.62 and 4.7 % of the
+    blocks above 3 (Gaussian: 0.13 %) where the image means agree within 0.16 % ± 0.12 % (64
+    volpath seeds, 32 HazePath's, 1024 spp each). Here the statistic is the image mean, whose
+    per-seed spread is measured. At these counts, drawn as subsets of those 96 renders: ratio SE
+    0.19 % (above the cap in 0 of 4000 draws), |z| > 4 in 0.3 % of draws (0.1 % with the 0.16 %
+    offset taken out), and a +1 % / -1 % bias is caught in 98 % / 80 % (z 6.5 / -4.6 on average;
+    volpath's heavy tail keeps its means low, so the test is weaker against a low HazePath).
+    Depth 3: the scattering orders beyond the first through the loop, at less than a third of
+    depth 8's cost per seed for volpath's noise (at depth 8 its per-seed spread is 1.5 % at 1024
+    spp against 0.93 % at depth 3)."""
     r = HallRenderer(load_preset("paper-lab", overrides=[
         "render.resolution_scale=0.0625", "haze.enabled=true", "haze.visibility_m=20.0"]))
     ours = volumetric.for_scene(r.scene, {"type": "volpath", "max_depth": 3})
     ref = backend.mitsuba().load_dict({"type": "volpath", "max_depth": 3})
-    a = _seed_means(r.scene, ours, spp=1024, seeds=range(100, 106))
-    b = _seed_means(r.scene, ref, spp=1024, seeds=range(200, 224))
+    a = _seed_means(r.scene, ours, spp=1024, seeds=range(100, 104))
+    b = _seed_means(r.scene, ref, spp=1024, seeds=range(200, 228))
     var_a, var_b = a.var(ddof=1) / len(a), b.var(ddof=1) / len(b)
     ratio = a.mean() / b.mean()
     ratio_se = ratio * math.sqrt(var_a / a.mean() ** 2 + var_b / b.mean() ** 2)
@@ -125,7 +131,7 @@ def test_hazy_hall_mean_matches_volpath():
 
 
 def test_hazy_hall_has_less_noise_than_volpath(hazy_hall):
-    """The noise of the hall at max_depth 8 (its bias: test_hazy_hall_mean_matches_volpath)."""
+    """The noise of the hall at max_depth 8 (its bias, at max_depth 3: test_hazy_hall_mean_matches_volpath)."""
     r = hazy_hall
     assert r.integrator is not None and r.integrator.to_string().startswith("HazePath"), r.integrator_name
     ours = _pair(r.scene, r.integrator, spp=64)
