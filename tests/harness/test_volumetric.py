@@ -108,7 +108,8 @@ def test_hazy_hall_mean_matches_volpath():
     its within-render variance estimate then rise together (correlation 0.8-0.9 over seed pairs):
     at 40x30, depth 3, 1024 spp, 16 pairs, that test's block z had mean +0.62 and 4.7 % of the
     blocks above 3 (Gaussian: 0.13 %) where the image means agree within 0.16 % ± 0.12 % (64
-    volpath seeds, 32 HazePath's, 1024 spp each). Here the statistic is the image mean, whose
+    volpath seeds, 32 HazePath's, 1024 spp each); at depth 8 within 0.09 % ± 0.19 %, with block z
+    mean +0.72, 6.8 % above 3 and a largest 5.15 (the bound was 4.5). Here the statistic is the image mean, whose
     per-seed spread is measured. At these counts, drawn as subsets of those 96 renders: ratio SE
     0.19 % (above the cap in 0 of 4000 draws), |z| > 4 in 0.3 % of draws (0.1 % with the 0.16 %
     offset taken out), and a +1 % / -1 % bias is caught in 98 % / 80 % (z 6.5 / -4.6 on average;
