@@ -29,7 +29,7 @@ import numpy as np
 from harness.io.atomic import atomic_directory, write_json
 from harness.mapping.run import MapRun
 from harness.report.html import CSS, escape, num, pyplot
-from sensors.stereo.map_output import export_map_ply, obstacle_map, save_height_png
+from sensors.stereo.map_output import export_map_ply, save_height_png
 
 #: Colour range of the error image [m] (symmetric).
 ERROR_RANGE_M = 0.05
@@ -86,7 +86,7 @@ def _coverage_image(path: Path, run: MapRun, footprint) -> None:
 
 
 def summary(run: MapRun, *, scenario: str, quick: bool, footprint) -> dict:
-    labels, obs = obstacle_map(run.fusion.height_m, run.plan.grid, threshold_m=run.plan.obstacle_threshold_m)
+    labels, obs = run.plan.obstacles(run.fusion.height_m)
     return {"format": 1, "scenario": scenario, "quick": quick, "metrics": run.scores.as_metrics(),
             "counts": run.scores.counts, "grid": asdict(run.plan.grid), "stops": [list(s) for s in run.plan.stops],
             "scan": {"stereo_footprint_m": [list(map(float, a)) for a in footprint], "seen_cells": int(run.seen.sum()),

@@ -17,6 +17,8 @@ key                     meaning                                                 
                         (one number, or [along x, along y])
 ``stops``               explicit stops ``[[trolley_x, bridge_y], ...]`` (replace the raster) m
 ``obstacle_threshold_m``  a cell higher than this above the floor is occupied               m
+``obstacle_min_width_m``  the least obstacle width the planner needs (default 0.1): smaller   m
+                        groups of occupied cells are no obstacle (:func:`.map_output.obstacle_map`)
 ======================  ==================================================================  =====
 
 The section is optional: without it the raster covers the whole floor the crane can reach. The
@@ -58,13 +60,14 @@ from scenes.hall import moving_transforms
 from scenes.placement import scene_objects
 from scenes.rig import CranePose, camera_pose, camera_spec, reference_pose, rope_length
 from sensors.common import EncoderCounts, Frame
+from sensors.stereo.map_output import obstacle_map
 from sensors.stereo.mapping import FusionConfig, MapFusion, MapGrid
 
 #: Truth sub-rays per cell side (step cells: sub-rays differ by more than STEP_TOL_M).
 TRUTH_SUPERSAMPLE = 3
 STEP_TOL_M = 0.01
 PLAN_KEYS = ("cell_m", "x_range_m", "y_range_m", "scan_x_m", "scan_y_m", "overlap", "stops",
-             "obstacle_threshold_m")
+             "obstacle_threshold_m", "obstacle_min_width_m")
 #: Least share of a stereo footprint that neighbouring stops share (the even spacing adds to it).
 DEFAULT_OVERLAP = 0.02
 #: The stereo camera keeps this far inside the hall's walls [m] (a camera must be inside the hall).
@@ -76,6 +79,12 @@ class MapPlan:
     grid: MapGrid
     stops: tuple[tuple[float, float], ...]
     obstacle_threshold_m: float = 0.03
+    obstacle_min_width_m: float = 0.1
+
+    def obstacles(self, height_m: np.ndarray):
+        """The production obstacle map of a fused height map under this plan (label image, list)."""
+        return obstacle_map(height_m, self.grid, threshold_m=self.obstacle_threshold_m,
+                            min_width_m=self.obstacle_min_width_m)
 
 
 def footprint_half_m(exp: Experiment) -> tuple[float, float, float]:
@@ -163,7 +172,8 @@ def plan_from_mapping(section: dict, exp: Experiment) -> MapPlan:
         scan_x = section.get("scan_x_m", (max(xr[0], fx0), min(xr[1], fx1)))
         scan_y = section.get("scan_y_m", (max(yr[0], fy0), min(yr[1], fy1)))
         stops = raster_stops(exp, scan_x, scan_y, section.get("overlap", DEFAULT_OVERLAP))
-    return MapPlan(grid, tuple(stops), float(section.get("obstacle_threshold_m", 0.03)))
+    return MapPlan(grid, tuple(stops), float(section.get("obstacle_threshold_m", 0.03)),
+                   float(section.get("obstacle_min_width_m", 0.1)))
 
 
 def stop_poses(exp: Experiment, stop: tuple[float, float], k: int) -> tuple[list[CranePose], list[CameraPose]]:
@@ -262,7 +272,7 @@ def run_map(exp: Experiment, plan: MapPlan, *, config: FusionConfig | None = Non
     labels, names = truth.obstacle_labels(plan.obstacle_threshold_m)
     scores = score_map(truth.height_m, fusion.height_m, fusion.sigma_m, seen=seen, true_labels=labels,
                        step_cells=truth.step_cells(STEP_TOL_M), cell_m=plan.grid.cell_m,
-                       threshold_m=plan.obstacle_threshold_m,
+                       threshold_m=plan.obstacle_threshold_m, occupied=plan.obstacles(fusion.height_m)[0] > 0,
                        time_per_pair_ms=float(np.median(fuse_ms)) if fuse_ms else float("nan"))
     table = [{"name": o.name, "kind": o.kind, "key": o.key, **o.info} for o in scene_objects(scn)]
     return MapRun(plan, fusion, truth, seen, scores, fuse_ms, sense_ms, missing, render_s, names, table)

@@ -18,7 +18,9 @@ outlier_share          share of scored cells with ``|h - h_gt| > 3 sigma`` [1]
 coverage_2sigma        share of scored cells with ``|h - h_gt| <= 2 sigma`` [1] (Gaussian: 0.95)
 obstacle recall        true obstacles (truth components above the threshold, at least half seen)
                        that an estimated obstacle touches (8-neighbourhood), per size class [1]
-obstacle precision     estimated obstacles that touch a true one, per size class of the true one
+obstacle precision     estimated obstacles (groups of ``occupied`` cells: the map's own obstacle
+                       decision, by default its cells above the threshold) that touch a true one,
+                       per size class of the true one
                        (an estimate touching none counts against every class) [1]
 free_space_false_alarm share of truly free seen cells (below the threshold, more than one cell
                        from any true obstacle) that the map marks occupied [1]
@@ -142,9 +144,10 @@ def _unseen_known_share(est: np.ndarray, seen: np.ndarray) -> float:
 
 
 def score_map(height_true_m, height_est_m, sigma_m, *, seen, step_cells, cell_m: float, threshold_m: float,
-              time_per_pair_ms: float = float("nan"), true_labels=None) -> MapScores:
+              time_per_pair_ms: float = float("nan"), true_labels=None, occupied=None) -> MapScores:
     """Score a fused map (module docstring). ``seen`` and ``step_cells`` are boolean (ny, nx),
-    ``true_labels`` an optional int (ny, nx) obstacle label image."""
+    ``true_labels`` an optional int (ny, nx) obstacle label image, ``occupied`` the map's own
+    boolean (ny, nx) obstacle cells (None: every estimated cell above ``threshold_m``)."""
     gt = float_array("height_true_m", height_true_m)
     est = float_array("height_est_m", height_est_m)
     sig = float_array("sigma_m", sigma_m)
@@ -168,7 +171,11 @@ def score_map(height_true_m, height_est_m, sigma_m, *, seen, step_cells, cell_m:
     n = int(both.sum())
     outl = float(np.mean(e > 3 * s)) if n else float("nan")
     cov2 = float(np.mean(e <= 2 * s)) if n else float("nan")
-    est_occ = np.nan_to_num(est, nan=-np.inf) > threshold_m
+    if occupied is None:
+        est_occ = np.nan_to_num(est, nan=-np.inf) > threshold_m
+    else:
+        est_occ = np.asarray(occupied, bool)
+        same_shape("height_true_m", gt, "occupied", est_occ)
     recall, precision, fa, counts = _obstacle_scores(gt, est_occ, seen, cell_m, threshold_m, true_labels)
     return MapScores(rmse, p95, mx, n / int(known.sum()), _unseen_known_share(est, seen), outl, cov2, recall,
                      precision, fa, float(time_per_pair_ms),

@@ -1,6 +1,28 @@
 """Outputs of a workspace map (:mod:`.mapping`) for path planning: the obstacle map (known cells
 above the floor, grouped into obstacles with footprint and height), the 16-bit height PNG with its
 scale and offset in a JSON sidecar, and a PLY of the known cells. Files are written atomically.
+
+Obstacle decision (:func:`obstacle_map`): a known cell is *above* when its fused height exceeds the
+floor by more than ``threshold_m``; above cells group 8-connected. A group is an obstacle only when
+its footprint could be one the planner is asked to find: an obstacle at least ``min_width_m`` wide
+covers at least ``n_w = floor(min_width_m / cell_m)`` cell centres across in both directions, and
+the matcher loses up to :data:`EDGE_LOSS_CELLS` of them at its depth edges (the edge cells are
+pulled toward the floor), so the group must hold a full ``b x b`` block of above cells,
+``b = max(n_w - EDGE_LOSS_CELLS, 1)``; the whole group is kept (its footprint and top height).
+
+False-alarm model: floor cells read above the threshold through the height tail of single pairs
+(mismatched disparities that the cell median and the overlap check do not remove, most of them
+seen by one pair only). A floor blip is an obstacle only when ``b^2`` adjacent floor cells all read
+above: were the cells independent with a per-cell rate ``p`` [1/cell], the expected false obstacles
+per map would be about ``N_floor p^(b^2)``. The blips are not independent (they come as 1-3 cell
+clusters), so the rate is measured: on the rendered coil-store (camera 8.5 m, 5 cm cells, 0.1 m
+threshold, half resolution, four stops, seeds 0-3) about 0.3-0.5 % of the ~32 000 floor cells read
+above the threshold, in 1-10 cell clusters, of which none holds a 3 x 3 block (``min_width_m``
+0.2 m: ``b`` 3; 80-100 false obstacles without the block). On the rendered paper-lab window (5 cm
+cells, 0.03 m threshold, ``min_width_m`` 0.1 m: ``b`` 1) no floor cell reads above. Why not a
+per-cell confidence test (``h - k sigma > threshold``): the blips sit at 0.1-0.24 m with a stated
+sigma of 1-5 cm (their error is not in the sigma), while paper-lab's 5 cm goods read only 1.4-2
+sigma above the 3 cm threshold; every ``k >= 1`` lost some of them and kept the blips.
 """
 from __future__ import annotations
 
@@ -28,21 +50,41 @@ class Obstacle:
     n_cells: int
 
 
-def obstacle_map(height_m: np.ndarray, grid: MapGrid, *, threshold_m: float = 0.03, min_cells: int = 1,
-                 floor_m: float = 0.0) -> tuple[np.ndarray, list[Obstacle]]:
+#: Cells the matcher's depth edges may cut off an obstacle's footprint across (module docstring;
+#: rendered: a b = n_w block lost 1 of 20 paper-lab and 1-5 of 13-15 coil-store obstacles, b = n_w - 1 none).
+EDGE_LOSS_CELLS = 1
+
+
+def footprint_block_cells(min_width_m: float, cell_m: float) -> int:
+    """Side ``b`` [cells] of the square of above cells an obstacle must hold (module docstring)."""
+    if not (np.isfinite(min_width_m) and min_width_m > 0):
+        raise ValueError(f"min_width_m must be a positive width in m, got {min_width_m!r}")
+    return max(int(np.floor(min_width_m / cell_m + 1e-9)) - EDGE_LOSS_CELLS, 1)
+
+
+def obstacle_map(height_m: np.ndarray, grid: MapGrid, *, threshold_m: float = 0.03, min_width_m: float | None = None,
+                 min_cells: int = 1, floor_m: float = 0.0) -> tuple[np.ndarray, list[Obstacle]]:
     """Label image (ny, nx) int32 (0 = free or unknown) and the obstacles: known cells more than
-    ``threshold_m`` above ``floor_m``, 8-connected, groups of at least ``min_cells`` cells."""
+    ``threshold_m`` above ``floor_m``, 8-connected, groups of at least ``min_cells`` cells that hold a
+    full block of :func:`footprint_block_cells` (``min_width_m`` [m], the least obstacle width the
+    planner needs; None: any footprint) cells a side (module docstring)."""
     if not threshold_m > 0:
         raise ValueError(f"threshold_m must be a positive height in m, got {threshold_m!r}")
+    b = 1 if min_width_m is None else footprint_block_cells(min_width_m, grid.cell_m)
     with np.errstate(invalid="ignore"):
         occ = (np.nan_to_num(height_m, nan=-np.inf) - floor_m > threshold_m).astype(np.uint8)
     n, labels, stats, _ = cv2.connectedComponentsWithStats(occ, connectivity=8)
+    has_block = np.ones(n, bool)
+    if b > 1:
+        core = cv2.erode(occ, np.ones((b, b), np.uint8), anchor=(0, 0), borderType=cv2.BORDER_CONSTANT, borderValue=0)
+        has_block[:] = False
+        has_block[np.unique(labels[core > 0])] = True
     out = np.zeros_like(labels)
     obstacles = []
     c = grid.cell_m
     for lab in range(1, n):
         x, y, w, h, area = (int(v) for v in stats[lab])
-        if area < min_cells:
+        if area < min_cells or not has_block[lab]:
             continue
         k = len(obstacles) + 1
         mask = labels == lab

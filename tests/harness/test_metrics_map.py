@@ -50,3 +50,21 @@ def test_nothing_seen_is_an_error():
     with pytest.raises(MetricInputError, match="seen"):
         score_map(gt, gt, gt, seen=np.zeros(gt.shape, bool), step_cells=np.zeros(gt.shape, bool),
                   cell_m=CELL_M, threshold_m=0.03)
+
+
+def test_the_maps_own_obstacle_decision_is_scored():
+    """``occupied`` replaces the threshold rule: a floor blip the map itself rejected costs nothing,
+    one it keeps counts against precision."""
+    gt = _truth()
+    est = gt.copy()
+    est[0, 0] = 0.5                  # a floor blip above the threshold
+    kw = dict(seen=np.ones(gt.shape, bool), step_cells=np.zeros(gt.shape, bool), cell_m=CELL_M, threshold_m=0.03)
+    above = est > 0.03
+    assert score_map(gt, est, np.full(gt.shape, 0.002), **kw).precision["ge20cm"] == pytest.approx(1 / 2)
+    assert score_map(gt, est, np.full(gt.shape, 0.002), occupied=above, **kw).precision["ge20cm"] == pytest.approx(1 / 2)
+    decided = above.copy()
+    decided[0, 0] = False
+    s = score_map(gt, est, np.full(gt.shape, 0.002), occupied=decided, **kw)
+    assert s.precision["ge20cm"] == 1.0 and s.free_space_false_alarm == 0
+    with pytest.raises(ValueError, match="occupied"):
+        score_map(gt, est, np.full(gt.shape, 0.002), occupied=decided[:-1], **kw)

@@ -194,6 +194,45 @@ def test_obstacles_have_their_footprint_and_height():
     assert labels.max() == 2
 
 
+def _blips_and_boxes():
+    """A 5 cm grid with two 0.25 m boxes 20 cm wide (4 x 4 cells), the second with its edge row and
+    column read as floor (the matcher's edge loss: 3 x 3 left), and floor blips of 1, 2 and 3 cells
+    and a 2 x 2 one (what single pairs leave on a bare floor)."""
+    grid = MapGrid(0.0, 0.0, 0.05, 30, 30)
+    h = np.zeros((30, 30), np.float32)
+    h[5:9, 5:9] = 0.25
+    h[20:24, 20:24] = 0.25
+    h[20, 20:24] = h[20:24, 20] = 0.0
+    h[2, 20] = 0.2
+    h[12, 12:14] = 0.15
+    h[15, 25] = h[16, 25] = h[16, 26] = 0.22
+    h[25:27, 5:7] = 0.24
+    h[28, :] = np.nan
+    return grid, h
+
+
+def test_footprint_rule_keeps_obstacles_of_the_least_width_and_drops_floor_blips():
+    grid, h = _blips_and_boxes()
+    _, every = obstacle_map(h, grid, threshold_m=0.1)
+    assert len(every) == 6  # the threshold alone: both boxes and every blip
+    labels, obs = obstacle_map(h, grid, threshold_m=0.1, min_width_m=0.2)  # b = 4 - 1 = 3 cells
+    assert sorted(o.n_cells for o in obs) == [9, 16]
+    boxes = sorted(o.bbox_m for o in obs)
+    assert boxes[0] == pytest.approx((0.25, 0.25, 0.45, 0.45)) and boxes[1] == pytest.approx((1.05, 1.05, 1.2, 1.2))
+    assert labels.max() == 2 and (labels > 0).sum() == 25
+    # 10 cm least width on 5 cm cells: b = 1, the threshold rule unchanged
+    assert len(obstacle_map(h, grid, threshold_m=0.1, min_width_m=0.1)[1]) == 6
+    # 15 cm: b = 2, the 2 x 2 blip stays (a blip that large is as wide as the least obstacle's core)
+    assert len(obstacle_map(h, grid, threshold_m=0.1, min_width_m=0.15)[1]) == 3
+
+
+def test_footprint_rule_rejects_a_width_that_is_no_width():
+    grid, h = _blips_and_boxes()
+    for bad in (0.0, -0.1, float("nan")):
+        with pytest.raises(ValueError, match="min_width_m"):
+            obstacle_map(h, grid, threshold_m=0.1, min_width_m=bad)
+
+
 def test_png_round_trip_and_ply(tmp_path):
     f = _fuse(calibration(scale=0.5))
     side = save_height_png(tmp_path / "h.png", f.height_m, f.grid)

@@ -57,10 +57,10 @@ def test_obstacles_of_20_cm_are_all_found(run):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="obstacles >= 0.2 m: precision 0.538 vs 0.99 (111 estimated for 15 true; "
-                                       "0.629 and 90 before the height came from the most overhead pair: the false "
-                                       "ones are 1-3-cell floor blips at 0.10-0.24 m, each seen by one pair: the "
-                                       "height tail at 1-5 cm cell sigma over 31 700 floor cells)")
 def test_obstacles_of_20_cm_found_without_false_ones(run):
+    """Precision was 0.538 (111 estimated for 15 true) when every group of cells above the threshold
+    was an obstacle: 1-3-cell floor blips at 0.10-0.24 m, each seen by one pair. The obstacle map now
+    keeps only groups with the footprint of a 0.2 m obstacle (sensors.stereo.map_output)."""
     _, r = run
+    assert r.plan.obstacle_min_width_m == pytest.approx(0.2)
     assert r.scores.precision["ge20cm"] >= 0.99
