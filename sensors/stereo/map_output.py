@@ -14,15 +14,19 @@ False-alarm model: floor cells read above the threshold through the height tail 
 (mismatched disparities that the cell median and the overlap check do not remove, most of them
 seen by one pair only). A floor blip is an obstacle only when ``b^2`` adjacent floor cells all read
 above: were the cells independent with a per-cell rate ``p`` [1/cell], the expected false obstacles
-per map would be about ``N_floor p^(b^2)``. The blips are not independent (they come as 1-3 cell
-clusters), so the rate is measured: on the rendered coil-store (camera 8.5 m, 5 cm cells, 0.1 m
-threshold, half resolution, four stops, seeds 0-3) about 0.3-0.5 % of the ~32 000 floor cells read
-above the threshold, in 1-10 cell clusters, of which none holds a 3 x 3 block (``min_width_m``
-0.2 m: ``b`` 3; 80-100 false obstacles without the block). On the rendered paper-lab window (5 cm
-cells, 0.03 m threshold, ``min_width_m`` 0.1 m: ``b`` 1) no floor cell reads above. Why not a
-per-cell confidence test (``h - k sigma > threshold``): the blips sit at 0.1-0.24 m with a stated
-sigma of 1-5 cm (their error is not in the sigma), while paper-lab's 5 cm goods read only 1.4-2
-sigma above the 3 cm threshold; every ``k >= 1`` lost some of them and kept the blips.
+per map would be about ``N_floor p^(b^2)``. The blips are not independent (they come as 1-10 cell
+clusters), so the rate is measured. On the rendered coil-store (camera 8.5 m, 5 cm cells, 0.1 m
+threshold, half resolution, four stops, seeds 0-3): ``p`` = 0.18-0.45 % of the ~32 000 free floor
+cells (more than one cell from an obstacle), 84-111 estimated obstacles for 12-15 true without the
+block; with ``min_width_m`` 0.2 m (``b`` 3) no false one is left (precision 1.0, recall 1.0 on every
+seed; ``b`` 2 left 5-21 % of them false). On the rendered paper-lab window (5 cm cells, 0.03 m
+threshold, ``min_width_m`` 0.1 m: ``b`` 1, the threshold rule unchanged; seeds 0-1) ``p`` is 0-0.2 %
+and precision and recall are 1.0. Rejected: a per-cell confidence test (``h - k sigma >
+threshold``, the fused sigma): the blips sit at 0.1-0.24 m with a stated sigma of 1-5 cm (their
+error is not in the sigma), while paper-lab's 5 cm goods read only 1.4-2 sigma above the 3 cm
+threshold. With ``b`` 1, ``k`` 1 left coil-store precision at 0.81-0.98 and ``k`` 2 cost paper-lab
+recall (0.90-0.95); ``k`` 1 with ``b`` 2 left 0.94 on coil-store seed 3 and cost paper-lab recall
+(0.80-0.84).
 """
 from __future__ import annotations
 
@@ -51,7 +55,8 @@ class Obstacle:
 
 
 #: Cells the matcher's depth edges may cut off an obstacle's footprint across (module docstring;
-#: rendered: a b = n_w block lost 1 of 20 paper-lab and 1-5 of 13-15 coil-store obstacles, b = n_w - 1 none).
+#: rendered, seeds 0-3 and 0-1: b = n_w lost 1 of 19-20 paper-lab obstacles and 0-4 of 12-15 coil-store
+#: ones, b = n_w - 1 none).
 EDGE_LOSS_CELLS = 1
 
 
