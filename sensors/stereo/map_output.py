@@ -20,13 +20,13 @@ threshold, half resolution, four stops, seeds 0-3): ``p`` = 0.18-0.45 % of the ~
 cells (more than one cell from an obstacle), 84-111 estimated obstacles for 12-15 true without the
 block; with ``min_width_m`` 0.2 m (``b`` 3) no false one is left (precision 1.0, recall 1.0 on every
 seed; ``b`` 2 left 5-21 % of them false). On the rendered paper-lab window (5 cm cells, 0.03 m
-threshold, ``min_width_m`` 0.1 m: ``b`` 1, the threshold rule unchanged; seeds 0-1) ``p`` is 0-0.2 %
+threshold, ``min_width_m`` 0.1 m: ``b`` 1, the threshold rule unchanged; seeds 0-2) ``p`` is 0-0.2 %
 and precision and recall are 1.0. Rejected: a per-cell confidence test (``h - k sigma >
 threshold``, the fused sigma): the blips sit at 0.1-0.24 m with a stated sigma of 1-5 cm (their
 error is not in the sigma), while paper-lab's 5 cm goods read only 1.4-2 sigma above the 3 cm
-threshold. With ``b`` 1, ``k`` 1 left coil-store precision at 0.81-0.98 and ``k`` 2 cost paper-lab
-recall (0.90-0.95); ``k`` 1 with ``b`` 2 left 0.94 on coil-store seed 3 and cost paper-lab recall
-(0.80-0.84).
+threshold. With ``b`` 1, ``k`` 1 left coil-store precision at 0.81-0.98 and cost paper-lab recall
+on seed 2 (0.95), ``k`` 2 cost it 0.85-0.95; ``k`` 1 with ``b`` 2 left 0.94 on coil-store seed 3 and
+cost paper-lab recall (0.80-0.84).
 """
 from __future__ import annotations
 
@@ -55,8 +55,8 @@ class Obstacle:
 
 
 #: Cells the matcher's depth edges may cut off an obstacle's footprint across (module docstring;
-#: rendered, seeds 0-3 and 0-1: b = n_w lost 1 of 19-20 paper-lab obstacles and 0-4 of 12-15 coil-store
-#: ones, b = n_w - 1 none).
+#: rendered, coil-store seeds 0-3, paper-lab 0-2: b = n_w lost 0-4 of 12-15 coil-store obstacles and
+#: 1-2 of 19-20 paper-lab ones, b = n_w - 1 none).
 EDGE_LOSS_CELLS = 1
 
 
