@@ -172,8 +172,10 @@ def plan_from_mapping(section: dict, exp: Experiment) -> MapPlan:
         scan_x = section.get("scan_x_m", (max(xr[0], fx0), min(xr[1], fx1)))
         scan_y = section.get("scan_y_m", (max(yr[0], fy0), min(yr[1], fy1)))
         stops = raster_stops(exp, scan_x, scan_y, section.get("overlap", DEFAULT_OVERLAP))
-    return MapPlan(grid, tuple(stops), float(section.get("obstacle_threshold_m", 0.03)),
-                   float(section.get("obstacle_min_width_m", 0.1)))
+    min_width_m = float(section.get("obstacle_min_width_m", 0.1))
+    if not (math.isfinite(min_width_m) and min_width_m > 0):
+        raise HarnessError(f"map.obstacle_min_width_m must be a positive width in m, got {min_width_m!r}")
+    return MapPlan(grid, tuple(stops), float(section.get("obstacle_threshold_m", 0.03)), min_width_m)
 
 
 def stop_poses(exp: Experiment, stop: tuple[float, float], k: int) -> tuple[list[CranePose], list[CameraPose]]:

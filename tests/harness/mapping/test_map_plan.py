@@ -201,3 +201,12 @@ def test_a_scan_with_the_bridge_as_stereo_axis_is_refused():
     bridge = replace(exp, scenario=replace(exp.scenario, stereo=replace(exp.scenario.stereo, axis="bridge")))
     with pytest.raises(HarnessError, match="stereo.axis = 'bridge'"):
         plan_from_mapping(section, bridge)
+
+
+def test_the_least_obstacle_width_comes_from_the_plan_and_must_be_a_width():
+    exp, section = load_map_scenario(SCENARIO)
+    assert plan_from_mapping(section, exp).obstacle_min_width_m == pytest.approx(0.1)  # the default
+    assert plan_from_mapping({**section, "obstacle_min_width_m": 0.2}, exp).obstacle_min_width_m == 0.2
+    for bad in (0.0, -0.1, float("nan")):
+        with pytest.raises(HarnessError, match="obstacle_min_width_m"):
+            plan_from_mapping({**section, "obstacle_min_width_m": bad}, exp)
