@@ -143,8 +143,9 @@ def sensor_adequacy(scn, *, spp: int, n_poses: int = 8, max_sway_deg: float = 5.
         renderer.set_crane_pose(ref.moved(sway_x_deg=float(tx), sway_y_deg=float(ty)))
         a, b = (renderer.radiance(spp=spp, seed=seeds.render_seed(seed, "sway2d.adequacy", k, s)) for s in (1, 2))
         n0, n1 = (noise_dn(a, seeds.render_seed(seed, "sway2d.adequacy.noise", k, s)) for s in (1, 2))
-        d_render.append(reading(a, n0) - reading(b, n0))
-        d_camera.append(reading(a, n0) - reading(a, n1))
+        ra = reading(a, n0)
+        d_render.append(ra - reading(b, n0))
+        d_camera.append(ra - reading(a, n1))
     ok = np.isfinite(np.asarray(d_render)).all(axis=1) & np.isfinite(np.asarray(d_camera)).all(axis=1)
     if not ok.any():
         raise ValueError(f"the 2-axis sensor read none of the {n_poses} poses at {spp} spp")

@@ -86,7 +86,7 @@ def _coverage_image(path: Path, run: MapRun, footprint) -> None:
 
 
 def summary(run: MapRun, *, scenario: str, quick: bool, footprint) -> dict:
-    labels, obs = run.plan.obstacles(run.fusion.height_m)
+    labels, obs = run.obstacles
     return {"format": 1, "scenario": scenario, "quick": quick, "metrics": run.scores.as_metrics(),
             "counts": run.scores.counts, "grid": asdict(run.plan.grid), "stops": [list(s) for s in run.plan.stops],
             "scan": {"stereo_footprint_m": [list(map(float, a)) for a in footprint], "seen_cells": int(run.seen.sum()),

@@ -60,7 +60,7 @@ from scenes.hall import moving_transforms
 from scenes.placement import scene_objects
 from scenes.rig import CranePose, camera_pose, camera_spec, reference_pose, rope_length
 from sensors.common import EncoderCounts, Frame
-from sensors.stereo.map_output import obstacle_map
+from sensors.stereo.map_output import footprint_block_cells, obstacle_map
 from sensors.stereo.mapping import FusionConfig, MapFusion, MapGrid
 
 #: Truth sub-rays per cell side (step cells: sub-rays differ by more than STEP_TOL_M).
@@ -173,8 +173,10 @@ def plan_from_mapping(section: dict, exp: Experiment) -> MapPlan:
         scan_y = section.get("scan_y_m", (max(yr[0], fy0), min(yr[1], fy1)))
         stops = raster_stops(exp, scan_x, scan_y, section.get("overlap", DEFAULT_OVERLAP))
     min_width_m = float(section.get("obstacle_min_width_m", 0.1))
-    if not (math.isfinite(min_width_m) and min_width_m > 0):
-        raise HarnessError(f"map.obstacle_min_width_m must be a positive width in m, got {min_width_m!r}")
+    try:
+        footprint_block_cells(min_width_m, grid.cell_m)  # the obstacle map's own check, before any render
+    except ValueError as exc:
+        raise HarnessError(f"map.obstacle_min_width_m: {exc}") from None
     return MapPlan(grid, tuple(stops), float(section.get("obstacle_threshold_m", 0.03)), min_width_m)
 
 
@@ -235,6 +237,7 @@ class MapRun:
     render_s: float = 0.0
     true_obstacles: list[str] = field(default_factory=list)  # name of truth label k at k - 1
     objects: list[dict] = field(default_factory=list)          # the scenario's objects: name, kind, key, sizes
+    obstacles: tuple | None = None  # the map's obstacle decision (label image, obstacles): MapPlan.obstacles
 
 
 def run_map(exp: Experiment, plan: MapPlan, *, config: FusionConfig | None = None, progress=None,
@@ -272,12 +275,13 @@ def run_map(exp: Experiment, plan: MapPlan, *, config: FusionConfig | None = Non
             progress(k + 1, len(plan.stops))
     truth, seen = scan_truth(exp, plan)
     labels, names = truth.obstacle_labels(plan.obstacle_threshold_m)
+    obstacles = plan.obstacles(fusion.height_m)
     scores = score_map(truth.height_m, fusion.height_m, fusion.sigma_m, seen=seen, true_labels=labels,
                        step_cells=truth.step_cells(STEP_TOL_M), cell_m=plan.grid.cell_m,
-                       threshold_m=plan.obstacle_threshold_m, occupied=plan.obstacles(fusion.height_m)[0] > 0,
+                       threshold_m=plan.obstacle_threshold_m, occupied=obstacles[0] > 0,
                        time_per_pair_ms=float(np.median(fuse_ms)) if fuse_ms else float("nan"))
     table = [{"name": o.name, "kind": o.kind, "key": o.key, **o.info} for o in scene_objects(scn)]
-    return MapRun(plan, fusion, truth, seen, scores, fuse_ms, sense_ms, missing, render_s, names, table)
+    return MapRun(plan, fusion, truth, seen, scores, fuse_ms, sense_ms, missing, render_s, names, table, obstacles)
 
 
 #: ``--quick``'s render resolution scale and samples per pixel.

@@ -565,10 +565,9 @@ class MapFusion:
 
     def _fuse(self, pc: PairCells, centre_m) -> None:
         slot = self._n[pc.cell] % self.config.reservoir
-        g = self.grid
-        jy, ix = np.divmod(pc.cell, g.nx)
-        self._off[pc.cell, slot] = np.hypot(g.x0_m + (ix + 0.5) * g.cell_m - centre_m[0],
-                                            g.y0_m + (jy + 0.5) * g.cell_m - centre_m[1])
+        jy, ix = np.divmod(pc.cell, self.grid.nx)
+        xs, ys = self.grid.centres_m()
+        self._off[pc.cell, slot] = np.hypot(xs[ix] - centre_m[0], ys[jy] - centre_m[1])
         self._h[pc.cell, slot] = pc.height_m
         self._s[pc.cell, slot] = pc.sigma_m
         self._n[pc.cell] += 1
